@@ -1,0 +1,28 @@
+# Two commands on a fresh machine: `make run`, then `make test`.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.gravsym-installed
+
+.PHONY: run test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+# The main job on a bundled robot: derive, write the model summary, prove it against Pinocchio.
+run: $(STAMP)
+	$(VENV)/bin/gravsym info elbow3
+	$(VENV)/bin/gravsym generate elbow3 -o generated/elbow3
+	$(VENV)/bin/gravsym verify elbow3 --samples 1000
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) bench/derive.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache

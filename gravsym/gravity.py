@@ -1,0 +1,333 @@
+"""Gravity torque ``tau_g(q)``, its regressor ``Y(q)`` and the potential energy.
+
+Sign convention: ``tau_g(q)`` is the torque the actuators apply to hold the robot static, i.e.
+``dV/dq``, the same quantity as ``pinocchio.computeGeneralizedGravity(model, data, q)``.
+
+Two independent routes
+----------------------
+*Recursive* (:func:`derive`): gravity is carried from the base to every body frame
+(:math:`g_k = R_k^T g_{p(k)}`); subtree masses :math:`M_k` and first moments :math:`H_k`
+(about the origin of frame ``k``, in frame ``k``) are accumulated from the leaves,
+
+.. math:: M_k = m_k + \\sum_{c} M_c, \\qquad H_k = mc_k + \\sum_{c} (M_c\\, p_c + R_c H_c),
+
+and projected on the joint axis :math:`a_k`: :math:`\\tau_k = -a_k \\cdot (H_k \\times g_k)`
+(revolute), :math:`\\tau_k = -M_k\\, g_k \\cdot a_k` (prismatic). The regressor uses
+:math:`w_j = g_j \\times a_j` carried down the subtree of joint ``j``,
+:math:`w^{(k)}_j = R_k^T w^{(p(k))}_j`, :math:`s^{(k)}_j = s^{(p(k))}_j + p_k \\cdot w^{(p(k))}_j`,
+giving :math:`Y_{j,m_k} = -s^{(k)}_j` and :math:`Y_{j,mc_k} = -w^{(k)}_j`. Every non-trivial
+intermediate becomes a named definition (common subexpressions are kept, never expanded), so
+the cost grows with the number of (joint, descendant) pairs, not with the expanded size.
+
+*Potential energy* (:func:`tau_from_potential`): :math:`V = -g^T \\sum_k (m_k p_{0k} + R_{0k}\\, mc_k)`
+from the world transforms, differentiated. Used by the identity tests and as the naive
+reference in ``bench/derive.py``.
+
+Dependent (mimic) coordinates are projected by virtual work, :math:`\\tau_a = J^T \\tau_{tree}`
+with :math:`J = \\partial\\theta/\\partial q`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+
+import sympy as sp
+
+from .kinematics import coordinate_jacobian, local_transform, world_transforms
+from .model import JointKind, RobotDescription
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    """The minimal identifiable parameter set ``beta = K pi``.
+
+    Attributes
+    ----------
+    indices : tuple of int
+        Columns of ``Y`` kept as the base regressor ``Y_b`` (each base parameter's leading
+        parameter).
+    names : tuple of str
+        ``<leading parameter name>`` with a trailing ``R`` when other parameters are regrouped
+        into it (Khalil's notation).
+    K : sympy.ImmutableMatrix
+        ``B x P`` grouping matrix, exact (rational or symbolic) when ``exact`` is true.
+    beta : tuple of sympy.Expr
+        ``K pi``: values (numeric robot) or expressions in the parameter symbols.
+    exact : bool
+        Whether ``K`` was obtained in exact arithmetic (otherwise it is numeric, and says so).
+    """
+
+    indices: tuple[int, ...]
+    names: tuple[str, ...]
+    K: sp.ImmutableMatrix
+    beta: tuple[sp.Expr, ...]
+    exact: bool
+
+    @property
+    def count(self) -> int:
+        return len(self.indices)
+
+
+@dataclass(frozen=True)
+class GravityModel:
+    """``tau_g(q)``, ``Y(q)`` and the base parameters of one description.
+
+    ``tau`` and ``Y`` are written in terms of ``definitions``: ``(symbol, expression)`` pairs in
+    evaluation order (the trigonometric functions of each joint first, then the recursion's
+    intermediates). :meth:`tau_expanded` and :meth:`Y_expanded` substitute them.
+
+    ``tau_g`` is the torque that holds the robot static, ``dV/dq``, in N m (revolute) or N
+    (prismatic), for the independent coordinates ``q`` in :attr:`joint_names` order.
+    """
+
+    description: RobotDescription
+    q: tuple[sp.Symbol, ...]
+    pi: tuple[sp.Expr, ...]
+    parameter_names: tuple[str, ...]
+    definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    tau: sp.ImmutableMatrix
+    Y: sp.ImmutableMatrix
+    trig: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    base: BaseParameters | None = None
+
+    @property
+    def dof(self) -> int:
+        return len(self.q)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.description.joint_names
+
+    @property
+    def Yb(self) -> sp.ImmutableMatrix:
+        """Base regressor ``Y_b(q)``, columns :attr:`BaseParameters.indices` of ``Y``."""
+        if self.base is None:
+            raise ValueError("model derived without base parameters")
+        return sp.ImmutableMatrix(self.Y.extract(list(range(self.Y.rows)), list(self.base.indices)))
+
+    def expand_definitions(self, expr):
+        """Substitute every definition into ``expr`` (full expressions in ``sin(q_i)``, ...)."""
+        subs = {}
+        for sym, e in self.definitions:
+            subs[sym] = e.xreplace(subs)
+        return sp.sympify(expr).xreplace(subs)
+
+    def tau_expanded(self) -> sp.Matrix:
+        """``tau_g(q)`` as full expressions (dV/dq, the holding torque)."""
+        return sp.Matrix(self.expand_definitions(self.tau))
+
+    def Y_expanded(self) -> sp.Matrix:
+        """``Y(q)`` as full expressions, ``tau_g = Y pi``."""
+        return sp.Matrix(self.expand_definitions(self.Y))
+
+    def _repr_latex_(self) -> str:
+        from .report import model_latex
+
+        return model_latex(self)
+
+    def __repr__(self) -> str:  # pragma: no cover - display only
+        b = "-" if self.base is None else self.base.count
+        return f"<GravityModel {self.description.name}: {self.dof} dof, {len(self.pi)} parameters, {b} base>"
+
+
+class _Definitions:
+    """Collects intermediate definitions; keeps atoms and zeros as they are."""
+
+    def __init__(self, taken: set[str], prefix: str = "x"):
+        while any(n.startswith(prefix) for n in taken):
+            prefix = "_" + prefix
+        self.prefix = prefix
+        self.items: list[tuple[sp.Symbol, sp.Expr]] = []
+
+    def __call__(self, expr) -> sp.Expr:
+        expr = sp.sympify(expr)
+        if expr.is_Atom or not expr.free_symbols or (
+            expr.is_Mul and len(expr.args) == 2 and expr.args[0].is_Number and expr.args[1].is_Atom
+        ):
+            return expr
+        sym = sp.Symbol(f"{self.prefix}{len(self.items)}", real=True)
+        self.items.append((sym, expr))
+        return sym
+
+    def vector(self, v) -> sp.Matrix:
+        return sp.Matrix([self(e) for e in v])
+
+
+def _trig_symbols(description: RobotDescription, taken: set[str]):
+    """``(sin, cos)`` symbol pairs per revolute tree joint, shared by mimics of ``+-q``."""
+    q = dict(zip(description.joint_names, description.coordinates()))
+    thetas = description.joint_coordinates()
+    sp_, cp = "s", "c"
+    while any(re.fullmatch(rf"(?:{sp_}|{cp})m?\d+", n) for n in taken):
+        sp_, cp = "_" + sp_, "_" + cp
+    defs: list[tuple[sp.Symbol, sp.Expr]] = []
+    per_joint: list[tuple[sp.Expr, sp.Expr] | None] = []
+    own: dict[sp.Symbol, tuple[sp.Symbol, sp.Symbol]] = {}
+    for i, (name, qi) in enumerate(q.items(), start=1):
+        if description.joint(name).kind.is_revolute:
+            s, c = sp.Symbol(f"{sp_}{i}", real=True), sp.Symbol(f"{cp}{i}", real=True)
+            own[qi] = (s, c)
+            defs += [(s, sp.sin(qi)), (c, sp.cos(qi))]
+    extra = 0
+    for k, j in enumerate(description.joints):
+        if not j.kind.is_revolute:
+            per_joint.append(None)
+            continue
+        th = thetas[k]
+        if th in own:
+            per_joint.append(own[th])
+        elif (-th) in own:
+            s, c = own[-th]
+            per_joint.append((-s, c))
+        else:
+            extra += 1
+            s, c = sp.Symbol(f"{sp_}m{extra}", real=True), sp.Symbol(f"{cp}m{extra}", real=True)
+            defs += [(s, sp.sin(th)), (c, sp.cos(th))]
+            per_joint.append((s, c))
+    return defs, per_joint
+
+
+def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -> GravityModel:
+    """Derive ``tau_g(q)`` and ``Y(q)`` recursively, and (by default) the base parameters.
+
+    Parameters
+    ----------
+    description : RobotDescription
+        An open tree (closed loops are handled by :mod:`gravsym.closed_chain`).
+    base : bool, keyword-only
+        Also compute the base parameters (:func:`gravsym.base_params.base_parameters`).
+    seed : int, keyword-only
+        Seed of the random configurations used by the numeric rank test.
+
+    Returns
+    -------
+    GravityModel
+        ``tau_g = Y(q) pi`` with ``tau_g = dV/dq``, the torque that holds the robot static
+        (Pinocchio's ``computeGeneralizedGravity``).
+
+    Notes
+    -----
+    .. math:: \\tau_g(q) = \\frac{\\partial V}{\\partial q} = Y(q)\\,\\pi, \\qquad
+              V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
+    """
+    desc = description
+    if desc.closures:
+        from .errors import UnsupportedError
+
+        raise UnsupportedError(desc.source, "closed loops need gravsym.closed_chain (not in this version)")
+    taken = {s.name for s in desc.symbols()} | {q.name for q in desc.coordinates()}
+    trig_defs, trig = _trig_symbols(desc, taken)
+    d = _Definitions(taken | {s.name for s, _ in trig_defs})
+    n = len(desc.joints)
+    parents = desc.parent_index()
+    thetas = desc.joint_coordinates()
+    children: list[list[int]] = [[] for _ in range(n)]
+    for k, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(k)
+
+    # Local transforms, gravity in every frame (forward recursion).
+    R, p = [], []
+    for k, j in enumerate(desc.joints):
+        r, t = local_transform(j, thetas[k], trig=trig[k])
+        R.append(r)
+        p.append(sp.Matrix([d(e) for e in t]))
+    g0 = sp.Matrix(desc.gravity)
+    g: list[sp.Matrix] = []
+    for k in range(n):
+        gp = g0 if parents[k] < 0 else g[parents[k]]
+        g.append(d.vector(R[k].T * gp))
+    axes = [sp.Matrix(j.axis) for j in desc.joints]
+
+    # tau by the subtree first moments (backward recursion), with the parameters.
+    bodies = desc.moving_bodies
+    M: list[sp.Expr] = [sp.Integer(0)] * n
+    H: list[sp.Matrix] = [sp.zeros(3, 1)] * n
+    for k in reversed(range(n)):
+        inert = bodies[k].inertial
+        mk = inert.mass
+        hk = sp.Matrix(inert.first_moment)
+        for c in children[k]:
+            mk = mk + M[c]
+            hk = hk + M[c] * p[c] + R[c] * H[c]
+        M[k] = d(mk)
+        H[k] = d.vector(hk)
+    tau_tree = []
+    for k, j in enumerate(desc.joints):
+        if j.kind is JointKind.PRISMATIC:
+            tau_tree.append(d(-M[k] * g[k].dot(axes[k])))
+        else:
+            tau_tree.append(d(-axes[k].dot(H[k].cross(g[k]))))
+
+    # Regressor: w and s carried down each joint's subtree.
+    P = 10 * n
+    Ytree = sp.zeros(n, P)
+    for jj, jnt in enumerate(desc.joints):
+        if jnt.kind is JointKind.PRISMATIC:
+            ga = d(-g[jj].dot(axes[jj]))
+            stack = [jj]
+            while stack:
+                k = stack.pop()
+                Ytree[jj, 10 * k] = ga
+                stack.extend(children[k])
+            continue
+        w = {jj: d.vector(g[jj].cross(axes[jj]))}
+        s = {jj: sp.Integer(0)}
+        stack = list(children[jj])
+        while stack:
+            k = stack.pop()
+            wp, sp_ = w[parents[k]], s[parents[k]]
+            w[k] = d.vector(R[k].T * wp)
+            s[k] = d(sp_ + p[k].dot(wp))
+            stack.extend(children[k])
+        for k in w:
+            Ytree[jj, 10 * k] = -s[k]
+            for i in range(3):
+                Ytree[jj, 10 * k + 1 + i] = -w[k][i]
+
+    J = coordinate_jacobian(desc)
+    tau = sp.ImmutableMatrix(J.T * sp.Matrix(tau_tree))
+    Y = sp.ImmutableMatrix(J.T * Ytree)
+    model = GravityModel(
+        description=desc,
+        q=desc.coordinates(),
+        pi=desc.parameters(),
+        parameter_names=desc.parameter_names(),
+        definitions=tuple(trig_defs) + tuple(d.items),
+        tau=tau,
+        Y=Y,
+        trig=tuple(trig_defs),
+    )
+    if base:
+        from .base_params import base_parameters
+
+        model = replace(model, base=base_parameters(model, seed=seed))
+    return model
+
+
+def potential_energy(description: RobotDescription) -> sp.Expr:
+    """Potential energy ``V(q)`` in J, from the world transforms (not expanded).
+
+    Notes
+    -----
+    .. math:: V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
+    """
+    g0 = sp.Matrix(description.gravity)
+    v = sp.Integer(0)
+    for (r, pos), body in zip(world_transforms(description), description.moving_bodies):
+        inert = body.inertial
+        v -= g0.dot(inert.mass * pos + r * sp.Matrix(inert.first_moment))
+    return v
+
+
+def tau_from_potential(description: RobotDescription, *, expand: bool = False) -> sp.Matrix:
+    """``tau_g = dV/dq`` by differentiating :func:`potential_energy` (the independent route).
+
+    With ``expand=True`` the energy is expanded first: the naive route of ``bench/derive.py``.
+    """
+    v = potential_energy(description)
+    if expand:
+        v = sp.expand(v)
+    q = description.coordinates()
+    return sp.Matrix([sp.diff(v, qi) for qi in q])

@@ -1,0 +1,154 @@
+"""Exact numbers from files.
+
+* A decimal string becomes the rational it spells: ``"0.0825"`` is ``33/400``.
+* A float (as parsed by a library) becomes the rational of its shortest repr, which is the
+  decimal string it was parsed from for any literal of up to 15 significant digits.
+* An angle within ``ANGLE_SNAP`` rad of a multiple of pi/12 becomes that exact multiple;
+  any other angle stays an exact rational (and later sits inside ``sin``/``cos``).
+* Strings may be expressions (``"pi/2"``, ``"l1 + 0.1"``); their decimals become rationals too,
+  and every free name becomes a real SymPy symbol.
+"""
+
+from __future__ import annotations
+
+import math
+
+import sympy as sp
+from sympy.parsing.sympy_parser import parse_expr, rationalize, standard_transformations
+
+from ..errors import DescriptionError
+
+ANGLE_SNAP = 1e-9
+_PI12 = math.pi / 12
+_TRANSFORMS = standard_transformations + (rationalize,)
+_ALLOWED_FUNCS = {
+    "pi": sp.pi, "sqrt": sp.sqrt, "sin": sp.sin, "cos": sp.cos, "tan": sp.tan,
+    "asin": sp.asin, "acos": sp.acos, "atan": sp.atan, "atan2": sp.atan2,
+    "Rational": sp.Rational, "E": sp.E,
+}
+
+
+def exact_number(value, where: str, what: str) -> sp.Expr:
+    """Make ``value`` (str, int, float or SymPy) exact, or raise :class:`DescriptionError`."""
+    if isinstance(value, bool):
+        raise DescriptionError(where, f"{what}: expected a number, got {value!r}")
+    if isinstance(value, int):
+        return sp.Integer(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise DescriptionError(where, f"{what}: non-finite number {value!r}")
+        return sp.Rational(repr(value))
+    if isinstance(value, sp.Basic):
+        return _check_finite(value, where, what)
+    if isinstance(value, str):
+        return _check_finite(parse_expression(value, where, what), where, what)
+    try:  # numpy scalars
+        return exact_number(float(value), where, what)
+    except (TypeError, ValueError):
+        raise DescriptionError(where, f"{what}: expected a number, got {value!r}") from None
+
+
+def parse_expression(text: str, where: str, what: str) -> sp.Expr:
+    """Parse ``text`` into an exact SymPy expression; free names become real symbols."""
+    s = text.strip()
+    if not s:
+        raise DescriptionError(where, f"{what}: empty value")
+    low = s.lower()
+    if low in {"nan", "inf", "+inf", "-inf", "infinity", "-infinity"}:
+        raise DescriptionError(where, f"{what}: non-finite number {text!r}")
+    try:
+        return sp.Rational(s)  # plain decimal / fraction literal: fast and exact
+    except (TypeError, ValueError):
+        pass
+    try:
+        names = _free_names(s)
+        local = {n: sp.Symbol(n, real=True) for n in names if n not in _ALLOWED_FUNCS}
+        local.update(_ALLOWED_FUNCS)
+        expr = parse_expr(s, local_dict=local, transformations=_TRANSFORMS, evaluate=True)
+    except Exception as exc:  # SymPy raises many kinds here
+        raise DescriptionError(where, f"{what}: cannot read {text!r} as a number or expression ({type(exc).__name__})") from None
+    if not isinstance(expr, sp.Expr):
+        raise DescriptionError(where, f"{what}: {text!r} is not an expression")
+    return expr
+
+
+def _free_names(s: str) -> set[str]:
+    import re
+
+    return set(re.findall(r"[A-Za-z_][A-Za-z_0-9]*", s))
+
+
+def _check_finite(expr: sp.Expr, where: str, what: str) -> sp.Expr:
+    if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
+        raise DescriptionError(where, f"{what}: non-finite value {expr}")
+    if expr.is_number:
+        v = complex(expr.evalf())
+        if not (math.isfinite(v.real) and abs(v.imag) < 1e-300):
+            raise DescriptionError(where, f"{what}: non-finite or complex value {expr}")
+    return expr
+
+
+def exact_angle(value, where: str, what: str) -> sp.Expr:
+    """An exact angle (rad): multiples of pi/12 within :data:`ANGLE_SNAP` become exact."""
+    a = exact_number(value, where, what)
+    if a.is_number and not a.has(sp.pi):
+        f = float(a)
+        k = round(f / _PI12)
+        if abs(f - k * _PI12) <= ANGLE_SNAP:
+            return sp.pi * sp.Rational(k, 12)
+    return a
+
+
+def rot_x(a) -> sp.Matrix:
+    c, s = sp.cos(a), sp.sin(a)
+    return sp.Matrix([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a) -> sp.Matrix:
+    c, s = sp.cos(a), sp.sin(a)
+    return sp.Matrix([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a) -> sp.Matrix:
+    c, s = sp.cos(a), sp.sin(a)
+    return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def rpy_matrix(roll, pitch, yaw) -> sp.Matrix:
+    """URDF fixed-axis roll-pitch-yaw: ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    return rot_z(yaw) * rot_y(pitch) * rot_x(roll)
+
+
+def homogeneous(rotation=None, translation=None) -> sp.Matrix:
+    t = sp.eye(4)
+    if rotation is not None:
+        t[:3, :3] = sp.Matrix(rotation)
+    if translation is not None:
+        t[:3, 3] = sp.Matrix(translation)
+    return t
+
+
+def trans(x=0, y=0, z=0) -> sp.Matrix:
+    return homogeneous(translation=[x, y, z])
+
+
+def hrot_x(a) -> sp.Matrix:
+    return homogeneous(rotation=rot_x(a))
+
+
+def hrot_z(a) -> sp.Matrix:
+    return homogeneous(rotation=rot_z(a))
+
+
+def unit_axis(axis, where: str, what: str) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    """Normalise an exact axis; a zero axis is an error."""
+    v = [exact_number(a, where, what) for a in axis]
+    if len(v) != 3:
+        raise DescriptionError(where, f"{what}: axis needs 3 components, got {len(v)}")
+    n2 = sp.expand(sum(a * a for a in v))
+    if n2 == 0:
+        raise DescriptionError(where, f"{what}: zero axis")
+    if n2 == 1:
+        return tuple(v)
+    n = sp.sqrt(n2)
+    return tuple(sp.radsimp(a / n) for a in v)

@@ -1,0 +1,260 @@
+"""URDF to :class:`~gravsym.model.RobotDescription`, through yourdfpy.
+
+yourdfpy parses the schema; this module only turns its values into exact SymPy numbers and
+merges fixed joints into their parent bodies. The XML is parsed strictly first (lxml), so a
+malformed file is an error rather than a silent "recovered" parse, and the ``rpy``/``xyz``
+strings of joint and inertial origins are read as written, so that ``"0.0825"`` becomes
+``33/400`` and ``"1.5707963267948966"`` becomes ``pi/2``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+
+import sympy as sp
+
+from ..errors import DescriptionError, UnsupportedError
+from ..model import Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source, topological_order
+from .exact import exact_angle, exact_number, homogeneous, rpy_matrix, unit_axis
+
+log = logging.getLogger(__name__)
+
+_MOVING = {"revolute": JointKind.REVOLUTE, "continuous": JointKind.CONTINUOUS, "prismatic": JointKind.PRISMATIC}
+
+
+def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription:
+    """Load a fixed-base robot from a URDF file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.urdf`` file.
+    fix_base : bool, keyword-only
+        A URDF whose root link hangs on a ``floating`` joint (a humanoid, a legged robot) is
+        refused unless this is true; then that joint is treated as fixed at its origin.
+    gravity : sequence of 3, optional
+        Gravity in the base frame, m/s^2. Default ``(0, 0, -9.81)``.
+
+    Returns
+    -------
+    RobotDescription
+        Fixed joints merged into their parents (inertia lumped exactly), numbers exact.
+    """
+    from lxml import etree
+    import yourdfpy
+
+    where = str(path)
+    if not os.path.isfile(path):
+        raise DescriptionError(where, "no such file")
+    data = open(path, "rb").read()
+    try:
+        root = etree.fromstring(data, parser=etree.XMLParser(remove_blank_text=True, resolve_entities=False))
+    except etree.XMLSyntaxError as exc:
+        raise DescriptionError(where, f"malformed XML: {exc}") from None
+    if root.tag != "robot":
+        raise DescriptionError(where, f"root element is <{root.tag}>, expected <robot>")
+    etree.strip_tags(root, etree.Comment)
+    _check_elements(root, where)
+    try:
+        robot = yourdfpy.URDF._parse_robot(xml_element=root)
+    except Exception as exc:  # yourdfpy raises bare ValueError/AttributeError on bad values
+        raise DescriptionError(where, f"invalid URDF: {type(exc).__name__}: {exc}") from None
+
+    raw_joint_origin = {j.get("name"): j.find("origin") for j in root.findall("joint")}
+    raw_inertial_origin = {}
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        raw_inertial_origin[link.get("name")] = None if inertial is None else inertial.find("origin")
+
+    links = {lk.name: lk for lk in robot.links}
+    if len(links) != len(robot.links):
+        raise DescriptionError(where, "duplicate link names")
+    children_of = {}
+    for j in robot.joints:
+        if j.parent not in links:
+            raise DescriptionError(where, f"joint '{j.name}': parent link '{j.parent}' does not exist")
+        if j.child not in links:
+            raise DescriptionError(where, f"joint '{j.name}': child link '{j.child}' does not exist")
+        if j.child in children_of:
+            raise DescriptionError(
+                where,
+                f"joint '{j.name}': link '{j.child}' already has parent joint '{children_of[j.child].name}' "
+                "(a kinematic loop; URDF describes trees only, give closed chains as an MDH table)",
+            )
+        children_of[j.child] = j
+    roots = [n for n in links if n not in children_of]
+    if len(roots) != 1:
+        raise DescriptionError(where, f"expected one root link, found {len(roots)}: {', '.join(roots) or 'none (a loop)'}")
+    root_link = roots[0]
+
+    # Exact origin of every joint, and the kind.
+    origins, kinds = {}, {}
+    for j in robot.joints:
+        elem = f"joint '{j.name}'"
+        if j.type == "fixed" or j.type in _MOVING:
+            kinds[j.name] = j.type
+        elif j.type == "floating":
+            if not fix_base:
+                raise UnsupportedError(
+                    where,
+                    f"{elem}: floating base; only fixed-base robots are supported "
+                    "(use --fix-base to weld the root link to the world)",
+                )
+            if j.parent != root_link:
+                raise UnsupportedError(where, f"{elem}: floating joint below the root link")
+            kinds[j.name] = "fixed"
+        else:
+            raise UnsupportedError(where, f"{elem}: joint type '{j.type}' is not supported (revolute, continuous, prismatic, fixed)")
+        origins[j.name] = _origin(raw_joint_origin.get(j.name), where, elem)
+
+    # Walk from the root, merging fixed joints: owner body and T_owner_link for every link.
+    order = topological_order([_Edge(j) for j in robot.joints], root_link, where)
+    owner = {root_link: (root_link, sp.eye(4))}
+    inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where)}
+    lumped_from_inertial = {root_link: links[root_link].inertial is not None}
+    joints: list[Joint] = []
+    for edge in order:
+        j = edge.joint
+        parent_owner, t_owner_parent = owner[j.parent]
+        t = sp.Matrix(t_owner_parent * origins[j.name])
+        li = _link_inertial(links[j.child], raw_inertial_origin, where)
+        if kinds[j.name] == "fixed":
+            owner[j.child] = (parent_owner, t)
+            inertials[parent_owner] = inertials[parent_owner] + li.transformed(t)
+            lumped_from_inertial[parent_owner] |= links[j.child].inertial is not None
+            continue
+        owner[j.child] = (j.child, sp.eye(4))
+        inertials[j.child] = li
+        lumped_from_inertial[j.child] = links[j.child].inertial is not None
+        joints.append(_joint(j, kinds[j.name], parent_owner, t, where))
+
+    names = {j.name for j in joints}
+    for j in joints:
+        if j.mimic is not None and j.mimic.joint not in names:
+            raise DescriptionError(where, f"joint '{j.name}': mimics '{j.mimic.joint}', which is not a moving joint")
+    for j in joints:
+        if not lumped_from_inertial[j.child]:
+            raise DescriptionError(
+                where,
+                f"link '{j.child}' (moved by joint '{j.name}') has no <inertial>, nor has any link fixed to it; "
+                "give one (a zero mass is allowed)",
+            )
+
+    bodies = [Body(root_link, inertials[root_link])] + [Body(j.child, inertials[j.child]) for j in joints]
+    g = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100)) if gravity is None else tuple(
+        exact_number(v, where, "gravity") for v in gravity
+    )
+    return RobotDescription(
+        name=robot.name or os.path.splitext(os.path.basename(where))[0],
+        root=root_link,
+        bodies=tuple(bodies),
+        joints=tuple(joints),
+        gravity=g,
+        source=where,
+        source_hash=hash_source(data),
+    )
+
+
+class _Edge:
+    """Adapter so :func:`topological_order` can sort yourdfpy joints."""
+
+    def __init__(self, joint):
+        self.joint, self.name, self.parent, self.child = joint, joint.name, joint.parent, joint.child
+
+
+def _check_elements(root, where: str) -> None:
+    """Catch what yourdfpy would accept silently or crash on without naming the element."""
+    for j in root.findall("joint"):
+        name = j.get("name")
+        if name is None:
+            raise DescriptionError(where, f"<joint> on line {j.sourceline} has no name")
+        if j.get("type") is None:
+            raise DescriptionError(where, f"joint '{name}': missing type")
+        for tag in ("parent", "child"):
+            e = j.find(tag)
+            if e is None or e.get("link") is None:
+                raise DescriptionError(where, f"joint '{name}': missing <{tag} link=...>")
+    for lk in root.findall("link"):
+        if lk.get("name") is None:
+            raise DescriptionError(where, f"<link> on line {lk.sourceline} has no name")
+        inertial = lk.find("inertial")
+        if inertial is not None:
+            if inertial.find("mass") is None or inertial.find("mass").get("value") is None:
+                raise DescriptionError(where, f"link '{lk.get('name')}': <inertial> without <mass value=...>")
+
+
+def _origin(elem, where: str, what: str) -> sp.Matrix:
+    if elem is None:
+        return sp.eye(4)
+    xyz = _triple(elem.get("xyz", "0 0 0"), where, f"{what} origin xyz", angle=False)
+    rpy = _triple(elem.get("rpy", "0 0 0"), where, f"{what} origin rpy", angle=True)
+    return homogeneous(rpy_matrix(*rpy), xyz)
+
+
+def _triple(text: str, where: str, what: str, *, angle: bool):
+    parts = text.split()
+    if len(parts) != 3:
+        raise DescriptionError(where, f"{what}: expected 3 numbers, got {text!r}")
+    conv = exact_angle if angle else exact_number
+    out = []
+    for p in parts:
+        try:
+            float(p)
+        except ValueError:
+            raise DescriptionError(where, f"{what}: {p!r} is not a number") from None
+        out.append(conv(p, where, what))
+    return out
+
+
+def _link_inertial(link, raw_origin, where: str) -> Inertial:
+    inertial = link.inertial
+    if inertial is None:
+        return Inertial.zero()
+    what = f"link '{link.name}' inertial"
+    m = exact_number(inertial.mass if inertial.mass is not None else 0.0, where, f"{what} mass")
+    if m < 0:
+        raise DescriptionError(where, f"{what}: negative mass {inertial.mass}")
+    origin = _origin(raw_origin.get(link.name), where, what)
+    ii = inertial.inertia
+    vals = [0.0] * 6 if ii is None else [ii[0, 0], ii[0, 1], ii[0, 2], ii[1, 1], ii[1, 2], ii[2, 2]]
+    labels = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    exact = []
+    for v, lab in zip(vals, labels):
+        if not math.isfinite(float(v)):
+            raise DescriptionError(where, f"{what}: non-finite {lab} {v}")
+        exact.append(exact_number(float(v), where, f"{what} {lab}"))
+    return Inertial.from_com(m, origin[:3, 3], exact, rotation=origin[:3, :3])
+
+
+def _joint(j, kind: str, parent: str, origin: sp.Matrix, where: str) -> Joint:
+    what = f"joint '{j.name}'"
+    axis = unit_axis([float(a) for a in (j.axis if j.axis is not None else (1.0, 0.0, 0.0))], where, f"{what} axis")
+    lower = upper = None
+    jk = _MOVING[kind]
+    if j.limit is not None and jk is not JointKind.CONTINUOUS:
+        if j.limit.lower is not None:
+            lower = exact_number(float(j.limit.lower), where, f"{what} limit lower")
+        if j.limit.upper is not None:
+            upper = exact_number(float(j.limit.upper), where, f"{what} limit upper")
+        if lower is not None and upper is not None and lower > upper:
+            raise DescriptionError(where, f"{what}: limit lower {j.limit.lower} > upper {j.limit.upper}")
+    mimic = None
+    if j.mimic is not None:
+        mimic = Mimic(
+            joint=j.mimic.joint,
+            multiplier=exact_number(float(j.mimic.multiplier if j.mimic.multiplier is not None else 1.0), where, f"{what} mimic multiplier"),
+            offset=exact_number(float(j.mimic.offset if j.mimic.offset is not None else 0.0), where, f"{what} mimic offset"),
+        )
+    return Joint(
+        name=j.name,
+        kind=jk,
+        parent=parent,
+        child=j.child,
+        origin=sp.ImmutableMatrix(origin),
+        axis=axis,
+        lower=lower,
+        upper=upper,
+        mimic=mimic,
+    )

@@ -1,0 +1,212 @@
+"""Proof of a :class:`~gravsym.gravity.GravityModel` against Pinocchio and exact identities.
+
+Numeric checks (at ``samples`` seeded random configurations inside the joint limits):
+
+* ``tau_g`` against ``pinocchio.computeGeneralizedGravity`` (both are dV/dq, the holding
+  torque);
+* ``Y`` against ``pinocchio.computeJointTorqueRegressor(model, data, q, 0, 0)``, column by
+  column (ten per body, Pinocchio's parameter order, body = joint frame);
+* ``Y_b beta`` against Pinocchio's gravity.
+
+Pinocchio reads the original URDF itself (its own parser and fixed-joint merging), so the
+comparison also checks gravsym's loading; descriptions from tables go through
+:func:`gravsym.io.write_urdf`. Dependent (mimic) joints are independent in Pinocchio; its
+results are projected with ``J^T`` (``J = d theta / d q``) before comparing.
+
+Exact identities (:mod:`gravsym.identities`): ``Y pi == tau_g`` (the two recursions),
+``tau_g == dV/dq`` (the potential-energy route), ``Y_b beta == tau_g``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from .base_params import random_configurations
+from .gravity import GravityModel
+from .kinematics import coordinate_jacobian
+from .model import JointKind, RobotDescription, substitute
+from .numeric import compile_matrix
+
+DEFAULT_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check: its errors against the tolerance."""
+
+    name: str
+    passed: bool
+    max_abs: float | None = None
+    max_rel: float | None = None
+    tol: float | None = None
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Report:
+    """All checks of one model; ``passed`` only if every check passed."""
+
+    robot: str
+    checks: tuple[Check, ...] = field(default_factory=tuple)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks) and all(c.passed for c in self.checks)
+
+    def table(self) -> str:
+        """The checks as a plain-text table; the last line is the overall verdict."""
+        head = f"{'check':<34} {'max abs err':>12} {'max rel err':>12} {'tolerance':>10}  verdict"
+        lines = [f"gravsym verify: {self.robot}", head, "-" * len(head)]
+        for c in self.checks:
+            fa = "-" if c.max_abs is None else f"{c.max_abs:.3e}"
+            fr = "-" if c.max_rel is None else f"{c.max_rel:.3e}"
+            ft = "exact" if c.tol is None else f"{c.tol:.0e}"
+            lines.append(f"{c.name:<34} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
+        lines.append(f"overall: {'PASS' if self.passed else 'FAIL'} ({sum(c.passed for c in self.checks)}/{len(self.checks)} checks)")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.table()
+
+
+def numeric_values(description: RobotDescription, rng: np.random.Generator) -> dict[sp.Symbol, sp.Rational]:
+    """Exact random values for every free symbol: lengths in [0.1, 0.6] m, masses in [0.5, 3] kg,
+    first moments and inertia products small, diagonal inertias positive."""
+    out = {}
+    for s in sorted(description.symbols(), key=lambda s: s.name):
+        n = s.name.upper()
+        if n.startswith(("XX", "YY", "ZZ")):
+            v = rng.uniform(0.05, 0.3)
+        elif n.startswith(("XY", "XZ", "YZ")):
+            v = rng.uniform(-0.01, 0.01)
+        elif n.startswith(("MX", "MY", "MZ")):
+            v = rng.uniform(-0.5, 0.5)
+        elif n.startswith("M"):
+            v = rng.uniform(0.5, 3.0)
+        else:
+            v = rng.uniform(0.1, 0.6)
+        out[s] = sp.Rational(round(v * 10**6), 10**6)
+    return out
+
+
+def pinocchio_model(description: RobotDescription, *, values: dict | None = None):
+    """A Pinocchio model of ``description`` (symbols replaced by ``values``)."""
+    import pinocchio as pin
+
+    desc = substitute(description, values) if values else description
+    src = description.source
+    if src.endswith(".urdf") and not description.geometry_symbols():
+        pm = pin.buildModelFromUrdf(src)
+    else:
+        from .io import write_urdf
+
+        pm = pin.buildModelFromXML(write_urdf(desc))
+    if values or not src.endswith(".urdf"):
+        # Pinocchio's inertias from our (substituted) parameters; geometry stays Pinocchio's.
+        for body, j in zip(desc.moving_bodies, desc.joints):
+            jid = pm.getJointId(j.name)
+            params = np.array([float(v) for v in body.inertial.params()], dtype=float)
+            pm.inertias[jid] = pin.Inertia.FromDynamicParameters(params)
+    pm.gravity.linear = np.array([float(v) for v in desc.gravity], dtype=float)
+    return pm
+
+
+def _pin_configuration(pm, description, theta_tree: np.ndarray):
+    import pinocchio as pin
+
+    qp = pin.neutral(pm)
+    for k, j in enumerate(description.joints):
+        jm = pm.joints[pm.getJointId(j.name)]
+        if jm.nq == 2:  # continuous: (cos, sin)
+            qp[jm.idx_q], qp[jm.idx_q + 1] = np.cos(theta_tree[k]), np.sin(theta_tree[k])
+        else:
+            qp[jm.idx_q] = theta_tree[k]
+    return qp
+
+
+def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL) -> list[Check]:
+    """``tau_g``, ``Y`` and ``Y_b beta`` against Pinocchio at random configurations."""
+    import pinocchio as pin
+
+    desc = model.description
+    rng = np.random.default_rng(seed)
+    values = numeric_values(desc, rng)
+    pm = pinocchio_model(desc, values=values)
+    pdata = pm.createData()
+    syms = list(values)
+    vals = [float(values[s]) for s in syms]
+    Q = random_configurations(model, samples, rng, within_limits=True)
+    f_tau = compile_matrix(model.definitions, model.tau, model.q, syms)
+    f_Y = compile_matrix(model.definitions, model.Y, model.q, syms)
+    tau = f_tau(Q, vals)[..., 0]
+    Y = f_Y(Q, vals)
+    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    J = np.array(coordinate_jacobian(desc).subs(values).evalf(), dtype=float)
+    vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
+    cols = np.concatenate([np.arange(10 * (pm.getJointId(j.name) - 1), 10 * pm.getJointId(j.name)) for j in desc.joints]) if desc.joints else np.zeros(0, int)
+    tau_p = np.empty_like(tau)
+    Y_p = np.empty_like(Y)
+    zero = np.zeros(pm.nv)
+    for s in range(samples):
+        th = np.array(np.broadcast_arrays(*theta(list(Q[s]), vals)), dtype=float).ravel()
+        qp = _pin_configuration(pm, desc, th)
+        g = pin.computeGeneralizedGravity(pm, pdata, qp)
+        tau_p[s] = J.T @ g[vidx]
+        Yr = pin.computeJointTorqueRegressor(pm, pdata, qp, zero, zero)
+        Y_p[s] = J.T @ Yr[np.ix_(vidx, cols)]
+    checks = [
+        _numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
+        _numeric_check("Y vs Pinocchio regressor", Y, Y_p, tol, samples),
+    ]
+    if model.base is not None:
+        f_Yb = compile_matrix(model.definitions, model.Yb, model.q, syms)
+        beta = np.array([float(sp.sympify(b).xreplace(values)) for b in model.base.beta])
+        tau_b = f_Yb(Q, vals) @ beta
+        checks.append(_numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples))
+    return checks
+
+
+def _numeric_check(name: str, ours: np.ndarray, ref: np.ndarray, tol: float, samples: int) -> Check:
+    diff = np.abs(ours - ref).reshape(samples, -1)
+    scale = np.abs(ref).reshape(samples, -1).max(axis=1)
+    floor = 1e-12 * max(float(scale.max()), 1.0)
+    rel = diff.max(axis=1) / np.maximum(scale, floor)
+    ok = bool(np.all(np.isfinite(ours))) and float(rel.max()) <= tol
+    return Check(name, ok, float(diff.max()), float(rel.max()), tol, f"{samples} samples")
+
+
+def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL, identities: str = "auto") -> Report:
+    """Check ``model`` against Pinocchio and the exact identities.
+
+    Parameters
+    ----------
+    model : GravityModel
+        From :func:`gravsym.derive` (with base parameters for the ``Y_b beta`` checks).
+    samples : int, keyword-only
+        Random configurations inside the joint limits (seeded by ``seed``).
+    tol : float, keyword-only
+        Relative tolerance of the numeric checks (max error over a sample divided by the
+        largest reference entry of that sample).
+    identities : {"auto", "proof", "points", "none"}, keyword-only
+        How the exact identities are checked: ``proof`` reduces the difference to the zero
+        polynomial modulo :math:`s_i^2 + c_i^2 - 1`; ``points`` evaluates it in exact rational
+        arithmetic at random points of the unit circles (a Schwartz-Zippel test); ``auto``
+        proves small models and uses points above 6 degrees of freedom.
+
+    Returns
+    -------
+    Report
+        ``report.passed`` is true only if every check passed; ``str(report)`` is the table.
+    """
+    from .identities import identity_checks
+
+    checks = compare_pinocchio(model, samples=samples, seed=seed, tol=tol)
+    if identities != "none":
+        checks += identity_checks(model, method=identities, seed=seed)
+    return Report(model.description.name, tuple(checks))
+
+
+__all__ = ["verify", "compare_pinocchio", "Check", "Report", "pinocchio_model", "numeric_values", "JointKind"]
