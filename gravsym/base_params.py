@@ -48,23 +48,28 @@ def random_configurations(model: GravityModel, count: int, rng: np.random.Genera
     return out
 
 
-def numeric_rank_split(model: GravityModel, *, seed: int = 0):
-    """``(base, dependent, zero)`` column indices of ``Y`` from a numeric rank test."""
+def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
+    """``(base, dependent, zero)`` indices among ``columns`` of ``Y`` (all by default), from a
+    numeric rank test scanning the columns in order."""
     rng = np.random.default_rng(seed)
     geo = sorted(model.description.geometry_symbols(), key=lambda s: s.name)
     geo_vals = rng.uniform(0.3, 1.2, len(geo))
-    P, N = model.Y.shape[1], model.dof
+    N = model.dof
+    cols = list(range(model.Y.shape[1])) if columns is None else list(columns)
+    P = len(cols)
     count = max(12, 3 * ceil(P / max(N, 1)))
-    f = compile_matrix(model.definitions, model.Y, model.q, geo)
+    Ysub = model.Y.extract(list(range(N)), cols)
+    f = compile_matrix(model.definitions, Ysub, model.q, geo)
     W = f(random_configurations(model, count, rng), geo_vals).reshape(count * N, P)
     norms = np.linalg.norm(W, axis=0)
     scale = norms.max() if norms.size and norms.max() > 0 else 1.0
-    zero = [i for i in range(P) if norms[i] <= 1e-12 * scale]
-    nz = [i for i in range(P) if i not in set(zero)]
-    r = scipy.linalg.qr(W[:, nz], mode="r")[0]
+    zero = [cols[i] for i in range(P) if norms[i] <= 1e-12 * scale]
+    nz = [i for i in range(P) if norms[i] > 1e-12 * scale]
     base, dep = [], []
-    for k, i in enumerate(nz):
-        (base if abs(r[k, k]) > RANK_TOL * norms[i] else dep).append(i)
+    if nz:
+        r = scipy.linalg.qr(W[:, nz], mode="r")[0]
+        for k, i in enumerate(nz):
+            (base if abs(r[k, k]) > RANK_TOL * norms[i] else dep).append(cols[i])
     return base, dep, zero
 
 
@@ -92,70 +97,175 @@ def rational_point(rng: np.random.Generator, model: GravityModel) -> dict:
     return values
 
 
-def evaluate_exact(model: GravityModel, exprs, point: dict, *, expand: bool = False):
-    """Evaluate ``exprs`` (in the model's definitions) exactly at ``point`` (trig symbols given)."""
+def constant_angles(exprs) -> dict:
+    """Weierstrass forms of the constant angles in ``exprs``.
+
+    Angles that are not multiples of pi/12 stay exact inside ``sin``/``cos`` (``sin(27931/100000)``).
+    Exact linear algebra on them needs the circle relation; writing
+    :math:`\\sin c = 2\\tau/(1+\\tau^2)`, :math:`\\cos c = (1-\\tau^2)/(1+\\tau^2)`,
+    :math:`\\tan(c/2) = \\tau` with a new symbol :math:`\\tau` per angle builds it in.
+    Returns ``{atom: replacement}`` (empty when there are none).
+    """
+    angles = set()
+    for e in exprs:
+        for f in sp.sympify(e).atoms(sp.sin, sp.cos, sp.tan):
+            if not f.free_symbols:
+                angles.add(f.args[0] * (2 if f.func is sp.tan else 1))
+    subs = {}
+    for i, c in enumerate(sorted(angles, key=sp.default_sort_key)):
+        t = sp.Symbol(f"tau_{i}", real=True)
+        subs[sp.sin(c)] = 2 * t / (1 + t * t)
+        subs[sp.cos(c)] = (1 - t * t) / (1 + t * t)
+        subs[sp.tan(c / 2)] = t
+    return subs
+
+
+def evaluate_exact(model: GravityModel, exprs, point: dict, *, expand: bool = False, replacements: dict | None = None):
+    """Evaluate ``exprs`` (in the model's definitions) exactly at ``point`` (trig symbols given).
+
+    ``replacements`` (e.g. :func:`constant_angles`) are applied to every definition first;
+    with ``expand`` the values are expanded (``cancel`` when replacements make them rational
+    functions).
+    """
     defs = needed_definitions(model.definitions, exprs)
     vals = dict(point)
     trig_syms = {s for s, _ in model.trig}
+    rep = replacements or {}
+    symbolic_rep = any(v.free_symbols for v in rep.values())
+    norm = (sp.cancel if symbolic_rep else sp.expand) if expand else (lambda v: v)
     for s, e in defs:
         if s in trig_syms:
             continue
-        v = e.xreplace(vals)
-        vals[s] = sp.expand(v) if expand else v
-    return [sp.expand(sp.sympify(e).xreplace(vals)) if expand else sp.sympify(e).xreplace(vals) for e in exprs]
+        vals[s] = norm(e.xreplace(rep).xreplace(vals))
+    return [norm(sp.sympify(e).xreplace(rep).xreplace(vals)) for e in exprs]
+
+
+def structural_grouping(model: GravityModel) -> dict[int, dict[int, sp.Expr]]:
+    """Exact grouping rules that hold for every geometry, applied from the leaves to the root.
+
+    For a revolute joint ``k`` with parent body ``p``, origin ``(R0, p0)`` and axis ``a``:
+
+    .. math:: Y_{m_k} = Y_{m_p} + p_0^T Y_{mc_p}, \\qquad
+              a^T Y_{mc_k} = (R_0 a)^T Y_{mc_p}
+
+    (the mass and the axial first moment of a body fold into its parent). For a prismatic
+    joint, :math:`Y_{mc_k} = R_0^T Y_{mc_p}` (all of the first moment folds). The inertia
+    columns are zero for gravity. A body on the root folds into nothing (its folded columns
+    are zero).
+
+    Returns
+    -------
+    dict
+        For every column kept, ``{parameter index: coefficient}``: the kept column's
+        parameter becomes that combination of the original parameters.
+    """
+    desc = model.description
+    parents = desc.parent_index()
+    n = len(desc.joints)
+    comb: dict[int, dict[int, sp.Expr]] = {}
+    for k in range(n):
+        for i in range(4):
+            comb[10 * k + i] = {10 * k + i: sp.Integer(1)}
+
+    def fold(f: int, into: dict[int, sp.Expr]):
+        src = comb.pop(f)
+        for c, alpha in into.items():
+            if alpha == 0:
+                continue
+            tgt = comb[c]
+            for i, v in src.items():
+                tgt[i] = sp.expand(tgt.get(i, 0) + alpha * v)
+
+    for k in reversed(range(n)):
+        j, par = desc.joints[k], parents[k]
+        o = sp.Matrix(j.origin)
+        r0, p0 = o[:3, :3], o[:3, 3]
+        mcp = [] if par < 0 else [10 * par + 1 + l for l in range(3)]
+        if j.kind.is_revolute:
+            fold(10 * k, {} if par < 0 else {10 * par: sp.Integer(1), **dict(zip(mcp, p0))})
+            a = [sp.sympify(v) for v in j.axis]
+            istar = max(range(3), key=lambda i: (abs(float(a[i])) if a[i].is_number else 1.0, -i))
+            u = r0 * sp.Matrix(a)
+            into = {10 * k + 1 + i: -a[i] / a[istar] for i in range(3) if i != istar}
+            into.update({} if par < 0 else {mcp[l]: u[l] / a[istar] for l in range(3)})
+            fold(10 * k + 1 + istar, into)
+        else:
+            for i in range(3):
+                fold(10 * k + 1 + i, {} if par < 0 else {mcp[l]: r0[l, i] for l in range(3)})
+    return comb
 
 
 def base_parameters(model: GravityModel, *, seed: int = 0) -> BaseParameters:
     """Base parameters of ``model``: the columns kept, ``K`` and ``beta = K pi``.
 
+    Structural grouping first (:func:`structural_grouping`, exact for any geometry), then a
+    numeric rank test on the columns left finds the remaining zero and dependent columns
+    (vertical first axes, parallel axes, mimic joints, ...), whose coefficients are solved in
+    exact arithmetic (:func:`_exact_coefficients`).
+
     Notes
     -----
     .. math:: \\tau_g = Y(q)\\,\\pi = Y_b(q)\\,\\beta, \\qquad \\beta = K\\,\\pi
     """
-    base, dep, zero = numeric_rank_split(model, seed=seed)
-    P, N, B = model.Y.shape[1], model.dof, len(base)
-    C, exact = _exact_coefficients(model, base, dep, seed=seed)
-    if C is None:
-        C, exact = _numeric_coefficients(model, base, dep, seed=seed), False
-        log.warning("%s: grouping coefficients could not be made exact; using numeric values", model.description.source)
-    K = sp.zeros(B, P)
-    for b, i in enumerate(base):
-        K[b, i] = 1
+    P = model.Y.shape[1]
+    comb = structural_grouping(model)
+    kept = sorted(comb)
+    base, dep, zero = numeric_rank_split(model, seed=seed, columns=kept)
+    exact = True
+    if dep:
+        C, exact = _exact_coefficients(model, base, dep, seed=seed)
+        if C is None:
+            C, exact = _numeric_coefficients(model, base, dep, seed=seed), False
+            log.warning("%s: grouping coefficients could not be made exact; using numeric values", model.description.source)
         for dcol, d in enumerate(dep):
-            K[b, d] = C[b, dcol]
+            for b, i in enumerate(base):
+                if C[b, dcol] != 0:
+                    tgt = comb[i]
+                    for k, v in comb[d].items():
+                        tgt[k] = sp.expand(tgt.get(k, 0) + C[b, dcol] * v)
+    K = sp.zeros(len(base), P)
+    for b, i in enumerate(base):
+        for k, v in comb[i].items():
+            K[b, k] = v
     pi = sp.Matrix(model.pi)
     beta = tuple(sp.expand(v) for v in K * pi) if P else ()
     names = []
     for b, i in enumerate(base):
-        grouped = any(C[b, k] != 0 for k in range(len(dep)))
+        grouped = any(K[b, k] != 0 for k in range(P) if k != i)
         names.append(model.parameter_names[i] + ("R" if grouped else ""))
     return BaseParameters(indices=tuple(base), names=tuple(names), K=sp.ImmutableMatrix(K), beta=beta, exact=exact)
 
 
 def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
-    """``C`` (B x D) with ``Y_b C = Y_d`` exactly, or ``None`` where exact arithmetic fails."""
+    """``C`` (B x D) with ``Y_b C = Y_d`` exactly, or ``(None, False)`` where that fails.
+
+    Only the base columns that the numeric solution uses enter the exact system, which keeps
+    it small; symbols (geometry, and :func:`constant_angles`) stay symbolic, so the
+    coefficients are exact functions of them.
+    """
     B, N = len(base), model.dof
     if not dep:
         return sp.zeros(B, 0), True
+    Cn = np.asarray(_numeric_coefficients(model, base, dep, seed=seed), dtype=float)
+    support = [b for b in range(B) if np.abs(Cn[b]).max() > 1e-9]
+    sub = [base[b] for b in support]
     rng = np.random.default_rng(seed + 1)
-    geometric = bool(model.description.geometry_symbols())
-    cols = list(base) + list(dep)
-    rows_b, rows_d = [], []
-    npts = max(2, ceil(B / max(N, 1)) + 2)
-    for attempt in range(3):
-        while len(rows_b) < npts * N:
+    cols = sub + list(dep)
+    rep = constant_angles([e for _, e in needed_definitions(model.definitions, [model.Y[r, c] for r in range(N) for c in cols])])
+    symbolic = bool(model.description.geometry_symbols()) or bool(rep)
+    rows = []
+    npts = max(2, ceil(len(sub) / max(N, 1)) + 2)
+    S = len(sub)
+    for _attempt in range(3):
+        while len(rows) < npts * N:
             point = rational_point(rng, model)
             if not point:
                 return None, False
-            vals = evaluate_exact(model, [model.Y[r, c] for r in range(N) for c in cols], point, expand=geometric)
-            for r in range(N):
-                row = vals[r * len(cols):(r + 1) * len(cols)]
-                rows_b.append(row[:B])
-                rows_d.append(row[B:])
-        AD = DomainMatrix.from_list_sympy(len(rows_b), B + len(dep), [rb + rd for rb, rd in zip(rows_b, rows_d)], extension=True)
-        AD = AD.to_field()
-        A, D = AD[:, :B], AD[:, B:]
-        if A.rank() == B:
+            vals = evaluate_exact(model, [model.Y[r, c] for r in range(N) for c in cols], point, expand=symbolic, replacements=rep)
+            rows += [vals[r * len(cols):(r + 1) * len(cols)] for r in range(N)]
+        AD = DomainMatrix.from_list_sympy(len(rows), len(cols), rows, extension=True).to_field()
+        A, D = AD[:, :S], AD[:, S:]
+        if A.rank() == S:
             break
         npts += 2
     else:
@@ -167,7 +277,14 @@ def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
         return None, False
     if A * X != D:
         return None, False
-    return sp.Matrix(X.to_Matrix()).applyfunc(sp.factor if geometric else (lambda v: v)), True
+    back = {v: k for k, v in rep.items() if k.func is sp.tan}
+    Xs = sp.Matrix(X.to_Matrix())
+    if symbolic:
+        Xs = Xs.applyfunc(lambda v: sp.factor(v).xreplace(back))
+    C = sp.zeros(B, len(dep))
+    for i, b in enumerate(support):
+        C[b, :] = Xs[i, :]
+    return C, True
 
 
 def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int):

@@ -24,7 +24,7 @@ from sympy.polys.domains import QQ
 from sympy.polys.orderings import lex
 from sympy.polys.rings import ring
 
-from .base_params import evaluate_exact, rational_point
+from .base_params import constant_angles, evaluate_exact, rational_point
 from .gravity import GravityModel, tau_from_potential
 from .numeric import needed_definitions
 from .verify import Check
@@ -117,6 +117,7 @@ def _prove_zero(model: GravityModel, exprs) -> int:
 
 def _zero_at_points(model: GravityModel, exprs, *, seed: int, points: int = 3) -> int:
     rng = np.random.default_rng(seed + 7)
+    angles = constant_angles([e for _, e in needed_definitions(model.definitions, exprs)] + list(exprs))
     bad = 0
     syms = sorted(model.description.symbols(), key=lambda s: s.name)
     for _ in range(points):
@@ -126,8 +127,14 @@ def _zero_at_points(model: GravityModel, exprs, *, seed: int, points: int = 3) -
         for s in syms:
             point[s] = sp.Rational(int(rng.integers(-999, 1000)), int(rng.integers(1, 97)))
         trig_vals = {e: point[s] for s, e in model.trig}
+        # constant angles: a random point on their circle too (the identities hold for any angle)
+        taus = {}
+        for atom, rep in angles.items():
+            for t in rep.free_symbols:
+                taus.setdefault(t, sp.Rational(int(rng.integers(-97, 98)), int(rng.integers(1, 60))))
+        rep = {a: r.xreplace(taus) for a, r in angles.items()}
         exprs_t = [sp.sympify(e).xreplace(trig_vals) for e in exprs]
-        vals = evaluate_exact(model, exprs_t, point, expand=True)
+        vals = evaluate_exact(model, exprs_t, point, expand=True, replacements=rep)
         bad = max(bad, sum(1 for v in vals if sp.expand(v) != 0))
     return bad
 

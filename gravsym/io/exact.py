@@ -58,6 +58,8 @@ def parse_expression(text: str, where: str, what: str) -> sp.Expr:
         raise DescriptionError(where, f"{what}: non-finite number {text!r}")
     try:
         return sp.Rational(s)  # plain decimal / fraction literal: fast and exact
+    except ZeroDivisionError:
+        raise DescriptionError(where, f"{what}: non-finite value {text!r} (division by zero)") from None
     except (TypeError, ValueError):
         pass
     try:

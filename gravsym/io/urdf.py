@@ -13,6 +13,7 @@ import logging
 import math
 import os
 
+import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError, UnsupportedError
@@ -58,7 +59,8 @@ def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription
     etree.strip_tags(root, etree.Comment)
     _check_elements(root, where)
     try:
-        robot = yourdfpy.URDF._parse_robot(xml_element=root)
+        with np.errstate(all="ignore"):  # non-finite values are reported below, by element
+            robot = yourdfpy.URDF._parse_robot(xml_element=root)
     except Exception as exc:  # yourdfpy raises bare ValueError/AttributeError on bad values
         raise DescriptionError(where, f"invalid URDF: {type(exc).__name__}: {exc}") from None
 

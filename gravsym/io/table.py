@@ -1,0 +1,433 @@
+"""Denavit–Hartenberg tables (standard DH and Khalil–Kleinfinger modified DH) in TOML.
+
+The format is documented in ``docs/table_format.md``. In short::
+
+    [robot]
+    name = "elbow3"
+    convention = "mdh"          # or "dh"
+    gravity = [0, 0, -9.81]     # optional, base frame, m/s^2
+
+    [constants]                 # optional, substituted into every entry
+    l1 = 0.3
+
+    [[link]]
+    j = 1
+    a = 0                       # MDH: antecedent index (NOT a length)
+    sigma = 0                   # 0 revolute, 1 prismatic, 2 fixed frame
+    mu = 1
+    gamma = 0
+    b = 0
+    alpha = 0
+    d = 0
+    theta = 0
+    r = "l1"
+    inertial = { mass = 2.0, com = [0, 0, -0.15], inertia = [0.1, 0, 0, 0.1, 0, 0.01] }
+
+Every entry becomes an exact SymPy number (:mod:`gravsym.io.exact`): decimals are rationals,
+angles within 1e-9 of a multiple of pi/12 are exact multiples of pi, and strings may be
+expressions of the ``[constants]`` and of free symbols (which stay symbolic).
+
+Frames
+------
+*MDH* (Khalil–Kleinfinger): frame ``j`` is placed in the frame of its antecedent ``a(j)`` by
+
+.. math:: T_{a(j),j} = R_z(\\gamma_j) T_z(b_j) R_x(\\alpha_j) T_x(d_j) R_z(\\theta_j) T_z(r_j)
+
+with the joint variable added to ``theta`` (revolute) or ``r`` (prismatic). The joint motion
+commutes with the last factor, so the joint frame *is* MDH frame ``j``: ``Joint.origin`` is the
+product with the constant parts ``theta0``, ``r0``, the axis is ``z`` and the inertial is read
+in frame ``j`` unchanged.
+
+*DH* (standard): :math:`T_{j-1,j} = R_z(\\theta_j) T_z(d_j) T_x(a_j) R_x(\\alpha_j)`. The
+joint motion sits in the middle, so it is split as ``pre_j`` (before the motion) and
+``post_j = T_x(a_j) R_x(alpha_j)`` (after it)::
+
+    Joint.origin = post_parent * T_z(d0) R_z(theta0)    (revolute; post_0 = identity)
+    Joint.origin = post_parent * R_z(theta0) T_z(d0)    (prismatic)
+
+The joint (body) frame differs from DH frame ``j`` by ``post_j``: inertials, given in DH frame
+``j``, are converted with ``Inertial.transformed(post_j)``, and the DH frame of every leaf row
+is kept as a tip frame ``frame<j>`` (``RobotDescription.tip_frames``).
+
+*Fixed rows* (``sigma = 2``, either convention) have no joint: their frame is a constant
+transform of the antecedent's frame, their inertial is lumped exactly into the antecedent's
+body, their children hang on that body, and the frame is kept as a tip frame named by the
+row's ``name`` (default ``frame<j>``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ..errors import DescriptionError, UnsupportedError
+from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, RobotDescription, hash_source
+from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
+
+__all__ = ["load_table"]
+
+ROOT = "base"
+"""Name of the root body of every table robot."""
+
+_CONVENTIONS = ("mdh", "dh")
+_REQUIRED = {
+    "mdh": ("j", "a", "sigma", "mu", "gamma", "b", "alpha", "d", "theta", "r"),
+    "dh": ("j", "sigma", "mu", "a", "alpha", "d", "theta"),
+}
+_OPTIONAL = {
+    "mdh": ("name", "body", "limits", "inertial"),
+    "dh": ("parent", "name", "body", "limits", "inertial"),
+}
+_ANGLES = {"alpha", "theta", "gamma"}
+_INERTIAL_KEYS = ("mass", "com", "inertia")
+_ROBOT_KEYS = ("name", "convention", "gravity")
+_TOP_KEYS = ("robot", "constants", "link")
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z_0-9]*$")
+_RESERVED = re.compile(r"^(q|" + "|".join(KHALIL_NAMES) + r")[0-9]+$")
+_DEFAULT_GRAVITY = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100))
+
+
+def load_table(path, *, symbolic: bool = False) -> RobotDescription:
+    """Load a robot from a DH or MDH table in TOML.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.toml`` file (format: ``docs/table_format.md``).
+    symbolic : bool, keyword-only
+        Replace every inertial parameter by a Khalil-style symbol in the body (joint) frame
+        (:meth:`RobotDescription.with_symbolic_inertials`, numbered by body order). A single
+        row can ask for symbols with ``inertial = "symbolic"``: ``M<j>, MX<j>, ...`` numbered
+        by the row ``j`` and expressed in DH/MDH frame ``j``.
+
+    Returns
+    -------
+    RobotDescription
+        Root body ``"base"``, one body per moving row in row order, fixed rows merged into
+        their antecedents (inertia lumped exactly), every number exact.
+
+    Raises
+    ------
+    DescriptionError
+        A missing, malformed or invalid file; the message names the file and the row/column.
+    UnsupportedError
+        A passive joint (``mu = 0`` on a moving row): closed loops are not supported yet.
+
+    Notes
+    -----
+    MDH: :math:`T_{a(j),j} = R_z(\\gamma) T_z(b) R_x(\\alpha) T_x(d) R_z(\\theta) T_z(r)`;
+    DH: :math:`T_{j-1,j} = R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)`; the joint variable is
+    added to ``theta`` (revolute) or to ``r`` / ``d`` (prismatic).
+    """
+    where = str(path)
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise DescriptionError(where, "no such file") from None
+    except OSError as exc:
+        raise DescriptionError(where, f"cannot read file ({exc.strerror or type(exc).__name__})") from None
+    try:
+        doc = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise DescriptionError(where, f"not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DescriptionError(where, f"malformed TOML: {exc}") from None
+
+    desc = _Builder(where, doc, default_name=p.stem, source_hash=hash_source(data)).build()
+    return desc.with_symbolic_inertials() if symbolic else desc
+
+
+class _Builder:
+    """One pass over the parsed TOML document; holds only what the pass needs."""
+
+    def __init__(self, where: str, doc: dict, *, default_name: str, source_hash: str):
+        self.where = where
+        self.doc = doc
+        self.default_name = default_name
+        self.source_hash = source_hash
+        self.constants: dict[sp.Symbol, sp.Expr] = {}
+
+    # -- errors ------------------------------------------------------------------------------
+    def fail(self, what: str):
+        raise DescriptionError(self.where, what)
+
+    # -- top level ---------------------------------------------------------------------------
+    def build(self) -> RobotDescription:
+        doc = self.doc
+        for key in doc:
+            if key not in _TOP_KEYS:
+                self.fail(f"unknown top-level key '{key}' (expected [robot], [constants], [[link]])")
+        robot = doc.get("robot")
+        if not isinstance(robot, dict):
+            self.fail("missing table [robot]")
+        for key in robot:
+            if key not in _ROBOT_KEYS:
+                self.fail(f"[robot]: unknown key '{key}' (expected {', '.join(_ROBOT_KEYS)})")
+        name = robot.get("name", self.default_name)
+        if not isinstance(name, str) or not name.strip():
+            self.fail(f"[robot]: name must be a non-empty string, got {name!r}")
+        if "convention" not in robot:
+            self.fail("[robot]: missing key 'convention' (\"mdh\" or \"dh\")")
+        convention = robot["convention"]
+        if not isinstance(convention, str) or convention.lower() not in _CONVENTIONS:
+            self.fail(f"[robot]: unknown convention {convention!r} (expected \"mdh\" or \"dh\")")
+        convention = convention.lower()
+
+        self.constants = self.read_constants(doc.get("constants", {}))
+        gravity = _DEFAULT_GRAVITY
+        if "gravity" in robot:
+            g = robot["gravity"]
+            if not isinstance(g, list) or len(g) != 3:
+                self.fail(f"[robot]: gravity must be a list of 3 numbers, got {g!r}")
+            gravity = tuple(self.value(v, f"[robot]: gravity[{i}]") for i, v in enumerate(g))
+
+        rows = doc.get("link")
+        if not isinstance(rows, list) or not rows:
+            self.fail("no [[link]] rows")
+        rows = [self.read_row(k, row, convention) for k, row in enumerate(rows, start=1)]
+        return self.assemble(name, convention, rows, gravity)
+
+    def read_constants(self, table) -> dict[sp.Symbol, sp.Expr]:
+        if not isinstance(table, dict):
+            self.fail("[constants] must be a table")
+        raw: dict[sp.Symbol, sp.Expr] = {}
+        for key, v in table.items():
+            what = f"[constants]: '{key}'"
+            if not _IDENT.match(key) or key in _ALLOWED_FUNCS:
+                self.fail(f"{what}: not a usable symbol name")
+            if _RESERVED.match(key):
+                self.fail(f"{what}: name reserved for coordinates and inertial symbols")
+            raw[sp.Symbol(key, real=True)] = self.value(v, what, substitute=False)
+        # Constants may refer to each other in any order; resolve, refusing cycles.
+        resolved = dict(raw)
+        for _ in range(len(resolved) + 1):
+            pending = [s for s, e in resolved.items() if e.free_symbols & resolved.keys()]
+            if not pending:
+                break
+            resolved = {s: e.subs(resolved) for s, e in resolved.items()}
+        else:
+            names = ", ".join(sorted(s.name for s in pending))
+            self.fail(f"[constants]: circular definitions ({names})")
+        for s, e in resolved.items():
+            exact_number(e, self.where, f"[constants]: '{s.name}'")  # finiteness after substitution
+        return resolved
+
+    # -- values ------------------------------------------------------------------------------
+    def value(self, v, what: str, *, angle: bool = False, substitute: bool = True) -> sp.Expr:
+        """An exact entry with the constants substituted (angles snapped to pi/12 after)."""
+        try:
+            e = exact_number(_scalar(v, self.where, what), self.where, what)
+        except ZeroDivisionError:  # sp.Rational("1/0") inside exact.parse_expression
+            self.fail(f"{what}: non-finite value {v!r} (division by zero)")
+        if substitute and self.constants and e.free_symbols:
+            e = exact_number(e.subs(self.constants), self.where, what)
+        for s in e.free_symbols:
+            if _RESERVED.match(s.name):
+                self.fail(f"{what}: symbol '{s.name}' is reserved for coordinates and inertial symbols")
+        return exact_angle(e, self.where, what) if angle else e
+
+    def integer(self, v, what: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(f"{what}: expected an integer, got {v!r}")
+        return v
+
+    # -- rows --------------------------------------------------------------------------------
+    def read_row(self, k: int, row, convention: str) -> dict:
+        if not isinstance(row, dict):
+            self.fail(f"link[{k}]: expected a table")
+        j = row.get("j")
+        label = f"link[{k}] (j = {j})" if isinstance(j, int) and not isinstance(j, bool) else f"link[{k}]"
+        allowed = _REQUIRED[convention] + _OPTIONAL[convention]
+        for key in row:
+            if key not in allowed:
+                hint = ""
+                if convention == "dh" and key in _REQUIRED["mdh"]:
+                    hint = " (MDH-only column in a DH table)"
+                elif convention == "mdh" and key == "parent":
+                    hint = " (MDH names the antecedent in column 'a')"
+                self.fail(f"{label}: unknown column '{key}'{hint}")
+        for key in _REQUIRED[convention]:
+            if key not in row:
+                self.fail(f"{label}: missing column '{key}'")
+        j = self.integer(row["j"], f"{label}: column 'j'")
+        if j != k:
+            self.fail(f"{label}: rows must be numbered 1..n in order, expected j = {k}")
+        sigma = self.integer(row["sigma"], f"{label}: column 'sigma'")
+        if sigma not in (0, 1, 2):
+            self.fail(f"{label}: column 'sigma' = {sigma}, expected 0 (revolute), 1 (prismatic) or 2 (fixed)")
+        mu = self.integer(row["mu"], f"{label}: column 'mu'")
+        if mu not in (0, 1):
+            self.fail(f"{label}: column 'mu' = {mu}, expected 1 (actuated) or 0 (passive)")
+        if mu == 0 and sigma != 2:
+            raise UnsupportedError(self.where, f"{label}: passive joint (mu = 0): closed loops are not supported yet")
+
+        if convention == "mdh":
+            ante_col = "a"
+            ante = self.integer(row["a"], f"{label}: column 'a' (antecedent)")
+        else:
+            ante_col = "parent"
+            ante = self.integer(row.get("parent", j - 1), f"{label}: column 'parent'")
+        if not 0 <= ante < j:
+            self.fail(f"{label}: antecedent {ante_col} = {ante} is not an earlier row (0..{j - 1})")
+
+        cols = ("gamma", "b", "alpha", "d", "theta", "r") if convention == "mdh" else ("a", "alpha", "d", "theta")
+        geo = {c: self.value(row[c], f"{label}: column '{c}'", angle=c in _ANGLES) for c in cols}
+
+        out = {"j": j, "label": label, "sigma": sigma, "ante": ante, "geo": geo}
+        if sigma == 2:
+            for key in ("body", "limits"):
+                if key in row:
+                    self.fail(f"{label}: column '{key}' has no meaning on a fixed row (sigma = 2)")
+        out["name"] = self.name(row, "name", f"frame{j}" if sigma == 2 else f"j{j}", label)
+        out["body"] = self.name(row, "body", f"link{j}", label)
+        out["limits"] = self.limits(row.get("limits"), sigma, label)
+        out["inertial"] = self.inertial(row.get("inertial"), j, label)
+        return out
+
+    def name(self, row, key: str, default: str, label: str) -> str:
+        v = row.get(key, default)
+        if not isinstance(v, str) or not v.strip() or v != v.strip():
+            self.fail(f"{label}: column '{key}' must be a non-empty string without surrounding spaces, got {v!r}")
+        return v
+
+    def limits(self, v, sigma: int, label: str):
+        if v is None:
+            return None, None
+        what = f"{label}: column 'limits'"
+        if not isinstance(v, list) or len(v) != 2:
+            self.fail(f"{what}: expected [lower, upper], got {v!r}")
+        lo, up = (self.value(x, f"{what}[{i}]", angle=sigma == 0) for i, x in enumerate(v))
+        if lo.is_number and up.is_number and not bool(lo <= up):
+            self.fail(f"{what}: lower {lo} > upper {up}")
+        return lo, up
+
+    def inertial(self, v, j: int, label: str) -> Inertial:
+        what = f"{label}: column 'inertial'"
+        if v is None:
+            return Inertial.zero()
+        if v == "symbolic":
+            s = [sp.Symbol(f"{stem}{j}", real=True) for stem in KHALIL_NAMES]
+            return Inertial(s[0], tuple(s[1:4]), tuple(s[4:]))
+        if not isinstance(v, dict):
+            self.fail(f"{what}: expected a table {{ mass, com, inertia }} or \"symbolic\", got {v!r}")
+        for key in v:
+            if key not in _INERTIAL_KEYS:
+                self.fail(f"{what}: unknown key '{key}' (expected mass, com, inertia)")
+        if "mass" not in v:
+            self.fail(f"{what}: missing key 'mass'")
+        mass = self.value(v["mass"], f"{what}: mass")
+        if mass.is_number and mass < 0:
+            self.fail(f"{what}: negative mass {mass}")
+        com = self._vector(v.get("com", [0, 0, 0]), 3, f"{what}: com")
+        inertia = self._vector(v.get("inertia", [0] * 6), 6, f"{what}: inertia")
+        if all(x.is_number for x in inertia):
+            ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in inertia)
+            eig = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+            if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
+                self.fail(f"{what}: inertia is not positive semi-definite (principal moment {eig[0]:.6g})")
+        return Inertial.from_com(mass, com, inertia)
+
+    def _vector(self, v, n: int, what: str) -> list[sp.Expr]:
+        if not isinstance(v, list) or len(v) != n:
+            self.fail(f"{what}: expected a list of {n} numbers, got {v!r}")
+        return [self.value(x, f"{what}[{i}]") for i, x in enumerate(v)]
+
+    # -- assembly ----------------------------------------------------------------------------
+    def assemble(self, name: str, convention: str, rows: list[dict], gravity) -> RobotDescription:
+        # frame[j] = (body carrying DH/MDH frame j, T_body_framej)
+        frame: dict[int, tuple[str, sp.Matrix]] = {0: (ROOT, sp.eye(4))}
+        inertials: dict[str, Inertial] = {ROOT: Inertial.zero()}
+        joints: list[Joint] = []
+        tips: list[tuple[str, str, sp.ImmutableMatrix]] = []
+        referenced = {r["ante"] for r in rows}
+        links = {ROOT: "the root body"}
+        jnames: dict[str, str] = {}
+
+        def claim_link(link: str, label: str):
+            if link in links:
+                self.fail(f"{label}: name '{link}' already used by {links[link]}")
+            links[link] = label
+
+        for r in rows:
+            j, label, sigma, g = r["j"], r["label"], r["sigma"], r["geo"]
+            body_a, t_a = frame[r["ante"]]
+            if sigma == 2:
+                t = _expand(t_a * _fixed(convention, g))
+                frame[j] = (body_a, t)
+                inertials[body_a] = inertials[body_a] + r["inertial"].transformed(t)
+                claim_link(r["name"], label)
+                tips.append((r["name"], body_a, sp.ImmutableMatrix(t)))
+                continue
+            pre, post = _split(convention, g, prismatic=sigma == 1)
+            body = r["body"]
+            claim_link(body, label)
+            if r["name"] in jnames:
+                self.fail(f"{label}: joint name '{r['name']}' already used by {jnames[r['name']]}")
+            jnames[r["name"]] = label
+            lo, up = r["limits"]
+            joints.append(Joint(
+                name=r["name"],
+                kind=JointKind.PRISMATIC if sigma == 1 else JointKind.REVOLUTE,
+                parent=body_a,
+                child=body,
+                origin=sp.ImmutableMatrix(_expand(t_a * pre)),
+                axis=(sp.Integer(0), sp.Integer(0), sp.Integer(1)),
+                lower=lo,
+                upper=up,
+            ))
+            frame[j] = (body, post)
+            inertials[body] = r["inertial"].transformed(post) if convention == "dh" else r["inertial"]
+            if convention == "dh" and j not in referenced:
+                tip = f"frame{j}"
+                claim_link(tip, f"the DH frame of {label}")
+                tips.append((tip, body, sp.ImmutableMatrix(post)))
+        if not joints:
+            self.fail("no moving joint (every row has sigma = 2)")
+        bodies = (Body(ROOT, inertials[ROOT]),) + tuple(Body(jt.child, inertials[jt.child]) for jt in joints)
+        return RobotDescription(
+            name=name,
+            root=ROOT,
+            bodies=bodies,
+            joints=tuple(joints),
+            gravity=tuple(gravity),
+            source=self.where,
+            source_hash=self.source_hash,
+            tip_frames=tuple(tips),
+        )
+
+
+def _scalar(v, where: str, what: str):
+    """TOML scalars accepted as entries: int, float, str (expression)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise DescriptionError(where, f"{what}: expected a number or an expression string, got {v!r}")
+    if isinstance(v, float) and not math.isfinite(v):
+        raise DescriptionError(where, f"{what}: non-finite number {v!r}")
+    return v
+
+
+def _expand(m: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix(m).applyfunc(sp.expand)
+
+
+def _split(convention: str, g: dict, *, prismatic: bool) -> tuple[sp.Matrix, sp.Matrix]:
+    """``(pre, post)`` around the joint motion (``R_z(q)`` or ``T_z(q)``)."""
+    if convention == "mdh":
+        pre = hrot_z(g["gamma"]) * trans(z=g["b"]) * hrot_x(g["alpha"]) * trans(x=g["d"]) * hrot_z(g["theta"]) * trans(z=g["r"])
+        return pre, sp.eye(4)
+    if prismatic:
+        pre = hrot_z(g["theta"]) * trans(z=g["d"])
+    else:
+        pre = trans(z=g["d"]) * hrot_z(g["theta"])
+    return pre, trans(x=g["a"]) * hrot_x(g["alpha"])
+
+
+def _fixed(convention: str, g: dict) -> sp.Matrix:
+    """The whole constant transform of a fixed row (``sigma = 2``)."""
+    pre, post = _split(convention, g, prismatic=False)
+    return pre * post

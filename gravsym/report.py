@@ -1,0 +1,180 @@
+"""Model summaries: JSON and Markdown (with LaTeX), deterministic, returned as strings.
+
+``tau_g`` is written as ``Y_b(q) beta`` with ``s_i = sin(q_i)``, ``c_i = cos(q_i)``, the way
+papers print gravity models, and the base parameters with their exact grouping relations.
+Large models (a humanoid) are written through the derivation's intermediate definitions
+instead of fully expanded expressions.
+"""
+
+from __future__ import annotations
+
+import json
+
+import sympy as sp
+
+from . import __version__
+from .gravity import GravityModel
+
+SIGN_CONVENTION = (
+    "tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq "
+    "(the same quantity as pinocchio.computeGeneralizedGravity)"
+)
+UNITS = "SI: q in rad (revolute) or m (prismatic); tau in N m or N; masses kg; first moments kg m; inertias kg m^2 about the body-frame origin"
+EXPAND_LIMIT = 4000
+"""Above this many operations the expanded form is not written; the definitions are."""
+
+
+def _trig_only_expand(model: GravityModel, exprs):
+    """Substitute the non-trigonometric definitions, keeping ``s_i, c_i`` as symbols."""
+    trig = {s for s, _ in model.trig}
+    subs = {}
+    for s, e in model.definitions:
+        if s in trig:
+            continue
+        subs[s] = sp.expand(e.xreplace(subs))
+    return [sp.expand(sp.sympify(e).xreplace(subs)) for e in exprs]
+
+
+def expanded_base_form(model: GravityModel):
+    """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large."""
+    if model.base is None:
+        return None
+    Yb = sp.Matrix(model.Yb)
+    # cheap size estimate first: the number of definitions the base regressor needs
+    from .numeric import needed_definitions
+
+    if len(needed_definitions(model.definitions, list(Yb))) > EXPAND_LIMIT // 4:
+        return None
+    vals = _trig_only_expand(model, list(Yb))
+    if sum(sp.count_ops(v) for v in vals) > EXPAND_LIMIT:
+        return None
+    return sp.Matrix(Yb.rows, Yb.cols, vals)
+
+
+def _beta_symbols(model: GravityModel):
+    return [sp.Symbol(f"beta{k + 1}") for k in range(model.base.count)]
+
+
+def _fmt(e) -> str:
+    return sp.sstr(e, order="lex")
+
+
+def model_dict(model: GravityModel) -> dict:
+    """Everything a user needs from the model, JSON-ready and deterministic."""
+    d = model.description
+    out = {
+        "generated_by": f"gravsym {__version__}",
+        "do_not_edit": "generated file, do not edit",
+        "robot": d.name,
+        "source": d.source.replace("\\", "/").split("/")[-1],
+        "source_sha256": d.source_hash,
+        "sign_convention": SIGN_CONVENTION,
+        "units": UNITS,
+        "gravity": [_fmt(g) for g in d.gravity],
+        "dof": model.dof,
+        "joints": [
+            {
+                "q": str(q),
+                "name": j.name,
+                "kind": j.kind.value,
+                "lower": None if j.lower is None else _fmt(j.lower),
+                "upper": None if j.upper is None else _fmt(j.upper),
+            }
+            for q, j in zip(model.q, d.independent_joints)
+        ],
+        "dependent_joints": [
+            {"name": j.name, "mimics": j.mimic.joint, "multiplier": _fmt(j.mimic.multiplier), "offset": _fmt(j.mimic.offset)}
+            for j in d.joints
+            if j.mimic is not None
+        ],
+        "parameters": [{"name": n, "value": _fmt(v)} for n, v in zip(model.parameter_names, model.pi)],
+        "trig": [[str(s), _fmt(e)] for s, e in model.trig],
+    }
+    if model.base is not None:
+        b = model.base
+        out["base_parameters"] = {
+            "count": b.count,
+            "exact": b.exact,
+            "list": [
+                {
+                    "symbol": f"beta{k + 1}",
+                    "name": name,
+                    "grouping": _fmt(sum((b.K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(b.K.cols) if b.K[k, i] != 0), sp.Integer(0))),
+                    "value": _fmt(beta),
+                    **({"numeric": float(beta)} if sp.sympify(beta).is_number else {}),
+                }
+                for k, (name, beta) in enumerate(zip(b.names, b.beta))
+            ],
+        }
+        Yb = expanded_base_form(model)
+        if Yb is not None:
+            bs = _beta_symbols(model)
+            out["form"] = "expanded"
+            out["Y_b"] = [[_fmt(Yb[i, k]) for k in range(Yb.cols)] for i in range(Yb.rows)]
+            out["tau_g"] = [_fmt(sp.expand(sum((Yb[i, k] * bs[k] for k in range(Yb.cols)), sp.Integer(0)))) for i in range(Yb.rows)]
+        else:
+            from .numeric import needed_definitions
+
+            Ybm = sp.Matrix(model.Yb)
+            defs = needed_definitions(model.definitions, list(Ybm))
+            out["form"] = "definitions"
+            out["definitions"] = [[str(s), _fmt(e)] for s, e in defs if s not in {t for t, _ in model.trig}]
+            out["Y_b"] = [[_fmt(Ybm[i, k]) for k in range(Ybm.cols)] for i in range(Ybm.rows)]
+    return out
+
+
+def model_json(model: GravityModel) -> str:
+    return json.dumps(model_dict(model), indent=1, sort_keys=False) + "\n"
+
+
+def model_latex(model: GravityModel) -> str:
+    """``tau_g = Y_b(q) beta`` and the grouping relations, as a LaTeX ``aligned`` block."""
+    if model.base is None:
+        return "$" + sp.latex(model.tau) + "$"
+    Yb = expanded_base_form(model)
+    bs = _beta_symbols(model)
+    lines = []
+    if Yb is None:
+        return f"$\\tau_g(q) = Y_b(q)\\,\\beta$ ({model.dof} joints, {model.base.count} base parameters; too large to print)"
+    for i in range(Yb.rows):
+        terms = [sp.factor_terms(Yb[i, k]) * bs[k] for k in range(Yb.cols) if Yb[i, k] != 0]
+        e = sp.Add(*terms, evaluate=False) if terms else sp.Integer(0)
+        lines.append(f"\\tau_{{{i + 1}}} &= {sp.latex(e, order='none')}")
+    return "$$\\begin{aligned}" + " \\\\ ".join(lines) + "\\end{aligned}$$"
+
+
+def model_markdown(model: GravityModel) -> str:
+    d = model.description
+    md = model_dict(model)
+    out = [
+        f"<!-- generated by gravsym {__version__} from {md['source']} (sha256 {d.source_hash}); do not edit -->",
+        f"# {d.name}: gravity model",
+        "",
+        f"- Source: `{md['source']}` (sha256 `{d.source_hash[:16]}...`)",
+        f"- Degrees of freedom: {model.dof}; parameters: {len(model.pi)}; base parameters: {model.base.count if model.base else '-'}"
+        + ("" if model.base is None or model.base.exact else " (grouping numeric, not exact)"),
+        f"- Gravity (base frame, m/s^2): ({', '.join(md['gravity'])})",
+        f"- Sign convention: {SIGN_CONVENTION}.",
+        f"- Units: {UNITS}.",
+        "",
+        "## Joints",
+        "",
+        "| q | joint | kind | lower | upper |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for j in md["joints"]:
+        lo = "-" if j["lower"] is None else f"{float(sp.sympify(j['lower'])):.6g}"
+        hi = "-" if j["upper"] is None else f"{float(sp.sympify(j['upper'])):.6g}"
+        out.append(f"| {j['q']} | {j['name']} | {j['kind']} | {lo} | {hi} |")
+    for j in md["dependent_joints"]:
+        out.append(f"| - | {j['name']} | mimic of {j['mimics']} (x{j['multiplier']} + {j['offset']}) | | |")
+    out += ["", "With $s_i = \\sin q_i$, $c_i = \\cos q_i$.", ""]
+    if model.base is not None:
+        out += ["## Gravity torque", "", model_latex(model), "", "## Base parameters", "", "| beta | name | grouping | value |", "| --- | --- | --- | --- |"]
+        for b in md["base_parameters"]["list"]:
+            val = f"{b['numeric']:.10g}" if "numeric" in b else f"`{b['value']}`"
+            out.append(f"| {b['symbol']} | {b['name']} | `{b['grouping']}` | {val} |")
+    return "\n".join(out) + "\n"
+
+
+__all__ = ["model_dict", "model_json", "model_markdown", "model_latex", "SIGN_CONVENTION", "UNITS"]
