@@ -19,7 +19,7 @@ run: $(STAMP)
 	$(VENV)/bin/gravsym verify elbow3 --samples 1000
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 bench: $(STAMP)
 	$(PY) bench/derive.py

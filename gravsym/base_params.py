@@ -29,6 +29,10 @@ from .numeric import compile_matrix, needed_definitions
 
 log = logging.getLogger(__name__)
 
+MAX_SYMBOLIC_ANGLES = 1
+MAX_TRIAL_ANGLES = 8
+"""Grouping coefficients that depend on more constant angles than this are left numeric."""
+
 RANK_TOL = 1e-8
 """A column is dependent when less than this fraction of its norm lies outside the span of
 the columns before it."""
@@ -240,8 +244,11 @@ def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
     """``C`` (B x D) with ``Y_b C = Y_d`` exactly, or ``(None, False)`` where that fails.
 
     Only the base columns that the numeric solution uses enter the exact system, which keeps
-    it small; symbols (geometry, and :func:`constant_angles`) stay symbolic, so the
-    coefficients are exact functions of them.
+    it small. Geometric symbols stay symbolic, so the coefficients are exact functions of
+    them. Constant angles (:func:`constant_angles`) are first given two different random
+    rational points of their circles: when both give the same exact solution, it does not
+    depend on those angles (the identity check later proves it for every angle); otherwise
+    the angles are kept symbolic.
     """
     B, N = len(base), model.dof
     if not dep:
@@ -249,19 +256,53 @@ def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
     Cn = np.asarray(_numeric_coefficients(model, base, dep, seed=seed), dtype=float)
     support = [b for b in range(B) if np.abs(Cn[b]).max() > 1e-9]
     sub = [base[b] for b in support]
-    rng = np.random.default_rng(seed + 1)
     cols = sub + list(dep)
     rep = constant_angles([e for _, e in needed_definitions(model.definitions, [model.Y[r, c] for r in range(N) for c in cols])])
-    symbolic = bool(model.description.geometry_symbols()) or bool(rep)
-    rows = []
-    npts = max(2, ceil(len(sub) / max(N, 1)) + 2)
+    geometric = bool(model.description.geometry_symbols())
+    Xs = None
+    if len(rep) > 3 * MAX_TRIAL_ANGLES:
+        # the rational arithmetic grows with every angle; beyond this, stay numeric (and say so)
+        log.info("%s: %d constant angles in the grouping", model.description.source, len(rep) // 3)
+        return None, False
+    if rep:
+        rng = np.random.default_rng(seed + 3)
+        trials = []
+        for _ in range(2):
+            taus = {t: sp.Rational(int(rng.integers(-97, 98)), int(rng.integers(1, 60))) for v in rep.values() for t in v.free_symbols}
+            trials.append(_solve_exact(model, sub, dep, {a: v.xreplace(taus) for a, v in rep.items()}, geometric, seed))
+        if trials[0] is not None and trials[0] == trials[1]:
+            Xs = trials[0]
+        elif trials[0] is None or trials[1] is None or len(rep) > 3 * MAX_SYMBOLIC_ANGLES:
+            # not generic in the angles, or too many of them to carry symbolically
+            log.info("%s: exact grouping depends on %d constant angles", model.description.source, len(rep) // 3)
+            return None, False
+    if Xs is None:
+        Xs = _solve_exact(model, sub, dep, rep, geometric or bool(rep), seed)
+        if Xs is None:
+            return None, False
+        back = {v: k for k, v in rep.items() if k.func is sp.tan}
+        if geometric or rep:
+            Xs = Xs.applyfunc(lambda v: sp.factor(v).xreplace(back))
+    C = sp.zeros(B, len(dep))
+    for i, b in enumerate(support):
+        C[b, :] = Xs[i, :]
+    return C, True
+
+
+def _solve_exact(model: GravityModel, sub, dep, rep: dict, symbolic: bool, seed: int):
+    """Solve ``Y_sub X = Y_dep`` in exact arithmetic at rational points; ``None`` if it fails."""
+    N = model.dof
+    rng = np.random.default_rng(seed + 1)
+    cols = list(sub) + list(dep)
     S = len(sub)
+    rows = []
+    npts = max(2, ceil(S / max(N, 1)) + 2)
     for _attempt in range(3):
         while len(rows) < npts * N:
             point = rational_point(rng, model)
             if not point:
-                return None, False
-            vals = evaluate_exact(model, [model.Y[r, c] for r in range(N) for c in cols], point, expand=symbolic, replacements=rep)
+                return None
+            vals = evaluate_exact(model, [model.Y[r, c] for r in range(N) for c in cols], point, expand=True, replacements=rep)
             rows += [vals[r * len(cols):(r + 1) * len(cols)] for r in range(N)]
         AD = DomainMatrix.from_list_sympy(len(rows), len(cols), rows, extension=True).to_field()
         A, D = AD[:, :S], AD[:, S:]
@@ -269,22 +310,15 @@ def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
             break
         npts += 2
     else:
-        return None, False
+        return None
     At = A.transpose()
     try:
         X = (At * A).lu_solve(At * D)
     except Exception:  # noqa: BLE001 - singular over this domain
-        return None, False
+        return None
     if A * X != D:
-        return None, False
-    back = {v: k for k, v in rep.items() if k.func is sp.tan}
-    Xs = sp.Matrix(X.to_Matrix())
-    if symbolic:
-        Xs = Xs.applyfunc(lambda v: sp.factor(v).xreplace(back))
-    C = sp.zeros(B, len(dep))
-    for i, b in enumerate(support):
-        C[b, :] = Xs[i, :]
-    return C, True
+        return None
+    return sp.Matrix(X.to_Matrix())
 
 
 def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int):

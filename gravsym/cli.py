@@ -25,6 +25,7 @@ class _Parser(argparse.ArgumentParser):
 def _robot_args(p):
     p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
+    p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
     p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
 
 
@@ -75,7 +76,7 @@ def _positive_float(s: str) -> float:
 def _load(args):
     from .io import load
 
-    return load(args.robot, fix_base=args.fix_base, symbolic=args.symbolic)
+    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic)
 
 
 def cmd_info(args) -> int:

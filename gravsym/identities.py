@@ -140,21 +140,23 @@ def _zero_at_points(model: GravityModel, exprs, *, seed: int, points: int = 3) -
 
 
 def _identity(model, name, exprs, method, seed) -> Check:
-    exprs = [e for e in exprs if e != 0]
+    total = len(exprs)
+    exprs = [e for e in exprs if e != 0]  # zero by construction (SymPy's own simplification)
+    trivial = f"{total - len(exprs)} of {total} zero by construction; "
     use = method
     if method == "auto":
         use = "proof" if model.dof <= PROOF_MAX_DOF else "points"
     if use == "proof":
         try:
             bad = _prove_zero(model, exprs)
-            return Check(name, bad == 0, detail=f"proof: {len(exprs)} normal forms, {bad} nonzero")
+            return Check(name, bad == 0, detail=f"proof: {trivial}{len(exprs)} normal forms, {bad} nonzero")
         except _NoProof:
             use = "points"
     try:
         bad = _zero_at_points(model, exprs, seed=seed)
     except _NoProof as exc:
         return Check(name, False, detail=f"no exact method applies ({exc})")
-    return Check(name, bad == 0, detail=f"exact at 3 random rational points: {len(exprs)} expressions, {bad} nonzero")
+    return Check(name, bad == 0, detail=f"exact at 3 random rational points: {trivial}{len(exprs)} evaluated, {bad} nonzero")
 
 
 def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0) -> list[Check]:
@@ -164,7 +166,7 @@ def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0)
     out = [_identity(model, "Y pi == tau_g (two recursions)", list(Y * pi - tau), method, seed)]
     tau_pe = tau_from_potential(model.description)
     out.append(_identity(model, "tau_g == dV/dq (potential energy)", list(tau_pe - tau), method, seed))
-    if model.base is not None:
+    if model.base is not None and model.base.exact:
         K = sp.Matrix(model.base.K)
         Yb = sp.Matrix(model.Yb)
         exprs = []

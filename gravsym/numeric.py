@@ -28,6 +28,14 @@ def needed_definitions(definitions, exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
     return [definitions[i] for i in sorted(need)]
 
 
+def _float_constants(e):
+    """Irrational constants (``sqrt(2)``, ``sin(3927/2500)``) as 20-digit floats: NumPy cannot
+    take the square root of a Python integer wider than 64 bits."""
+    e = sp.sympify(e)
+    consts = {a: sp.Float(a.evalf(20), 20) for a in e.atoms(sp.Pow, sp.Function) if a.is_number}
+    return e.xreplace(consts) if consts else e
+
+
 def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequence[sp.Symbol] = ()) -> Callable:
     """``f(q, values=()) -> array (..., rows, cols)`` evaluating ``matrix`` at a batch of ``q``.
 
@@ -36,7 +44,8 @@ def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequenc
     m = sp.Matrix(matrix)
     rows, cols = m.shape
     flat = list(m)
-    defs = needed_definitions(list(definitions), flat)
+    defs = [(s, _float_constants(e)) for s, e in needed_definitions(list(definitions), flat)]
+    flat = [_float_constants(e) for e in flat]
     fn = sp.lambdify([list(q), list(symbols)], flat, modules="numpy", cse=lambda exprs: (defs, list(exprs)))
     n = len(q)
 

@@ -19,7 +19,7 @@ Exact identities (:mod:`gravsym.identities`): ``Y pi == tau_g`` (the two recursi
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import sympy as sp
@@ -153,9 +153,9 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
     for s in range(samples):
         th = np.array(np.broadcast_arrays(*theta(list(Q[s]), vals)), dtype=float).ravel()
         qp = _pin_configuration(pm, desc, th)
-        g = pin.computeGeneralizedGravity(pm, pdata, qp)
+        g = np.asarray(pin.computeGeneralizedGravity(pm, pdata, qp)).reshape(pm.nv)
         tau_p[s] = J.T @ g[vidx]
-        Yr = pin.computeJointTorqueRegressor(pm, pdata, qp, zero, zero)
+        Yr = np.asarray(pin.computeJointTorqueRegressor(pm, pdata, qp, zero, zero)).reshape(pm.nv, -1)
         Y_p[s] = J.T @ Yr[np.ix_(vidx, cols)]
     checks = [
         _numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
@@ -165,7 +165,10 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
         f_Yb = compile_matrix(model.definitions, model.Yb, model.q, syms)
         beta = np.array([float(sp.sympify(b).xreplace(values)) for b in model.base.beta])
         tau_b = f_Yb(Q, vals) @ beta
-        checks.append(_numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples))
+        check = _numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples)
+        if not model.base.exact:  # then there is no exact identity to prove; say so here
+            check = replace(check, detail=check.detail + "; grouping numeric, not exact")
+        checks.append(check)
     return checks
 
 

@@ -66,7 +66,7 @@ def resolve(robot: str | os.PathLike) -> Path:
     raise DescriptionError(name, f"no such file or bundled robot (bundled: {known}; example-robot-data names such as panda, ur5 also work)")
 
 
-def load(robot, *, fix_base: bool = False, symbolic: bool = False, gravity=None) -> RobotDescription:
+def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symbolic: bool = False, gravity=None) -> RobotDescription:
     """Load a robot description.
 
     Parameters
@@ -76,6 +76,8 @@ def load(robot, *, fix_base: bool = False, symbolic: bool = False, gravity=None)
         example-robot-data name (``panda``, ``ur5``).
     fix_base : bool, keyword-only
         Weld a floating root joint to the world instead of refusing it.
+    allow_massless : bool, keyword-only
+        Take a moved leaf link without ``<inertial>`` as massless instead of refusing it.
     symbolic : bool, keyword-only
         Replace every inertial parameter by a Khalil-style symbol (``M3, MX3, ...``).
     gravity : sequence of 3, optional
@@ -89,7 +91,7 @@ def load(robot, *, fix_base: bool = False, symbolic: bool = False, gravity=None)
     else:
         from .urdf import load_urdf
 
-        desc = load_urdf(path, fix_base=fix_base, gravity=gravity)
+        desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless, gravity=gravity)
     return desc.with_symbolic_inertials() if symbolic else desc
 
 

@@ -19,6 +19,7 @@ from sympy.parsing.sympy_parser import parse_expr, rationalize, standard_transfo
 from ..errors import DescriptionError
 
 ANGLE_SNAP = 1e-9
+AXIS_NOISE = 1e-12
 _PI12 = math.pi / 12
 _TRANSFORMS = standard_transformations + (rationalize,)
 _ALLOWED_FUNCS = {
@@ -143,8 +144,16 @@ def hrot_z(a) -> sp.Matrix:
 
 
 def unit_axis(axis, where: str, what: str) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
-    """Normalise an exact axis; a zero axis is an error."""
+    """Normalise an exact axis; a zero axis is an error.
+
+    Components below :data:`AXIS_NOISE` in magnitude, next to a unit-size component, are
+    floating-point residue of a CAD export (``6.12323e-17`` is ``cos(pi/2)`` in double) and
+    become exactly 0; keeping them would put the square root of a 45-digit integer into
+    every expression for a change of 1e-17.
+    """
     v = [exact_number(a, where, what) for a in axis]
+    if all(a.is_number for a in v) and max(abs(float(a)) for a in v) > 0.1:
+        v = [sp.Integer(0) if abs(float(a)) < AXIS_NOISE else a for a in v]
     if len(v) != 3:
         raise DescriptionError(where, f"{what}: axis needs 3 components, got {len(v)}")
     n2 = sp.expand(sum(a * a for a in v))

@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 _MOVING = {"revolute": JointKind.REVOLUTE, "continuous": JointKind.CONTINUOUS, "prismatic": JointKind.PRISMATIC}
 
 
-def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription:
+def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gravity=None) -> RobotDescription:
     """Load a fixed-base robot from a URDF file.
 
     Parameters
@@ -35,6 +35,11 @@ def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription
     fix_base : bool, keyword-only
         A URDF whose root link hangs on a ``floating`` joint (a humanoid, a legged robot) is
         refused unless this is true; then that joint is treated as fixed at its origin.
+    allow_massless : bool, keyword-only
+        A leaf link moved by a joint with no ``<inertial>`` is refused (a forgotten inertial)
+        unless this is true; then it is massless, as Pinocchio takes it. Intermediate links
+        without an inertial (the "virtual" links of a spherical joint written as three
+        revolute ones) are always accepted as massless.
     gravity : sequence of 3, optional
         Gravity in the base frame, m/s^2. Default ``(0, 0, -9.81)``.
 
@@ -57,6 +62,10 @@ def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription
     if root.tag != "robot":
         raise DescriptionError(where, f"root element is <{root.tag}>, expected <robot>")
     etree.strip_tags(root, etree.Comment)
+    if root.find("link") is None:
+        raise DescriptionError(where, "no <link> elements: nothing to compensate")
+    if root.get("name") is None:
+        raise DescriptionError(where, "<robot> has no name")
     _check_elements(root, where)
     try:
         with np.errstate(all="ignore"):  # non-finite values are reported below, by element
@@ -136,13 +145,19 @@ def load_urdf(path, *, fix_base: bool = False, gravity=None) -> RobotDescription
     for j in joints:
         if j.mimic is not None and j.mimic.joint not in names:
             raise DescriptionError(where, f"joint '{j.name}': mimics '{j.mimic.joint}', which is not a moving joint")
+    # A moved link with no <inertial> anywhere on it is accepted as a massless intermediate
+    # ("virtual") link when other joints hang on it (a spherical joint written as three
+    # revolute ones); on a leaf, nothing would be carried: that is a forgotten inertial.
+    has_children = {j.parent for j in joints}
     for j in joints:
-        if not lumped_from_inertial[j.child]:
+        if not lumped_from_inertial[j.child] and j.child not in has_children and not allow_massless:
             raise DescriptionError(
                 where,
                 f"link '{j.child}' (moved by joint '{j.name}') has no <inertial>, nor has any link fixed to it; "
-                "give one (a zero mass is allowed)",
+                "give one (a zero mass is allowed) or pass --allow-massless",
             )
+    if not joints:
+        raise DescriptionError(where, "no moving joints: nothing to compensate")
 
     bodies = [Body(root_link, inertials[root_link])] + [Body(j.child, inertials[j.child]) for j in joints]
     g = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100)) if gravity is None else tuple(

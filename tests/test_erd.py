@@ -1,0 +1,76 @@
+"""Every URDF of the example-robot-data wheel that Pinocchio loads: gravsym verify passes, or
+gravsym refuses it with a one-line reason that names the element (listed here)."""
+
+from __future__ import annotations
+
+import pytest
+
+import gravsym
+from gravsym.io import example_robot_data_dir
+from gravsym.verify import verify
+
+ERD = example_robot_data_dir()
+URDFS = sorted(str(p.relative_to(ERD)) for p in ERD.glob("*/*/*.urdf")) if ERD else []
+
+REFUSED = {
+    # no moving joint at all: nothing to compensate
+    "hector_description/robots/quadrotor_base.urdf": "no moving joints",
+    "iris_description/robots/iris_simple.urdf": "no moving joints",
+    # an empty <robot/> (the xacro output kept in the wheel)
+    "ur_description/urdf/ur3.urdf": "no <link> elements",
+    # the file's mimic tags name joints that do not exist ('index_q1' for 'Left_index_q1')
+    "alex_description/urdf/alex_psyonic_hands.urdf": "mimics 'index_q1', which is not a moving joint",
+}
+
+
+# grouping coefficients that depend on several constant (non pi/12) angles: left numeric
+NUMERIC_GROUPING = {"tiago_pro_description/robots/tiago_pro.urdf", "romeo_description/urdf/romeo.urdf"}
+
+
+def _pinocchio_loads(path) -> bool:
+    import pinocchio as pin
+
+    try:
+        pin.buildModelFromUrdf(str(path))
+    except Exception:  # noqa: BLE001
+        return False
+    return True
+
+
+@pytest.mark.parametrize("rel", URDFS)
+def test_every_erd_urdf(rel):
+    path = ERD / rel
+    if not _pinocchio_loads(path):
+        pytest.skip("Pinocchio cannot load it")
+    if rel in REFUSED:
+        with pytest.raises(gravsym.GravsymError) as err:
+            gravsym.derive(gravsym.load(path, fix_base=True, allow_massless=True))
+        assert REFUSED[rel] in str(err.value) and "\n" not in str(err.value)
+        return
+    model = gravsym.derive(gravsym.load(path, fix_base=True, allow_massless=True))
+    # Pinocchio comparisons on every robot; exact identities on the small ones (the arms get
+    # the full 1000-sample verify in test_foundation.py). Keeps the suite inside CI's budget.
+    report = verify(model, samples=200, identities="points" if model.dof <= 8 else "none")
+    assert report.passed, report.table()
+    assert model.base.exact == (rel not in NUMERIC_GROUPING)
+
+
+def test_floating_base_is_refused_unless_fixed(tmp_path):
+    """The g1 URDF with its (commented-out) floating joint put back: refused, and with
+    fix_base=True the same model as the fixed-base file."""
+    src = (ERD / "g1_description/urdf/g1_29dof_rev_1_0.urdf").read_text()
+    floating = src.replace("<!-- <link name=\"world\"></link>", "<link name=\"world\"></link>").replace("</joint> -->", "</joint>", 1)
+    path = tmp_path / "g1_floating.urdf"
+    path.write_text(floating)
+    with pytest.raises(gravsym.UnsupportedError, match="only fixed-base robots are supported"):
+        gravsym.load(path)
+    welded = gravsym.derive(gravsym.load(path, fix_base=True), base=False)
+    fixed = gravsym.derive(gravsym.load("g1"), base=False)
+    assert welded.joint_names == fixed.joint_names
+    assert welded.description.parameters() == fixed.description.parameters()
+    assert welded.tau == fixed.tau
+
+
+def test_massless_leaf_needs_allow_massless():
+    with pytest.raises(gravsym.DescriptionError, match="has no <inertial>"):
+        gravsym.load(ERD / "romeo_description/urdf/romeo_laas_small.urdf")
