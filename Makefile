@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.gravsym-installed
 
-.PHONY: run test bench clean
+.PHONY: run test bench golden clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,12 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q -n auto
+
+# Regenerate generated/ (the golden files the tests compare byte for byte).
+GOLDEN := $(sort $(basename $(notdir $(wildcard robots/*.urdf robots/*.toml)))) panda ur5
+golden: $(STAMP)
+	rm -rf generated
+	for r in $(GOLDEN); do $(VENV)/bin/gravsym generate $$r -o generated/$$r || exit 1; done
 
 bench: $(STAMP)
 	$(PY) bench/derive.py

@@ -41,6 +41,19 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("generate", help="write the model summary (JSON and Markdown with LaTeX)")
     _robot_args(s)
     s.add_argument("-o", "--output", help="output folder (default generated/<name>)")
+    s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
+    s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
+
+    s = sub.add_parser("export-c", help="write the embedded C header <prefix>_gravity.h")
+    _robot_args(s)
+    s.add_argument("-o", "--output", required=True, help="output folder")
+    s.add_argument("--real", choices=["double", "float"], default="double", help="real type (default double)")
+    s.add_argument("--prefix", help="C identifier prefixing functions and macros (default: the robot's name)")
+
+    s = sub.add_parser("export-numpy", help="write the NumPy module <prefix>_gravity.py")
+    _robot_args(s)
+    s.add_argument("-o", "--output", required=True, help="output folder")
+    s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
 
     s = sub.add_parser("verify", help="prove the model against Pinocchio and exact identities")
     _robot_args(s)
@@ -106,11 +119,48 @@ def cmd_generate(args) -> int:
 
     d = _load(args)
     t = time.perf_counter()
+    if args.prefix is not None:
+        from .codegen.c import check_prefix as _cp
+
+        _cp(args.prefix)
     m = derive(d)
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
+    from .codegen.c import c_header, check_prefix, default_prefix
+    from .codegen.numpy import numpy_module
+
+    prefix = check_prefix(args.prefix) if args.prefix is not None else default_prefix(m)
     out = args.output or f"generated/{d.name}"
     files = {f"{d.name}_model.json": model_json(m), f"{d.name}_model.md": model_markdown(m)}
+    files.update(c_header(m, real=args.real, prefix=prefix))
+    files.update(numpy_module(m, prefix=prefix))
     for path in write(out, files):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_export_c(args) -> int:
+    from .codegen import write
+    from .codegen.c import c_header, check_prefix
+    from .gravity import derive
+
+    if args.prefix is not None:
+        check_prefix(args.prefix)  # before any derivation work
+    m = derive(_load(args))
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix)):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_export_numpy(args) -> int:
+    from .codegen import write
+    from .codegen.c import check_prefix
+    from .codegen.numpy import numpy_module
+    from .gravity import derive
+
+    if args.prefix is not None:
+        check_prefix(args.prefix)
+    m = derive(_load(args))
+    for path in write(args.output, numpy_module(m, prefix=args.prefix)):
         print(f"wrote {path}")
     return 0
 
@@ -131,7 +181,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
     try:
-        return {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify}[args.command](args)
+        commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c, "export-numpy": cmd_export_numpy}
+        return commands[args.command](args)
     except GravsymError as exc:
         print(f"gravsym: error: {exc}", file=sys.stderr)
         return 2

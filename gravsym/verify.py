@@ -92,19 +92,25 @@ def numeric_values(description: RobotDescription, rng: np.random.Generator) -> d
     return out
 
 
-def pinocchio_model(description: RobotDescription, *, values: dict | None = None):
-    """A Pinocchio model of ``description`` (symbols replaced by ``values``)."""
+def pinocchio_model(description: RobotDescription, *, values: dict | None = None, from_source: bool = True):
+    """A Pinocchio model of ``description`` (symbols replaced by ``values``).
+
+    With ``from_source`` (default) Pinocchio parses the original URDF itself, which also tests
+    gravsym's reading of it; otherwise it loads :func:`gravsym.io.write_urdf` of the
+    description, i.e. the geometry exactly as gravsym holds it (angles snapped to pi/12
+    multiples included), which is what generated code is compared against.
+    """
     import pinocchio as pin
 
     desc = substitute(description, values) if values else description
     src = description.source
-    if src.endswith(".urdf") and not description.geometry_symbols():
+    if from_source and src.endswith(".urdf") and not description.geometry_symbols():
         pm = pin.buildModelFromUrdf(src)
     else:
         from .io import write_urdf
 
         pm = pin.buildModelFromXML(write_urdf(desc))
-    if values or not src.endswith(".urdf"):
+    if values or not (from_source and src.endswith(".urdf")):
         # Pinocchio's inertias from our (substituted) parameters; geometry stays Pinocchio's.
         for body, j in zip(desc.moving_bodies, desc.joints):
             jid = pm.getJointId(j.name)

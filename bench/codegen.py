@@ -1,0 +1,384 @@
+"""Generated code against Pinocchio: ns per gravity call in C, batch throughput in NumPy.
+
+For each robot, in one run on this machine:
+
+1. ``<prefix>_gravity`` from the generated C header (``bench/harness/gen_gravity.c``, gcc -O2,
+   double and float) and ``pinocchio::computeGeneralizedGravity`` on the same URDF
+   (``bench/harness/pin_gravity.cpp``, g++ -O2 against Pinocchio's wheel, double and float),
+   timed over the same M seeded random configurations inside the joint limits: ns per call,
+   best of 5 repetitions; the ratio Pinocchio / generated; the largest difference between the
+   two (the C harness reads the torques the Pinocchio harness writes).
+2. Operation counts of the generated gravity routine.
+3. The generated NumPy module's ``gravity(Q)`` on a batch against a Python loop over
+   ``pinocchio.computeGeneralizedGravity``, configurations per second.
+
+    .venv/bin/python bench/codegen.py                      # panda and ur5
+    .venv/bin/python bench/codegen.py --robots ur5
+    .venv/bin/python bench/codegen.py --seconds 2 --rebuild
+
+Binaries are cached in bench/.build/ (keyed by source, flags and compiler); the Pinocchio
+harness takes a minute or two to compile the first time. It needs the cmeel-eigen and
+cmeel-urdfdom-headers wheels (``.venv/bin/pip install cmeel-eigen cmeel-urdfdom-headers``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gravsym  # noqa: E402
+from gravsym.base_params import random_configurations  # noqa: E402
+from gravsym.kinematics import coordinate_jacobian  # noqa: E402
+
+HARNESS = Path(__file__).resolve().parent / "harness"
+BUILD = Path(__file__).resolve().parent / ".build"
+PIN_DEFINES = ["-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_MPL_LIMIT_LIST_SIZE=30",
+               "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30", "-DPINOCCHIO_WITH_URDFDOM"]
+PIN_LIBS = ["-lpinocchio_default", "-lpinocchio_parsers", "-lurdfdom_model"]
+
+
+class Skip(Exception):
+    """A part of the benchmark that cannot run here; the message says why."""
+
+
+# ----------------------------------------------------------------------------- building
+
+def _compiler_id(cc: str) -> str:
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout.splitlines()[0]
+    except (OSError, subprocess.CalledProcessError, IndexError):
+        raise Skip(f"compiler {cc!r} not found") from None
+
+
+def build(name: str, cc: str, source: Path, flags: list[str], extra_inputs: list[Path] = (), rebuild: bool = False) -> Path:
+    """Compile ``source`` to ``bench/.build/<name>-<hash>``, reusing a binary built from the same
+    source, inputs, flags and compiler. Raises :class:`Skip` with the compiler's errors."""
+    h = hashlib.sha256()
+    for part in [_compiler_id(cc), *flags, source.read_text(), *(p.read_text() for p in extra_inputs)]:
+        h.update(part.encode() + b"\0")
+    out = BUILD / f"{name}-{h.hexdigest()[:16]}"
+    if out.exists() and not rebuild:
+        return out
+    BUILD.mkdir(parents=True, exist_ok=True)
+    gitignore = BUILD.parent / ".gitignore"
+    if not gitignore.exists():
+        gitignore.write_text(".build/\n")
+    for old in BUILD.glob(f"{name}-*"):  # one binary per harness variant
+        old.unlink()
+    tmp = out.with_suffix(".tmp")
+    cmd = [cc, str(source), "-o", str(tmp), *flags]
+    t = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        errors = [ln for ln in res.stderr.splitlines() if "error" in ln][:5] or res.stderr.splitlines()[-5:]
+        raise Skip(f"{name} does not compile:\n      " + "\n      ".join(errors))
+    tmp.replace(out)
+    print(f"  built {out.relative_to(ROOT)} in {time.perf_counter() - t:.0f} s", file=sys.stderr)
+    return out
+
+
+def cmeel_prefix() -> Path:
+    import pinocchio
+
+    p = Path(pinocchio.__file__).resolve()
+    for parent in p.parents:
+        if parent.name == "cmeel.prefix":
+            return parent
+    raise Skip(f"no cmeel.prefix above {p}: Pinocchio is not the pip wheel")
+
+
+def pin_harness(with_float: bool, rebuild: bool) -> Path:
+    pre = cmeel_prefix()
+    inc = pre / "include"
+    for sub, pkg in (("eigen3", "cmeel-eigen"), ("urdfdom_headers", "cmeel-urdfdom-headers")):
+        if not (inc / sub).is_dir():
+            raise Skip(f"{inc / sub} missing: {Path(sys.executable).parent / 'pip'} install {pkg}")
+    flags = ["-O2", "-std=c++17", f"-I{inc}", f"-I{inc / 'eigen3'}", f"-I{inc / 'urdfdom_headers'}", *PIN_DEFINES,
+             f"-DPIN_WITH_FLOAT={int(with_float)}", f"-L{pre / 'lib'}", f"-Wl,-rpath,{pre / 'lib'}", *PIN_LIBS]
+    return build("pin_gravity" + ("_float" if with_float else "_double"), "g++", HARNESS / "pin_gravity.cpp", flags, rebuild=rebuild)
+
+
+def gen_harness(header: Path, prefix: str, real: str, rebuild: bool) -> Path:
+    flags = ["-O2", "-std=c99", "-Wall", f'-DGEN_HEADER="{header}"', f"-DGEN_PREFIX={prefix}",
+             f"-DGEN_UPPER={prefix.upper()}", f"-DGEN_REAL={real}", "-lm"]
+    return build(f"gen_gravity_{prefix}_{real}", "gcc", HARNESS / "gen_gravity.c", flags, [header], rebuild=rebuild)
+
+
+def run(binary: Path, *args) -> dict[str, float]:
+    res = subprocess.run([str(binary), *map(str, args)], capture_output=True, text=True)
+    if res.returncode != 0:
+        raise Skip(f"{binary.name} failed ({res.returncode}): {res.stderr.strip()[-300:]}")
+    out = {}
+    for line in res.stdout.splitlines():
+        k, _, v = line.partition("=")
+        out[k.strip()] = float(v)
+    return out
+
+
+# ----------------------------------------------------------------------------- configurations
+
+class Robot:
+    """One robot: the model, the seeded configurations and their Pinocchio counterparts."""
+
+    def __init__(self, name: str, M: int, seed: int):
+        import pinocchio as pin
+        import sympy as sp
+
+        self.name = name
+        self.urdf = str(gravsym.io.resolve(name))
+        t = time.perf_counter()
+        self.model = gravsym.derive(gravsym.load(name))
+        self.derive_s = time.perf_counter() - t
+        desc = self.model.description
+        self.N, self.B = self.model.dof, self.model.base.count
+        self.Q = random_configurations(self.model, M, np.random.default_rng(seed), within_limits=True)
+
+        self.pm = pin.buildModelFromUrdf(self.urdf)
+        self.pdata = self.pm.createData()
+        theta = sp.lambdify([list(self.model.q)], list(desc.joint_coordinates()), modules="numpy")
+        J = np.array(coordinate_jacobian(desc).evalf(), dtype=float)  # n_tree x N, d theta / d q
+        # tau (ours) = P g (Pinocchio's), P = J^T placed on Pinocchio's velocity indices
+        self.P = np.zeros((self.N, self.pm.nv))
+        pin_q = []
+        for k, j in enumerate(desc.joints):
+            jm = self.pm.joints[self.pm.getJointId(j.name)]
+            if jm.nv != 1:
+                raise Skip(f"{name}: joint {j.name} has nv={jm.nv} in Pinocchio")
+            self.P[:, jm.idx_v] += J[k]
+            pin_q.append((k, jm.idx_q, jm.nq))
+        TH = np.column_stack(np.broadcast_arrays(*theta(self.Q.T), self.Q[:, 0]))[:, :len(desc.joints)]
+        self.Qp = np.tile(pin.neutral(self.pm), (M, 1))
+        for k, iq, nq in pin_q:
+            if nq == 2:  # continuous joint: (cos, sin)
+                self.Qp[:, iq], self.Qp[:, iq + 1] = np.cos(TH[:, k]), np.sin(TH[:, k])
+            else:
+                self.Qp[:, iq] = TH[:, k]
+
+    @property
+    def prefix(self) -> str:
+        return self.name
+
+    def write_inputs(self, d: Path) -> tuple[Path, Path]:
+        q = d / f"{self.name}_q.bin"
+        with q.open("wb") as f:
+            np.array(self.Q.shape, dtype=np.int32).tofile(f)
+            np.ascontiguousarray(self.Q, dtype=np.float64).tofile(f)
+        qp = d / f"{self.name}_pin_q.bin"
+        with qp.open("wb") as f:
+            np.array([*self.Qp.shape, *self.P.shape], dtype=np.int32).tofile(f)
+            np.ascontiguousarray(self.Qp, dtype=np.float64).tofile(f)
+            np.ascontiguousarray(self.P, dtype=np.float64).tofile(f)
+        return q, qp
+
+    def pinocchio_tau(self, Qp: np.ndarray) -> np.ndarray:
+        import pinocchio as pin
+
+        return np.array([self.P @ pin.computeGeneralizedGravity(self.pm, self.pdata, q) for q in Qp])
+
+
+# ----------------------------------------------------------------------------- parts
+
+def native(robot: Robot, work: Path, args) -> dict:
+    """ns per call in C (generated, double and float) and C++ (Pinocchio), and the differences."""
+    res: dict = {"notes": []}
+    q_bin, qp_bin = robot.write_inputs(work)
+    ref = work / f"{robot.name}_pin_tau.bin"
+    per_rep = args.seconds / 5
+    pin_bin = None
+    if not args.no_pinocchio:
+        try:
+            try:
+                pin_bin = pin_harness(not args.no_pin_float, args.rebuild)
+            except Skip as e:
+                if args.no_pin_float:
+                    raise
+                res["notes"].append(f"Pinocchio float harness: {e}; double only")
+                pin_bin = pin_harness(False, args.rebuild)
+            out = run(pin_bin, robot.urdf, qp_bin, ref, per_rep)
+            res["pin_double"] = out["double_ns_per_call"]
+            res["pin_float"] = out.get("float_ns_per_call")
+            res["pin_float_diff"] = out.get("float_max_abs_diff")
+            # the C++ harness's reference must be Python Pinocchio's (same URDF, same q)
+            check = robot.pinocchio_tau(robot.Qp[:50])
+            written = np.fromfile(ref, dtype=np.float64, offset=8).reshape(-1, robot.N)[:50]
+            if not np.allclose(written, check, rtol=0, atol=1e-9):
+                res["notes"].append("C++ Pinocchio and Python Pinocchio disagree")
+        except Skip as e:
+            res["notes"].append(f"Pinocchio C++ harness skipped: {e}")
+            ref = None
+    else:
+        ref = None
+    try:
+        from gravsym.codegen.c import c_header
+    except ImportError as e:
+        res["notes"].append(f"generated C skipped: gravsym.codegen.c not available ({e})")
+        return res
+    for real in ("double", "float"):
+        hdir = BUILD / "headers" / real  # a fixed path, so that the cached binary is reused
+        hdir.mkdir(parents=True, exist_ok=True)
+        files = c_header(robot.model, real=real, prefix=robot.prefix)
+        for fname, text in files.items():
+            (hdir / fname).write_text(text)
+        header = hdir / f"{robot.prefix}_gravity.h"
+        try:
+            binary = gen_harness(header, robot.prefix, real, args.rebuild)
+            out = run(binary, q_bin, ref if ref is not None else "-", per_rep)
+        except Skip as e:
+            res["notes"].append(f"generated C {real} skipped: {e}")
+            continue
+        res[f"gen_{real}"] = out["ns_per_call"]
+        res[f"gen_{real}_diff"] = out.get("max_abs_diff")
+        res[f"gen_{real}_rel"] = out.get("max_rel_diff")
+    return res
+
+
+def numpy_part(robot: Robot, work: Path, args) -> dict:
+    """Configurations per second: generated NumPy module on a batch, Python loop over Pinocchio."""
+    import pinocchio as pin
+
+    res: dict = {"notes": []}
+    rng = np.random.default_rng(args.seed + 1)
+    n_loop = min(args.pin_loop, len(robot.Qp))
+    Qp = robot.Qp[:n_loop]
+    best = np.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        for q in Qp:
+            pin.computeGeneralizedGravity(robot.pm, robot.pdata, q)
+        best = min(best, time.perf_counter() - t)
+    res["pin_loop"] = n_loop / best
+    try:
+        from gravsym.codegen.numpy import numpy_module
+    except ImportError as e:
+        res["notes"].append(f"NumPy module skipped: gravsym.codegen.numpy not available ({e})")
+        return res
+    files = numpy_module(robot.model, prefix=robot.prefix)
+    d = work / "numpy"
+    d.mkdir(exist_ok=True)
+    for fname, text in files.items():
+        (d / fname).write_text(text)
+    path = d / f"{robot.prefix}_gravity.py"
+    spec = importlib.util.spec_from_file_location(f"_bench_{robot.prefix}_gravity", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    Qb = random_configurations(robot.model, args.batch, rng, within_limits=True)
+    mod.gravity(Qb[:10])  # warm-up
+    best = np.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        tau = mod.gravity(Qb)
+        best = min(best, time.perf_counter() - t)
+    res["numpy_batch"] = args.batch / best
+    res["numpy_diff"] = float(np.abs(mod.gravity(robot.Q[:n_loop]) - robot.pinocchio_tau(Qp)).max())
+    assert tau.shape == (args.batch, robot.N)
+    return res
+
+
+# ----------------------------------------------------------------------------- table
+
+def _f(v, fmt: str, width: int) -> str:
+    return f"{'-':>{width}}" if v is None else f"{v:{width}{fmt}}"
+
+
+def _ratio(a, b, width: int) -> str:
+    return f"{'-':>{width}}" if a is None or b is None else f"{a / b:{width - 1}.1f}x"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["panda", "ur5"])
+    ap.add_argument("--configs", type=int, default=10000, help="M configurations for the C/C++ timing (default 10000)")
+    ap.add_argument("--seconds", type=float, default=0.5, help="timed seconds per measurement, over 5 repetitions (default 0.5)")
+    ap.add_argument("--batch", type=int, default=100000, help="NumPy batch size (default 10^5)")
+    ap.add_argument("--pin-loop", type=int, default=10000, help="configurations in the Python Pinocchio loop (default 10^4)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-pinocchio", action="store_true", help="skip the C++ Pinocchio harness")
+    ap.add_argument("--no-pin-float", action="store_true", help="build the Pinocchio harness for double only")
+    ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
+    args = ap.parse_args(argv)
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gravsym-bench-") as tmp:
+        for name in args.robots:
+            print(f"{name}: deriving, building, timing ...", file=sys.stderr)
+            work = Path(tmp) / name
+            work.mkdir()
+            try:
+                robot = Robot(name, args.configs, args.seed)
+            except Skip as e:
+                rows.append((name, None, {"notes": [str(e)]}, {"notes": []}, None))
+                continue
+            nat = native(robot, work, args)
+            try:
+                from gravsym.codegen.c import operation_counts
+
+                ops = operation_counts(robot.model)
+            except ImportError:
+                ops = None
+            npy = numpy_part(robot, work, args)
+            rows.append((name, robot, nat, npy, ops))
+
+    print(f"\nns per gravity call, best of 5, M = {args.configs} configurations inside the joint limits "
+          f"(gcc/g++ -O2; Pinocchio {_pin_version()})")
+    w = 9
+    print(f"{'robot':<6} {'N':>2} {'B':>3} | {'gen dbl':>{w}} {'pin dbl':>{w}} {'pin/gen':>{w - 1}} | "
+          f"{'gen flt':>{w}} {'pin flt':>{w}} {'pin/gen':>{w - 1}} | {'|diff| dbl':>10} {'rel dbl':>8} {'|diff| flt':>10} {'rel flt':>8}")
+    for name, robot, nat, _, _ in rows:
+        if robot is None:
+            print(f"{name:<6} skipped")
+            continue
+        print(f"{name:<6} {robot.N:>2} {robot.B:>3} | {_f(nat.get('gen_double'), '.1f', w)} {_f(nat.get('pin_double'), '.1f', w)} "
+              f"{_ratio(nat.get('pin_double'), nat.get('gen_double'), w - 1)} | {_f(nat.get('gen_float'), '.1f', w)} "
+              f"{_f(nat.get('pin_float'), '.1f', w)} {_ratio(nat.get('pin_float'), nat.get('gen_float'), w - 1)} | "
+              f"{_f(nat.get('gen_double_diff'), '.1e', 10)} {_f(nat.get('gen_double_rel'), '.0e', 8)} "
+              f"{_f(nat.get('gen_float_diff'), '.1e', 10)} {_f(nat.get('gen_float_rel'), '.0e', 8)}")
+    print("  |diff|: max abs difference to Pinocchio double (N m), rel: divided by max |tau|; "
+          "pin flt vs pin dbl max |diff|: "
+          + ", ".join(f"{n} {_f(nat.get('pin_float_diff'), '.1e', 0)}" for n, r, nat, _, _ in rows if r is not None))
+
+    print(f"\noperation counts of the generated gravity routine")
+    print(f"{'robot':<6} {'mul':>6} {'add':>6} {'trig':>6}")
+    for name, robot, _, _, ops in rows:
+        if robot is None:
+            continue
+        if ops is None:
+            print(f"{name:<6} skipped: gravsym.codegen.c.operation_counts not available")
+        else:
+            print(f"{name:<6} {ops['mul']:>6} {ops['add']:>6} {ops['trig']:>6}")
+
+    print(f"\nconfigurations per second: generated NumPy gravity(Q) on a batch of {args.batch}, "
+          f"Python loop over pinocchio.computeGeneralizedGravity on {args.pin_loop}")
+    print(f"{'robot':<6} {'numpy batch':>12} {'pin loop':>12} {'numpy/pin':>10} {'|diff|':>9}")
+    for name, robot, _, npy, _ in rows:
+        if robot is None:
+            continue
+        print(f"{name:<6} {_f(npy.get('numpy_batch'), ',.0f', 12)} {_f(npy.get('pin_loop'), ',.0f', 12)} "
+              f"{_ratio(npy.get('numpy_batch'), npy.get('pin_loop'), 10)} {_f(npy.get('numpy_diff'), '.1e', 9)}")
+
+    notes = [(name, n) for name, _, nat, npy, _ in rows for n in nat["notes"] + npy["notes"]]
+    if notes:
+        print("\nnotes")
+        for name, n in notes:
+            print(f"  {name}: {n}")
+    return 0
+
+
+def _pin_version() -> str:
+    import pinocchio
+
+    return pinocchio.__version__
+
+
+if __name__ == "__main__":
+    sys.exit(main())
