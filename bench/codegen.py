@@ -98,15 +98,21 @@ def cmeel_prefix() -> Path:
     raise Skip(f"no cmeel.prefix above {p}: Pinocchio is not the pip wheel")
 
 
-def pin_harness(with_float: bool, rebuild: bool) -> Path:
+def pin_harness(with_float: bool, inline: bool, rebuild: bool) -> Path:
+    """The Pinocchio harness. By default double-precision algorithms come from the wheel's
+    libpinocchio_default (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION, as Pinocchio's CMake target
+    sets for its users); ``inline`` compiles them in the harness at -O2 instead. Float is
+    always instantiated in the harness (the library has double only)."""
     pre = cmeel_prefix()
     inc = pre / "include"
     for sub, pkg in (("eigen3", "cmeel-eigen"), ("urdfdom_headers", "cmeel-urdfdom-headers")):
         if not (inc / sub).is_dir():
             raise Skip(f"{inc / sub} missing: {Path(sys.executable).parent / 'pip'} install {pkg}")
     flags = ["-O2", "-std=c++17", f"-I{inc}", f"-I{inc / 'eigen3'}", f"-I{inc / 'urdfdom_headers'}", *PIN_DEFINES,
+             *([] if inline else ["-DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION"]),
              f"-DPIN_WITH_FLOAT={int(with_float)}", f"-L{pre / 'lib'}", f"-Wl,-rpath,{pre / 'lib'}", *PIN_LIBS]
-    return build("pin_gravity" + ("_float" if with_float else "_double"), "g++", HARNESS / "pin_gravity.cpp", flags, rebuild=rebuild)
+    name = "pin_gravity" + ("_inline" if inline else "_lib") + ("_float" if with_float else "_double")
+    return build(name, "g++", HARNESS / "pin_gravity.cpp", flags, rebuild=rebuild)
 
 
 def gen_harness(header: Path, prefix: str, real: str, rebuild: bool) -> Path:
@@ -199,12 +205,12 @@ def native(robot: Robot, work: Path, args) -> dict:
     if not args.no_pinocchio:
         try:
             try:
-                pin_bin = pin_harness(not args.no_pin_float, args.rebuild)
+                pin_bin = pin_harness(not args.no_pin_float, args.pin_inline, args.rebuild)
             except Skip as e:
                 if args.no_pin_float:
                     raise
                 res["notes"].append(f"Pinocchio float harness: {e}; double only")
-                pin_bin = pin_harness(False, args.rebuild)
+                pin_bin = pin_harness(False, args.pin_inline, args.rebuild)
             out = run(pin_bin, robot.urdf, qp_bin, ref, per_rep)
             res["pin_double"] = out["double_ns_per_call"]
             res["pin_float"] = out.get("float_ns_per_call")
@@ -305,6 +311,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-pinocchio", action="store_true", help="skip the C++ Pinocchio harness")
     ap.add_argument("--no-pin-float", action="store_true", help="build the Pinocchio harness for double only")
+    ap.add_argument("--pin-inline", action="store_true",
+                    help="compile Pinocchio's double algorithms into the harness at -O2 instead of using libpinocchio_default")
     ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
     args = ap.parse_args(argv)
 
@@ -330,7 +338,8 @@ def main(argv=None) -> int:
             rows.append((name, robot, nat, npy, ops))
 
     print(f"\nns per gravity call, best of 5, M = {args.configs} configurations inside the joint limits "
-          f"(gcc/g++ -O2; Pinocchio {_pin_version()})")
+          f"(gcc/g++ -O2; Pinocchio {_pin_version()}, double "
+          + ("compiled in the harness" if args.pin_inline else "from libpinocchio_default") + ", float compiled in the harness)")
     w = 9
     print(f"{'robot':<6} {'N':>2} {'B':>3} | {'gen dbl':>{w}} {'pin dbl':>{w}} {'pin/gen':>{w - 1}} | "
           f"{'gen flt':>{w}} {'pin flt':>{w}} {'pin/gen':>{w - 1}} | {'|diff| dbl':>10} {'rel dbl':>8} {'|diff| flt':>10} {'rel flt':>8}")

@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="seed of the configurations (default 0)")
     s.add_argument("--tol", type=_positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
+    s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
     return p
 
 
@@ -172,6 +173,12 @@ def cmd_verify(args) -> int:
     d = _load(args)
     m = derive(d)
     report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
+    if args.generated:
+        from dataclasses import replace
+
+        from .codegen.check import check_generated
+
+        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
     print(report.table())
     return 0 if report.passed else 1
 

@@ -58,13 +58,14 @@ class Report:
 
     def table(self) -> str:
         """The checks as a plain-text table; the last line is the overall verdict."""
-        head = f"{'check':<34} {'max abs err':>12} {'max rel err':>12} {'tolerance':>10}  verdict"
+        w = max([34] + [len(c.name) for c in self.checks])
+        head = f"{'check':<{w}} {'max abs err':>12} {'max rel err':>12} {'tolerance':>10}  verdict"
         lines = [f"gravsym verify: {self.robot}", head, "-" * len(head)]
         for c in self.checks:
             fa = "-" if c.max_abs is None else f"{c.max_abs:.3e}"
             fr = "-" if c.max_rel is None else f"{c.max_rel:.3e}"
             ft = "exact" if c.tol is None else f"{c.tol:.0e}"
-            lines.append(f"{c.name:<34} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
+            lines.append(f"{c.name:<{w}} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
         lines.append(f"overall: {'PASS' if self.passed else 'FAIL'} ({sum(c.passed for c in self.checks)}/{len(self.checks)} checks)")
         return "\n".join(lines)
 

@@ -152,3 +152,20 @@ def test_export_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["export-c", "elbow3", "-o", str(tmp_path / "o"), "--real", "half"])
     assert e.value.code == 2 and not (tmp_path / "o").exists()
+
+
+def test_verify_generated_dir(tmp_path, capsys):
+    assert main(["export-c", "ur5", "-o", str(tmp_path / "g")]) == 0
+    assert main(["export-c", "ur5", "-o", str(tmp_path / "g"), "--real", "float", "--prefix", "ur5f"]) == 0
+    assert main(["export-numpy", "ur5", "-o", str(tmp_path / "g")]) == 0
+    capsys.readouterr()
+    assert main(["verify", "ur5", "--samples", "200", "--identities", "none", "--generated", str(tmp_path / "g")]) == 0
+    out = capsys.readouterr().out
+    assert "ur5_gravity.h gravity (double)" in out and "ur5f_gravity.h gravity (float)" in out and "ur5_gravity.py gravity" in out
+    # a hand edit that changes a number is caught
+    h = tmp_path / "g" / "ur5_gravity.h"
+    h.write_text(h.read_text().replace("tau[1] =", "tau[1] = 1e-6 +", 1))
+    assert main(["verify", "ur5", "--samples", "50", "--identities", "none", "--generated", str(tmp_path / "g")]) == 1
+    capsys.readouterr()
+    assert main(["verify", "ur5", "--identities", "none", "--generated", str(tmp_path / "empty")]) == 2
+    assert "no generated code" in capsys.readouterr().err

@@ -1,0 +1,124 @@
+"""Checks of generated code already written: compile the C header, import the NumPy module,
+call both at seeded configurations and compare with Pinocchio (``gravsym verify --generated``).
+
+Pinocchio loads the geometry as gravsym holds it (:func:`gravsym.io.write_urdf`), so the
+comparison measures the generated code alone; the reading of the source file is what the
+ordinary ``verify`` checks.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ..errors import GravsymError
+from ..gravity import GravityModel
+from ..verify import Check, _numeric_check, _pin_configuration, pinocchio_model
+
+C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC", "-shared"]
+
+
+class GeneratedError(GravsymError):
+    """Generated code that is missing, does not compile or does not match."""
+
+
+def reference_gravity(model: GravityModel, Q: np.ndarray) -> np.ndarray:
+    """Pinocchio's gravity at ``Q`` (projected on the independent coordinates)."""
+    import pinocchio as pin
+
+    desc = model.description
+    pm = pinocchio_model(desc, from_source=False)
+    data = pm.createData()
+    theta = sp.lambdify([list(model.q)], list(desc.joint_coordinates()), "numpy")
+    J = np.array(__import__("gravsym.kinematics", fromlist=["x"]).coordinate_jacobian(desc), dtype=float)
+    vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
+    out = np.empty((len(Q), model.dof))
+    for s, q in enumerate(Q):
+        th = np.array(np.broadcast_arrays(*theta(list(q))), dtype=float).ravel()
+        out[s] = J.T @ np.asarray(pin.computeGeneralizedGravity(pm, data, _pin_configuration(pm, desc, th))).reshape(-1)[vidx]
+    return out
+
+
+def build_c(header: Path, workdir: Path) -> tuple[ctypes.CDLL, str, str]:
+    """Compile ``header`` with a small shim into a shared library; ``(lib, prefix, real)``."""
+    text = header.read_text()
+    m = re.search(r"typedef (double|float) (\w+)_real;", text)
+    if m is None:
+        raise GeneratedError(str(header), "not a gravsym header (no '<prefix>_real' typedef)")
+    real, prefix = m.group(1), m.group(2)
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        raise GeneratedError(str(header), "no C compiler found (gcc or cc)")
+    shim = workdir / "shim.c"
+    shim.write_text(
+        f'#include "{header.resolve()}"\n'
+        f"void w_gravity_beta(const {real} *q, const {real} *b, {real} *t) {{ {prefix}_gravity_beta(q, b, t); }}\n"
+        f"void w_regressor(const {real} *q, {real} *y) {{ {prefix}_base_regressor(q, y); }}\n"
+        + (f"void w_gravity(const {real} *q, {real} *t) {{ {prefix}_gravity(q, t); }}\n" if f"{prefix}_gravity(const" in text else "")
+    )
+    lib = workdir / "libgen.so"
+    res = subprocess.run([cc, *C_FLAGS, str(shim), "-o", str(lib), "-lm"], capture_output=True, text=True)
+    if res.returncode != 0:
+        first = (res.stderr.strip().splitlines() or ["?"])[0]
+        raise GeneratedError(str(header), f"does not compile with {' '.join(C_FLAGS[:5])}: {first}")
+    return ctypes.CDLL(str(lib)), prefix, real
+
+
+def _call(fn, real: str, *arrays, out_size: int) -> np.ndarray:
+    ctype, dtype = (ctypes.c_double, np.float64) if real == "double" else (ctypes.c_float, np.float32)
+    out = np.empty(out_size, dtype=dtype)
+    keep = [np.ascontiguousarray(a, dtype=dtype) for a in arrays]
+    fn(*[a.ctypes.data_as(ctypes.POINTER(ctype)) for a in keep], out.ctypes.data_as(ctypes.POINTER(ctype)))
+    return out.astype(float)
+
+
+def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed: int = 0, tol: float = 1e-12) -> list[Check]:
+    """Checks of every ``*_gravity.h`` and ``*_gravity.py`` in ``directory`` against Pinocchio.
+
+    Double-precision code must agree to ``tol`` (relative); float code is reported with its
+    error and checked against 1e-4.
+    """
+    from ..base_params import random_configurations
+
+    d = Path(directory)
+    headers, modules = sorted(d.glob("*_gravity.h")), sorted(d.glob("*_gravity.py"))
+    if not headers and not modules:
+        raise GeneratedError(str(d), "no generated code (*_gravity.h or *_gravity.py) here")
+    Q = random_configurations(model, samples, np.random.default_rng(seed), within_limits=True)
+    ref = reference_gravity(model, Q)
+    N, B = model.dof, model.base.count
+    beta = np.array([float(b) for b in model.base.beta]) if all(sp.sympify(b).is_number for b in model.base.beta) else None
+    checks: list[Check] = []
+    for h in headers:
+        with tempfile.TemporaryDirectory() as tmp:
+            lib, prefix, real = build_c(h, Path(tmp))
+            t = tol if real == "double" else 1e-4
+            if hasattr(lib, "w_gravity"):
+                tau = np.array([_call(lib.w_gravity, real, q, out_size=N) for q in Q])
+                checks.append(_numeric_check(f"{h.name} gravity ({real})", tau, ref, t, samples))
+            Yb = np.array([_call(lib.w_regressor, real, q, out_size=N * B).reshape(N, B) for q in Q])
+            if beta is not None:
+                tb = np.array([_call(lib.w_gravity_beta, real, q, beta, out_size=N) for q in Q])
+                checks.append(_numeric_check(f"{h.name} gravity_beta ({real})", tb, ref, t, samples))
+                checks.append(_numeric_check(f"{h.name} base_regressor ({real})", Yb @ beta, ref, t, samples))
+    for py in modules:
+        spec = importlib.util.spec_from_file_location(f"_gravsym_generated_{py.stem}", py)
+        mod = importlib.util.module_from_spec(spec)
+        try:
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - any error in a generated file is reported
+            raise GeneratedError(str(py), f"cannot be imported ({type(exc).__name__}: {exc})") from None
+        if hasattr(mod, "gravity"):
+            checks.append(_numeric_check(f"{py.name} gravity", mod.gravity(Q), ref, tol, samples))
+        if beta is not None:
+            checks.append(_numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples))
+            checks.append(_numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples))
+    return checks
