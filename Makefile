@@ -28,7 +28,9 @@ golden: $(STAMP)
 	for r in $(GOLDEN); do $(VENV)/bin/gravsym generate $$r -o generated/$$r || exit 1; done
 
 bench: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench]'
 	$(PY) bench/derive.py
+	$(PY) bench/codegen.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
