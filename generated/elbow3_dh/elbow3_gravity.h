@@ -29,14 +29,22 @@
 
 typedef double elbow3_real;
 
+/* sin and cos of one angle in one call: GCC/Clang's sincos builtin, else sin and cos.
+   Define ELBOW3_NO_SINCOS to always call sin and cos. */
+#if defined(__GNUC__) && !defined(ELBOW3_NO_SINCOS)
+#define ELBOW3_SINCOS(x, s, c) __builtin_sincos((x), (s), (c))
+#else
+#define ELBOW3_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
+#endif
+
 /* tau_g(q) with the description's parameters built in. */
 static inline void elbow3_gravity(const elbow3_real q[ELBOW3_N], elbow3_real tau[ELBOW3_N])
 {
     (void)q;
-    const elbow3_real s2 = sin(q[1]);
-    const elbow3_real c2 = cos(q[1]);
-    const elbow3_real s3 = sin(q[2]);
-    const elbow3_real c3 = cos(q[2]);
+    elbow3_real s2, c2;
+    ELBOW3_SINCOS(q[1], &s2, &c2);
+    elbow3_real s3, c3;
+    ELBOW3_SINCOS(q[2], &s3, &c3);
     const elbow3_real t0 = 15.0*s3;
     tau[0] = 0.0;
     tau[1] = (0.04905)*c2*(45.0*c3 - 3.0*s3 + 200.0) - 0.14715*s2*(c3 + t0 + 2.0);
@@ -48,10 +56,10 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
 {
     (void)q;
     (void)beta;
-    const elbow3_real s2 = sin(q[1]);
-    const elbow3_real c2 = cos(q[1]);
-    const elbow3_real s3 = sin(q[2]);
-    const elbow3_real c3 = cos(q[2]);
+    elbow3_real s2, c2;
+    ELBOW3_SINCOS(q[1], &s2, &c2);
+    elbow3_real s3, c3;
+    ELBOW3_SINCOS(q[2], &s3, &c3);
     const elbow3_real t0 = beta[2]*(c2*c3 - s2*s3) - beta[3]*(c2*s3 + c3*s2);
     tau[0] = 0.0;
     tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + (9.81)*t0;
@@ -62,10 +70,10 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
 static inline void elbow3_base_regressor(const elbow3_real q[ELBOW3_N], elbow3_real Y[ELBOW3_N * ELBOW3_B])
 {
     (void)q;
-    const elbow3_real s2 = sin(q[1]);
-    const elbow3_real c2 = cos(q[1]);
-    const elbow3_real s3 = sin(q[2]);
-    const elbow3_real c3 = cos(q[2]);
+    elbow3_real s2, c2;
+    ELBOW3_SINCOS(q[1], &s2, &c2);
+    elbow3_real s3, c3;
+    ELBOW3_SINCOS(q[2], &s3, &c3);
     const elbow3_real t0 = (9.81)*(c2*c3 - s2*s3);
     const elbow3_real t1 = -9.81*(c2*s3 + c3*s2);
     Y[0] = 0.0;

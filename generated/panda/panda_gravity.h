@@ -43,22 +43,30 @@
 
 typedef double panda_real;
 
+/* sin and cos of one angle in one call: GCC/Clang's sincos builtin, else sin and cos.
+   Define PANDA_NO_SINCOS to always call sin and cos. */
+#if defined(__GNUC__) && !defined(PANDA_NO_SINCOS)
+#define PANDA_SINCOS(x, s, c) __builtin_sincos((x), (s), (c))
+#else
+#define PANDA_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
+#endif
+
 /* tau_g(q) with the description's parameters built in. */
 static inline void panda_gravity(const panda_real q[PANDA_N], panda_real tau[PANDA_N])
 {
     (void)q;
-    const panda_real s2 = sin(q[1]);
-    const panda_real c2 = cos(q[1]);
-    const panda_real s3 = sin(q[2]);
-    const panda_real c3 = cos(q[2]);
-    const panda_real s4 = sin(q[3]);
-    const panda_real c4 = cos(q[3]);
-    const panda_real s5 = sin(q[4]);
-    const panda_real c5 = cos(q[4]);
-    const panda_real s6 = sin(q[5]);
-    const panda_real c6 = cos(q[5]);
-    const panda_real s7 = sin(q[6]);
-    const panda_real c7 = cos(q[6]);
+    panda_real s2, c2;
+    PANDA_SINCOS(q[1], &s2, &c2);
+    panda_real s3, c3;
+    PANDA_SINCOS(q[2], &s3, &c3);
+    panda_real s4, c4;
+    PANDA_SINCOS(q[3], &s4, &c4);
+    panda_real s5, c5;
+    PANDA_SINCOS(q[4], &s5, &c5);
+    panda_real s6, c6;
+    PANDA_SINCOS(q[5], &s6, &c6);
+    panda_real s7, c7;
+    PANDA_SINCOS(q[6], &s7, &c7);
     const panda_real t0 = 1.4142135623730951;
     const panda_real t1 = 390929943.0 - 456250000.0*t0;
     const panda_real t2 = -8.0*t1;
@@ -105,18 +113,18 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
 {
     (void)q;
     (void)beta;
-    const panda_real s2 = sin(q[1]);
-    const panda_real c2 = cos(q[1]);
-    const panda_real s3 = sin(q[2]);
-    const panda_real c3 = cos(q[2]);
-    const panda_real s4 = sin(q[3]);
-    const panda_real c4 = cos(q[3]);
-    const panda_real s5 = sin(q[4]);
-    const panda_real c5 = cos(q[4]);
-    const panda_real s6 = sin(q[5]);
-    const panda_real c6 = cos(q[5]);
-    const panda_real s7 = sin(q[6]);
-    const panda_real c7 = cos(q[6]);
+    panda_real s2, c2;
+    PANDA_SINCOS(q[1], &s2, &c2);
+    panda_real s3, c3;
+    PANDA_SINCOS(q[2], &s3, &c3);
+    panda_real s4, c4;
+    PANDA_SINCOS(q[3], &s4, &c4);
+    panda_real s5, c5;
+    PANDA_SINCOS(q[4], &s5, &c5);
+    panda_real s6, c6;
+    PANDA_SINCOS(q[5], &s6, &c6);
+    panda_real s7, c7;
+    PANDA_SINCOS(q[6], &s7, &c7);
     const panda_real t0 = 10000.0*beta[2];
     const panda_real t1 = c2*s3;
     const panda_real t2 = 10000.0*beta[3];
@@ -200,18 +208,18 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
 static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real Y[PANDA_N * PANDA_B])
 {
     (void)q;
-    const panda_real s2 = sin(q[1]);
-    const panda_real c2 = cos(q[1]);
-    const panda_real s3 = sin(q[2]);
-    const panda_real c3 = cos(q[2]);
-    const panda_real s4 = sin(q[3]);
-    const panda_real c4 = cos(q[3]);
-    const panda_real s5 = sin(q[4]);
-    const panda_real c5 = cos(q[4]);
-    const panda_real s6 = sin(q[5]);
-    const panda_real c6 = cos(q[5]);
-    const panda_real s7 = sin(q[6]);
-    const panda_real c7 = cos(q[6]);
+    panda_real s2, c2;
+    PANDA_SINCOS(q[1], &s2, &c2);
+    panda_real s3, c3;
+    PANDA_SINCOS(q[2], &s3, &c3);
+    panda_real s4, c4;
+    PANDA_SINCOS(q[3], &s4, &c4);
+    panda_real s5, c5;
+    PANDA_SINCOS(q[4], &s5, &c5);
+    panda_real s6, c6;
+    PANDA_SINCOS(q[5], &s6, &c6);
+    panda_real s7, c7;
+    PANDA_SINCOS(q[6], &s7, &c7);
     const panda_real t0 = (9.81)*c2;
     const panda_real t1 = (9.81)*s2;
     const panda_real t2 = s2*s4;

@@ -38,16 +38,24 @@
 
 typedef double ur5_real;
 
+/* sin and cos of one angle in one call: GCC/Clang's sincos builtin, else sin and cos.
+   Define UR5_NO_SINCOS to always call sin and cos. */
+#if defined(__GNUC__) && !defined(UR5_NO_SINCOS)
+#define UR5_SINCOS(x, s, c) __builtin_sincos((x), (s), (c))
+#else
+#define UR5_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
+#endif
+
 /* tau_g(q) with the description's parameters built in. */
 static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
 {
     (void)q;
-    const ur5_real s2 = sin(q[1]);
-    const ur5_real c2 = cos(q[1]);
-    const ur5_real s3 = sin(q[2]);
-    const ur5_real c3 = cos(q[2]);
-    const ur5_real s4 = sin(q[3]);
-    const ur5_real c4 = cos(q[3]);
+    ur5_real s2, c2;
+    UR5_SINCOS(q[1], &s2, &c2);
+    ur5_real s3, c3;
+    UR5_SINCOS(q[2], &s3, &c3);
+    ur5_real s4, c4;
+    UR5_SINCOS(q[3], &s4, &c4);
     const ur5_real t0 = 3556947.0*c4;
     const ur5_real t1 = 3556947.0*s4 - 319751855.0;
     const ur5_real t2 = c4*(c2*s3 + c3*s2);
@@ -65,16 +73,16 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
 {
     (void)q;
     (void)beta;
-    const ur5_real s2 = sin(q[1]);
-    const ur5_real c2 = cos(q[1]);
-    const ur5_real s3 = sin(q[2]);
-    const ur5_real c3 = cos(q[2]);
-    const ur5_real s4 = sin(q[3]);
-    const ur5_real c4 = cos(q[3]);
-    const ur5_real s5 = sin(q[4]);
-    const ur5_real c5 = cos(q[4]);
-    const ur5_real s6 = sin(q[5]);
-    const ur5_real c6 = cos(q[5]);
+    ur5_real s2, c2;
+    UR5_SINCOS(q[1], &s2, &c2);
+    ur5_real s3, c3;
+    UR5_SINCOS(q[2], &s3, &c3);
+    ur5_real s4, c4;
+    UR5_SINCOS(q[3], &s4, &c4);
+    ur5_real s5, c5;
+    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s6, c6;
+    UR5_SINCOS(q[5], &s6, &c6);
     const ur5_real t0 = c2*s3 + c3*s2;
     const ur5_real t1 = c2*c3 - s2*s3;
     const ur5_real t2 = c4*t0 + s4*t1;
@@ -97,16 +105,16 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
 static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N * UR5_B])
 {
     (void)q;
-    const ur5_real s2 = sin(q[1]);
-    const ur5_real c2 = cos(q[1]);
-    const ur5_real s3 = sin(q[2]);
-    const ur5_real c3 = cos(q[2]);
-    const ur5_real s4 = sin(q[3]);
-    const ur5_real c4 = cos(q[3]);
-    const ur5_real s5 = sin(q[4]);
-    const ur5_real c5 = cos(q[4]);
-    const ur5_real s6 = sin(q[5]);
-    const ur5_real c6 = cos(q[5]);
+    ur5_real s2, c2;
+    UR5_SINCOS(q[1], &s2, &c2);
+    ur5_real s3, c3;
+    UR5_SINCOS(q[2], &s3, &c3);
+    ur5_real s4, c4;
+    UR5_SINCOS(q[3], &s4, &c4);
+    ur5_real s5, c5;
+    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s6, c6;
+    UR5_SINCOS(q[5], &s6, &c6);
     const ur5_real t0 = c2*s3 + c3*s2;
     const ur5_real t1 = (9.81)*t0;
     const ur5_real t2 = c2*c3 - s2*s3;

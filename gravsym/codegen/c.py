@@ -83,16 +83,22 @@ class _Printer(C99CodePrinter):
         return super()._print_Function(expr)
 
 
-def _body(r: Routine, printer: _Printer, rtype: str, N: int) -> list[str]:
+def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     lines = []
     names = {}
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = f"{arg}[{k}]"
+    by_arg: dict = {}
     for s, e in r.trig:
-        qi = e.args[0]
-        fn = e.func.__name__ + ("f" if printer._float else "")
-        lines.append(f"    const {rtype} {s} = {fn}({names[qi]});")
+        by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
+    for qi, fs in by_arg.items():
+        if len(fs) == 2:  # both: one sincos call where the compiler has it
+            lines.append(f"    {rtype} {fs['sin']}, {fs['cos']};")
+            lines.append(f"    {P}_SINCOS({names[qi]}, &{fs['sin']}, &{fs['cos']});")
+        else:
+            (fn, s), = fs.items()
+            lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({names[qi]});")
     pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
     for s, e in r.assignments:
         lines.append(f"    const {rtype} {s} = {pr(e)};")
@@ -160,7 +166,20 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     ]
     if "gravity" in rs:
         out.append(f"#define {P}_BETA_DEFAULT {{{', '.join(printer._lit(float(b)) for b in model.base.beta)}}}")
-    out += ["", f"typedef {real} {rtype};", ""]
+    f = "f" if real == "float" else ""
+    out += [
+        "",
+        f"typedef {real} {rtype};",
+        "",
+        f"/* sin and cos of one angle in one call: GCC/Clang's sincos builtin, else sin and cos.",
+        f"   Define {P}_NO_SINCOS to always call sin{f} and cos{f}. */",
+        f"#if defined(__GNUC__) && !defined({P}_NO_SINCOS)",
+        f"#define {P}_SINCOS(x, s, c) __builtin_sincos{f}((x), (s), (c))",
+        "#else",
+        f"#define {P}_SINCOS(x, s, c) (*(s) = sin{f}(x), *(c) = cos{f}(x))",
+        "#endif",
+        "",
+    ]
     sigs = {
         "gravity": (f"void {prefix}_gravity(const {rtype} q[{P}_N], {rtype} tau[{P}_N])",
                     "tau_g(q) with the description's parameters built in."),
@@ -176,7 +195,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         out.append(f"/* {doc} */")
         out.append(f"static inline {sig}")
         out.append("{")
-        out += _body(rs[key], printer, rtype, N)
+        out += _body(rs[key], printer, rtype, P)
         out.append("}")
         out.append("")
     out.append(f"#endif /* {P}_GRAVITY_H */")
