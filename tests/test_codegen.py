@@ -10,16 +10,14 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
-import sympy as sp
 
 import gravsym
 from gravsym.base_params import random_configurations
 from gravsym.cli import main
 from gravsym.codegen.c import c_header
 from gravsym.codegen.numpy import numpy_module
-from gravsym.verify import _pin_configuration, pinocchio_model
+from gravsym.codegen.check import reference_gravity
 
 ROOT = Path(__file__).resolve().parents[1]
 GCC = shutil.which("gcc")
@@ -30,17 +28,10 @@ ROBOTS = ["elbow3", "ur5", "panda"]
 @pytest.fixture(scope="module", params=ROBOTS)
 def case(request):
     model = gravsym.derive(gravsym.load(request.param))
-    desc = model.description
+    Q = random_configurations(model, 1000, np.random.default_rng(11), within_limits=True)
     # Pinocchio on the geometry as gravsym holds it (ur5's 1.57079632679 is exactly pi/2 here):
     # this separates code generation (1e-12) from URDF reading (checked by verify at 1e-9)
-    pm = pinocchio_model(desc, from_source=False)
-    data = pm.createData()
-    Q = random_configurations(model, 1000, np.random.default_rng(11), within_limits=True)
-    theta = sp.lambdify([list(model.q)], list(desc.joint_coordinates()), "numpy")
-    J = np.array(gravsym.kinematics.coordinate_jacobian(desc), dtype=float)
-    vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
-    ref = np.array([J.T @ pin.computeGeneralizedGravity(pm, data, _pin_configuration(pm, desc, np.array(np.broadcast_arrays(*theta(list(q))), dtype=float).ravel()))[vidx] for q in Q])
-    return request.param, model, Q, ref
+    return request.param, model, Q, reference_gravity(model, Q)
 
 
 def _rel(ours, ref):

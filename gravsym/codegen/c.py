@@ -72,15 +72,7 @@ class _Printer(C99CodePrinter):
             return self._lit(float(expr))
         return super()._print_Function(expr)
 
-    def _print_sin(self, expr):
-        if expr.is_number:
-            return self._lit(float(expr))
-        return super()._print_Function(expr)
-
-    def _print_cos(self, expr):
-        if expr.is_number:
-            return self._lit(float(expr))
-        return super()._print_Function(expr)
+    _print_sin = _print_cos = _print_Function
 
 
 def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:

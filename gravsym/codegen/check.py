@@ -21,6 +21,7 @@ import sympy as sp
 
 from ..errors import GravsymError
 from ..gravity import GravityModel
+from ..kinematics import coordinate_jacobian
 from ..verify import Check, _numeric_check, _pin_configuration, pinocchio_model
 
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC", "-shared"]
@@ -38,7 +39,7 @@ def reference_gravity(model: GravityModel, Q: np.ndarray) -> np.ndarray:
     pm = pinocchio_model(desc, from_source=False)
     data = pm.createData()
     theta = sp.lambdify([list(model.q)], list(desc.joint_coordinates()), "numpy")
-    J = np.array(__import__("gravsym.kinematics", fromlist=["x"]).coordinate_jacobian(desc), dtype=float)
+    J = np.array(coordinate_jacobian(desc), dtype=float)
     vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
     out = np.empty((len(Q), model.dof))
     for s, q in enumerate(Q):
