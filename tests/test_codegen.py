@@ -160,3 +160,28 @@ def test_verify_generated_dir(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", "ur5", "--identities", "none", "--generated", str(tmp_path / "empty")]) == 2
     assert "no generated code" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(GCC is None, reason="no C compiler")
+def test_embedded_sincos_matches_libm(tmp_path):
+    """The header's double sincos (range reduction + fdlibm kernels) against NumPy's sin/cos,
+    over joint-angle ranges, near multiples of pi/4, and the libm fallback (large, inf, nan)."""
+    model = gravsym.derive(gravsym.load("elbow3"))
+    (tmp_path / "e_gravity.h").write_text(c_header(model, prefix="e")["e_gravity.h"])
+    shim = tmp_path / "s.c"
+    shim.write_text('#include "e_gravity.h"\nvoid w(const double *x, double *s, double *c, long n)'
+                    " { for (long i = 0; i < n; i++) e_sincos_(x[i], &s[i], &c[i]); }\n")
+    lib = tmp_path / "s.so"
+    subprocess.run([GCC, "-std=c99", "-O2", "-fPIC", "-shared", str(shim), "-o", str(lib), "-lm"], check=True)
+    f = ctypes.CDLL(str(lib)).w
+    rng = np.random.default_rng(5)
+    k = np.arange(-400, 401)
+    x = np.concatenate([rng.uniform(-7, 7, 200000), rng.uniform(-1e5, 1e5, 50000), k * np.pi / 4,
+                        np.nextafter(k * np.pi / 4, np.inf), [0.0, -0.0, 1e-300, 1e6, -3e7, np.inf, np.nan]])
+    s, c = np.empty_like(x), np.empty_like(x)
+    P = ctypes.POINTER(ctypes.c_double)
+    f(x.ctypes.data_as(P), s.ctypes.data_as(P), c.ctypes.data_as(P), ctypes.c_long(len(x)))
+    fin = np.isfinite(x)
+    assert np.abs(s[fin] - np.sin(x[fin])).max() <= 4e-16
+    assert np.abs(c[fin] - np.cos(x[fin])).max() <= 4e-16
+    assert np.isnan(s[~fin]).all() and np.isnan(c[~fin]).all()
