@@ -67,10 +67,9 @@ static inline void elbow3_gravity(const elbow3_real q[ELBOW3_N], elbow3_real tau
     ELBOW3_SINCOS(q[1], &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = 15.0*s3;
     tau[0] = 0.0;
-    tau[1] = (0.04905)*c2*(45.0*c3 - 3.0*s3 + 200.0) - 0.14715*s2*(c3 + t0 + 2.0);
-    tau[2] = (2.20725)*c2*c3 - 0.14715*c2*s3 - 0.14715*c3*s2 - 0.14715*s2*t0;
+    tau[1] = (9.81)*c2*((0.225)*c3 - 0.015*s3 + 1.0) - 9.81*s2*((0.015)*c3 + (0.225)*s3 + 0.03);
+    tau[2] = (2.20725)*c2*c3 - 0.14715*c2*s3 - 0.14715*c3*s2 - 2.20725*s2*s3;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -82,10 +81,13 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
     ELBOW3_SINCOS(q[1], &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = beta[2]*(c2*c3 - s2*s3) - beta[3]*(c2*s3 + c3*s2);
+    const elbow3_real t0 = (9.81)*s2;
+    const elbow3_real t1 = (9.81)*c2;
+    const elbow3_real t2 = beta[2]*(-c3*t1 + (9.81)*s2*s3);
+    const elbow3_real t3 = c3*t0 + s3*t1;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + (9.81)*t0;
-    tau[2] = (9.81)*t0;
+    tau[1] = (9.81)*beta[0]*c2 - beta[1]*t0 - beta[3]*t3 - t2;
+    tau[2] = -beta[3]*t3 - t2;
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -96,20 +98,22 @@ static inline void elbow3_base_regressor(const elbow3_real q[ELBOW3_N], elbow3_r
     ELBOW3_SINCOS(q[1], &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = (9.81)*(c2*c3 - s2*s3);
-    const elbow3_real t1 = -9.81*(c2*s3 + c3*s2);
+    const elbow3_real t0 = (9.81)*c2;
+    const elbow3_real t1 = (9.81)*s2;
+    const elbow3_real t2 = c3*t0 - s3*t1;
+    const elbow3_real t3 = -c3*t1 - s3*t0;
     Y[0] = 0.0;
     Y[1] = 0.0;
     Y[2] = 0.0;
     Y[3] = 0.0;
-    Y[4] = (9.81)*c2;
-    Y[5] = -9.81*s2;
-    Y[6] = t0;
-    Y[7] = t1;
+    Y[4] = t0;
+    Y[5] = -t1;
+    Y[6] = t2;
+    Y[7] = t3;
     Y[8] = 0.0;
     Y[9] = 0.0;
-    Y[10] = t0;
-    Y[11] = t1;
+    Y[10] = t2;
+    Y[11] = t3;
 }
 
 #endif /* ELBOW3_GRAVITY_H */

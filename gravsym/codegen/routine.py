@@ -88,7 +88,8 @@ def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) 
     prefix = "t"
     while any(re.fullmatch(rf"{prefix}\d+", n) for n in taken):
         prefix = "t" + prefix
-    repl, reduced = sp.cse(full, symbols=sp.numbered_symbols(prefix, real=True), optimizations="basic", order="canonical")
+    # plain cse: its "basic" optimizations factor constants out and cost ~15% more operations here
+    repl, reduced = sp.cse(full, symbols=sp.numbered_symbols(prefix, real=True), order="canonical")
     repl = [(s, _expand_pow(e)) for s, e in repl]
     reduced = [_expand_pow(e) for e in reduced]
     used = set()
