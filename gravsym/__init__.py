@@ -15,10 +15,7 @@ from .errors import GravsymError, DescriptionError, UnsupportedError, OutputErro
 from .model import RobotDescription, Body, Joint, JointKind, Inertial, Mimic, LoopClosure  # noqa: E402
 from .io import load, write_urdf  # noqa: E402
 from .gravity import GravityModel, derive  # noqa: E402
-try:  # verify arrives with Pinocchio checks
-    from .verify import verify  # noqa: E402
-except ImportError:  # pragma: no cover
-    pass
+from .verify import verify  # noqa: E402
 
 __all__ = [
     "GravsymError", "DescriptionError", "UnsupportedError", "OutputError", "VerificationError",

@@ -325,7 +325,13 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int):
     rng = np.random.default_rng(seed + 2)
     geo = sorted(model.description.geometry_symbols(), key=lambda s: s.name)
     if geo:
-        raise NotImplementedError("numeric grouping with symbolic geometry")
+        from .errors import UnsupportedError
+
+        raise UnsupportedError(
+            model.description.source,
+            "the grouping of the base parameters could not be solved exactly with symbolic geometry "
+            f"({', '.join(s.name for s in geo)}); give those symbols values in [constants]",
+        )
     f = compile_matrix(model.definitions, model.Y, model.q)
     count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
     W = f(random_configurations(model, count, rng)).reshape(count * model.dof, -1)

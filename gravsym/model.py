@@ -49,10 +49,6 @@ class JointKind(enum.Enum):
         return self is not JointKind.PRISMATIC
 
 
-def _frozen_matrix(m) -> sp.ImmutableMatrix:
-    return sp.ImmutableMatrix(m)
-
-
 @dataclass(frozen=True)
 class Inertial:
     """Inertial parameters of one rigid body, in its body frame.

@@ -27,7 +27,7 @@ import sympy as sp
 from .base_params import random_configurations
 from .gravity import GravityModel
 from .kinematics import coordinate_jacobian
-from .model import JointKind, RobotDescription, substitute
+from .model import RobotDescription, substitute
 from .numeric import compile_matrix
 
 DEFAULT_TOL = 1e-9
@@ -219,4 +219,4 @@ def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: floa
     return Report(model.description.name, tuple(checks))
 
 
-__all__ = ["verify", "compare_pinocchio", "Check", "Report", "pinocchio_model", "numeric_values", "JointKind"]
+__all__ = ["verify", "compare_pinocchio", "Check", "Report", "pinocchio_model", "numeric_values"]
