@@ -118,18 +118,16 @@ def cmd_generate(args) -> int:
     from .gravity import derive
     from .report import model_json, model_markdown
 
-    d = _load(args)
-    t = time.perf_counter()
-    if args.prefix is not None:
-        from .codegen.c import check_prefix as _cp
-
-        _cp(args.prefix)
-    m = derive(d)
-    log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
-    from .codegen.c import c_header, check_prefix, default_prefix
+    from .codegen.c import c_header, check_prefix
     from .codegen.numpy import numpy_module
 
-    prefix = check_prefix(args.prefix) if args.prefix is not None else default_prefix(m)
+    if args.prefix is not None:
+        check_prefix(args.prefix)  # before any derivation work
+    d = _load(args)
+    t = time.perf_counter()
+    m = derive(d)
+    log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
+    prefix = args.prefix  # None: each builder takes the robot's name
     out = args.output or f"generated/{d.name}"
     files = {f"{d.name}_model.json": model_json(m), f"{d.name}_model.md": model_markdown(m)}
     files.update(c_header(m, real=args.real, prefix=prefix))

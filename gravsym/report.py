@@ -55,6 +55,12 @@ def _beta_symbols(model: GravityModel):
     return [sp.Symbol(f"beta{k + 1}") for k in range(model.base.count)]
 
 
+def grouping(model: GravityModel, k: int) -> sp.Expr:
+    """Base parameter ``k`` as its exact combination of the named parameters (row ``k`` of K)."""
+    K = model.base.K
+    return sum((K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(K.cols) if K[k, i] != 0), sp.Integer(0))
+
+
 def _fmt(e) -> str:
     return sp.sstr(e, order="lex")
 
@@ -99,7 +105,7 @@ def model_dict(model: GravityModel) -> dict:
                 {
                     "symbol": f"beta{k + 1}",
                     "name": name,
-                    "grouping": _fmt(sum((b.K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(b.K.cols) if b.K[k, i] != 0), sp.Integer(0))),
+                    "grouping": _fmt(grouping(model, k)),
                     "value": _fmt(beta),
                     **({"numeric": float(beta)} if sp.sympify(beta).is_number else {}),
                 }

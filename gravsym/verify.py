@@ -134,15 +134,41 @@ def _pin_configuration(pm, description, theta_tree: np.ndarray):
     return qp
 
 
-def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL) -> list[Check]:
-    """``tau_g``, ``Y`` and ``Y_b beta`` against Pinocchio at random configurations."""
+def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = None, *, regressor: bool = False):
+    """Pinocchio's gravity (and, with ``regressor``, its torque regressor restricted to the
+    model's bodies) at the configurations ``Q`` of ``model``, projected on the independent
+    coordinates with ``J^T``. Returns ``(tau, Y or None)``."""
     import pinocchio as pin
 
+    desc = model.description
+    values = values or {}
+    syms = list(values)
+    vals = [float(values[s]) for s in syms]
+    data = pm.createData()
+    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    J = np.array(coordinate_jacobian(desc).subs(values).evalf(), dtype=float)
+    ids = [pm.getJointId(j.name) for j in desc.joints]
+    vidx = [pm.joints[i].idx_v for i in ids]
+    cols = np.concatenate([np.arange(10 * (i - 1), 10 * i) for i in ids]) if ids else np.zeros(0, int)
+    tau = np.empty((len(Q), model.dof))
+    Y = np.empty((len(Q), model.dof, len(cols))) if regressor else None
+    zero = np.zeros(pm.nv)
+    for s, q in enumerate(Q):
+        th = np.array(np.broadcast_arrays(*theta(list(q), vals)), dtype=float).ravel()
+        qp = _pin_configuration(pm, desc, th)
+        tau[s] = J.T @ np.asarray(pin.computeGeneralizedGravity(pm, data, qp)).reshape(pm.nv)[vidx]
+        if regressor:
+            Yr = np.asarray(pin.computeJointTorqueRegressor(pm, data, qp, zero, zero)).reshape(pm.nv, -1)
+            Y[s] = J.T @ Yr[np.ix_(vidx, cols)]
+    return tau, Y
+
+
+def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL) -> list[Check]:
+    """``tau_g``, ``Y`` and ``Y_b beta`` against Pinocchio at random configurations."""
     desc = model.description
     rng = np.random.default_rng(seed)
     values = numeric_values(desc, rng)
     pm = pinocchio_model(desc, values=values)
-    pdata = pm.createData()
     syms = list(values)
     vals = [float(values[s]) for s in syms]
     Q = random_configurations(model, samples, rng, within_limits=True)
@@ -150,20 +176,7 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
     f_Y = compile_matrix(model.definitions, model.Y, model.q, syms)
     tau = f_tau(Q, vals)[..., 0]
     Y = f_Y(Q, vals)
-    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
-    J = np.array(coordinate_jacobian(desc).subs(values).evalf(), dtype=float)
-    vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
-    cols = np.concatenate([np.arange(10 * (pm.getJointId(j.name) - 1), 10 * pm.getJointId(j.name)) for j in desc.joints]) if desc.joints else np.zeros(0, int)
-    tau_p = np.empty_like(tau)
-    Y_p = np.empty_like(Y)
-    zero = np.zeros(pm.nv)
-    for s in range(samples):
-        th = np.array(np.broadcast_arrays(*theta(list(Q[s]), vals)), dtype=float).ravel()
-        qp = _pin_configuration(pm, desc, th)
-        g = np.asarray(pin.computeGeneralizedGravity(pm, pdata, qp)).reshape(pm.nv)
-        tau_p[s] = J.T @ g[vidx]
-        Yr = np.asarray(pin.computeJointTorqueRegressor(pm, pdata, qp, zero, zero)).reshape(pm.nv, -1)
-        Y_p[s] = J.T @ Yr[np.ix_(vidx, cols)]
+    tau_p, Y_p = pinocchio_at(model, pm, Q, values, regressor=True)
     checks = [
         _numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
         _numeric_check("Y vs Pinocchio regressor", Y, Y_p, tol, samples),
@@ -219,4 +232,4 @@ def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: floa
     return Report(model.description.name, tuple(checks))
 
 
-__all__ = ["verify", "compare_pinocchio", "Check", "Report", "pinocchio_model", "numeric_values"]
+__all__ = ["verify", "compare_pinocchio", "pinocchio_at", "Check", "Report", "pinocchio_model", "numeric_values"]

@@ -16,7 +16,7 @@ from sympy.printing.c import C99CodePrinter
 from .. import __version__
 from ..errors import GravsymError
 from ..gravity import GravityModel
-from ..report import SIGN_CONVENTION
+from ..report import SIGN_CONVENTION, grouping
 from .routine import Routine, routines
 
 REALS = {"double": float64, "float": float32}
@@ -137,7 +137,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         out.append(f" *   [{i}] {j.name}: q in {u}, tau in {tu}")
     out.append(" * Base parameters beta[k] and their exact grouping (parameters in the body frames):")
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
-        grp = sum((model.base.K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(model.base.K.cols) if model.base.K[k, i] != 0), sp.Integer(0))
+        grp = grouping(model, k)
         val = f" = {float(beta):.17g}" if sp.sympify(beta).is_number else ""
         out.append(f" *   beta[{k}] {name} = {sp.sstr(grp)}{val}")
     out += [

@@ -21,8 +21,7 @@ import sympy as sp
 
 from ..errors import GravsymError
 from ..gravity import GravityModel
-from ..kinematics import coordinate_jacobian
-from ..verify import Check, _numeric_check, _pin_configuration, pinocchio_model
+from ..verify import Check, _numeric_check, pinocchio_at, pinocchio_model
 
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC", "-shared"]
 
@@ -32,20 +31,8 @@ class GeneratedError(GravsymError):
 
 
 def reference_gravity(model: GravityModel, Q: np.ndarray) -> np.ndarray:
-    """Pinocchio's gravity at ``Q`` (projected on the independent coordinates)."""
-    import pinocchio as pin
-
-    desc = model.description
-    pm = pinocchio_model(desc, from_source=False)
-    data = pm.createData()
-    theta = sp.lambdify([list(model.q)], list(desc.joint_coordinates()), "numpy")
-    J = np.array(coordinate_jacobian(desc), dtype=float)
-    vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
-    out = np.empty((len(Q), model.dof))
-    for s, q in enumerate(Q):
-        th = np.array(np.broadcast_arrays(*theta(list(q))), dtype=float).ravel()
-        out[s] = J.T @ np.asarray(pin.computeGeneralizedGravity(pm, data, _pin_configuration(pm, desc, th))).reshape(-1)[vidx]
-    return out
+    """Pinocchio's gravity at ``Q`` on the geometry gravsym holds (projected on ``q``)."""
+    return pinocchio_at(model, pinocchio_model(model.description, from_source=False), Q)[0]
 
 
 def build_c(header: Path, workdir: Path) -> tuple[ctypes.CDLL, str, str]:
