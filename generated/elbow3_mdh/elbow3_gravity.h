@@ -38,19 +38,17 @@ static inline void elbow3_sincos_(double x, double *s, double *c)
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
         const double fn = (x * 0.63661977236758134308 + 6755399441055744.0) - 6755399441055744.0;
-        const long n = (long)fn;
+        const int n = (int)fn;  /* |fn| < 63662 */
         const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
         const double z = r * r, w = z * z;
         const double sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
         const double cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
         const double hz = 0.5 * z, v = 1.0 - hz;
         const double cr = v + (((1.0 - v) - hz) + z * cr0);
-        switch (n & 3) {
-        case 0: *s = sr; *c = cr; break;
-        case 1: *s = cr; *c = -sr; break;
-        case 2: *s = -sr; *c = -cr; break;
-        default: *s = -cr; *c = sr; break;
-        }
+        const int odd = n & 1;
+        const double a = odd ? cr : sr, b = odd ? sr : cr;
+        *s = a * (double)(1 - (n & 2));
+        *c = b * (double)(1 - ((n + 1) & 2));
     }
 }
 #if !defined(ELBOW3_LIBM_SINCOS)
