@@ -213,6 +213,11 @@ def base_parameters(model: GravityModel, *, seed: int = 0) -> BaseParameters:
     """
     P = model.Y.shape[1]
     comb = structural_grouping(model)
+    if model.description.known_zeros:
+        # the description states these parameters are zero (e.g. centres of gravity on the
+        # link axes): a kept column whose grouped parameter is identically zero adds nothing
+        for i in [i for i, c in comb.items() if sp.expand(sum((v * model.pi[k] for k, v in c.items()), sp.Integer(0))) == 0]:
+            del comb[i]
     kept = sorted(comb)
     base, dep, zero = numeric_rank_split(model, seed=seed, columns=kept)
     exact = True
@@ -253,7 +258,7 @@ def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):
     B, N = len(base), model.dof
     if not dep:
         return sp.zeros(B, 0), True
-    Cn = np.asarray(_numeric_coefficients(model, base, dep, seed=seed), dtype=float)
+    Cn = np.asarray(_numeric_coefficients(model, base, dep, seed=seed, trial=True), dtype=float)
     support = [b for b in range(B) if np.abs(Cn[b]).max() > 1e-9]
     sub = [base[b] for b in support]
     cols = sub + list(dep)
@@ -321,9 +326,18 @@ def _solve_exact(model: GravityModel, sub, dep, rep: dict, symbolic: bool, seed:
     return sp.Matrix(X.to_Matrix())
 
 
-def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int):
+def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: bool = False):
+    """Least-squares ``C`` at random configurations. With ``trial``, geometric symbols get random
+    values (only to find which base columns take part); otherwise they are refused."""
     rng = np.random.default_rng(seed + 2)
     geo = sorted(model.description.geometry_symbols(), key=lambda s: s.name)
+    if geo and trial:
+        f = compile_matrix(model.definitions, model.Y, model.q, geo)
+        count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
+        gv = rng.uniform(0.3, 1.2, len(geo))
+        W = f(random_configurations(model, count, rng), gv).reshape(count * model.dof, -1)
+        X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
+        return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
     if geo:
         from .errors import UnsupportedError
 

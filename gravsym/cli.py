@@ -113,10 +113,15 @@ def cmd_info(args) -> int:
     return 0
 
 
+EQUATIONS_MAX_DOF = 4
+"""``generate`` prints the equations for models up to this size (papers' devices); all models
+have them in ``<name>_model.md``."""
+
+
 def cmd_generate(args) -> int:
     from .codegen import write
     from .gravity import derive
-    from .report import model_json, model_markdown
+    from .report import equations_text, model_json, model_markdown
 
     from .codegen.c import c_header, check_prefix
     from .codegen.numpy import numpy_module
@@ -134,6 +139,9 @@ def cmd_generate(args) -> int:
     files.update(numpy_module(m, prefix=prefix))
     for path in write(out, files):
         print(f"wrote {path}")
+    eq = equations_text(m)
+    if eq is not None and m.dof <= EQUATIONS_MAX_DOF:
+        print(eq)
     return 0
 
 

@@ -170,6 +170,7 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
             own[qi] = (s, c)
             defs += [(s, sp.sin(qi)), (c, sp.cos(qi))]
     extra = 0
+    expanded: list[tuple[sp.Symbol, sp.Expr]] = []
     for k, j in enumerate(description.joints):
         if not j.kind.is_revolute:
             per_joint.append(None)
@@ -183,9 +184,37 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
         else:
             extra += 1
             s, c = sp.Symbol(f"{sp_}m{extra}", real=True), sp.Symbol(f"{cp}m{extra}", real=True)
-            defs += [(s, sp.sin(th)), (c, sp.cos(th))]
+            lin = _linear_trig(th, own)
+            if lin is None:
+                defs += [(s, sp.sin(th)), (c, sp.cos(th))]
+            else:  # an integer combination of revolute coordinates: products of their sin/cos
+                expanded += [(s, lin[0]), (c, lin[1])]
             per_joint.append((s, c))
-    return defs, per_joint
+    return defs, expanded, per_joint
+
+
+def _linear_trig(th, own: dict):
+    """``(sin th, cos th)`` in the joints' own sine/cosine symbols when ``th`` is an integer
+    combination of revolute coordinates plus a constant (parallelograms, pantographs); else None."""
+    th = sp.expand(th)
+    qs = th.free_symbols
+    if not qs or not qs <= set(own):
+        return None
+    poly = sp.Poly(th, *sorted(qs, key=lambda x: x.name))
+    if poly.total_degree() > 1 or any(not poly.coeff_monomial(qi).is_Integer for qi in qs):
+        return None
+    trig = {}
+    for qi, (s, c) in own.items():
+        trig[sp.sin(qi)] = s
+        trig[sp.cos(qi)] = c
+    out = []
+    for f in (sp.sin, sp.cos):
+        e = sp.expand(sp.expand_trig(f(th)))
+        e = e.xreplace(trig)
+        if e.atoms(sp.sin, sp.cos) - {a for a in e.atoms(sp.sin, sp.cos) if not a.free_symbols}:
+            return None
+        out.append(e)
+    return tuple(out)
 
 
 def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -> GravityModel:
@@ -194,7 +223,9 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
     Parameters
     ----------
     description : RobotDescription
-        An open tree (closed loops are handled by :mod:`gravsym.closed_chain`).
+        An open tree, or a closed chain: its passive joints are solved from the loops first
+        (:func:`gravsym.closed_chain.solve`) and gravity is projected to the actuated joints
+        by virtual work.
     base : bool, keyword-only
         Also compute the base parameters (:func:`gravsym.base_params.base_parameters`).
     seed : int, keyword-only
@@ -212,13 +243,13 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
               V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
     """
     desc = description
-    if desc.closures:
-        from .errors import UnsupportedError
+    if desc.is_closed:
+        from .closed_chain import solve
 
-        raise UnsupportedError(desc.source, "closed loops need gravsym.closed_chain (not in this version)")
+        desc = solve(desc)
     taken = {s.name for s in desc.symbols()} | {q.name for q in desc.coordinates()}
-    trig_defs, trig = _trig_symbols(desc, taken)
-    d = _Definitions(taken | {s.name for s, _ in trig_defs})
+    trig_defs, lin_defs, trig = _trig_symbols(desc, taken)
+    d = _Definitions(taken | {s.name for s, _ in trig_defs + lin_defs})
     n = len(desc.joints)
     parents = desc.parent_index()
     thetas = desc.joint_coordinates()
@@ -294,7 +325,7 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
         q=desc.coordinates(),
         pi=desc.parameters(),
         parameter_names=desc.parameter_names(),
-        definitions=tuple(trig_defs) + tuple(d.items),
+        definitions=tuple(trig_defs) + tuple(lin_defs) + tuple(d.items),
         tau=tau,
         Y=Y,
         trig=tuple(trig_defs),

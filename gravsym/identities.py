@@ -165,14 +165,23 @@ def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0)
     pi = sp.Matrix(model.pi)
     out = [_identity(model, "Y pi == tau_g (two recursions)", list(Y * pi - tau), method, seed)]
     tau_pe = tau_from_potential(model.description)
+    if any(j.dependent for j in model.description.joints):
+        # sin/cos of combined coordinates (closed chains, mimics) in those of each coordinate,
+        # as the model's own definitions have them
+        tau_pe = tau_pe.applyfunc(lambda e: sp.expand_trig(e))
     out.append(_identity(model, "tau_g == dV/dq (potential energy)", list(tau_pe - tau), method, seed))
     if model.base is not None and model.base.exact:
         K = sp.Matrix(model.base.K)
         Yb = sp.Matrix(model.Yb)
         exprs = []
-        for col in range(Y.shape[1]):
-            if col in model.base.indices:
-                continue
-            exprs += list(Y[:, col] - Yb * K[:, col])
+        if model.description.known_zeros:
+            # columns of parameters stated zero were left out: the identity holds for the
+            # description's parameters, Y_b K pi == Y pi
+            exprs = list(Yb * (K * pi) - tau)
+        else:
+            for col in range(Y.shape[1]):
+                if col in model.base.indices:
+                    continue
+                exprs += list(Y[:, col] - Yb * K[:, col])
         out.append(_identity(model, "Y_b beta == tau_g (base params)", exprs, method, seed))
     return out

@@ -14,9 +14,11 @@ Frames and conventions
 * Inertial parameters of a body are expressed in its body (joint) frame, in Pinocchio's order
   ``[m, mc_x, mc_y, mc_z, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``, where ``mc`` is the first moment
   (mass times centre of mass) and ``I`` is the rotational inertia about the frame origin.
-* Independent coordinates are the symbols ``q1 .. qN`` in joint order. A dependent joint (a URDF
-  ``mimic`` joint, or later a passive joint of a closed loop) carries its coordinate as an
-  expression of those symbols.
+* Independent (actuated) coordinates are the symbols ``q1 .. qN`` in joint order. A dependent
+  joint carries its coordinate as an expression of those symbols: a URDF ``mimic`` joint
+  (:class:`Mimic`), or a passive joint of a closed loop (``Joint.passive``), whose
+  ``coordinate`` is given by the description or solved from the :class:`LoopClosure` by
+  :func:`gravsym.closed_chain.solve`.
 """
 
 from __future__ import annotations
@@ -168,16 +170,38 @@ class Joint:
     lower: sp.Expr | None = None
     upper: sp.Expr | None = None
     mimic: Mimic | None = None
+    passive: bool = False
+    """A passive (not actuated) joint of a closed loop: no coordinate of its own."""
+    coordinate: sp.Expr | None = None
+    """For a passive joint, its coordinate as an expression of ``q1 .. qN`` (``None`` until
+    :func:`gravsym.closed_chain.solve` finds it from the loop closures)."""
+
+    @property
+    def dependent(self) -> bool:
+        """Whether the coordinate is a function of the independent ones (mimic or passive)."""
+        return self.mimic is not None or self.passive
 
 
 @dataclass(frozen=True)
 class LoopClosure:
-    """A kinematic loop cut at a joint (closed chains; solved by :mod:`gravsym.closed_chain`)."""
+    r"""A kinematic loop cut at a revolute joint (Khalil-Kleinfinger: the cut joint's two frames).
+
+    The loop is closed when frame ``a`` (on body ``body_a``, ``T_body_a_frame = frame_a``) and
+    frame ``b`` coincide up to a rotation about their common ``z`` axis (the cut joint's axis):
+
+    .. math:: p_{0a}(q) = p_{0b}(q), \qquad z_{0a}(q) \times z_{0b}(q) = 0.
+
+    ``branch`` (+1 or -1) picks the assembly mode where the closure has two (see
+    :func:`gravsym.closed_chain.solve`); ``None`` lets the solver pick the mode in which the
+    description, at all coordinates zero, is assembled.
+    """
 
     name: str
     body_a: str
+    frame_a: sp.ImmutableMatrix
     body_b: str
-    transform: sp.ImmutableMatrix
+    frame_b: sp.ImmutableMatrix
+    branch: int | None = None
 
 
 @dataclass(frozen=True)
@@ -198,6 +222,12 @@ class RobotDescription:
     closures: tuple[LoopClosure, ...] = ()
     tip_frames: tuple[tuple[str, str, sp.ImmutableMatrix], ...] = field(default=())
     """Named fixed frames ``(name, body, T_body_frame)`` kept for export (e.g. a DH tool frame)."""
+    known_zeros: bool = False
+    """Whether first moments written as exact zeros are known to be zero (the description's
+    modelling statement, e.g. "the centres of gravity lie on the link axes"): their regressor
+    columns then leave the base parameters. Off for CAD exports (URDF)."""
+    tool: str | None = None
+    """The tip frame whose origin is the robot's Cartesian point (for inverse kinematics)."""
 
     def __post_init__(self):
         names = [b.name for b in self.bodies]
@@ -221,8 +251,17 @@ class RobotDescription:
         for j in self.joints:
             if j.mimic is not None:
                 target = self.joint(j.mimic.joint)
-                if target.mimic is not None:
-                    raise DescriptionError(self.source, f"joint '{j.name}': mimics '{target.name}', itself a mimic joint")
+                if target.dependent:
+                    raise DescriptionError(self.source, f"joint '{j.name}': mimics '{target.name}', itself a dependent joint")
+            if j.mimic is not None and j.passive:
+                raise DescriptionError(self.source, f"joint '{j.name}': both mimic and passive")
+        bodies_set = set(names)
+        for c in self.closures:
+            for b in (c.body_a, c.body_b):
+                if b not in bodies_set:
+                    raise DescriptionError(self.source, f"loop '{c.name}': no body '{b}'")
+        if self.tool is not None and self.tool not in {t[0] for t in self.tip_frames}:
+            raise DescriptionError(self.source, f"tool frame '{self.tool}' is not a frame of the description")
 
     # -- structure ---------------------------------------------------------------------------
     def joint(self, name: str) -> Joint:
@@ -244,8 +283,8 @@ class RobotDescription:
 
     @property
     def independent_joints(self) -> tuple[Joint, ...]:
-        """Joints with their own coordinate (not mimic), in joint order."""
-        return tuple(j for j in self.joints if j.mimic is None)
+        """Joints with their own coordinate (neither mimic nor passive), in joint order."""
+        return tuple(j for j in self.joints if not j.dependent)
 
     @property
     def dof(self) -> int:
@@ -261,15 +300,39 @@ class RobotDescription:
         return tuple(sp.Symbol(f"q{i + 1}", real=True) for i in range(self.dof))
 
     def joint_coordinates(self) -> tuple[sp.Expr, ...]:
-        """Coordinate of every tree joint as an expression of ``q1 .. qN``."""
+        """Coordinate of every tree joint as an expression of ``q1 .. qN``.
+
+        Raises :class:`~gravsym.errors.UnsupportedError` for a passive joint whose coordinate
+        is not known yet (solve the loops first: :func:`gravsym.closed_chain.solve`).
+        """
         q = dict(zip(self.joint_names, self.coordinates()))
         out = []
         for j in self.joints:
-            if j.mimic is None:
+            if j.passive:
+                if j.coordinate is None:
+                    from .errors import UnsupportedError
+
+                    raise UnsupportedError(self.source, f"passive joint '{j.name}': its coordinate is not solved (gravsym.closed_chain.solve)")
+                out.append(j.coordinate)
+            elif j.mimic is None:
                 out.append(q[j.name])
             else:
                 out.append(j.mimic.multiplier * q[j.mimic.joint] + j.mimic.offset)
         return tuple(out)
+
+    @property
+    def is_closed(self) -> bool:
+        """Whether the description has loop closures or passive joints."""
+        return bool(self.closures) or any(j.passive for j in self.joints)
+
+    def frame(self, name: str) -> tuple[str, sp.ImmutableMatrix]:
+        """``(body, T_body_frame)`` of a tip frame or of a body frame (identity)."""
+        for n, b, t in self.tip_frames:
+            if n == name:
+                return b, t
+        if name in {b.name for b in self.bodies}:
+            return name, sp.ImmutableMatrix(sp.eye(4))
+        raise DescriptionError(self.source, f"no frame named '{name}'")
 
     def parent_index(self) -> tuple[int, ...]:
         """For joint ``k``, the index of the joint carrying its parent body, or -1 (root)."""
@@ -294,9 +357,7 @@ class RobotDescription:
                 out |= sp.sympify(a).free_symbols
         for p in self.parameters():
             out |= sp.sympify(p).free_symbols
-        for g in self.gravity:
-            out |= sp.sympify(g).free_symbols
-        return out
+        return out | self.geometry_symbols()
 
     def geometry_symbols(self) -> set[sp.Symbol]:
         """Free symbols entering the kinematics and gravity (not the inertial parameters)."""
@@ -305,6 +366,10 @@ class RobotDescription:
             out |= j.origin.free_symbols
             if j.mimic is not None:
                 out |= sp.sympify(j.mimic.multiplier).free_symbols | sp.sympify(j.mimic.offset).free_symbols
+            if j.coordinate is not None:
+                out |= sp.sympify(j.coordinate).free_symbols - set(self.coordinates())
+        for c in self.closures:
+            out |= c.frame_a.free_symbols | c.frame_b.free_symbols
         for g in self.gravity:
             out |= sp.sympify(g).free_symbols
         return out
@@ -372,12 +437,18 @@ def substitute(description: RobotDescription, values: dict) -> RobotDescription:
             lower=x(j.lower),
             upper=x(j.upper),
             mimic=None if j.mimic is None else Mimic(j.mimic.joint, x(j.mimic.multiplier), x(j.mimic.offset)),
+            coordinate=x(j.coordinate),
         )
         for j in description.joints
+    )
+    closures = tuple(
+        replace(c, frame_a=sp.ImmutableMatrix(c.frame_a.xreplace(values)), frame_b=sp.ImmutableMatrix(c.frame_b.xreplace(values)))
+        for c in description.closures
     )
     bodies = tuple(
         Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)))
         for b in description.bodies
     )
     tips = tuple((n, b, sp.ImmutableMatrix(t.xreplace(values))) for n, b, t in description.tip_frames)
-    return replace(description, joints=joints, bodies=bodies, gravity=tuple(x(g) for g in description.gravity), tip_frames=tips)
+    return replace(description, joints=joints, bodies=bodies, gravity=tuple(x(g) for g in description.gravity),
+                   tip_frames=tips, closures=closures)

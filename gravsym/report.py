@@ -48,7 +48,58 @@ def expanded_base_form(model: GravityModel):
     vals = _trig_only_expand(model, list(Yb))
     if sum(sp.count_ops(v) for v in vals) > EXPAND_LIMIT:
         return None
+    if any(j.dependent for j in model.description.joints):
+        vals = [_circle_reduce(model, v) for v in vals]
     return sp.Matrix(Yb.rows, Yb.cols, vals)
+
+
+def _circle_reduce(model: GravityModel, e):
+    """``e`` with every ``s_i^2`` replaced by ``1 - c_i^2`` (the normal form modulo the circle
+    relations, lex order with the sines first): closed chains' products of rotations leave
+    ``c_i^2 + s_i^2`` factors that this removes."""
+    pairs = []
+    for s, f in model.trig:
+        if f.func is sp.sin:
+            c = next(cs for cs, ce in model.trig if ce.func is sp.cos and ce.args[0] == f.args[0])
+            pairs.append((s, c))
+    if not pairs or e == 0:
+        return e
+    others = sorted(e.free_symbols - {v for p in pairs for v in p}, key=lambda x: x.name)
+    gens = [s for s, _ in pairs] + [c for _, c in pairs] + others
+    _, r = sp.reduced(e, [s ** 2 + c ** 2 - 1 for s, c in pairs], *gens, order="lex")
+    return sp.expand(r)
+
+
+def gravity_scale(model: GravityModel):
+    """The gravity magnitude ``G`` when gravity lies along one base axis (else ``None``):
+    papers print ``tau = Y_b(q)/G * p`` with ``p = G beta`` in N m."""
+    nz = [g for g in model.description.gravity if g != 0]
+    if len(nz) != 1:
+        return None
+    return -nz[0] if sp.sympify(nz[0]).could_extract_minus_sign() else nz[0]
+
+
+def equations_text(model: GravityModel) -> str | None:
+    """``tau_i`` in ``s_i, c_i`` and the gravity-scaled base parameters ``p_k = G beta_k``
+    with their values, as plain text (the form papers print), or ``None`` when too large."""
+    Yb = expanded_base_form(model)
+    if Yb is None:
+        return None
+    G = gravity_scale(model)
+    scale = G if G is not None else sp.Integer(1)
+    name = "p" if G is not None else "beta"
+    ps = [sp.Symbol(f"{name}{k + 1}") for k in range(model.base.count)]
+    lines = ["gravity torque, with s_i = sin(q_i), c_i = cos(q_i)"
+             + (f" and p_k = {sp.sstr(G)}*beta_k (N m):" if G is not None else ":")]
+    for i in range(Yb.rows):
+        terms = [sp.expand(Yb[i, k] / scale) * ps[k] for k in range(Yb.cols) if Yb[i, k] != 0]
+        e = sp.Add(*terms) if terms else sp.Integer(0)
+        lines.append(f"  tau{i + 1} = {sp.sstr(e, order='lex')}")
+    lines.append("base parameters" + (f" (p_k = {sp.sstr(G)}*beta_k):" if G is not None else ":"))
+    for k in range(model.base.count):
+        val = sp.expand(model.base.beta[k] * scale)
+        lines.append(f"  {ps[k]} = {sp.sstr(val, order='lex')}    [{model.base.names[k]} = {sp.sstr(grouping(model, k))}]")
+    return "\n".join(lines)
 
 
 def _beta_symbols(model: GravityModel):
@@ -183,4 +234,4 @@ def model_markdown(model: GravityModel) -> str:
     return "\n".join(out) + "\n"
 
 
-__all__ = ["model_dict", "model_json", "model_markdown", "model_latex", "SIGN_CONVENTION", "UNITS"]
+__all__ = ["model_dict", "model_json", "model_markdown", "model_latex", "equations_text", "gravity_scale", "SIGN_CONVENTION", "UNITS"]

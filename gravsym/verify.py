@@ -110,7 +110,9 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
     else:
         from .io import write_urdf
 
-        pm = pin.buildModelFromXML(write_urdf(desc))
+        from .closed_chain import spanning_tree
+
+        pm = pin.buildModelFromXML(write_urdf(spanning_tree(desc) if desc.is_closed else desc))
     if values or not (from_source and src.endswith(".urdf")):
         # Pinocchio's inertias from our (substituted) parameters; geometry stays Pinocchio's.
         for body, j in zip(desc.moving_bodies, desc.joints):
@@ -146,7 +148,12 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
     vals = [float(values[s]) for s in syms]
     data = pm.createData()
     theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
-    J = np.array(coordinate_jacobian(desc).subs(values).evalf(), dtype=float)
+    Jsym = coordinate_jacobian(desc).subs(values)
+    if Jsym.free_symbols:  # a nonlinear closure: the Jacobian depends on q
+        Jf = sp.lambdify([list(model.q)], Jsym, modules="numpy")
+    else:
+        J = np.array(Jsym.evalf(), dtype=float)
+        Jf = None
     ids = [pm.getJointId(j.name) for j in desc.joints]
     vidx = [pm.joints[i].idx_v for i in ids]
     cols = np.concatenate([np.arange(10 * (i - 1), 10 * i) for i in ids]) if ids else np.zeros(0, int)
@@ -155,6 +162,8 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
     zero = np.zeros(pm.nv)
     for s, q in enumerate(Q):
         th = np.array(np.broadcast_arrays(*theta(list(q), vals)), dtype=float).ravel()
+        if Jf is not None:
+            J = np.array(Jf(list(q)), dtype=float)
         qp = _pin_configuration(pm, desc, th)
         tau[s] = J.T @ np.asarray(pin.computeGeneralizedGravity(pm, data, qp)).reshape(pm.nv)[vidx]
         if regressor:
@@ -177,7 +186,8 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
     tau = f_tau(Q, vals)[..., 0]
     Y = f_Y(Q, vals)
     tau_p, Y_p = pinocchio_at(model, pm, Q, values, regressor=True)
-    checks = [
+    checks = _closure_checks(model, pm, Q, values) if desc.closures else []
+    checks += [
         _numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
         _numeric_check("Y vs Pinocchio regressor", Y, Y_p, tol, samples),
     ]
@@ -190,6 +200,44 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
             check = replace(check, detail=check.detail + "; grouping numeric, not exact")
         checks.append(check)
     return checks
+
+
+def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> list[Check]:
+    """Each loop: the residual with the solved coordinates vanishes (exactly, or at 50 digits),
+    and Pinocchio's forward kinematics of the spanning tree puts the two cut frames together."""
+    import pinocchio as pin
+
+    from .closed_chain import check_closures
+
+    desc = model.description
+    out = []
+    for c in check_closures(desc):
+        out.append(Check(f"loop '{c.name}' closes ({c.method})", c.passed, c.max_residual if c.method == "numeric" else None,
+                         None, 1e-40 if c.method == "numeric" else None, c.detail))
+    syms = list(values)
+    vals = [float(values[s]) for s in syms]
+    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    data = pm.createData()
+    frames = {}
+    for c in desc.closures:
+        for body, T in ((c.body_a, c.frame_a), (c.body_b, c.frame_b)):
+            frames[(body, T)] = (pm.getJointId(desc.joints[[j.child for j in desc.joints].index(body)].name),
+                                 np.array(sp.Matrix(T).xreplace(values).evalf(), dtype=float))
+    worst = {c.name: 0.0 for c in desc.closures}
+    for q in Q:
+        th = np.array(np.broadcast_arrays(*theta(list(q), vals)), dtype=float).ravel()
+        pin.forwardKinematics(pm, data, _pin_configuration(pm, desc, th))
+        for c in desc.closures:
+            pos = []
+            for key in ((c.body_a, c.frame_a), (c.body_b, c.frame_b)):
+                jid, T = frames[key]
+                M = data.oMi[jid]
+                pos.append((M.rotation @ T[:3, 3] + M.translation, M.rotation @ T[:3, 2]))
+            err = max(np.abs(pos[0][0] - pos[1][0]).max(), np.abs(np.cross(pos[0][1], pos[1][1])).max())
+            worst[c.name] = max(worst[c.name], float(err))
+    for name, err in worst.items():
+        out.append(Check(f"loop '{name}' closes in Pinocchio", bool(err <= 1e-12), err, None, 1e-12, f"{len(Q)} samples, m and rad"))
+    return out
 
 
 def _numeric_check(name: str, ours: np.ndarray, ref: np.ndarray, tol: float, samples: int) -> Check:

@@ -297,9 +297,9 @@ def test_unparseable_string(tmp_path):
     assert "link[2] (j = 2): column 'theta': cannot read 'pi/'" in msg
 
 
-def test_passive_joint_unsupported(tmp_path):
-    msg = _error(tmp_path, two_rows(mu=0), exc=UnsupportedError)
-    assert "link[2] (j = 2): passive joint (mu = 0)" in msg and "closed loops" in msg
+def test_passive_joint_without_loop(tmp_path):
+    msg = _error(tmp_path, two_rows(mu=0))
+    assert "link[2] (j = 2): passive joint (mu = 0) with neither a 'coordinate' nor a [[loop]]" in msg
 
 
 def test_inertia_not_positive(tmp_path):

@@ -66,7 +66,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError, UnsupportedError
-from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, RobotDescription, hash_source
+from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure, RobotDescription, hash_source
 from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
 
 __all__ = ["load_table"]
@@ -80,13 +80,15 @@ _REQUIRED = {
     "dh": ("j", "sigma", "mu", "a", "alpha", "d", "theta"),
 }
 _OPTIONAL = {
-    "mdh": ("name", "body", "limits", "inertial"),
-    "dh": ("parent", "name", "body", "limits", "inertial"),
+    "mdh": ("name", "body", "limits", "inertial", "coordinate"),
+    "dh": ("parent", "name", "body", "limits", "inertial", "coordinate"),
 }
 _ANGLES = {"alpha", "theta", "gamma"}
 _INERTIAL_KEYS = ("mass", "com", "inertia")
-_ROBOT_KEYS = ("name", "convention", "gravity")
-_TOP_KEYS = ("robot", "constants", "link")
+_ROBOT_KEYS = ("name", "convention", "gravity", "known_zeros", "tool")
+_TOP_KEYS = ("robot", "constants", "link", "loop")
+_LOOP_KEYS = ("name", "frames", "branch")
+_ROW_VAR = re.compile(r"^q([0-9]+)$")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z_0-9]*$")
 _RESERVED = re.compile(r"^(q|" + "|".join(KHALIL_NAMES) + r")[0-9]+$")
 _DEFAULT_GRAVITY = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100))
@@ -162,7 +164,7 @@ class _Builder:
         doc = self.doc
         for key in doc:
             if key not in _TOP_KEYS:
-                self.fail(f"unknown top-level key '{key}' (expected [robot], [constants], [[link]])")
+                self.fail(f"unknown top-level key '{key}' (expected [robot], [constants], [[link]], [[loop]])")
         robot = doc.get("robot")
         if not isinstance(robot, dict):
             self.fail("missing table [robot]")
@@ -187,11 +189,26 @@ class _Builder:
                 self.fail(f"[robot]: gravity must be a list of 3 numbers, got {g!r}")
             gravity = tuple(self.value(v, f"[robot]: gravity[{i}]") for i, v in enumerate(g))
 
+        known_zeros = robot.get("known_zeros", False)
+        if not isinstance(known_zeros, bool):
+            self.fail(f"[robot]: known_zeros must be true or false, got {known_zeros!r}")
+        tool = robot.get("tool")
+        if tool is not None and (not isinstance(tool, str) or not tool.strip()):
+            self.fail(f"[robot]: tool must be a frame name, got {tool!r}")
+
         rows = doc.get("link")
         if not isinstance(rows, list) or not rows:
             self.fail("no [[link]] rows")
         rows = [self.read_row(k, row, convention) for k, row in enumerate(rows, start=1)]
-        return self.assemble(name, convention, rows, gravity)
+        loops = doc.get("loop", [])
+        if not isinstance(loops, list):
+            self.fail("[[loop]] must be an array of tables")
+        desc = self.assemble(name, convention, rows, gravity, loops)
+        if tool is not None and tool not in {t[0] for t in desc.tip_frames}:
+            self.fail(f"[robot]: tool '{tool}' is not the name of a fixed row's frame")
+        from dataclasses import replace
+
+        return replace(desc, known_zeros=known_zeros, tool=tool)
 
     def read_constants(self, table) -> dict[sp.Symbol, sp.Expr]:
         if not isinstance(table, dict):
@@ -264,8 +281,8 @@ class _Builder:
         mu = self.integer(row["mu"], f"{label}: column 'mu'")
         if mu not in (0, 1):
             self.fail(f"{label}: column 'mu' = {mu}, expected 1 (actuated) or 0 (passive)")
-        if mu == 0 and sigma != 2:
-            raise UnsupportedError(self.where, f"{label}: passive joint (mu = 0): closed loops are not supported yet")
+        if "coordinate" in row and (mu != 0 or sigma == 2):
+            self.fail(f"{label}: column 'coordinate' is only for passive moving rows (mu = 0, sigma 0 or 1)")
 
         if convention == "mdh":
             ante_col = "a"
@@ -279,7 +296,8 @@ class _Builder:
         cols = ("gamma", "b", "alpha", "d", "theta", "r") if convention == "mdh" else ("a", "alpha", "d", "theta")
         geo = {c: self.value(row[c], f"{label}: column '{c}'", angle=c in _ANGLES) for c in cols}
 
-        out = {"j": j, "label": label, "sigma": sigma, "ante": ante, "geo": geo}
+        out = {"j": j, "label": label, "sigma": sigma, "ante": ante, "geo": geo, "mu": mu,
+               "coordinate": row.get("coordinate")}
         if sigma == 2:
             for key in ("body", "limits"):
                 if key in row:
@@ -339,7 +357,20 @@ class _Builder:
         return [self.value(x, f"{what}[{i}]") for i, x in enumerate(v)]
 
     # -- assembly ----------------------------------------------------------------------------
-    def assemble(self, name: str, convention: str, rows: list[dict], gravity) -> RobotDescription:
+    def coordinate(self, v, label: str, rows: list[dict]) -> sp.Expr:
+        """A passive row's coordinate: an expression of the row variables ``q<j>``."""
+        what = f"{label}: column 'coordinate'"
+        if isinstance(v, bool) or not isinstance(v, (str, int, float)):
+            self.fail(f"{what}: expected an expression string such as \"q3 - q2\", got {v!r}")
+        try:
+            e = exact_number(_scalar(v, self.where, what), self.where, what)
+        except ZeroDivisionError:
+            self.fail(f"{what}: division by zero")
+        if self.constants and e.free_symbols:
+            e = exact_number(e.subs(self.constants), self.where, what)
+        return e
+
+    def assemble(self, name: str, convention: str, rows: list[dict], gravity, loops=()) -> RobotDescription:
         # frame[j] = (body carrying DH/MDH frame j, T_body_framej)
         frame: dict[int, tuple[str, sp.Matrix]] = {0: (ROOT, sp.eye(4))}
         inertials: dict[str, Inertial] = {ROOT: Inertial.zero()}
@@ -348,6 +379,7 @@ class _Builder:
         referenced = {r["ante"] for r in rows}
         links = {ROOT: "the root body"}
         jnames: dict[str, str] = {}
+        row_joint: dict[int, int] = {}
 
         def claim_link(link: str, label: str):
             if link in links:
@@ -371,6 +403,7 @@ class _Builder:
                 self.fail(f"{label}: joint name '{r['name']}' already used by {jnames[r['name']]}")
             jnames[r["name"]] = label
             lo, up = r["limits"]
+            row_joint[j] = len(joints)
             joints.append(Joint(
                 name=r["name"],
                 kind=JointKind.PRISMATIC if sigma == 1 else JointKind.REVOLUTE,
@@ -380,6 +413,7 @@ class _Builder:
                 axis=(sp.Integer(0), sp.Integer(0), sp.Integer(1)),
                 lower=lo,
                 upper=up,
+                passive=r["mu"] == 0,
             ))
             frame[j] = (body, post)
             inertials[body] = r["inertial"].transformed(post) if convention == "dh" else r["inertial"]
@@ -389,8 +423,12 @@ class _Builder:
                 tips.append((tip, body, sp.ImmutableMatrix(post)))
         if not joints:
             self.fail("no moving joint (every row has sigma = 2)")
+        joints = self.passive_coordinates(rows, joints, row_joint)
+        closures = tuple(self.loop(k, lp, rows, frame) for k, lp in enumerate(loops, start=1))
+        self.check_passive(rows, joints, row_joint, closures)
         bodies = (Body(ROOT, inertials[ROOT]),) + tuple(Body(jt.child, inertials[jt.child]) for jt in joints)
         return RobotDescription(
+            closures=closures,
             name=name,
             root=ROOT,
             bodies=bodies,
@@ -400,6 +438,83 @@ class _Builder:
             source_hash=self.source_hash,
             tip_frames=tuple(tips),
         )
+
+
+    def passive_coordinates(self, rows, joints, row_joint) -> list[Joint]:
+        """Explicit passive coordinates, with the row variables ``q<j>`` turned into ``q1 .. qN``."""
+        from dataclasses import replace
+
+        actuated = [r["j"] for r in rows if r["sigma"] != 2 and r["mu"] == 1]
+        if not actuated:
+            self.fail("no actuated joint (every moving row has mu = 0)")
+        coord = {j: sp.Symbol(f"q{i}", real=True) for i, j in enumerate(actuated, start=1)}
+        row_of = {r["j"]: r for r in rows}
+        out = list(joints)
+        for r in rows:
+            if r["sigma"] == 2 or r["mu"] == 1 or r["coordinate"] is None:
+                continue
+            e = self.coordinate(r["coordinate"], r["label"], rows)
+            subs = {}
+            for s in e.free_symbols:
+                m = _ROW_VAR.match(s.name)
+                if not m:
+                    self.fail(f"{r['label']}: column 'coordinate': unknown symbol '{s.name}' (use the row variables q<j> and [constants])")
+                jj = int(m.group(1))
+                if jj in coord:
+                    subs[s] = coord[jj]
+                elif jj in row_of and row_of[jj]["mu"] == 0 and row_of[jj]["sigma"] != 2 and jj < r["j"] and out[row_joint[jj]].coordinate is not None:
+                    subs[s] = out[row_joint[jj]].coordinate
+                else:
+                    self.fail(f"{r['label']}: column 'coordinate': q{jj} is not an actuated row or an earlier passive row with a coordinate")
+            k = row_joint[r["j"]]
+            out[k] = replace(out[k], coordinate=sp.expand(e.xreplace(subs)))
+        return out
+
+    def check_passive(self, rows, joints, row_joint, closures):
+        """Every passive joint without a coordinate must lie on a loop."""
+        by_child = {jt.child: jt for jt in joints}
+
+        def path(body):
+            out = set()
+            while body in by_child:
+                out.add(by_child[body].name)
+                body = by_child[body].parent
+            return out
+
+        on_loop = set()
+        for c in closures:
+            pa, pb = path(c.body_a), path(c.body_b)
+            on_loop |= pa ^ pb
+        for r in rows:
+            jt = joints[row_joint[r["j"]]] if r["j"] in row_joint else None
+            if jt is not None and jt.passive and jt.coordinate is None and jt.name not in on_loop:
+                self.fail(f"{r['label']}: passive joint (mu = 0) with neither a 'coordinate' nor a [[loop]] through it")
+
+    def loop(self, k: int, lp, rows, frame) -> LoopClosure:
+        label = f"loop[{k}]"
+        if not isinstance(lp, dict):
+            self.fail(f"{label}: expected a table")
+        for key in lp:
+            if key not in _LOOP_KEYS:
+                self.fail(f"{label}: unknown key '{key}' (expected {', '.join(_LOOP_KEYS)})")
+        name = lp.get("name", f"loop{k}")
+        if not isinstance(name, str) or not name.strip():
+            self.fail(f"{label}: name must be a non-empty string")
+        fr = lp.get("frames")
+        if not isinstance(fr, list) or len(fr) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) for x in fr):
+            self.fail(f"{label} ('{name}'): frames must be two row indices [j_a, j_b], got {fr!r}")
+        for x in fr:
+            if x not in frame or x == 0:
+                self.fail(f"{label} ('{name}'): frames: {x} is not a row (1..{len(rows)})")
+        if fr[0] == fr[1]:
+            self.fail(f"{label} ('{name}'): the two frames are the same row")
+        branch = lp.get("branch")
+        if branch is not None and branch not in (1, -1):
+            self.fail(f"{label} ('{name}'): branch must be 1 or -1, got {branch!r}")
+        (ba, ta), (bb, tb) = frame[fr[0]], frame[fr[1]]
+        if ba == bb:
+            self.fail(f"{label} ('{name}'): both frames are on body '{ba}': that is no loop")
+        return LoopClosure(name=name, body_a=ba, frame_a=sp.ImmutableMatrix(ta), body_b=bb, frame_b=sp.ImmutableMatrix(tb), branch=branch)
 
 
 def _scalar(v, where: str, what: str):

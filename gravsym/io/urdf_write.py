@@ -83,8 +83,10 @@ def write_urdf(description: RobotDescription, path=None) -> str:
     where = description.source or description.name
     _refuse_symbols(description, where)
     if description.closures:
-        log.warning("%s: %d loop closure(s) not representable in URDF; writing the open tree",
-                    where, len(description.closures))
+        # URDF has no loops: the spanning tree is written, every passive joint a plain joint
+        # (Pinocchio's model of it is what closed-chain checks combine with the closure Jacobian)
+        log.info("%s: %d loop closure(s) not representable in URDF; writing the spanning tree",
+                 where, len(description.closures))
 
     root, *moving = description.bodies
     root_inertial = None if all(sp.sympify(v) == 0 for v in root.inertial.params()) else _inertial(root, where)
