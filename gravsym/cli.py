@@ -49,6 +49,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type (default double)")
     s.add_argument("--prefix", help="C identifier prefixing functions and macros (default: the robot's name)")
+    s.add_argument("--beta", metavar="ESTIMATES", help="build in identified base parameters (the JSON of 'gravsym identify -o')")
+
+    s = sub.add_parser("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
+    _robot_args(s)
+    s.add_argument("-o", "--output", help="CSV file (default <name>_measurements.csv)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--friction", type=_nonnegative_float, default=0.05, help="static (Coulomb) friction level per joint, N m (default 0.05)")
+    s.add_argument("--noise", type=_nonnegative_float, default=0.02, help="torque sensor noise, standard deviation, N m (default 0.02)")
+    s.add_argument("--outliers", type=_fraction, default=0.0, help="fraction of points with a gross error (default 0)")
+    s.add_argument("--count", type=_positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
+
+    s = sub.add_parser("identify", help="fit the base parameters to measured static torques (CSV)")
+    _robot_args(s)
+    s.add_argument("data", help="CSV: q1..qN (or joint names, or x,y,z for a robot with a tool frame) and tau1..tauN")
+    s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the estimates (JSON) for 'gravsym export-c --beta'")
+    s.add_argument("--loss", choices=["linear", "huber", "soft_l1", "cauchy"], default="linear", help="least-squares loss (default linear; the others are robust to outliers)")
+    s.add_argument("--f-scale", type=_positive_float, help="residual scale of a robust loss, N m (default 1.4826 MAD of the linear fit)")
+    s.add_argument("--plot", metavar="PNG", help="plot measured against model torques (needs matplotlib)")
+    s.add_argument("--plot-start", type=_nonnegative_int, default=0, help="first plotted point (default 0)")
+    s.add_argument("--plot-count", type=_positive_int, default=2000, help="plotted consecutive points (default 2000)")
 
     s = sub.add_parser("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     _robot_args(s)
@@ -72,6 +92,35 @@ def _positive_int(s: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
     if v <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return v
+
+
+def _nonnegative_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}")
+    return v
+
+
+def _nonnegative_float(s: str) -> float:
+    import math
+
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {s!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {s!r}")
+    return v
+
+
+def _fraction(s: str) -> float:
+    v = _nonnegative_float(s)
+    if v >= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1), got {s!r}")
     return v
 
 
@@ -135,10 +184,21 @@ def cmd_generate(args) -> int:
     prefix = args.prefix  # None: each builder takes the robot's name
     out = args.output or f"generated/{d.name}"
     files = {f"{d.name}_model.json": model_json(m), f"{d.name}_model.md": model_markdown(m)}
-    files.update(c_header(m, real=args.real, prefix=prefix))
-    files.update(numpy_module(m, prefix=prefix))
+    from .codegen.routine import check_numeric_geometry
+    from .errors import UnsupportedError
+
+    try:
+        check_numeric_geometry(m)
+        skipped = None
+    except UnsupportedError as exc:
+        skipped = str(exc)
+    if skipped is None:
+        files.update(c_header(m, real=args.real, prefix=prefix))
+        files.update(numpy_module(m, prefix=prefix))
     for path in write(out, files):
         print(f"wrote {path}")
+    if skipped is not None:
+        print(f"no C or NumPy code: {skipped}")
     eq = equations_text(m)
     if eq is not None and m.dof <= EQUATIONS_MAX_DOF:
         print(eq)
@@ -153,9 +213,69 @@ def cmd_export_c(args) -> int:
     if args.prefix is not None:
         check_prefix(args.prefix)  # before any derivation work
     m = derive(_load(args))
-    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix)):
+    note = None
+    if args.beta:
+        from .identify import read_estimates, with_base_values
+
+        m = with_base_values(m, read_estimates(args.beta, m))
+        note = f"base parameters identified ({args.beta.replace(chr(92), '/').split('/')[-1]})"
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note)):
         print(f"wrote {path}")
     return 0
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from .codegen import write
+    from .gravity import derive
+    from .identify import numeric_variant
+    from .simulate import simulate, to_csv
+
+    d0 = _load(args)
+    d = numeric_variant(d0)
+    if d is not d0:
+        print(f"using the numeric variant {d.source}")
+    m = derive(d)
+    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers, count=args.count)
+    note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
+            f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
+            f"{sim.outliers} outliers, seed {args.seed}")
+    out = args.output or f"{d0.name}_measurements.csv"
+    from pathlib import Path
+
+    p = Path(out)
+    write(p.parent if str(p.parent) else ".", {p.name: to_csv(sim, m, header_note=note)})
+    t1 = sim.tau_true[:, 0]
+    print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
+    print(f"tau1 over the points (model, without friction and noise): mean {t1.mean():.3f} N m, max |tau1| {np.abs(t1).max():.3f} N m")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    from .gravity import derive
+    from .identify import identify, numeric_variant, plot_fit, read_measurements, write_estimates
+
+    d0 = _load(args)
+    d = numeric_variant(d0)
+    m = derive(d)
+    meas = read_measurements(args.data, m)
+    res = identify(m, meas.Q, meas.tau, loss=args.loss, f_scale=args.f_scale, where=args.data)
+    known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
+    print(res.table(m.base.beta if known else None))
+    if args.output:
+        print(f"wrote {write_estimates(res, m, args.output, data=args.data)}")
+    if args.plot:
+        path = plot_fit(meas.tau, res.predicted, args.plot, start=args.plot_start, count=args.plot_count,
+                        title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")
+        print(f"wrote {path}")
+    return 0
+
+
+def sp_is_number(v) -> bool:
+    import sympy as sp
+
+    return sp.sympify(v).is_number
 
 
 def cmd_export_numpy(args) -> int:
@@ -194,7 +314,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
     try:
-        commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c, "export-numpy": cmd_export_numpy}
+        commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
+                    "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify}
         return commands[args.command](args)
     except GravsymError as exc:
         print(f"gravsym: error: {exc}", file=sys.stderr)

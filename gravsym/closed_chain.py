@@ -318,9 +318,11 @@ def _pick_branch(loop: _Loop, by_branch: dict[int, dict[int, sp.Expr]]) -> int:
                 break
         if ok:
             fits.append(br)
-    if len(fits) != 1:
-        why = "in both assembly modes" if len(fits) == 2 else "in neither assembly mode"
-        raise DescriptionError(d.source, f"loop '{loop.c.name}': the description at q = 0 is assembled {why}; "
+    if not fits:
+        raise DescriptionError(d.source, f"loop '{loop.c.name}' does not close: at q = 0 (the configuration the table is drawn in) "
+                                         "its two cut frames do not coincide in either assembly mode; check the lengths and offsets")
+    if len(fits) == 2:
+        raise DescriptionError(d.source, f"loop '{loop.c.name}': q = 0 is a singular configuration (both assembly modes meet); "
                                          "give branch = 1 or -1 in the loop")
     return fits[0]
 

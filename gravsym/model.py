@@ -228,6 +228,9 @@ class RobotDescription:
     columns then leave the base parameters. Off for CAD exports (URDF)."""
     tool: str | None = None
     """The tip frame whose origin is the robot's Cartesian point (for inverse kinematics)."""
+    workspace: tuple | None = None
+    """``(((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), step)``: the grid of tool positions where
+    the device is measured (m), used by ``gravsym simulate``."""
 
     def __post_init__(self):
         names = [b.name for b in self.bodies]

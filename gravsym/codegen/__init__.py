@@ -11,7 +11,7 @@ from ..errors import OutputError
 __all__ = ["write"]
 
 
-def write(directory, files: dict[str, str]) -> list[Path]:
+def write(directory, files: dict[str, str | bytes]) -> list[Path]:
     """Write ``files`` into ``directory`` atomically: every file goes to a temporary file first,
     then all are renamed into place; on any error the temporaries are removed and nothing
     is left half-written.
@@ -35,8 +35,13 @@ def write(directory, files: dict[str, str]) -> list[Path]:
                 raise OutputError(str(d), f"refusing to write file name {name!r}")
             fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{name}.", suffix=".tmp")
             temps.append((tmp, d / name))
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(files[name])
+            content = files[name]
+            if isinstance(content, bytes):
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(content)
+            else:
+                with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                    fh.write(content)
         for tmp, final in temps:
             os.replace(tmp, final)
     except OSError as exc:

@@ -104,7 +104,7 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None) -> dict[str, str]:
+def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
 
     Parameters
@@ -113,6 +113,9 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         The real type of every argument and temporary.
     prefix : str, keyword-only
         C identifier prefixing every function and macro (default: the robot's name).
+    parameters_note : str, keyword-only
+        Where the built-in parameters come from, when not the description (identified ones,
+        :func:`gravsym.identify.with_base_values`); written into the header's comment.
     """
     if real not in REALS:
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
@@ -135,6 +138,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     ]
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
         out.append(f" *   [{i}] {j.name}: q in {u}, tau in {tu}")
+    if parameters_note:
+        out.append(f" * Built-in parameters: {parameters_note}.")
     out.append(" * Base parameters beta[k] and their exact grouping (parameters in the body frames):")
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
         grp = grouping(model, k)

@@ -99,6 +99,18 @@ def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) 
     return Routine(name, tuple(inputs), output, trig, tuple(repl), tuple(reduced), tuple(shape))
 
 
+def check_numeric_geometry(model: GravityModel) -> None:
+    """Generated code computes with numbers: lengths, angles and gravity must have values
+    (inertial parameters may stay symbolic: then only ``gravity_beta`` and the regressor are
+    written). Raises :class:`~gravsym.errors.UnsupportedError` naming the symbols."""
+    from ..errors import UnsupportedError
+
+    geo = sorted(s.name for s in model.description.geometry_symbols())
+    if geo:
+        raise UnsupportedError(model.description.source, f"generated code needs numbers for the geometry and gravity symbols ({', '.join(geo)}): "
+                                                         "give them values in [constants] (or use the numeric variant)")
+
+
 def routines(model: GravityModel) -> dict[str, Routine]:
     """The three routines of the generated code.
 
@@ -108,6 +120,7 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     """
     if model.base is None:
         raise ValueError("code generation needs the base parameters (derive(..., base=True))")
+    check_numeric_geometry(model)
     q = tuple(model.q)
     beta = beta_symbols(model)
     N, B = model.dof, model.base.count

@@ -85,7 +85,7 @@ _OPTIONAL = {
 }
 _ANGLES = {"alpha", "theta", "gamma"}
 _INERTIAL_KEYS = ("mass", "com", "inertia")
-_ROBOT_KEYS = ("name", "convention", "gravity", "known_zeros", "tool")
+_ROBOT_KEYS = ("name", "convention", "gravity", "known_zeros", "tool", "workspace")
 _TOP_KEYS = ("robot", "constants", "link", "loop")
 _LOOP_KEYS = ("name", "frames", "branch")
 _ROW_VAR = re.compile(r"^q([0-9]+)$")
@@ -206,9 +206,34 @@ class _Builder:
         desc = self.assemble(name, convention, rows, gravity, loops)
         if tool is not None and tool not in {t[0] for t in desc.tip_frames}:
             self.fail(f"[robot]: tool '{tool}' is not the name of a fixed row's frame")
+        workspace = self.workspace(robot.get("workspace"), tool)
         from dataclasses import replace
 
-        return replace(desc, known_zeros=known_zeros, tool=tool)
+        return replace(desc, known_zeros=known_zeros, tool=tool, workspace=workspace)
+
+    def workspace(self, v, tool):
+        """``[robot] workspace = { x = [lo, hi], y = [lo, hi], z = [lo, hi], step = s }``: the
+        Cartesian grid of the tool point where the device is measured (m)."""
+        if v is None:
+            return None
+        what = "[robot]: workspace"
+        if tool is None:
+            self.fail(f"{what} needs a tool frame ([robot] tool)")
+        if not isinstance(v, dict) or set(v) != {"x", "y", "z", "step"}:
+            self.fail(f"{what}: expected {{ x = [lo, hi], y = [lo, hi], z = [lo, hi], step = s }}, got {v!r}")
+        out = []
+        for ax in ("x", "y", "z"):
+            r = v[ax]
+            if not isinstance(r, list) or len(r) != 2:
+                self.fail(f"{what}: {ax} must be [lo, hi], got {r!r}")
+            lo, hi = (float(self.value(x, f"{what}: {ax}")) for x in r)
+            if not lo <= hi:
+                self.fail(f"{what}: {ax}: lower {lo} > upper {hi}")
+            out.append((lo, hi))
+        step = float(self.value(v["step"], f"{what}: step"))
+        if not step > 0:
+            self.fail(f"{what}: step must be positive, got {step}")
+        return (tuple(out), step)
 
     def read_constants(self, table) -> dict[sp.Symbol, sp.Expr]:
         if not isinstance(table, dict):

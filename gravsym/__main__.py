@@ -1,0 +1,7 @@
+"""``python -m gravsym`` is the ``gravsym`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

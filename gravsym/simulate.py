@@ -1,0 +1,85 @@
+"""Simulated static torque measurements, to test identification on data with a known answer.
+
+At every measurement point the "measured" torque is
+
+.. math:: \\tau_m = \\tau_g(q) + f + n, \\qquad f_i \\sim U(-F_c, F_c), \\quad n_i \\sim N(0, \\sigma^2),
+
+with :math:`\\tau_g` from the description's own (numeric) parameters: ``f`` is the static
+(stiction) friction a hold-still measurement leaves, anywhere within the Coulomb level
+``F_c`` of each joint, and ``n`` the torque sensor's noise. A fraction of the points can be
+made outliers (an extra error of ``outlier_size`` times the largest torque, random sign), to
+exercise the robust losses. Everything is seeded by a :class:`numpy.random.Generator`.
+
+The points are the description's measured workspace grid (``[robot] workspace``: the tool
+point on a Cartesian grid, as the HomeRehab paper measured, written as ``x, y, z``) or, for a
+robot without one, random configurations inside the joint limits (written as ``q1 .. qN``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base_params import random_configurations
+from .gravity import GravityModel
+from .numeric import compile_matrix
+
+__all__ = ["Simulation", "workspace_grid", "simulate", "to_csv"]
+
+
+@dataclass(frozen=True)
+class Simulation:
+    Q: np.ndarray
+    points: np.ndarray | None
+    tau_true: np.ndarray
+    tau: np.ndarray
+    friction: float
+    noise: float
+    outliers: int
+
+
+def workspace_grid(description) -> np.ndarray:
+    """The tool positions of ``[robot] workspace``, x slowest, z fastest, ``(M, 3)``."""
+    (xr, yr, zr), step = description.workspace
+    axes = [lo + step * np.arange(int(round((hi - lo) / step)) + 1) for lo, hi in (xr, yr, zr)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+
+
+def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float = 0.05, noise: float = 0.02,
+             outlier_fraction: float = 0.0, outlier_size: float = 0.5, count: int = 2000) -> Simulation:
+    """Measurements of ``model`` (numeric parameters) on its workspace grid or at ``count``
+    random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic)."""
+    d = model.description
+    if d.workspace is not None:
+        from .ik import inverse
+
+        points = workspace_grid(d)
+        Q = inverse(d, points)
+    else:
+        points = None
+        Q = random_configurations(model, count, rng, within_limits=True)
+    f = compile_matrix(model.definitions, model.tau, model.q)
+    tau_true = np.asarray(f(Q), dtype=float).reshape(len(Q), model.dof)
+    tau = tau_true + rng.uniform(-friction, friction, tau_true.shape) + rng.normal(0.0, noise, tau_true.shape)
+    n_out = int(round(outlier_fraction * len(Q)))
+    if n_out:
+        idx = rng.choice(len(Q), n_out, replace=False)
+        j = rng.integers(0, model.dof, n_out)
+        tau[idx, j] += rng.choice([-1.0, 1.0], n_out) * outlier_size * np.abs(tau_true).max()
+    return Simulation(Q, points, tau_true, tau, friction, noise, n_out)
+
+
+def to_csv(sim: Simulation, model: GravityModel, *, header_note: str = "") -> str:
+    """CSV text: ``x, y, z`` (or ``q1 .. qN``) and ``tau1 .. tauN``, 10 significant digits."""
+    N = model.dof
+    cfg = sim.points if sim.points is not None else sim.Q
+    names = ["x", "y", "z"] if sim.points is not None else [f"q{i + 1}" for i in range(N)]
+    lines = []
+    if header_note:
+        lines += [f"# {ln}" for ln in header_note.splitlines()]
+    lines.append(",".join(names + [f"tau{i + 1}" for i in range(N)]))
+    for c, t in zip(cfg, sim.tau):
+        lines.append(",".join(f"{v:.10g}" for v in (*c, *t)))
+    return "\n".join(lines) + "\n"
