@@ -52,6 +52,14 @@ def random_configurations(model: GravityModel, count: int, rng: np.random.Genera
     return out
 
 
+def closed_form_closure(model: GravityModel) -> bool:
+    """Whether a passive coordinate is a nonlinear closed form (``sqrt``, ``atan2``): such a
+    model is only defined inside its joint limits (where the loop assembles) and has no
+    rational points."""
+    return any(j.passive and j.coordinate is not None and bool(j.coordinate.atoms(sp.Function) or j.coordinate.atoms(sp.Pow))
+               for j in model.description.joints)
+
+
 def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
     """``(base, dependent, zero)`` indices among ``columns`` of ``Y`` (all by default), from a
     numeric rank test scanning the columns in order."""
@@ -64,7 +72,7 @@ def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
     count = max(12, 3 * ceil(P / max(N, 1)))
     Ysub = model.Y.extract(list(range(N)), cols)
     f = compile_matrix(model.definitions, Ysub, model.q, geo)
-    W = f(random_configurations(model, count, rng), geo_vals).reshape(count * N, P)
+    W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), geo_vals).reshape(count * N, P)
     norms = np.linalg.norm(W, axis=0)
     scale = norms.max() if norms.size and norms.max() > 0 else 1.0
     zero = [cols[i] for i in range(P) if norms[i] <= 1e-12 * scale]
@@ -221,11 +229,16 @@ def base_parameters(model: GravityModel, *, seed: int = 0) -> BaseParameters:
     kept = sorted(comb)
     base, dep, zero = numeric_rank_split(model, seed=seed, columns=kept)
     exact = True
-    if dep:
+    if dep and closed_form_closure(model):
+        # a nonlinear closure (sqrt, atan2) has no rational points: the grouping stays numeric
+        C, exact = _numeric_coefficients(model, base, dep, seed=seed), False
+        log.info("%s: closed-form loop closure; grouping coefficients numeric", model.description.source)
+    elif dep:
         C, exact = _exact_coefficients(model, base, dep, seed=seed)
         if C is None:
             C, exact = _numeric_coefficients(model, base, dep, seed=seed), False
             log.warning("%s: grouping coefficients could not be made exact; using numeric values", model.description.source)
+    if dep:
         for dcol, d in enumerate(dep):
             for b, i in enumerate(base):
                 if C[b, dcol] != 0:
@@ -335,7 +348,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
         f = compile_matrix(model.definitions, model.Y, model.q, geo)
         count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
         gv = rng.uniform(0.3, 1.2, len(geo))
-        W = f(random_configurations(model, count, rng), gv).reshape(count * model.dof, -1)
+        W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), gv).reshape(count * model.dof, -1)
         X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
         return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
     if geo:
@@ -348,7 +361,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
         )
     f = compile_matrix(model.definitions, model.Y, model.q)
     count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
-    W = f(random_configurations(model, count, rng)).reshape(count * model.dof, -1)
+    W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model))).reshape(count * model.dof, -1)
     X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
     return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
 

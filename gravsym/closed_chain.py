@@ -267,9 +267,10 @@ def _solve_planar(loop: _Loop, unk: list[int]) -> dict[int, sp.Expr]:
             raise DescriptionError(d.source, f"loop '{c.name}' cannot close: its two frames are offset by {offs} along the joint axis")
         pairs = [(ka, P(Oa), P(ua), sign(Ra, ka)), (kb, P(Ob), P(ub), sign(Rb, kb))]
         sols = _circle_solutions(loop, pairs[0][1], pairs[0][2], pairs[1][1], pairs[1][2])
+        qs = list(d.coordinates())
         out_by_branch = {}
-        for br, M in sols.items():
-            out_by_branch[br] = {k: s * _angle(w0, M - O) for k, O, w0, s in pairs}
+        for br, rel in sols.items():
+            out_by_branch[br] = {k: s * _angle(w0.applyfunc(lambda e: _circle_reduce(e, qs)), m, qs) for (k, O, w0, s), m in zip(pairs, rel)}
     else:
         loop.fail("both unknown passive joints are on the same side of the cut; cut the loop at a joint "
                   "between them (one passive joint on each side) for the closed form")
@@ -277,24 +278,41 @@ def _solve_planar(loop: _Loop, unk: list[int]) -> dict[int, sp.Expr]:
     return out_by_branch[br]
 
 
-def _angle(w0, m):
+def _angle(w0, m, qs=()):
     """The rotation angle (about the plane normal) taking direction ``w0`` to direction ``m``."""
-    return sp.atan2(sp.expand(_cross2(w0, m)), sp.expand(w0.dot(m)))
+    return sp.atan2(_circle_reduce(_cross2(w0, m), qs), _circle_reduce(w0.dot(m), qs))
+
+
+def _circle_reduce(e, qs):
+    """Small ``e`` expanded with ``sin(q)^2 -> 1 - cos(q)^2`` (no ``s^2 + c^2`` left); larger
+    ones kept unexpanded (compact trees for the generated code's ``cse``)."""
+    if sp.count_ops(e) > 60:
+        return e
+    e = sp.expand(e)
+    for q in qs:
+        e = sp.expand(e.subs(sp.sin(q) ** 2, 1 - sp.cos(q) ** 2))
+    return e
 
 
 def _circle_solutions(loop, O1, u1, O2, u2):
-    """Both intersections ``{+1: M, -1: M}`` of the circles ``|M - O1| = |u1|``, ``|M - O2| = |u2|``
-    (in-plane coordinates; ``+1`` is to the left of ``O1 -> O2`` about the plane normal)."""
-    r1sq = sp.simplify(u1.dot(u1))
-    r2sq = sp.simplify(u2.dot(u2))
-    dv = O2 - O1
-    D2 = sp.expand(dv.dot(dv))
-    D = sp.sqrt(D2)
-    a = (r1sq - r2sq + D2) / (2 * D)
-    h = sp.sqrt(r1sq - a ** 2)
-    dh = dv / D
-    perp = sp.Matrix([-dh[1], dh[0]])
-    return {br: O1 + a * dh + br * h * perp for br in (1, -1)}
+    r"""Both intersections of the circles ``|M - O1| = |u1|``, ``|M - O2| = |u2|`` (in-plane
+    coordinates), as ``{branch: (M - O1, M - O2)}`` each scaled by ``2 D^2 > 0`` (directions
+    only matter): with :math:`d = O_2 - O_1`, :math:`k = r_1^2 - r_2^2 + D^2`,
+    :math:`\Delta = 4 r_1^2 D^2 - k^2`,
+
+    .. math:: 2D^2 (M - O_1) = k\,d + b \sqrt{\Delta}\; d^\perp, \qquad
+              2D^2 (M - O_2) = (k - 2D^2)\,d + b \sqrt{\Delta}\; d^\perp
+
+    (``b = +1``: ``M`` to the left of ``O1 -> O2`` about the plane normal)."""
+    qs = list(loop.d.coordinates())
+    red = lambda e: _circle_reduce(e, qs)  # noqa: E731
+    r1sq, r2sq = red(u1.dot(u1)), red(u2.dot(u2))
+    dv = (O2 - O1).applyfunc(red)
+    D2 = red(dv.dot(dv))
+    k = red(r1sq - r2sq + D2)
+    root = sp.sqrt(red(4 * r1sq * D2 - k ** 2))
+    perp = sp.Matrix([-dv[1], dv[0]])
+    return {br: (k * dv + br * root * perp, (k - 2 * D2) * dv + br * root * perp) for br in (1, -1)}
 
 
 def _pick_branch(loop: _Loop, by_branch: dict[int, dict[int, sp.Expr]]) -> int:
@@ -392,6 +410,11 @@ def _residual_is_zero(desc, closure, theta) -> bool:
     return all(sp.simplify(sp.expand_trig(sp.expand(e))) == 0 for e in r)
 
 
+EXACT_RESIDUAL_OPS = 400
+"""Residuals larger than this (closed forms with ``atan2`` and ``sqrt``) are tested at 50
+digits instead of simplified (SymPy's ``simplify`` does not finish on them in useful time)."""
+
+
 def check_closures(description: RobotDescription, *, samples: int = 20, seed: int = 0) -> list[ClosureCheck]:
     """Prove (or, for non-polynomial closed forms, test at 50 digits) that every loop closes
     with the solved coordinates."""
@@ -401,18 +424,21 @@ def check_closures(description: RobotDescription, *, samples: int = 20, seed: in
     rng = np.random.default_rng(seed)
     for c in d.closures:
         r = closure_residual(d, c, theta)
-        if all(sp.simplify(sp.expand_trig(sp.expand(e))) == 0 for e in r):
+        small = sum(sp.count_ops(e) for e in r) <= EXACT_RESIDUAL_OPS
+        if small and all(sp.simplify(sp.expand_trig(sp.expand(e))) == 0 for e in r):
             out.append(ClosureCheck(c.name, True, "exact", 0.0, "residual simplifies to 0"))
             continue
-        worst = 0.0
+        import mpmath
+
         syms = sorted(d.geometry_symbols(), key=lambda s: s.name)
-        bad = 0
-        for _ in range(samples):
-            vals = {qi: sp.Rational(int(rng.integers(-300, 300)), 1000) for qi in d.coordinates()}
-            vals.update({s: sp.Rational(int(rng.integers(300, 600)), 1000) for s in syms})
-            for e in r:
-                v = complex(sp.N(e.xreplace(vals), 50))
-                worst = max(worst, abs(v))
+        qs = list(d.coordinates())
+        f = sp.lambdify([qs, syms], list(r), modules="mpmath")
+        worst = 0.0
+        with mpmath.workdps(50):
+            for _ in range(samples):
+                qv = [mpmath.mpf(int(rng.integers(-300, 300))) / 1000 for _ in qs]
+                gv = [mpmath.mpf(int(rng.integers(300, 600))) / 1000 for _ in syms]
+                worst = max(worst, max(float(abs(v)) for v in f(qv, gv)))
         ok = worst < 1e-40
         out.append(ClosureCheck(c.name, ok, "numeric", worst, f"{samples} random points at 50 digits"))
     return out

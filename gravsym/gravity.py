@@ -185,7 +185,10 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
             extra += 1
             s, c = sp.Symbol(f"{sp_}m{extra}", real=True), sp.Symbol(f"{cp}m{extra}", real=True)
             lin = _linear_trig(th, own)
-            if lin is None:
+            if lin is None and (th.atoms(sp.Function) - set().union(*[{sp.sin(v), sp.cos(v)} for v in own]) or th.atoms(sp.Pow)):
+                # a closed form (atan2, sqrt): sin and cos of it are algebraic expressions, plain definitions
+                expanded += [(s, sp.sin(th)), (c, sp.cos(th))]
+            elif lin is None:
                 defs += [(s, sp.sin(th)), (c, sp.cos(th))]
             else:  # an integer combination of revolute coordinates: products of their sin/cos
                 expanded += [(s, lin[0]), (c, lin[1])]
@@ -196,6 +199,8 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
 def _linear_trig(th, own: dict):
     """``(sin th, cos th)`` in the joints' own sine/cosine symbols when ``th`` is an integer
     combination of revolute coordinates plus a constant (parallelograms, pantographs); else None."""
+    if th.atoms(sp.Function) or th.atoms(sp.Pow):
+        return None  # atan2, sqrt, ...: a nonlinear closure
     th = sp.expand(th)
     qs = th.free_symbols
     if not qs or not qs <= set(own):

@@ -139,11 +139,41 @@ def _zero_at_points(model: GravityModel, exprs, *, seed: int, points: int = 3) -
     return bad
 
 
+from .base_params import closed_form_closure as _closed_form_closure
+
+
+def _zero_at_50_digits(model: GravityModel, exprs, *, seed: int, points: int = 20):
+    """``max |expr|`` over random configurations inside the limits, in 50-digit arithmetic."""
+    import mpmath
+
+    from .codegen.routine import _substitute_nested
+
+    full = _substitute_nested(model, list(exprs))
+    trig = {s: e for s, e in model.trig}
+    full = [sp.sympify(e).xreplace(trig) for e in full]
+    syms = sorted(model.description.symbols(), key=lambda s: s.name)
+    f = sp.lambdify([list(model.q), syms], full, modules="mpmath", cse=True)
+    rng = np.random.default_rng(seed + 11)
+    worst = 0.0
+    lims = [(float(j.lower) if j.lower is not None else -1.0, float(j.upper) if j.upper is not None else 1.0)
+            for j in model.description.independent_joints]
+    with mpmath.workdps(50):
+        for _ in range(points):
+            qv = [mpmath.mpf(float(rng.uniform(a, b))) for a, b in lims]
+            sv = [mpmath.mpf(float(rng.uniform(0.3, 1.0))) for _ in syms]
+            worst = max(worst, max(float(abs(v)) for v in f(qv, sv)))
+    return worst
+
+
 def _identity(model, name, exprs, method, seed) -> Check:
     total = len(exprs)
     exprs = [e for e in exprs if e != 0]  # zero by construction (SymPy's own simplification)
     trivial = f"{total - len(exprs)} of {total} zero by construction; "
     use = method
+    if _closed_form_closure(model):
+        worst = _zero_at_50_digits(model, exprs, seed=seed)
+        return Check(name, worst <= 1e-35, worst, None, 1e-35, f"closed-form closure (sqrt, atan2): no exact method; "
+                                                              f"{trivial}{len(exprs)} evaluated at 20 random points, 50 digits")
     if method == "auto":
         use = "proof" if model.dof <= PROOF_MAX_DOF else "points"
     if use == "proof":
@@ -155,7 +185,12 @@ def _identity(model, name, exprs, method, seed) -> Check:
     try:
         bad = _zero_at_points(model, exprs, seed=seed)
     except _NoProof as exc:
-        return Check(name, False, detail=f"no exact method applies ({exc})")
+        if not _closed_form_closure(model):
+            return Check(name, False, detail=f"no exact method applies ({exc})")
+        worst = _zero_at_50_digits(model, exprs, seed=seed)
+        ok = worst <= 1e-35
+        return Check(name, ok, worst, None, 1e-35, f"closed-form closure (sqrt, atan2): no exact method; "
+                                                   f"{trivial}{len(exprs)} evaluated at 20 random points, 50 digits")
     return Check(name, bad == 0, detail=f"exact at 3 random rational points: {trivial}{len(exprs)} evaluated, {bad} nonzero")
 
 

@@ -32,15 +32,14 @@ def tool_position(description: RobotDescription) -> sp.Matrix:
         return sp.Matrix(T)[:3, 3]
     k = [j.child for j in d.joints].index(body)
     R, p = world_transforms(d)[k]
-    return (p + R * sp.Matrix(T)[:3, 3]).applyfunc(sp.expand)
+    return p + R * sp.Matrix(T)[:3, 3]
 
 
-def _compile(description: RobotDescription):
+def _compile(description: RobotDescription, *, jacobian: bool = True):
     q = list(description.coordinates())
     x = tool_position(description)
-    J = x.jacobian(sp.Matrix(q))
-    f = sp.lambdify([q], list(x), modules="numpy")
-    fj = sp.lambdify([q], J, modules="numpy")
+    f = sp.lambdify([q], list(x), modules="numpy", cse=True)
+    fj = sp.lambdify([q], x.jacobian(sp.Matrix(q)), modules="numpy", cse=True) if jacobian else None
 
     def fx(Q):
         out = np.array(np.broadcast_arrays(*f(list(Q.T))), dtype=float)
@@ -55,7 +54,7 @@ def _compile(description: RobotDescription):
 
 def forward(description: RobotDescription, Q: np.ndarray) -> np.ndarray:
     """Tool positions ``(M, 3)`` at configurations ``Q`` ``(M, N)``."""
-    fx, _ = _compile(description)
+    fx, _ = _compile(description, jacobian=False)
     return fx(np.atleast_2d(np.asarray(Q, dtype=float)))
 
 

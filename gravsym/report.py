@@ -39,6 +39,10 @@ def expanded_base_form(model: GravityModel):
     """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large."""
     if model.base is None:
         return None
+    from .base_params import closed_form_closure
+
+    if closed_form_closure(model):
+        return None  # a closed form with sqrt and atan2 (five-bar): no polynomial form to print
     Yb = sp.Matrix(model.Yb)
     # cheap size estimate first: the number of definitions the base regressor needs
     from .numeric import needed_definitions
