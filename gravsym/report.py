@@ -148,6 +148,12 @@ def model_dict(model: GravityModel) -> dict:
             for j in d.joints
             if j.mimic is not None
         ],
+        "passive_joints": [
+            {"name": j.name, "coordinate": _fmt(j.coordinate) if sp.count_ops(j.coordinate) <= 200 else "closed form (atan2, sqrt): see the definitions"}
+            for j in d.joints
+            if j.passive and j.coordinate is not None
+        ],
+        "loops": [{"name": c.name, "frames": [c.body_a, c.body_b]} for c in d.closures],
         "parameters": [{"name": n, "value": _fmt(v)} for n, v in zip(model.parameter_names, model.pi)],
         "trig": [[str(s), _fmt(e)] for s, e in model.trig],
     }
@@ -229,6 +235,8 @@ def model_markdown(model: GravityModel) -> str:
         out.append(f"| {j['q']} | {j['name']} | {j['kind']} | {lo} | {hi} |")
     for j in md["dependent_joints"]:
         out.append(f"| - | {j['name']} | mimic of {j['mimics']} (x{j['multiplier']} + {j['offset']}) | | |")
+    for j in md["passive_joints"]:
+        out.append(f"| - | {j['name']} | passive (closed loop): `{j['coordinate']}` | | |")
     out += ["", "With $s_i = \\sin q_i$, $c_i = \\cos q_i$.", ""]
     if model.base is not None:
         out += ["## Gravity torque", "", model_latex(model), "", "## Base parameters", "", "| beta | name | grouping | value |", "| --- | --- | --- | --- |"]
