@@ -50,6 +50,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type (default double)")
     s.add_argument("--prefix", help="C identifier prefixing functions and macros (default: the robot's name)")
     s.add_argument("--beta", metavar="ESTIMATES", help="build in identified base parameters (the JSON of 'gravsym identify -o')")
+    s.add_argument("--plan", metavar="PLAN", help="also write <prefix>_gravity_measured(q, c, tau): the model in measurement form, "
+                                                   "the plan's measured torques c given at run time")
+
+    s = sub.add_parser("plan", help="choose the static torque measurements (posture, joint) that fix the gravity model")
+    _robot_args(s)
+    s.add_argument("--extra", type=_nonnegative_int, default=0, help="measurements beyond the minimum (least squares; default 0)")
+    s.add_argument("--limits", action="store_true", help="keep the postures inside the joint limits")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
+    s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
+    s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
+
+    s = sub.add_parser("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
+    _robot_args(s)
+    s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques)")
+    s.add_argument("--plan", metavar="PLAN", help="the plan the measurements must follow (postures and joints)")
+    s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the base parameters (JSON) for 'gravsym export-c --beta'")
 
     s = sub.add_parser("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
     _robot_args(s)
@@ -224,8 +240,70 @@ def cmd_export_c(args) -> int:
 
         m = with_base_values(m, read_estimates(args.beta, m))
         note = f"base parameters identified ({args.beta.replace(chr(92), '/').split('/')[-1]})"
-    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note)):
+    plan = None
+    if args.plan:
+        from .plan import read_plan
+
+        plan, _ = read_plan(args.plan, m)
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan)):
         print(f"wrote {path}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from pathlib import Path
+
+    from .codegen import write
+    from .gravity import derive
+    from .plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
+
+    m = derive(_load(args))
+    if args.check:
+        plan, _ = read_plan(args.check, m)
+        rank, cond = check_plan(m, plan)
+        print(f"the plan fixes all {rank} base parameters")
+    else:
+        plan = optimise_plan(m, extra=args.extra, limits=args.limits, seed=args.seed)
+    print(plan_table(m, plan))
+    if args.output:
+        p = Path(args.output)
+        write(p.parent if str(p.parent) else ".", {p.name: plan_csv(m, plan)})
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from .gravity import derive
+    from .identify import DataError, Identification, numeric_variant, write_estimates
+    from .plan import calibrate, numeric_stack, read_plan
+
+    d = numeric_variant(_load(args))
+    m = derive(d)
+    plan, taus = read_plan(args.measurements, m)
+    if taus is None:
+        raise DataError(args.measurements, "header: no 'tau' column (the measured torques)")
+    if args.plan:
+        want, _ = read_plan(args.plan, m)
+        if len(want) != len(plan):
+            raise DataError(args.measurements, f"{len(plan)} measurements, the plan {args.plan} has {len(want)}")
+        for k, (a, b) in enumerate(zip(plan, want), start=1):
+            if a.joint != b.joint or any(abs(float(x) - float(y)) > 1e-6 for x, y in zip(a.posture, b.posture)):
+                raise DataError(args.measurements, f"measurement {k} (joint {m.joint_names[a.joint]} at {[round(float(x), 6) for x in a.posture]}) "
+                                                   f"is not the plan's (joint {m.joint_names[b.joint]} at {[round(float(x), 6) for x in b.posture]})")
+    beta, Ap, res = calibrate(m, plan, taus)
+    A = numeric_stack(m, plan)
+    print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
+    for n, b in zip(m.base.names, beta):
+        print(f"  {n:<20} {b: .8g}")
+    if len(plan) > m.base.count:
+        print(f"least squares: residual rms {float(np.sqrt(np.mean(res ** 2))):.4g} N m over {len(plan)} measurements")
+    if args.output:
+        s = np.linalg.svd(A, compute_uv=False)
+        ident = Identification(tuple(m.base.names), beta, np.full(len(beta), np.nan), np.zeros(m.dof), np.full(m.dof, np.nan),
+                               float(s[0] / s[-1]), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)
+        print(f"wrote {write_estimates(ident, m, args.output, data=args.measurements)}")
     return 0
 
 
@@ -320,7 +398,8 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
     try:
         commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
-                    "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify}
+                    "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,
+                    "plan": cmd_plan, "calibrate": cmd_calibrate}
         return commands[args.command](args)
     except GravsymError as exc:
         print(f"gravsym: error: {exc}", file=sys.stderr)

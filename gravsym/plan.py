@@ -87,3 +87,215 @@ def measurement_form(model: GravityModel, plan) -> sp.Matrix:
     Ainv = A.inv() if A.rows == A.cols else A.pinv()
     Yb = model.expand_definitions(sp.Matrix(model.Yb))
     return (Yb * Ainv).applyfunc(sp.expand)
+
+
+# -- numeric plans ------------------------------------------------------------------------------
+
+def _numeric_model_values(model: GravityModel) -> dict:
+    """Values for free geometry symbols (``g``, lengths): gravsym.verify's seeded draws."""
+    from .verify import numeric_values
+
+    geo = model.description.geometry_symbols()
+    if not geo:
+        return {}
+    vals = numeric_values(model.description, np.random.default_rng(0))
+    return {s: v for s, v in vals.items() if s in geo}
+
+
+def _rows_function(model: GravityModel):
+    """``f(Q) -> (M, N, B)`` numeric base regressor, geometry symbols given values."""
+    from .numeric import compile_matrix
+
+    vals = _numeric_model_values(model)
+    syms = sorted(vals, key=lambda s: s.name)
+    f = compile_matrix(model.definitions, model.Yb, model.q, syms)
+    v = [float(vals[s]) for s in syms]
+    N, B = model.dof, model.base.count
+    return lambda Q: np.asarray(f(np.atleast_2d(Q), v) if syms else f(np.atleast_2d(Q)), dtype=float).reshape(-1, N, B)
+
+
+def numeric_stack(model: GravityModel, plan) -> np.ndarray:
+    """``A`` as floats (geometry symbols at gravsym.verify's seeded values)."""
+    f = _rows_function(model)
+    Q = np.array([[float(v) for v in m.posture] for m in plan])
+    Y = f(Q)
+    return np.array([Y[i, m.joint] for i, m in enumerate(plan)])
+
+
+def condition(A: np.ndarray) -> float:
+    s = np.linalg.svd(A, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def optimise_plan(model: GravityModel, *, extra: int = 0, limits: bool = True, seed: int = 0,
+                  step_deg: float = 15.0, pool: int = 3000, swaps: int = 4000) -> tuple[Measurement, ...]:
+    """``B + extra`` measurements minimising the condition number of the stacked regressor.
+
+    Postures are on a grid of ``step_deg`` (revolute) inside the joint limits (``limits``) or
+    in [-180, 180) degrees; a pool of ``pool`` grid postures (all of them when fewer) gives
+    ``pool x N`` candidate rows. A column-pivoted QR of the candidates picks a well-conditioned
+    start (rank revealing), then random swaps keep any change that lowers the condition
+    number. Raises :class:`PlanError` when no set of candidates fixes the model.
+    """
+    import scipy.linalg
+
+    rng = np.random.default_rng(seed)
+    d = model.description
+    N, B = model.dof, model.base.count
+    axes = []
+    for j in d.independent_joints:
+        if j.kind.is_revolute:
+            lo, hi = -np.pi, np.pi - 1e-9
+            if limits and j.lower is not None:
+                lo = max(lo, float(j.lower))
+            if limits and j.upper is not None:
+                hi = min(hi, float(j.upper))
+            step = np.radians(step_deg)
+            k0, k1 = int(np.ceil(lo / step - 1e-9)), int(np.floor(hi / step + 1e-9))
+            grid = step * np.arange(k0, k1 + 1)
+        else:
+            lo = float(j.lower) if (limits and j.lower is not None) else -0.5
+            hi = float(j.upper) if (limits and j.upper is not None) else 0.5
+            grid = np.linspace(lo, hi, 5)
+        if not len(grid):
+            raise PlanError(d.source, f"joint '{j.name}': its limits hold no posture of the {step_deg:g}-degree grid")
+        axes.append(grid)
+    total = int(np.prod([len(a) for a in axes], dtype=float)) if axes else 0
+    if total <= pool:
+        P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, N)
+    else:
+        P = np.column_stack([rng.choice(a, pool) for a in axes])
+    Y = _rows_function(model)(P)  # (M, N, B)
+    rows = Y.reshape(-1, B)
+    idx = np.array([(m, j) for m in range(len(P)) for j in range(N)])
+    norms = np.linalg.norm(rows, axis=1)
+    keep = norms > 1e-12 * max(norms.max(), 1e-300)
+    rows, idx = rows[keep], idx[keep]
+    K = B + extra
+    if len(rows) < K or np.linalg.matrix_rank(rows) < B:
+        r = np.linalg.matrix_rank(rows) if len(rows) else 0
+        _, _, Vt = np.linalg.svd(rows) if len(rows) else (None, None, np.eye(B))
+        bad = [model.base.names[k] for k in range(B) if np.abs(Vt[r:, k]).max() > 1e-6]
+        raise PlanError(d.source, "no plan inside the joint limits fixes the model; unidentified: " + ", ".join(bad))
+    _, _, piv = scipy.linalg.qr(rows.T, pivoting=True, mode="economic")
+    chosen = list(piv[:K])
+    best = condition(rows[chosen])
+    pool_idx = np.arange(len(rows))
+    for _ in range(swaps):
+        i = int(rng.integers(K))
+        cand = int(rng.choice(pool_idx))
+        if cand in chosen:
+            continue
+        trial = chosen.copy()
+        trial[i] = cand
+        c = condition(rows[trial])
+        if c < best:
+            best, chosen = c, trial
+    chosen.sort(key=lambda r: (idx[r][1], tuple(P[idx[r][0]])))
+    return tuple(Measurement(tuple(_snap(v, step_deg) for v in P[idx[r][0]]), int(idx[r][1])) for r in chosen)
+
+
+def _snap(v: float, step_deg: float):
+    """A grid angle as an exact multiple of pi (15-degree grid: k pi / 12)."""
+    k = round(np.degrees(v) / step_deg)
+    if abs(np.degrees(v) - k * step_deg) < 1e-9:
+        return sp.Rational(int(k) * int(round(step_deg * 1e6)), 180 * 10 ** 6) * sp.pi
+    return sp.Float(v, 17)
+
+
+def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.ndarray | None]:
+    """A plan or measurement CSV: columns ``q1..qN`` (rad, or expressions like ``-pi/2``),
+    ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
+    and the torques (or ``None``)."""
+    import csv
+
+    from .identify import DataError
+    from .io.exact import parse_expression
+
+    where = str(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
+    except FileNotFoundError:
+        raise DataError(where, "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(where, f"cannot read ({exc})") from None
+    if not rows:
+        raise DataError(where, "empty file")
+    header = [h.strip() for h in rows[0]]
+    N = model.dof
+    need = [f"q{i + 1}" for i in range(N)] + ["joint"]
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise DataError(where, f"header: missing columns {', '.join(missing)} (found {', '.join(header)})")
+    col = {h: i for i, h in enumerate(header)}
+    names = list(model.joint_names)
+    plan, taus = [], []
+    has_tau = "tau" in col
+    for ln, r in enumerate(rows[1:], start=2):
+        try:
+            post = []
+            for i in range(N):
+                cell = r[col[f"q{i + 1}"]].strip()
+                try:
+                    e = parse_expression(cell, where, f"line {ln}: q{i + 1}")
+                except GravsymError:
+                    e = sp.nan
+                if not e.is_number or not e.is_finite:
+                    raise DataError(where, f"line {ln}: column 'q{i + 1}': not a finite number: {cell!r}")
+                post.append(e)
+            jcell = r[col["joint"]].strip()
+        except IndexError:
+            raise DataError(where, f"line {ln}: missing values") from None
+        if jcell in names:
+            j = names.index(jcell)
+        elif jcell.isdigit() and 1 <= int(jcell) <= N:
+            j = int(jcell) - 1
+        else:
+            raise DataError(where, f"line {ln}: column 'joint': {jcell!r} is not a joint name or an index 1..{N}")
+        plan.append(Measurement(tuple(post), j))
+        if has_tau:
+            try:
+                t = float(r[col["tau"]])
+            except (ValueError, IndexError):
+                raise DataError(where, f"line {ln}: column 'tau': not a number") from None
+            if not np.isfinite(t):
+                raise DataError(where, f"line {ln}: column 'tau': non-finite value")
+            taus.append(t)
+    if not plan:
+        raise DataError(where, "no rows after the header")
+    return tuple(plan), (np.array(taus) if has_tau else None)
+
+
+def plan_csv(model: GravityModel, plan, taus=None) -> str:
+    """The plan as CSV: ``q1..qN`` (exact expressions where exact), ``joint`` (name), and
+    ``tau`` if given."""
+    names = model.joint_names
+    head = [f"q{i + 1}" for i in range(model.dof)] + ["joint"] + (["tau"] if taus is not None else [])
+    lines = [",".join(head)]
+    for k, m in enumerate(plan):
+        cells = [sp.sstr(v) if not isinstance(v, float) else f"{v:.17g}" for v in m.posture] + [names[m.joint]]
+        if taus is not None:
+            cells.append(f"{taus[k]:.10g}")
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def plan_table(model: GravityModel, plan) -> str:
+    """Human-readable plan: postures in degrees, the joint, and the condition number."""
+    A = numeric_stack(model, plan)
+    lines = [f"{'k':>3}  {'joint':<18} posture (deg)"]
+    for k, m in enumerate(plan, start=1):
+        lines.append(f"{k:>3}  {model.joint_names[m.joint]:<18} " + ", ".join(f"{np.degrees(float(v)):7.1f}" for v in m.posture))
+    lines.append(f"{len(plan)} measurements for {model.base.count} base parameters; condition number {condition(A):.4g}")
+    return "\n".join(lines)
+
+
+def calibrate(model: GravityModel, plan, taus: np.ndarray):
+    """``(beta, A_pinv, residual)``: base parameters from the measured torques of a plan
+    (least squares when over-determined) and the pseudo-inverse that makes the measurement form."""
+    check_plan(model, plan)
+    A = numeric_stack(model, plan)
+    Ap = np.linalg.pinv(A)
+    beta = Ap @ taus
+    return beta, Ap, taus - A @ beta

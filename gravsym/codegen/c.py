@@ -104,7 +104,8 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None) -> dict[str, str]:
+def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
+             plan=None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
 
     Parameters
@@ -116,6 +117,9 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     parameters_note : str, keyword-only
         Where the built-in parameters come from, when not the description (identified ones,
         :func:`gravsym.identify.with_base_values`); written into the header's comment.
+    plan : sequence of gravsym.plan.Measurement, keyword-only
+        Also write ``<prefix>_gravity_measured(q, c, tau)``, the model in measurement form
+        with the plan's measured torques ``c`` (K of them, ``<P>_K``) given at run time.
     """
     if real not in REALS:
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
@@ -123,6 +127,10 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     P = prefix.upper()
     printer = _Printer(REALS[real])
     rs = routines(model)
+    if plan is not None:
+        from .routine import measured_routine
+
+        rs["gravity_measured"] = measured_routine(model, plan)
     d = model.description
     N, B = model.dof, model.base.count
     rtype = f"{prefix}_real"
@@ -160,6 +168,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f'#define {P}_SOURCE_SHA256 "{d.source_hash}"',
         f"#define {P}_JOINT_NAMES {{{', '.join(_c_string(n) for n in d.joint_names)}}}",
         f"#define {P}_BETA_NAMES {{{', '.join(_c_string(n) for n in model.base.names)}}}",
+        *([f"#define {P}_K {len(plan)}"] if plan is not None else []),
     ]
     if "gravity" in rs:
         out.append(f"#define {P}_BETA_DEFAULT {{{', '.join(printer._lit(float(b)) for b in model.base.beta)}}}")
@@ -225,7 +234,14 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         "base_regressor": (f"void {prefix}_base_regressor(const {rtype} q[{P}_N], {rtype} Y[{P}_N * {P}_B])",
                            "the base regressor Y_b(q), row-major."),
     }
-    for key in ("gravity", "gravity_beta", "base_regressor"):
+    if plan is not None:
+        names = model.joint_names
+        sigs["gravity_measured"] = (
+            f"void {prefix}_gravity_measured(const {rtype} q[{P}_N], const {rtype} c[{P}_K], {rtype} tau[{P}_N])",
+            "tau_g(q) = W(q) c in measurement form: c[k] is the static torque measured on joint\n   "
+            + "\n   ".join(f"c[{k}]: {names[m.joint]} at q = ({', '.join(sp.sstr(v) for v in m.posture)})" for k, m in enumerate(plan))
+            + "\n   (recalibrate by measuring again; no recompile).")
+    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
         if key not in rs:
             continue
         sig, doc = sigs[key]

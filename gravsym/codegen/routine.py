@@ -133,3 +133,22 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     out["gravity_beta"] = _routine(model, "gravity_beta", [("q", q), ("beta", beta)], "tau", tau_beta, (N,))
     out["base_regressor"] = _routine(model, "base_regressor", [("q", q)], "Y", list(Yb), (N, B))
     return out
+
+
+def measured_routine(model: GravityModel, plan) -> Routine:
+    """``gravity_measured``: ``tau_g(q) = Y_b(q) A^+ c`` with the plan's measured torques ``c``
+    as run-time inputs (:mod:`gravsym.plan`); ``A^+`` is built in, from the plan's postures."""
+    import numpy as np
+
+    from ..plan import check_plan, numeric_stack
+
+    check_numeric_geometry(model)
+    check_plan(model, plan)
+    Ap = np.linalg.pinv(numeric_stack(model, plan))
+    c = tuple(sp.Symbol(f"_measured{k}", real=True) for k in range(len(plan)))  # not c<k>: those are cosines
+    beta = [sum((sp.Float(float(Ap[k, i]), 17) * c[i] for i in range(len(plan)) if Ap[k, i] != 0), sp.Integer(0))
+            for k in range(model.base.count)]
+    Yb = sp.Matrix(model.Yb)
+    N, B = model.dof, model.base.count
+    tau = [sum((Yb[i, k] * beta[k] for k in range(B)), sp.Integer(0)) for i in range(N)]
+    return _routine(model, "gravity_measured", [("q", tuple(model.q)), ("c", c)], "tau", tau, (N,))
