@@ -130,3 +130,23 @@ def test_limits_that_leave_no_plan(tmp_path, capsys):
     p.write_text(text)
     err = _fails(capsys, "plan", str(p), "--limits")
     assert "no plan inside the joint limits fixes the model; unidentified:" in err
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5", "homerehab"])
+def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
+    """plan -o, the torques measured (simulated from the numeric model), calibrate -o: the
+    base parameters come back (no noise: to rounding)."""
+    plan_file = tmp_path / "plan.csv"
+    assert main(["plan", robot, "--limits", "-o", str(plan_file)]) == 0
+    from gravsym.identify import numeric_variant
+
+    m = gravsym.derive(numeric_variant(gravsym.load(robot)))
+    plan, _ = read_plan(plan_file, m)
+    meas = tmp_path / "meas.csv"
+    meas.write_text(plan_csv(m, plan, _measure(m, plan, np.random.default_rng(0), 0.0)))
+    est = tmp_path / "est.json"
+    assert main(["calibrate", robot, str(meas), "--plan", str(plan_file), "-o", str(est)]) == 0
+    from gravsym.identify import read_estimates
+
+    beta = read_estimates(est, m)
+    assert np.allclose(beta, [float(b) for b in m.base.beta], rtol=1e-8, atol=1e-10)
