@@ -135,7 +135,7 @@ def test_limits_that_leave_no_plan(tmp_path, capsys):
 @pytest.mark.parametrize("robot", ["panda", "ur5", "homerehab"])
 def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
     """plan -o, the torques measured (simulated from the numeric model), calibrate -o: the
-    base parameters come back (no noise: to rounding)."""
+    base parameters come back (no noise: to the CSV's rounding)."""
     plan_file = tmp_path / "plan.csv"
     assert main(["plan", robot, "--limits", "-o", str(plan_file)]) == 0
     from gravsym.identify import numeric_variant
@@ -149,4 +149,5 @@ def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
     from gravsym.identify import read_estimates
 
     beta = read_estimates(est, m)
-    assert np.allclose(beta, [float(b) for b in m.base.beta], rtol=1e-8, atol=1e-10)
+    # the CSV holds 10 significant digits
+    assert np.allclose(beta, [float(b) for b in m.base.beta], rtol=1e-7, atol=1e-8)
