@@ -90,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_args(s)
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
+    s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
 
     s = sub.add_parser("verify", help="prove the model against Pinocchio and exact identities")
     _robot_args(s)
@@ -370,7 +371,12 @@ def cmd_export_numpy(args) -> int:
     if args.prefix is not None:
         check_prefix(args.prefix)
     m = derive(_load(args))
-    for path in write(args.output, numpy_module(m, prefix=args.prefix)):
+    plan = None
+    if args.plan:
+        from .plan import read_plan
+
+        plan, _ = read_plan(args.plan, m)
+    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan)):
         print(f"wrote {path}")
     return 0
 

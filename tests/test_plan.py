@@ -151,3 +151,20 @@ def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
     beta = read_estimates(est, m)
     # the CSV holds 10 significant digits
     assert np.allclose(beta, [float(b) for b in m.base.beta], rtol=1e-7, atol=1e-8)
+
+
+def test_measured_form_in_numpy(exo, tmp_path):
+    import importlib.util
+
+    assert main(["export-numpy", "moubarak_exo_numeric", "-o", str(tmp_path), "--plan", str(PAPER_PLAN)]) == 0
+    spec = importlib.util.spec_from_file_location("exo_np", tmp_path / "moubarak_exo_numeric_gravity.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    plan, _ = read_plan(PAPER_PLAN, exo)
+    c = _measure(exo, plan, np.random.default_rng(4), 0.0)
+    Q = np.random.default_rng(5).uniform(-np.pi, np.pi, (7, 3, 4))
+    out = mod.gravity_measured(Q, c)
+    assert out.shape == (7, 3, 4) and mod.K == 8
+    assert np.allclose(out.reshape(-1, 4), _tau(exo, Q.reshape(-1, 4)), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="c must have shape"):
+        mod.gravity_measured(Q, c[:7])

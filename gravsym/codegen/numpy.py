@@ -59,11 +59,16 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
     return lines
 
 
-def numpy_module(model: GravityModel, *, prefix: str | None = None) -> dict[str, str]:
-    """``{"<prefix>_gravity.py": source}`` for ``model``."""
+def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -> dict[str, str]:
+    """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.plan
+    measurements) also ``gravity_measured(q, c)``, the measurement form."""
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     printer = _Printer()
     rs = routines(model)
+    if plan is not None:
+        from .routine import measured_routine
+
+        rs["gravity_measured"] = measured_routine(model, plan)
     d = model.description
     N, B = model.dof, model.base.count
     src = d.source.replace("\\", "/").split("/")[-1]
@@ -85,6 +90,8 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None) -> dict[str,
         f"JOINT_NAMES = {tuple(d.joint_names)!r}",
         f"BETA_NAMES = {tuple(model.base.names)!r}",
     ]
+    if plan is not None:
+        out.append(f"K = {len(plan)}")
     if "gravity" in rs:
         out.append(f"BETA_DEFAULT = ({', '.join(repr(float(b)) for b in model.base.beta)}{',' if B == 1 else ''})")
     out += ["", "", "def _q(q):", "    q = numpy.asarray(q, dtype=float)", "    if q.shape[-1:] != (N,):",
@@ -94,7 +101,12 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None) -> dict[str,
         "gravity_beta": ("def gravity_beta(q, beta):", "tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."),
         "base_regressor": ("def base_regressor(q):", "Y_b(q), shape (..., N, B)."),
     }
-    for key in ("gravity", "gravity_beta", "base_regressor"):
+    if plan is not None:
+        names = model.joint_names
+        docs["gravity_measured"] = ("def gravity_measured(q, c):", "tau_g(q) = W(q) c in measurement form; c of shape (K,) or (..., K),\n    "
+                                    + "\n    ".join(f"c[{k}]: the static torque of {names[m.joint]} at q = ({', '.join(sp.sstr(v) for v in m.posture)})"
+                                                     for k, m in enumerate(plan)) + ".\n    ")
+    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
         if key not in rs:
             continue
         sig, doc = docs[key]
@@ -103,6 +115,10 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None) -> dict[str,
             out += ["    beta = numpy.asarray(beta, dtype=float)", "    if beta.shape[-1:] != (B,):",
                     '        raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")',
                     "    batch = numpy.broadcast_shapes(batch, beta.shape[:-1])"]
+        if key == "gravity_measured":
+            out += ["    c = numpy.asarray(c, dtype=float)", "    if c.shape[-1:] != (K,):",
+                    '        raise ValueError(f"c must have shape (..., {K}), got {c.shape}")',
+                    "    batch = numpy.broadcast_shapes(batch, c.shape[:-1])"]
         out += _body(rs[key], printer)
         out.append("")
     return {f"{prefix}_gravity.py": "\n".join(out).rstrip() + "\n"}
