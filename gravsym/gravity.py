@@ -349,6 +349,10 @@ def potential_energy(description: RobotDescription) -> sp.Expr:
     -----
     .. math:: V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
     """
+    if any(j.passive and j.coordinate is None for j in description.joints):
+        from .closed_chain import solve
+
+        description = solve(description)
     g0 = sp.Matrix(description.gravity)
     v = sp.Integer(0)
     for (r, pos), body in zip(world_transforms(description), description.moving_bodies):
