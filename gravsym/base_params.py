@@ -56,8 +56,9 @@ def closed_form_closure(model: GravityModel) -> bool:
     """Whether a passive coordinate is a nonlinear closed form (``sqrt``, ``atan2``): such a
     model is only defined inside its joint limits (where the loop assembles) and has no
     rational points."""
-    return any(j.passive and j.coordinate is not None and bool(j.coordinate.atoms(sp.Function) or j.coordinate.atoms(sp.Pow))
-               for j in model.description.joints)
+    from .model import is_closed_form
+
+    return any(j.passive and j.coordinate is not None and is_closed_form(j.coordinate) for j in model.description.joints)
 
 
 def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):

@@ -171,12 +171,14 @@ def cmd_info(args) -> int:
     for q, j in zip(m.q, d.independent_joints):
         lim = "" if j.lower is None and j.upper is None else f"  [{_num(j.lower)}, {_num(j.upper)}]"
         print(f"  {str(q):>4}  {j.name:<28} {j.kind.value}{lim}")
+    from .model import is_closed_form
+
     for j in m.description.joints:
         if j.mimic is not None:
             print(f"     -  {j.name:<28} mimic: {j.mimic.multiplier}*{j.mimic.joint} + {j.mimic.offset}")
         elif j.passive:
             c = j.coordinate
-            print(f"     -  {j.name:<28} passive: {c if c.count_ops() <= 80 else 'closed form (atan2, sqrt)'}")
+            print(f"     -  {j.name:<28} passive: {'closed form (atan2, sqrt)' if is_closed_form(c) else c}")
     for c in m.description.closures:
         print(f"loop '{c.name}': cut between {c.body_a} and {c.body_b}")
     print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")

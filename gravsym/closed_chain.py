@@ -156,21 +156,15 @@ def solve(description: RobotDescription) -> RobotDescription:
     desc = description
     if not desc.is_closed:
         return desc
-    q = dict(zip(desc.joint_names, desc.coordinates()))
-    theta: dict[int, sp.Expr] = {}
     unknown: dict[int, sp.Symbol] = {}
     for k, j in enumerate(desc.joints):
         if j.passive and j.coordinate is None:
             if not j.kind.is_revolute:
                 raise UnsupportedError(desc.source, f"passive joint '{j.name}': only revolute passive joints are solved from loops; give its coordinate explicitly")
             unknown[k] = sp.Symbol(f"_phi{k}", real=True)
-            theta[k] = unknown[k]
-        elif j.passive:
-            theta[k] = j.coordinate
-        elif j.mimic is None:
-            theta[k] = q[j.name]
-        else:
-            theta[k] = j.mimic.multiplier * q[j.mimic.joint] + j.mimic.offset
+    # every tree coordinate, with a symbol standing for each unknown passive one
+    trial = replace(desc, joints=tuple(replace(j, coordinate=unknown[k]) if k in unknown else j for k, j in enumerate(desc.joints)))
+    theta: dict[int, sp.Expr] = dict(enumerate(trial.joint_coordinates()))
     solved: dict[int, sp.Expr] = {}
     pending = list(desc.closures)
     progress = True
@@ -201,14 +195,14 @@ def solve(description: RobotDescription) -> RobotDescription:
     missing = [desc.joints[k].name for k in unknown if k not in solved]
     if missing:
         raise UnsupportedError(desc.source, f"passive joint(s) {', '.join(missing)}: no loop determines them")
-    solved = _linearise(desc, solved, theta, unknown)
+    solved = _linearise(desc, solved, theta)
     joints = tuple(replace(j, coordinate=solved[k]) if k in solved else j for k, j in enumerate(desc.joints))
     return replace(desc, joints=joints)
 
 
 def _solve_planar(loop: _Loop, unk: list[int]) -> dict[int, sp.Expr]:
     d, c = loop.d, loop.c
-    theta = dict(loop.theta)
+    theta = loop.theta
     base = loop.common
     # the common axis, in the common ancestor's frame, must be the same for every loop joint
     axes = []
@@ -345,7 +339,7 @@ def _pick_branch(loop: _Loop, by_branch: dict[int, dict[int, sp.Expr]]) -> int:
     return fits[0]
 
 
-def _linearise(desc: RobotDescription, solved: dict[int, sp.Expr], theta, unknown) -> dict[int, sp.Expr]:
+def _linearise(desc: RobotDescription, solved: dict[int, sp.Expr], theta) -> dict[int, sp.Expr]:
     """Replace closed forms that are linear in ``q`` (integer slopes) by the linear form,
     when the closure residuals vanish with it exactly."""
     q = list(desc.coordinates())
@@ -406,7 +400,10 @@ def closure_residual(description: RobotDescription, closure: LoopClosure, theta:
 
 
 def _residual_is_zero(desc, closure, theta) -> bool:
-    r = closure_residual(desc, closure, theta)
+    return _simplifies_to_zero(closure_residual(desc, closure, theta))
+
+
+def _simplifies_to_zero(r) -> bool:
     return all(sp.simplify(sp.expand_trig(sp.expand(e))) == 0 for e in r)
 
 
@@ -425,7 +422,7 @@ def check_closures(description: RobotDescription, *, samples: int = 20, seed: in
     for c in d.closures:
         r = closure_residual(d, c, theta)
         small = sum(sp.count_ops(e) for e in r) <= EXACT_RESIDUAL_OPS
-        if small and all(sp.simplify(sp.expand_trig(sp.expand(e))) == 0 for e in r):
+        if small and _simplifies_to_zero(r):
             out.append(ClosureCheck(c.name, True, "exact", 0.0, "residual simplifies to 0"))
             continue
         import mpmath

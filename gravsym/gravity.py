@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import sympy as sp
 
 from .kinematics import coordinate_jacobian, local_transform, world_transforms
-from .model import JointKind, RobotDescription
+from .model import JointKind, RobotDescription, is_closed_form
 
 
 @dataclass(frozen=True)
@@ -185,7 +185,7 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
             extra += 1
             s, c = sp.Symbol(f"{sp_}m{extra}", real=True), sp.Symbol(f"{cp}m{extra}", real=True)
             lin = _linear_trig(th, own)
-            if lin is None and (th.atoms(sp.Function) - set().union(*[{sp.sin(v), sp.cos(v)} for v in own]) or th.atoms(sp.Pow)):
+            if lin is None and is_closed_form(th):
                 # a closed form (atan2, sqrt): sin and cos of it are algebraic expressions, plain definitions
                 expanded += [(s, sp.sin(th)), (c, sp.cos(th))]
             elif lin is None:
@@ -199,7 +199,7 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
 def _linear_trig(th, own: dict):
     """``(sin th, cos th)`` in the joints' own sine/cosine symbols when ``th`` is an integer
     combination of revolute coordinates plus a constant (parallelograms, pantographs); else None."""
-    if th.atoms(sp.Function) or th.atoms(sp.Pow):
+    if is_closed_form(th):
         return None  # atan2, sqrt, ...: a nonlinear closure
     th = sp.expand(th)
     qs = th.free_symbols
@@ -349,7 +349,7 @@ def potential_energy(description: RobotDescription) -> sp.Expr:
     -----
     .. math:: V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
     """
-    if any(j.passive and j.coordinate is None for j in description.joints):
+    if description.is_closed:
         from .closed_chain import solve
 
         description = solve(description)

@@ -146,11 +146,7 @@ def _zero_at_50_digits(model: GravityModel, exprs, *, seed: int, points: int = 2
     """``max |expr|`` over random configurations inside the limits, in 50-digit arithmetic."""
     import mpmath
 
-    from .codegen.routine import _substitute_nested
-
-    full = _substitute_nested(model, list(exprs))
-    trig = {s: e for s, e in model.trig}
-    full = [sp.sympify(e).xreplace(trig) for e in full]
+    full = list(model.expand_definitions(sp.Matrix(list(exprs))))
     syms = sorted(model.description.symbols(), key=lambda s: s.name)
     f = sp.lambdify([list(model.q), syms], full, modules="mpmath", cse=True)
     rng = np.random.default_rng(seed + 11)
@@ -185,12 +181,7 @@ def _identity(model, name, exprs, method, seed) -> Check:
     try:
         bad = _zero_at_points(model, exprs, seed=seed)
     except _NoProof as exc:
-        if not _closed_form_closure(model):
-            return Check(name, False, detail=f"no exact method applies ({exc})")
-        worst = _zero_at_50_digits(model, exprs, seed=seed)
-        ok = worst <= 1e-35
-        return Check(name, ok, worst, None, 1e-35, f"closed-form closure (sqrt, atan2): no exact method; "
-                                                   f"{trivial}{len(exprs)} evaluated at 20 random points, 50 digits")
+        return Check(name, False, detail=f"no exact method applies ({exc})")
     return Check(name, bad == 0, detail=f"exact at 3 random rational points: {trivial}{len(exprs)} evaluated, {bad} nonzero")
 
 

@@ -394,6 +394,14 @@ class RobotDescription:
         return bool(self.symbols())
 
 
+def is_closed_form(expr) -> bool:
+    """Whether a dependent coordinate is a nonlinear closed form (``atan2``, ``sqrt``, ...) rather
+    than a linear combination of coordinates: such a joint has no rational points and its
+    sine and cosine are algebraic expressions, not trigonometric functions of a coordinate."""
+    e = sp.sympify(expr)
+    return bool(e.atoms(sp.Function) or e.atoms(sp.Pow))
+
+
 def hash_source(data: bytes) -> str:
     """SHA-256 of a source description, hex, as stamped into generated files."""
     return hashlib.sha256(data).hexdigest()

@@ -14,6 +14,7 @@ import sympy as sp
 
 from . import __version__
 from .gravity import GravityModel
+from .model import is_closed_form
 
 SIGN_CONVENTION = (
     "tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq "
@@ -149,7 +150,7 @@ def model_dict(model: GravityModel) -> dict:
             if j.mimic is not None
         ],
         "passive_joints": [
-            {"name": j.name, "coordinate": _fmt(j.coordinate) if sp.count_ops(j.coordinate) <= 200 else "closed form (atan2, sqrt): see the definitions"}
+            {"name": j.name, "coordinate": "closed form (atan2, sqrt): see the definitions" if is_closed_form(j.coordinate) else _fmt(j.coordinate)}
             for j in d.joints
             if j.passive and j.coordinate is not None
         ],
