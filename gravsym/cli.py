@@ -254,9 +254,7 @@ def cmd_export_c(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from pathlib import Path
-
-    from .codegen import write
+    from .codegen import write_file
     from .gravity import derive
     from .plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
 
@@ -269,9 +267,7 @@ def cmd_plan(args) -> int:
         plan = optimise_plan(m, extra=args.extra, limits=args.limits, seed=args.seed)
     print(plan_table(m, plan))
     if args.output:
-        p = Path(args.output)
-        write(p.parent if str(p.parent) else ".", {p.name: plan_csv(m, plan)})
-        print(f"wrote {p}")
+        print(f"wrote {write_file(args.output, plan_csv(m, plan))}")
     return 0
 
 
@@ -313,7 +309,7 @@ def cmd_calibrate(args) -> int:
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    from .codegen import write
+    from .codegen import write_file
     from .gravity import derive
     from .identify import numeric_variant
     from .simulate import simulate, to_csv
@@ -327,11 +323,7 @@ def cmd_simulate(args) -> int:
     note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
             f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
             f"{sim.outliers} outliers, seed {args.seed}")
-    out = args.output or f"{d0.name}_measurements.csv"
-    from pathlib import Path
-
-    p = Path(out)
-    write(p.parent if str(p.parent) else ".", {p.name: to_csv(sim, m, header_note=note)})
+    p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))
     t1 = sim.tau_true[:, 0]
     print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
     print(f"tau1 over the points (model, without friction and noise): mean {t1.mean():.3f} N m, max |tau1| {np.abs(t1).max():.3f} N m")

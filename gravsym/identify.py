@@ -234,7 +234,7 @@ def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str =
 
 def write_estimates(ident: Identification, model: GravityModel, path, *, data: str = "") -> Path:
     """Write the estimates as JSON (atomic), for ``gravsym export-c --beta``."""
-    from .codegen import write
+    from .codegen import write_file
 
     d = model.description
     doc = {
@@ -250,9 +250,7 @@ def write_estimates(ident: Identification, model: GravityModel, path, *, data: s
         "rms_per_joint": [float(v) for v in ident.rms],
         "r2_per_joint": [float(v) for v in ident.r2],
     }
-    p = Path(path)
-    write(p.parent if str(p.parent) else ".", {p.name: json.dumps(doc, indent=1) + "\n"})
-    return p
+    return write_file(path, json.dumps(doc, indent=1) + "\n")
 
 
 def read_estimates(path, model: GravityModel) -> np.ndarray:
@@ -312,11 +310,9 @@ def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, co
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
-    from .codegen import write
+    from .codegen import write_file
 
-    p_ = Path(path)
-    write(p_.parent if str(p_.parent) else ".", {p_.name: buf.getvalue()})
-    return p_
+    return write_file(path, buf.getvalue())
 
 
 def numeric_variant(description):

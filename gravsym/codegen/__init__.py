@@ -8,7 +8,13 @@ from pathlib import Path
 
 from ..errors import OutputError
 
-__all__ = ["write"]
+__all__ = ["write", "write_file"]
+
+
+def write_file(path, content: str | bytes) -> Path:
+    """Write one file atomically (:func:`write` into its folder); returns its path."""
+    p = Path(path)
+    return write(p.parent, {p.name: content})[0]
 
 
 def write(directory, files: dict[str, str | bytes]) -> list[Path]:
