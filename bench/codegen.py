@@ -356,7 +356,7 @@ def main(argv=None) -> int:
           "pin flt vs pin dbl max |diff|: "
           + ", ".join(f"{n} {_f(nat.get('pin_float_diff'), '.1e', 0)}" for n, r, nat, _, _ in rows if r is not None))
 
-    print(f"\noperation counts of the generated gravity routine")
+    print("\noperation counts of the generated gravity routine")
     print(f"{'robot':<6} {'mul':>6} {'add':>6} {'trig':>6}")
     for name, robot, _, _, ops in rows:
         if robot is None:

@@ -243,7 +243,6 @@ def _solve_planar(loop: _Loop, unk: list[int]) -> dict[int, sp.Expr]:
 
     def child_vec(k, body, frame):
         """Vector from joint k's origin to a frame's origin, in k's child frame (k's own angle excluded)."""
-        j = d.joints[k]
         path = _path(d, body)
         idx = path.index(k)
         R, p = _chain(d, path[idx + 1:], theta)

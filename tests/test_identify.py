@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import sympy as sp
 
 import gravsym
 from gravsym.cli import main

@@ -15,7 +15,7 @@ import pytest
 import gravsym
 from gravsym.cli import main
 from gravsym.numeric import compile_matrix
-from gravsym.plan import PlanError, calibrate, check_plan, numeric_stack, optimise_plan, plan_csv, read_plan
+from gravsym.plan import calibrate, check_plan, numeric_stack, optimise_plan, plan_csv, read_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_PLAN = ROOT / "robots" / "moubarak_exo_plan.csv"

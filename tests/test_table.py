@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import sympy as sp
 
-from gravsym.errors import DescriptionError, UnsupportedError
+from gravsym.errors import DescriptionError
 from gravsym.io.exact import hrot_x, hrot_z, trans
 from gravsym.io.table import load_table
 from gravsym.model import Inertial, JointKind, hash_source

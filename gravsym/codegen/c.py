@@ -172,17 +172,16 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     ]
     if "gravity" in rs:
         out.append(f"#define {P}_BETA_DEFAULT {{{', '.join(printer._lit(float(b)) for b in model.base.beta)}}}")
-    f = "f" if real == "float" else ""
     out += [
         "",
         f"typedef {real} {rtype};",
         "",
-        f"/* sin and cos of one angle in one call. */",
+        "/* sin and cos of one angle in one call. */",
     ]
     if real == "double":
         out += [
-            f"/* Double: range reduction to [-pi/4, pi/4] by k*pi/2 (two-part pi/2) and fdlibm's",
-            f"   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
+            "/* Double: range reduction to [-pi/4, pi/4] by k*pi/2 (two-part pi/2) and fdlibm's",
+            "   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
             f"   outside |x| < 1e5 and for NaN. Define {P}_LIBM_SINCOS to use libm's sin and cos always. */",
             f"static inline void {prefix}_sincos_(double x, double *s, double *c)",
             "{",

@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ..errors import DescriptionError, UnsupportedError
+from ..errors import DescriptionError
 from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure, RobotDescription, hash_source
 from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
 
@@ -116,9 +116,9 @@ def load_table(path, *, symbolic: bool = False) -> RobotDescription:
     Raises
     ------
     DescriptionError
-        A missing, malformed or invalid file; the message names the file and the row/column.
-    UnsupportedError
-        A passive joint (``mu = 0`` on a moving row): closed loops are not supported yet.
+        A missing, malformed or invalid file; the message names the file and the row/column
+        (a passive joint on no loop and without a ``coordinate`` included). Loops are solved
+        later, by :func:`gravsym.closed_chain.solve`.
 
     Notes
     -----
