@@ -53,11 +53,11 @@ class Measurements:
     source: str
 
 
-def read_measurements(path, model: GravityModel) -> Measurements:
-    """Read a measurement CSV for ``model`` (see the module notes for the columns)."""
+def read_csv(path) -> tuple[list[str], dict[str, int], list[list[str]]]:
+    """``(header, column index, data rows)`` of a CSV with a header row; blank lines and lines
+    starting with ``#`` are skipped. Raises :class:`DataError` for a missing, unreadable or
+    empty file and for duplicate column names."""
     where = str(path)
-    d = model.description
-    N = model.dof
     try:
         with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
@@ -72,6 +72,15 @@ def read_measurements(path, model: GravityModel) -> Measurements:
     col = {h: i for i, h in enumerate(header)}
     if len(col) != len(header):
         raise DataError(where, f"header: duplicate column names in {header}")
+    return header, col, rows[1:]
+
+
+def read_measurements(path, model: GravityModel) -> Measurements:
+    """Read a measurement CSV for ``model`` (see the module notes for the columns)."""
+    where = str(path)
+    d = model.description
+    N = model.dof
+    header, col, rows = read_csv(path)
     names = list(d.joint_names)
 
     def pick(options: list[list[str]], what: str):
@@ -88,7 +97,7 @@ def read_measurements(path, model: GravityModel) -> Measurements:
         cfg_cols = pick([[f"q{i + 1}" for i in range(N)], names], "configuration")
     tau_cols = pick([[f"tau{i + 1}" for i in range(N)], [f"tau_{n}" for n in names]], "torque")
     data = []
-    for r, row in enumerate(rows[1:], start=2):
+    for r, row in enumerate(rows, start=2):
         vals = []
         for c in cfg_cols + tau_cols:
             if c >= len(row) or not row[c].strip():

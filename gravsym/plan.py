@@ -207,32 +207,20 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
     """A plan or measurement CSV: columns ``q1..qN`` (rad, or expressions like ``-pi/2``),
     ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
     and the torques (or ``None``)."""
-    import csv
-
-    from .identify import DataError
+    from .identify import DataError, read_csv
     from .io.exact import parse_expression
 
     where = str(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
-    except FileNotFoundError:
-        raise DataError(where, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(where, f"cannot read ({exc})") from None
-    if not rows:
-        raise DataError(where, "empty file")
-    header = [h.strip() for h in rows[0]]
+    header, col, rows = read_csv(path)
     N = model.dof
     need = [f"q{i + 1}" for i in range(N)] + ["joint"]
     missing = [c for c in need if c not in header]
     if missing:
         raise DataError(where, f"header: missing columns {', '.join(missing)} (found {', '.join(header)})")
-    col = {h: i for i, h in enumerate(header)}
     names = list(model.joint_names)
     plan, taus = [], []
     has_tau = "tau" in col
-    for ln, r in enumerate(rows[1:], start=2):
+    for ln, r in enumerate(rows, start=2):
         try:
             post = []
             for i in range(N):
