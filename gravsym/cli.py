@@ -276,7 +276,7 @@ def cmd_calibrate(args) -> int:
 
     from .gravity import derive
     from .identify import DataError, Identification, numeric_variant, write_estimates
-    from .plan import calibrate, numeric_stack, read_plan
+    from .plan import calibrate, condition, read_plan
 
     d = numeric_variant(_load(args))
     m = derive(d)
@@ -292,16 +292,14 @@ def cmd_calibrate(args) -> int:
                 raise DataError(args.measurements, f"measurement {k} (joint {m.joint_names[a.joint]} at {[round(float(x), 6) for x in a.posture]}) "
                                                    f"is not the plan's (joint {m.joint_names[b.joint]} at {[round(float(x), 6) for x in b.posture]})")
     beta, Ap, res = calibrate(m, plan, taus)
-    A = numeric_stack(m, plan)
     print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
     for n, b in zip(m.base.names, beta):
         print(f"  {n:<20} {b: .8g}")
     if len(plan) > m.base.count:
         print(f"least squares: residual rms {float(np.sqrt(np.mean(res ** 2))):.4g} N m over {len(plan)} measurements")
     if args.output:
-        s = np.linalg.svd(A, compute_uv=False)
         ident = Identification(tuple(m.base.names), beta, np.full(len(beta), np.nan), np.zeros(m.dof), np.full(m.dof, np.nan),
-                               float(s[0] / s[-1]), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)
+                               condition(Ap), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)  # cond(A^+) = cond(A)
         print(f"wrote {write_estimates(ident, m, args.output, data=args.measurements)}")
     return 0
 

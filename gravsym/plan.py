@@ -45,26 +45,31 @@ MOUBARAK_PLAN = tuple(Measurement(p, j) for j, p in [
 """The paper's eight measurements C1..C8 for the exoskeleton (joint index 0-based)."""
 
 
-def stacked_regressor(model: GravityModel, plan, *, exact: bool = True) -> sp.Matrix:
-    """``A`` (K x B): row i is row ``joint_i`` of ``Y_b(posture_i)``, exact for exact postures."""
-    Yb = sp.Matrix(model.Yb)
-    rows = []
+def _validate(model: GravityModel, plan) -> None:
     for m in plan:
         if len(m.posture) != model.dof or not 0 <= m.joint < model.dof:
             raise PlanError(model.description.source, f"measurement {m}: posture of {len(m.posture)} values or joint "
                                                       f"{m.joint} for a {model.dof}-joint model")
+
+
+def stacked_regressor(model: GravityModel, plan) -> sp.Matrix:
+    """``A`` (K x B): row i is row ``joint_i`` of ``Y_b(posture_i)``, exact for exact postures."""
+    _validate(model, plan)
+    Yb = model.expand_definitions(sp.Matrix(model.Yb))
+    rows = []
+    for m in plan:
         subs = dict(zip(model.q, [sp.sympify(v) for v in m.posture]))
-        row = [model.expand_definitions(Yb[m.joint, k]).xreplace(subs) for k in range(Yb.cols)]
-        rows.append([sp.nsimplify(sp.expand(v)) if exact else sp.Float(v) for v in row])
+        rows.append([sp.nsimplify(sp.expand(Yb[m.joint, k].xreplace(subs))) for k in range(Yb.cols)])
     return sp.Matrix(rows)
 
 
-def check_plan(model: GravityModel, plan) -> tuple[int, float]:
-    """``(rank, condition number)`` of the plan's stacked regressor; raises :class:`PlanError`
-    naming the base parameters that stay unidentified when the rank is short. Free geometry
-    symbols (``g``, lengths) are set to 1 for this numeric test."""
-    As = stacked_regressor(model, plan)
-    A = np.array(As.xreplace({x: 1 for x in As.free_symbols}).evalf(), dtype=float)
+def check_plan(model: GravityModel, plan, A: np.ndarray | None = None) -> tuple[int, float]:
+    """``(rank, condition number)`` of the plan's stacked regressor (``A`` from
+    :func:`numeric_stack` unless given); raises :class:`PlanError` naming the base parameters
+    that stay unidentified when the rank is short. Free geometry symbols (``g``, lengths) take
+    gravsym.verify's seeded values, as everywhere in the numeric plans."""
+    if A is None:
+        A = numeric_stack(model, plan)
     B = model.base.count
     s = np.linalg.svd(A, compute_uv=False) if A.size else np.zeros(0)
     rank = int(np.sum(s > 1e-10 * (s[0] if s.size else 1.0)))
@@ -116,6 +121,7 @@ def _rows_function(model: GravityModel):
 
 def numeric_stack(model: GravityModel, plan) -> np.ndarray:
     """``A`` as floats (geometry symbols at gravsym.verify's seeded values)."""
+    _validate(model, plan)
     f = _rows_function(model)
     Q = np.array([[float(v) for v in m.posture] for m in plan])
     Y = f(Q)
@@ -282,8 +288,8 @@ def plan_table(model: GravityModel, plan) -> str:
 def calibrate(model: GravityModel, plan, taus: np.ndarray):
     """``(beta, A_pinv, residual)``: base parameters from the measured torques of a plan
     (least squares when over-determined) and the pseudo-inverse that makes the measurement form."""
-    check_plan(model, plan)
     A = numeric_stack(model, plan)
+    check_plan(model, plan, A)
     Ap = np.linalg.pinv(A)
     beta = Ap @ taus
     return beta, Ap, taus - A @ beta

@@ -143,8 +143,9 @@ def measured_routine(model: GravityModel, plan) -> Routine:
     from ..plan import check_plan, numeric_stack
 
     check_numeric_geometry(model)
-    check_plan(model, plan)
-    Ap = np.linalg.pinv(numeric_stack(model, plan))
+    A = numeric_stack(model, plan)
+    check_plan(model, plan, A)
+    Ap = np.linalg.pinv(A)
     c = tuple(sp.Symbol(f"_measured{k}", real=True) for k in range(len(plan)))  # not c<k>: those are cosines
     beta = [sum((sp.Float(float(Ap[k, i]), 17) * c[i] for i in range(len(plan)) if Ap[k, i] != 0), sp.Integer(0))
             for k in range(model.base.count)]
