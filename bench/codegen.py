@@ -38,8 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import gravsym  # noqa: E402
-from gravsym.base_params import random_configurations  # noqa: E402
-from gravsym.kinematics import coordinate_jacobian  # noqa: E402
+from gravsym.derivation.base import random_configurations  # noqa: E402
+from gravsym.derivation.kinematics import coordinate_jacobian  # noqa: E402
 
 HARNESS = Path(__file__).resolve().parent / "harness"
 BUILD = Path(__file__).resolve().parent / ".build"

@@ -24,8 +24,9 @@ import sympy as sp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import gravsym  # noqa: E402
-from gravsym.base_params import base_parameters  # noqa: E402
-from gravsym.gravity import GravityModel, derive, tau_from_potential  # noqa: E402
+from gravsym.derivation.base import base_parameters  # noqa: E402
+from gravsym.derivation.gravity import GravityModel, tau_from_potential  # noqa: E402
+from gravsym.derivation import derive  # noqa: E402
 
 ROBOTS = {"elbow3": {}, "ur5": {}, "panda": {}, "g1": {"fix_base": True}}
 

@@ -1,7 +1,7 @@
 """How good is a measurement plan? Monte Carlo of the calibrated model's torque error.
 
 For each robot and plan: the plan's torques are measured with noise of standard deviation
-sigma (seeded trials), the model is calibrated from them (beta = A^+ c, gravsym.plan), and its
+sigma (seeded trials), the model is calibrated from them (beta = A^+ c, gravsym.measure.plan), and its
 torque error against the true model is taken over the workspace (random configurations
 inside the joint limits). Printed: the plan's size and condition number, the error's RMS
 (mean over trials) and its largest value (over trials, configurations and joints), in N m,
@@ -23,9 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import gravsym  # noqa: E402
-from gravsym.base_params import random_configurations  # noqa: E402
-from gravsym.numeric import compile_matrix  # noqa: E402
-from gravsym.plan import numeric_stack, optimise_plan, read_plan  # noqa: E402
+from gravsym.derivation.base import random_configurations  # noqa: E402
+from gravsym.derivation.numeric import compile_matrix  # noqa: E402
+from gravsym.measure.plan import numeric_stack, optimise_plan, read_plan  # noqa: E402
 
 
 def montecarlo(model, plan, sigma, trials, rng, Qw):

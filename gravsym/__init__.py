@@ -7,15 +7,21 @@
 
 ``tau_g(q)`` is the torque the actuators apply to hold the robot static, dV/dq, the same
 quantity as ``pinocchio.computeGeneralizedGravity``.
+
+The package is the pipeline, one stage a subpackage, every import pointing down it:
+``model``/``errors`` (shared types) -> ``io`` (read descriptions) -> ``derivation``
+(kinematics, closed chains, gravity, base parameters) -> ``prove`` (Pinocchio, identities) ->
+``measure`` (simulate, identify, plan) -> ``codegen`` (C, NumPy) -> ``learn`` -> ``report``
+and ``cli`` (presentation and the command line).
 """
 
-__version__ = "0.1.0"
-
+from .version import __version__
 from .errors import GravsymError, DescriptionError, UnsupportedError, OutputError, VerificationError  # noqa: E402
 from .model import RobotDescription, Body, Joint, JointKind, Inertial, Mimic, LoopClosure  # noqa: E402
 from .io import load, write_urdf  # noqa: E402
-from .gravity import GravityModel, derive  # noqa: E402
-from .verify import verify  # noqa: E402
+from .derivation import GravityModel, derive  # noqa: E402
+from .prove import verify  # noqa: E402
+from . import report as _report  # noqa: E402,F401  (registers the notebook display of GravityModel)
 
 __all__ = [
     "GravsymError", "DescriptionError", "UnsupportedError", "OutputError", "VerificationError",

@@ -11,7 +11,7 @@ import logging
 import sys
 import time
 
-from . import __version__
+from .version import __version__
 from .errors import GravsymError
 
 log = logging.getLogger("gravsym")
@@ -160,7 +160,7 @@ def _load(args):
 
 
 def cmd_info(args) -> int:
-    from .gravity import derive
+    from .derivation import derive
 
     d = _load(args)
     m = derive(d)
@@ -193,7 +193,7 @@ have them in ``<name>_model.md``."""
 
 def cmd_generate(args) -> int:
     from .codegen import write
-    from .gravity import derive
+    from .derivation import derive
     from .report import equations_text, model_json, model_markdown
 
     from .codegen.c import c_header, check_prefix
@@ -232,20 +232,20 @@ def cmd_generate(args) -> int:
 def cmd_export_c(args) -> int:
     from .codegen import write
     from .codegen.c import c_header, check_prefix
-    from .gravity import derive
+    from .derivation import derive
 
     if args.prefix is not None:
         check_prefix(args.prefix)  # before any derivation work
     m = derive(_load(args))
     note = None
     if args.beta:
-        from .identify import read_estimates, with_base_values
+        from .measure.identify import read_estimates, with_base_values
 
         m = with_base_values(m, read_estimates(args.beta, m))
         note = f"base parameters identified ({args.beta.replace(chr(92), '/').split('/')[-1]})"
     plan = None
     if args.plan:
-        from .plan import read_plan
+        from .measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
     for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan)):
@@ -254,9 +254,9 @@ def cmd_export_c(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .codegen import write_file
-    from .gravity import derive
-    from .plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
+    from .io.files import write_file
+    from .derivation import derive
+    from .measure.plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
 
     m = derive(_load(args))
     if args.check:
@@ -274,9 +274,9 @@ def cmd_plan(args) -> int:
 def cmd_calibrate(args) -> int:
     import numpy as np
 
-    from .gravity import derive
-    from .identify import DataError, Identification, numeric_variant, write_estimates
-    from .plan import calibrate, condition, read_plan
+    from .derivation import derive
+    from .measure.identify import DataError, Identification, numeric_variant, write_estimates
+    from .measure.plan import calibrate, condition, read_plan
 
     d = numeric_variant(_load(args))
     m = derive(d)
@@ -307,10 +307,10 @@ def cmd_calibrate(args) -> int:
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    from .codegen import write_file
-    from .gravity import derive
-    from .identify import numeric_variant
-    from .simulate import simulate, to_csv
+    from .io.files import write_file
+    from .derivation import derive
+    from .measure.identify import numeric_variant
+    from .measure.simulate import simulate, to_csv
 
     d0 = _load(args)
     d = numeric_variant(d0)
@@ -329,8 +329,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    from .gravity import derive
-    from .identify import identify, numeric_variant, plot_fit, read_measurements, write_estimates
+    from .derivation import derive
+    from .measure.identify import identify, numeric_variant, plot_fit, read_measurements, write_estimates
 
     d0 = _load(args)
     d = numeric_variant(d0)
@@ -358,14 +358,14 @@ def cmd_export_numpy(args) -> int:
     from .codegen import write
     from .codegen.c import check_prefix
     from .codegen.numpy import numpy_module
-    from .gravity import derive
+    from .derivation import derive
 
     if args.prefix is not None:
         check_prefix(args.prefix)
     m = derive(_load(args))
     plan = None
     if args.plan:
-        from .plan import read_plan
+        from .measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
     for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan)):
@@ -374,8 +374,8 @@ def cmd_export_numpy(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from .gravity import derive
-    from .verify import verify
+    from .derivation import derive
+    from .prove import verify
 
     d = _load(args)
     m = derive(d)
@@ -383,7 +383,7 @@ def cmd_verify(args) -> int:
     if args.generated:
         from dataclasses import replace
 
-        from .codegen.check import check_generated
+        from .prove.generated import check_generated
 
         report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
     print(report.table())

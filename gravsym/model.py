@@ -18,7 +18,7 @@ Frames and conventions
   joint carries its coordinate as an expression of those symbols: a URDF ``mimic`` joint
   (:class:`Mimic`), or a passive joint of a closed loop (``Joint.passive``), whose
   ``coordinate`` is given by the description or solved from the :class:`LoopClosure` by
-  :func:`gravsym.closed_chain.solve`.
+  :func:`gravsym.derivation.closed_chain.solve`.
 """
 
 from __future__ import annotations
@@ -37,6 +37,14 @@ PARAMETER_KINDS: tuple[str, ...] = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", 
 
 KHALIL_NAMES: tuple[str, ...] = ("M", "MX", "MY", "MZ", "XX", "XY", "YY", "XZ", "YZ", "ZZ")
 """Khalil-style symbol stems, in :data:`PARAMETER_KINDS` order (``M3, MX3, ...``)."""
+
+
+SIGN_CONVENTION = (
+    "tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq "
+    "(the same quantity as pinocchio.computeGeneralizedGravity)"
+)
+UNITS = "SI: q in rad (revolute) or m (prismatic); tau in N m or N; masses kg; first moments kg m; inertias kg m^2 about the body-frame origin"
+"""The sign convention and units every generated file and summary states."""
 
 
 class JointKind(enum.Enum):
@@ -174,7 +182,7 @@ class Joint:
     """A passive (not actuated) joint of a closed loop: no coordinate of its own."""
     coordinate: sp.Expr | None = None
     """For a passive joint, its coordinate as an expression of ``q1 .. qN`` (``None`` until
-    :func:`gravsym.closed_chain.solve` finds it from the loop closures)."""
+    :func:`gravsym.derivation.closed_chain.solve` finds it from the loop closures)."""
 
     @property
     def dependent(self) -> bool:
@@ -192,7 +200,7 @@ class LoopClosure:
     .. math:: p_{0a}(q) = p_{0b}(q), \qquad z_{0a}(q) \times z_{0b}(q) = 0.
 
     ``branch`` (+1 or -1) picks the assembly mode where the closure has two (see
-    :func:`gravsym.closed_chain.solve`); ``None`` lets the solver pick the mode in which the
+    :func:`gravsym.derivation.closed_chain.solve`); ``None`` lets the solver pick the mode in which the
     description, at all coordinates zero, is assembled.
     """
 
@@ -306,7 +314,7 @@ class RobotDescription:
         """Coordinate of every tree joint as an expression of ``q1 .. qN``.
 
         Raises :class:`~gravsym.errors.UnsupportedError` for a passive joint whose coordinate
-        is not known yet (solve the loops first: :func:`gravsym.closed_chain.solve`).
+        is not known yet (solve the loops first: :func:`gravsym.derivation.closed_chain.solve`).
         """
         q = dict(zip(self.joint_names, self.coordinates()))
         out = []
@@ -315,7 +323,7 @@ class RobotDescription:
                 if j.coordinate is None:
                     from .errors import UnsupportedError
 
-                    raise UnsupportedError(self.source, f"passive joint '{j.name}': its coordinate is not solved (gravsym.closed_chain.solve)")
+                    raise UnsupportedError(self.source, f"passive joint '{j.name}': its coordinate is not solved (gravsym.derivation.closed_chain.solve)")
                 out.append(j.coordinate)
             elif j.mimic is None:
                 out.append(q[j.name])

@@ -12,15 +12,12 @@ import json
 
 import sympy as sp
 
-from . import __version__
-from .gravity import GravityModel
-from .model import is_closed_form
+from .version import __version__
+from .derivation.base import closed_form_closure, grouping
+from .derivation.gravity import GravityModel, gravity_scale
+from .derivation.numeric import needed_definitions
+from .model import SIGN_CONVENTION, UNITS, is_closed_form
 
-SIGN_CONVENTION = (
-    "tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq "
-    "(the same quantity as pinocchio.computeGeneralizedGravity)"
-)
-UNITS = "SI: q in rad (revolute) or m (prismatic); tau in N m or N; masses kg; first moments kg m; inertias kg m^2 about the body-frame origin"
 EXPAND_LIMIT = 4000
 """Above this many operations the expanded form is not written; the definitions are."""
 
@@ -40,14 +37,10 @@ def expanded_base_form(model: GravityModel):
     """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large."""
     if model.base is None:
         return None
-    from .base_params import closed_form_closure
-
     if closed_form_closure(model):
         return None  # a closed form with sqrt and atan2 (five-bar): no polynomial form to print
     Yb = sp.Matrix(model.Yb)
     # cheap size estimate first: the number of definitions the base regressor needs
-    from .numeric import needed_definitions
-
     if len(needed_definitions(model.definitions, list(Yb))) > EXPAND_LIMIT // 4:
         return None
     vals = _trig_only_expand(model, list(Yb))
@@ -75,15 +68,6 @@ def _circle_reduce(model: GravityModel, e):
     return sp.expand(r)
 
 
-def gravity_scale(model: GravityModel):
-    """The gravity magnitude ``G`` when gravity lies along one base axis (else ``None``):
-    papers print ``tau = Y_b(q)/G * p`` with ``p = G beta`` in N m."""
-    nz = [g for g in model.description.gravity if g != 0]
-    if len(nz) != 1:
-        return None
-    return -nz[0] if sp.sympify(nz[0]).could_extract_minus_sign() else nz[0]
-
-
 def equations_text(model: GravityModel) -> str | None:
     """``tau_i`` in ``s_i, c_i`` and the gravity-scaled base parameters ``p_k = G beta_k``
     with their values, as plain text (the form papers print), or ``None`` when too large."""
@@ -109,12 +93,6 @@ def equations_text(model: GravityModel) -> str | None:
 
 def _beta_symbols(model: GravityModel):
     return [sp.Symbol(f"beta{k + 1}") for k in range(model.base.count)]
-
-
-def grouping(model: GravityModel, k: int) -> sp.Expr:
-    """Base parameter ``k`` as its exact combination of the named parameters (row ``k`` of K)."""
-    K = model.base.K
-    return sum((K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(K.cols) if K[k, i] != 0), sp.Integer(0))
 
 
 def _fmt(e) -> str:
@@ -181,7 +159,7 @@ def model_dict(model: GravityModel) -> dict:
             out["Y_b"] = [[_fmt(Yb[i, k]) for k in range(Yb.cols)] for i in range(Yb.rows)]
             out["tau_g"] = [_fmt(sp.expand(sum((Yb[i, k] * bs[k] for k in range(Yb.cols)), sp.Integer(0)))) for i in range(Yb.rows)]
         else:
-            from .numeric import needed_definitions
+            from .derivation.numeric import needed_definitions
 
             Ybm = sp.Matrix(model.Yb)
             defs = needed_definitions(model.definitions, list(Ybm))
@@ -245,6 +223,11 @@ def model_markdown(model: GravityModel) -> str:
             val = f"{b['numeric']:.10g}" if "numeric" in b else f"`{b['value']}`"
             out.append(f"| {b['symbol']} | {b['name']} | `{b['grouping']}` | {val} |")
     return "\n".join(out) + "\n"
+
+
+# The notebook display of a model is presentation: registered here, so that the model type
+# (below this module) never imports it.
+GravityModel._repr_latex_ = model_latex
 
 
 __all__ = ["model_dict", "model_json", "model_markdown", "model_latex", "equations_text", "gravity_scale", "SIGN_CONVENTION", "UNITS"]

@@ -1,59 +1,13 @@
-"""Code and file generation. Builders return ``{filename: contents}``; only :func:`write` writes."""
+"""Stage 5, code generation: :class:`~gravsym.derivation.GravityModel` -> source text.
+
+Takes a derived model (optionally identified base parameters or a measurement plan) and gives
+``{filename: contents}``: :mod:`.routine` does the common-subexpression elimination once,
+language-free (:class:`~.routine.Routine`); :mod:`.c` prints the C99 header, :mod:`.numpy` the
+NumPy module. Builders never write: :func:`write` (from :mod:`gravsym.io.files`) does, atomically.
+"""
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
-
-from ..errors import OutputError
+from ..io.files import write, write_file
 
 __all__ = ["write", "write_file"]
-
-
-def write_file(path, content: str | bytes) -> Path:
-    """Write one file atomically (:func:`write` into its folder); returns its path."""
-    p = Path(path)
-    return write(p.parent, {p.name: content})[0]
-
-
-def write(directory, files: dict[str, str | bytes]) -> list[Path]:
-    """Write ``files`` into ``directory`` atomically: every file goes to a temporary file first,
-    then all are renamed into place; on any error the temporaries are removed and nothing
-    is left half-written.
-
-    Raises
-    ------
-    OutputError
-        The directory cannot be created or written.
-    """
-    d = Path(directory)
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(str(d), f"cannot create output folder ({exc.strerror or exc})") from None
-    if not os.access(d, os.W_OK):
-        raise OutputError(str(d), "output folder is not writable")
-    temps: list[tuple[str, Path]] = []
-    try:
-        for name in sorted(files):
-            if "/" in name or "\\" in name or name.startswith("."):
-                raise OutputError(str(d), f"refusing to write file name {name!r}")
-            fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{name}.", suffix=".tmp")
-            temps.append((tmp, d / name))
-            content = files[name]
-            if isinstance(content, bytes):
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(content)
-            else:
-                with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-                    fh.write(content)
-        for tmp, final in temps:
-            os.replace(tmp, final)
-    except OSError as exc:
-        raise OutputError(str(d), f"cannot write ({exc.strerror or exc})") from None
-    finally:
-        for tmp, _ in temps:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    return [final for _, final in temps]

@@ -13,10 +13,11 @@ import sympy as sp
 from sympy.codegen.ast import float32, float64, real
 from sympy.printing.c import C99CodePrinter
 
-from .. import __version__
+from ..version import __version__
 from ..errors import GravsymError
-from ..gravity import GravityModel
-from ..report import SIGN_CONVENTION, grouping
+from ..derivation.gravity import GravityModel
+from ..model import SIGN_CONVENTION
+from ..derivation.base import grouping
 from .routine import Routine, routines
 
 REALS = {"double": float64, "float": float32}
@@ -116,8 +117,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         C identifier prefixing every function and macro (default: the robot's name).
     parameters_note : str, keyword-only
         Where the built-in parameters come from, when not the description (identified ones,
-        :func:`gravsym.identify.with_base_values`); written into the header's comment.
-    plan : sequence of gravsym.plan.Measurement, keyword-only
+        :func:`gravsym.measure.identify.with_base_values`); written into the header's comment.
+    plan : sequence of gravsym.measure.plan.Measurement, keyword-only
         Also write ``<prefix>_gravity_measured(q, c, tau)``, the model in measurement form
         with the plan's measured torques ``c`` (K of them, ``<P>_K``) given at run time.
     """

@@ -6,9 +6,9 @@ from __future__ import annotations
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from .. import __version__
-from ..gravity import GravityModel
-from ..report import SIGN_CONVENTION
+from ..version import __version__
+from ..derivation.gravity import GravityModel
+from ..model import SIGN_CONVENTION
 from .c import check_prefix, default_prefix
 from .routine import Routine, routines
 
@@ -60,7 +60,7 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
 
 
 def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -> dict[str, str]:
-    """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.plan
+    """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.measure.plan
     measurements) also ``gravity_measured(q, c)``, the measurement form."""
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     printer = _Printer()

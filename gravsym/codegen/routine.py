@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.codegen.rewriting import create_expand_pow_optimization
 
-from ..gravity import GravityModel
-from ..numeric import needed_definitions
+from ..derivation.gravity import GravityModel
+from ..derivation.numeric import needed_definitions
 
 _expand_pow = create_expand_pow_optimization(4)
 
@@ -137,10 +137,10 @@ def routines(model: GravityModel) -> dict[str, Routine]:
 
 def measured_routine(model: GravityModel, plan) -> Routine:
     """``gravity_measured``: ``tau_g(q) = Y_b(q) A^+ c`` with the plan's measured torques ``c``
-    as run-time inputs (:mod:`gravsym.plan`); ``A^+`` is built in, from the plan's postures."""
+    as run-time inputs (:mod:`gravsym.measure.plan`); ``A^+`` is built in, from the plan's postures."""
     import numpy as np
 
-    from ..plan import check_plan, numeric_stack
+    from ..measure.plan import check_plan, numeric_stack
 
     check_numeric_geometry(model)
     A = numeric_stack(model, plan)

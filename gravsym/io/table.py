@@ -118,7 +118,7 @@ def load_table(path, *, symbolic: bool = False) -> RobotDescription:
     DescriptionError
         A missing, malformed or invalid file; the message names the file and the row/column
         (a passive joint on no loop and without a ``coordinate`` included). Loops are solved
-        later, by :func:`gravsym.closed_chain.solve`.
+        later, by :func:`gravsym.derivation.closed_chain.solve`.
 
     Notes
     -----

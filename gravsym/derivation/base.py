@@ -11,12 +11,13 @@
 
 Then :math:`\\beta = K \\pi` with :math:`K = [E \\;|\\; C]` (columns permuted back), and
 :math:`Y_b(q)\\,\\beta = Y(q)\\,\\pi = \\tau_g(q)`. The identity is proved by
-:func:`gravsym.verify.prove_base`.
+:func:`gravsym.prove.identities.identity_checks`.
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from math import ceil
 
 import numpy as np
@@ -24,7 +25,7 @@ import scipy.linalg
 import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
-from .gravity import BaseParameters, GravityModel
+from .gravity import GravityModel
 from .numeric import compile_matrix, needed_definitions
 
 log = logging.getLogger(__name__)
@@ -32,6 +33,44 @@ log = logging.getLogger(__name__)
 MAX_SYMBOLIC_ANGLES = 1
 MAX_TRIAL_ANGLES = 8
 """Grouping coefficients that depend on more constant angles than this are left numeric."""
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    """The minimal identifiable parameter set ``beta = K pi``.
+
+    Attributes
+    ----------
+    indices : tuple of int
+        Columns of ``Y`` kept as the base regressor ``Y_b`` (each base parameter's leading
+        parameter).
+    names : tuple of str
+        ``<leading parameter name>`` with a trailing ``R`` when other parameters are regrouped
+        into it (Khalil's notation).
+    K : sympy.ImmutableMatrix
+        ``B x P`` grouping matrix, exact (rational or symbolic) when ``exact`` is true.
+    beta : tuple of sympy.Expr
+        ``K pi``: values (numeric robot) or expressions in the parameter symbols.
+    exact : bool
+        Whether ``K`` was obtained in exact arithmetic (otherwise it is numeric, and says so).
+    """
+
+    indices: tuple[int, ...]
+    names: tuple[str, ...]
+    K: sp.ImmutableMatrix
+    beta: tuple[sp.Expr, ...]
+    exact: bool
+
+    @property
+    def count(self) -> int:
+        return len(self.indices)
+
+
+def grouping(model: GravityModel, k: int) -> sp.Expr:
+    """Base parameter ``k`` as its exact combination of the named parameters (row ``k`` of K)."""
+    K = model.base.K
+    return sum((K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(K.cols) if K[k, i] != 0), sp.Integer(0))
+
 
 RANK_TOL = 1e-8
 """A column is dependent when less than this fraction of its norm lies outside the span of
@@ -56,7 +95,7 @@ def closed_form_closure(model: GravityModel) -> bool:
     """Whether a passive coordinate is a nonlinear closed form (``sqrt``, ``atan2``): such a
     model is only defined inside its joint limits (where the loop assembles) and has no
     rational points."""
-    from .model import is_closed_form
+    from ..model import is_closed_form
 
     return any(j.passive and j.coordinate is not None and is_closed_form(j.coordinate) for j in model.description.joints)
 
@@ -353,7 +392,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
         X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
         return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
     if geo:
-        from .errors import UnsupportedError
+        from ..errors import UnsupportedError
 
         raise UnsupportedError(
             model.description.source,

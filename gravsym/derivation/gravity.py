@@ -30,43 +30,16 @@ with :math:`J = \\partial\\theta/\\partial q`.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import sympy as sp
 
 from .kinematics import coordinate_jacobian, local_transform, world_transforms
-from .model import JointKind, RobotDescription, is_closed_form
+from ..model import JointKind, RobotDescription, is_closed_form
 
-
-@dataclass(frozen=True)
-class BaseParameters:
-    """The minimal identifiable parameter set ``beta = K pi``.
-
-    Attributes
-    ----------
-    indices : tuple of int
-        Columns of ``Y`` kept as the base regressor ``Y_b`` (each base parameter's leading
-        parameter).
-    names : tuple of str
-        ``<leading parameter name>`` with a trailing ``R`` when other parameters are regrouped
-        into it (Khalil's notation).
-    K : sympy.ImmutableMatrix
-        ``B x P`` grouping matrix, exact (rational or symbolic) when ``exact`` is true.
-    beta : tuple of sympy.Expr
-        ``K pi``: values (numeric robot) or expressions in the parameter symbols.
-    exact : bool
-        Whether ``K`` was obtained in exact arithmetic (otherwise it is numeric, and says so).
-    """
-
-    indices: tuple[int, ...]
-    names: tuple[str, ...]
-    K: sp.ImmutableMatrix
-    beta: tuple[sp.Expr, ...]
-    exact: bool
-
-    @property
-    def count(self) -> int:
-        return len(self.indices)
+if TYPE_CHECKING:  # the type lives with the code that computes it
+    from .base import BaseParameters
 
 
 @dataclass(frozen=True)
@@ -89,7 +62,7 @@ class GravityModel:
     tau: sp.ImmutableMatrix
     Y: sp.ImmutableMatrix
     trig: tuple[tuple[sp.Symbol, sp.Expr], ...]
-    base: BaseParameters | None = None
+    base: "BaseParameters | None" = None
 
     @property
     def dof(self) -> int:
@@ -120,11 +93,6 @@ class GravityModel:
     def Y_expanded(self) -> sp.Matrix:
         """``Y(q)`` as full expressions, ``tau_g = Y pi``."""
         return sp.Matrix(self.expand_definitions(self.Y))
-
-    def _repr_latex_(self) -> str:
-        from .report import model_latex
-
-        return model_latex(self)
 
     def __repr__(self) -> str:  # pragma: no cover - display only
         b = "-" if self.base is None else self.base.count
@@ -222,19 +190,16 @@ def _linear_trig(th, own: dict):
     return tuple(out)
 
 
-def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -> GravityModel:
-    """Derive ``tau_g(q)`` and ``Y(q)`` recursively, and (by default) the base parameters.
+def derive_tree(description: RobotDescription) -> GravityModel:
+    """Derive ``tau_g(q)`` and ``Y(q)`` recursively (without the base parameters: see
+    :func:`gravsym.derivation.derive`).
 
     Parameters
     ----------
     description : RobotDescription
         An open tree, or a closed chain: its passive joints are solved from the loops first
-        (:func:`gravsym.closed_chain.solve`) and gravity is projected to the actuated joints
+        (:func:`gravsym.derivation.closed_chain.solve`) and gravity is projected to the actuated joints
         by virtual work.
-    base : bool, keyword-only
-        Also compute the base parameters (:func:`gravsym.base_params.base_parameters`).
-    seed : int, keyword-only
-        Seed of the random configurations used by the numeric rank test.
 
     Returns
     -------
@@ -335,11 +300,16 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
         Y=Y,
         trig=tuple(trig_defs),
     )
-    if base:
-        from .base_params import base_parameters
-
-        model = replace(model, base=base_parameters(model, seed=seed))
     return model
+
+
+def gravity_scale(model: GravityModel):
+    """The gravity magnitude ``G`` when gravity lies along one base axis (else ``None``):
+    papers print ``tau = Y_b(q)/G * p`` with ``p = G beta`` in N m."""
+    nz = [g for g in model.description.gravity if g != 0]
+    if len(nz) != 1:
+        return None
+    return -nz[0] if sp.sympify(nz[0]).could_extract_minus_sign() else nz[0]
 
 
 def potential_energy(description: RobotDescription) -> sp.Expr:

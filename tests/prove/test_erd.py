@@ -7,7 +7,7 @@ import pytest
 
 import gravsym
 from gravsym.io import example_robot_data_dir
-from gravsym.verify import verify
+from gravsym.prove import verify
 
 ERD = example_robot_data_dir()
 URDFS = sorted(str(p.relative_to(ERD)) for p in ERD.glob("*/*/*.urdf")) if ERD else []

@@ -1,4 +1,4 @@
-"""Fast numeric evaluation of a :class:`~gravsym.gravity.GravityModel`'s expressions.
+"""Fast numeric evaluation of a :class:`~gravsym.derivation.gravity.GravityModel`'s expressions.
 
 SymPy's ``lambdify`` prints the code; the model's own definitions are handed to it as the
 common subexpressions (its ``cse`` hook), pruned to those the requested expressions need.

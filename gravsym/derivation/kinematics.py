@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .model import Joint, JointKind, RobotDescription
+from ..model import Joint, JointKind, RobotDescription
 
 
 def skew(v) -> sp.Matrix:

@@ -12,9 +12,9 @@ from gravsym.io.exact import hrot_x, hrot_z, trans
 from gravsym.io.table import load_table
 from gravsym.model import Inertial, JointKind, hash_source
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "robots"
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 PI = sp.pi
 
 

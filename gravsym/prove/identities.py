@@ -1,4 +1,4 @@
-"""Exact identities of a :class:`~gravsym.gravity.GravityModel`.
+"""Exact identities of a :class:`~gravsym.derivation.gravity.GravityModel`.
 
 Each identity is a set of expressions that must vanish for every configuration and every
 value of the symbols. Two exact methods:
@@ -24,10 +24,10 @@ from sympy.polys.domains import QQ
 from sympy.polys.orderings import lex
 from sympy.polys.rings import ring
 
-from .base_params import constant_angles, evaluate_exact, rational_point
-from .gravity import GravityModel, tau_from_potential
-from .numeric import needed_definitions
-from .verify import Check
+from ..derivation.base import closed_form_closure, constant_angles, evaluate_exact, rational_point
+from ..derivation.gravity import GravityModel, tau_from_potential
+from ..derivation.numeric import needed_definitions
+from .check import Check
 
 PROOF_MAX_DOF = 6
 
@@ -139,8 +139,6 @@ def _zero_at_points(model: GravityModel, exprs, *, seed: int, points: int = 3) -
     return bad
 
 
-from .base_params import closed_form_closure as _closed_form_closure
-
 
 def _zero_at_50_digits(model: GravityModel, exprs, *, seed: int, points: int = 20):
     """``max |expr|`` over random configurations inside the limits, in 50-digit arithmetic."""
@@ -166,7 +164,7 @@ def _identity(model, name, exprs, method, seed) -> Check:
     exprs = [e for e in exprs if e != 0]  # zero by construction (SymPy's own simplification)
     trivial = f"{total - len(exprs)} of {total} zero by construction; "
     use = method
-    if _closed_form_closure(model):
+    if closed_form_closure(model):
         worst = _zero_at_50_digits(model, exprs, seed=seed)
         return Check(name, worst <= 1e-35, worst, None, 1e-35, f"closed-form closure (sqrt, atan2): no exact method; "
                                                               f"{trivial}{len(exprs)} evaluated at 20 random points, 50 digits")

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 import gravsym
-from gravsym.base_params import random_configurations
+from gravsym.derivation.base import random_configurations
 from gravsym.cli import main
 from gravsym.codegen.c import c_header
 from gravsym.codegen.numpy import numpy_module
-from gravsym.codegen.check import reference_gravity
+from gravsym.prove.generated import reference_gravity
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GCC = shutil.which("gcc")
 GXX = shutil.which("g++")
 ROBOTS = ["elbow3", "ur5", "panda"]

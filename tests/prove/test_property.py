@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import gravsym
 from gravsym.io.exact import homogeneous, rpy_matrix
 from gravsym.model import Body, Inertial, Joint, JointKind, RobotDescription
-from gravsym.verify import verify
+from gravsym.prove import verify
 
 AXES = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0, -1, 0), (sp.Rational(3, 5), sp.Rational(4, 5), 0), (0, sp.Rational(-12, 13), sp.Rational(5, 13))]
 rational = st.integers(-40, 40).map(lambda k: sp.Rational(k, 100))

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from .errors import DescriptionError, GravsymError
-from .kinematics import world_transforms
-from .model import RobotDescription
+from ..errors import DescriptionError, GravsymError
+from ..derivation.kinematics import world_transforms
+from ..model import RobotDescription
 
 __all__ = ["tool_position", "forward", "inverse", "WorkspaceError"]
 

@@ -9,10 +9,10 @@ import pytest
 import sympy as sp
 
 import gravsym
-from gravsym import closed_chain
+from gravsym.derivation import closed_chain
 from gravsym.model import substitute
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SYMBOLIC = ROOT / "robots" / "homerehab.toml"
 NUMERIC = ROOT / "robots" / "homerehab_numeric.toml"
 S = lambda n: sp.Symbol(n, real=True)  # noqa: E731

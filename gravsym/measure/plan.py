@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .errors import GravsymError
-from .gravity import GravityModel
+from ..errors import GravsymError
+from ..derivation.gravity import GravityModel
 
 __all__ = ["Measurement", "PlanError", "stacked_regressor", "check_plan", "measurement_form", "MOUBARAK_PLAN"]
 
@@ -67,7 +67,7 @@ def check_plan(model: GravityModel, plan, A: np.ndarray | None = None) -> tuple[
     """``(rank, condition number)`` of the plan's stacked regressor (``A`` from
     :func:`numeric_stack` unless given); raises :class:`PlanError` naming the base parameters
     that stay unidentified when the rank is short. Free geometry symbols (``g``, lengths) take
-    gravsym.verify's seeded values, as everywhere in the numeric plans."""
+    gravsym.prove.pinocchio's seeded values, as everywhere in the numeric plans."""
     if A is None:
         A = numeric_stack(model, plan)
     B = model.base.count
@@ -97,8 +97,8 @@ def measurement_form(model: GravityModel, plan) -> sp.Matrix:
 # -- numeric plans ------------------------------------------------------------------------------
 
 def _numeric_model_values(model: GravityModel) -> dict:
-    """Values for free geometry symbols (``g``, lengths): gravsym.verify's seeded draws."""
-    from .verify import numeric_values
+    """Values for free geometry symbols (``g``, lengths): gravsym.prove.pinocchio's seeded draws."""
+    from ..prove.pinocchio import numeric_values
 
     geo = model.description.geometry_symbols()
     if not geo:
@@ -109,7 +109,7 @@ def _numeric_model_values(model: GravityModel) -> dict:
 
 def _rows_function(model: GravityModel):
     """``f(Q) -> (M, N, B)`` numeric base regressor, geometry symbols given values."""
-    from .numeric import compile_matrix
+    from ..derivation.numeric import compile_matrix
 
     vals = _numeric_model_values(model)
     syms = sorted(vals, key=lambda s: s.name)
@@ -120,7 +120,7 @@ def _rows_function(model: GravityModel):
 
 
 def numeric_stack(model: GravityModel, plan) -> np.ndarray:
-    """``A`` as floats (geometry symbols at gravsym.verify's seeded values)."""
+    """``A`` as floats (geometry symbols at gravsym.prove.pinocchio's seeded values)."""
     _validate(model, plan)
     f = _rows_function(model)
     Q = np.array([[float(v) for v in m.posture] for m in plan])
@@ -214,7 +214,7 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
     ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
     and the torques (or ``None``)."""
     from .identify import DataError, read_csv
-    from .io.exact import parse_expression
+    from ..io.exact import parse_expression
 
     where = str(path)
     header, col, rows = read_csv(path)

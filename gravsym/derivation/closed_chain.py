@@ -8,7 +8,7 @@ fixed by the closure equations; gravity then follows by virtual work,
 .. math:: \\tau_a = \\left(\\frac{\\partial \\theta}{\\partial q_a}\\right)^T
           \\tau_{tree}\\bigl(\\theta(q_a)\\bigr),
 
-which :func:`gravsym.gravity.derive` applies to every dependent coordinate.
+which :func:`gravsym.derivation.gravity.derive_tree` applies to every dependent coordinate.
 
 What is solved in closed form
 -----------------------------
@@ -39,10 +39,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 import sympy as sp
 
-from .errors import DescriptionError, UnsupportedError
-from .io.exact import exact_angle
+from ..errors import DescriptionError, UnsupportedError
+from ..io.exact import exact_angle
 from .kinematics import local_transform
-from .model import LoopClosure, RobotDescription
+from ..model import LoopClosure, RobotDescription
 
 __all__ = ["solve", "spanning_tree", "closure_residual", "check_closures", "ClosureCheck"]
 

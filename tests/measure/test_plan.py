@@ -14,10 +14,10 @@ import pytest
 
 import gravsym
 from gravsym.cli import main
-from gravsym.numeric import compile_matrix
-from gravsym.plan import calibrate, check_plan, numeric_stack, optimise_plan, plan_csv, read_plan
+from gravsym.derivation.numeric import compile_matrix
+from gravsym.measure.plan import calibrate, check_plan, numeric_stack, optimise_plan, plan_csv, read_plan
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_PLAN = ROOT / "robots" / "moubarak_exo_plan.csv"
 
 
@@ -53,7 +53,7 @@ def test_calibrated_model_matches_to_the_noise_level(robot):
     plan = optimise_plan(m, extra=m.base.count, limits=True)  # twice the minimum: least squares
     sigma = 0.01
     beta, Ap, res = calibrate(m, plan, _measure(m, plan, rng, sigma))
-    Q = gravsym.base_params.random_configurations(m, 300, rng, within_limits=True)
+    Q = gravsym.derivation.base.random_configurations(m, 300, rng, within_limits=True)
     Yb = compile_matrix(m.definitions, m.Yb, m.q)(Q)
     err = np.abs(Yb @ beta - _tau(m, Q)).max()
     # the error propagated from the noise: sigma times the largest row norm of Y_b A^+
@@ -138,7 +138,7 @@ def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
     base parameters come back (no noise: to the CSV's rounding)."""
     plan_file = tmp_path / "plan.csv"
     assert main(["plan", robot, "--limits", "-o", str(plan_file)]) == 0
-    from gravsym.identify import numeric_variant
+    from gravsym.measure.identify import numeric_variant
 
     m = gravsym.derive(numeric_variant(gravsym.load(robot)))
     plan, _ = read_plan(plan_file, m)
@@ -146,7 +146,7 @@ def test_plan_then_calibrate_on_the_command_line(robot, tmp_path, capsys):
     meas.write_text(plan_csv(m, plan, _measure(m, plan, np.random.default_rng(0), 0.0)))
     est = tmp_path / "est.json"
     assert main(["calibrate", robot, str(meas), "--plan", str(plan_file), "-o", str(est)]) == 0
-    from gravsym.identify import read_estimates
+    from gravsym.measure.identify import read_estimates
 
     beta = read_estimates(est, m)
     # the CSV holds 10 significant digits

@@ -11,10 +11,10 @@ import pytest
 
 import gravsym
 from gravsym.cli import main
-from gravsym.identify import DataError, identify, read_estimates, with_base_values
-from gravsym.simulate import simulate
+from gravsym.measure.identify import DataError, identify, read_estimates, with_base_values
+from gravsym.measure.simulate import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NUMERIC = ROOT / "robots" / "homerehab_numeric.toml"
 PAPER_P = {"p1": 3.33, "p2": 3.97, "p3": 3.98, "p4": 2.05, "p5": 0.77}
 
@@ -47,8 +47,8 @@ def test_simulate_writes_the_papers_grid(data, model):
 
 
 def test_cartesian_points_go_through_inverse_kinematics(model):
-    from gravsym.ik import forward, inverse
-    from gravsym.simulate import workspace_grid
+    from gravsym.measure.ik import forward, inverse
+    from gravsym.measure.simulate import workspace_grid
 
     X = workspace_grid(model.description)
     Q = inverse(model.description, X)
@@ -98,7 +98,7 @@ def test_estimates_flow_into_export_c(data, model, tmp_path):
     default = header.split("HOMEREHAB_NUMERIC_BETA_DEFAULT {")[1].split("}")[0]
     assert np.allclose([float(v) for v in default.split(",")], beta, rtol=1e-15)
     # the built-in gravity of the identified model is Y_b(q) beta_hat
-    from gravsym.numeric import compile_matrix
+    from gravsym.derivation.numeric import compile_matrix
 
     mi = with_base_values(model, beta)
     Q = np.random.default_rng(0).uniform(-1, 1, (50, 3))
@@ -142,7 +142,7 @@ def test_rank_deficient_data_names_the_parameters(model, tmp_path, capsys):
     # all measurements with the mechanism horizontal (theta1 = 0): sin(theta1) = 0 everywhere
     rng = np.random.default_rng(0)
     Q = np.column_stack([np.zeros(200), rng.uniform(0, 2, 200), rng.uniform(1.2, 3.5, 200)])
-    from gravsym.numeric import compile_matrix
+    from gravsym.derivation.numeric import compile_matrix
 
     tau = compile_matrix(model.definitions, model.tau, model.q)(Q)[..., 0]
     f = tmp_path / "flat.csv"

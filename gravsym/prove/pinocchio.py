@@ -1,4 +1,4 @@
-"""Proof of a :class:`~gravsym.gravity.GravityModel` against Pinocchio and exact identities.
+"""Proof of a :class:`~gravsym.derivation.GravityModel` against Pinocchio.
 
 Numeric checks (at ``samples`` seeded random configurations inside the joint limits):
 
@@ -12,65 +12,23 @@ Pinocchio reads the original URDF itself (its own parser and fixed-joint merging
 comparison also checks gravsym's loading; descriptions from tables go through
 :func:`gravsym.io.write_urdf`. Dependent (mimic) joints are independent in Pinocchio; its
 results are projected with ``J^T`` (``J = d theta / d q``) before comparing.
-
-Exact identities (:mod:`gravsym.identities`): ``Y pi == tau_g`` (the two recursions),
-``tau_g == dV/dq`` (the potential-energy route), ``Y_b beta == tau_g``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import sympy as sp
 
-from .base_params import random_configurations
-from .gravity import GravityModel
-from .kinematics import coordinate_jacobian
-from .model import RobotDescription, substitute
-from .numeric import compile_matrix
+from ..derivation.base import random_configurations
+from ..derivation.gravity import GravityModel
+from ..derivation.kinematics import coordinate_jacobian
+from ..model import RobotDescription, substitute
+from ..derivation.numeric import compile_matrix
+from .check import Check, numeric_check
 
 DEFAULT_TOL = 1e-9
-
-
-@dataclass(frozen=True)
-class Check:
-    """One check: its errors against the tolerance."""
-
-    name: str
-    passed: bool
-    max_abs: float | None = None
-    max_rel: float | None = None
-    tol: float | None = None
-    detail: str = ""
-
-
-@dataclass(frozen=True)
-class Report:
-    """All checks of one model; ``passed`` only if every check passed."""
-
-    robot: str
-    checks: tuple[Check, ...] = field(default_factory=tuple)
-
-    @property
-    def passed(self) -> bool:
-        return bool(self.checks) and all(c.passed for c in self.checks)
-
-    def table(self) -> str:
-        """The checks as a plain-text table; the last line is the overall verdict."""
-        w = max([34] + [len(c.name) for c in self.checks])
-        head = f"{'check':<{w}} {'max abs err':>12} {'max rel err':>12} {'tolerance':>10}  verdict"
-        lines = [f"gravsym verify: {self.robot}", head, "-" * len(head)]
-        for c in self.checks:
-            fa = "-" if c.max_abs is None else f"{c.max_abs:.3e}"
-            fr = "-" if c.max_rel is None else f"{c.max_rel:.3e}"
-            ft = "exact" if c.tol is None else f"{c.tol:.0e}"
-            lines.append(f"{c.name:<{w}} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
-        lines.append(f"overall: {'PASS' if self.passed else 'FAIL'} ({sum(c.passed for c in self.checks)}/{len(self.checks)} checks)")
-        return "\n".join(lines)
-
-    def __str__(self) -> str:
-        return self.table()
 
 
 def numeric_values(description: RobotDescription, rng: np.random.Generator) -> dict[sp.Symbol, sp.Rational]:
@@ -108,9 +66,9 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
     if from_source and src.endswith(".urdf") and not description.geometry_symbols():
         pm = pin.buildModelFromUrdf(src)
     else:
-        from .io import write_urdf
+        from ..io import write_urdf
 
-        from .closed_chain import spanning_tree
+        from ..derivation.closed_chain import spanning_tree
 
         pm = pin.buildModelFromXML(write_urdf(spanning_tree(desc) if desc.is_closed else desc))
     if values or not (from_source and src.endswith(".urdf")):
@@ -188,14 +146,14 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
     tau_p, Y_p = pinocchio_at(model, pm, Q, values, regressor=True)
     checks = _closure_checks(model, pm, Q, values) if desc.closures else []
     checks += [
-        _numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
-        _numeric_check("Y vs Pinocchio regressor", Y, Y_p, tol, samples),
+        numeric_check("tau_g vs Pinocchio gravity", tau, tau_p, tol, samples),
+        numeric_check("Y vs Pinocchio regressor", Y, Y_p, tol, samples),
     ]
     if model.base is not None:
         f_Yb = compile_matrix(model.definitions, model.Yb, model.q, syms)
         beta = np.array([float(sp.sympify(b).xreplace(values)) for b in model.base.beta])
         tau_b = f_Yb(Q, vals) @ beta
-        check = _numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples)
+        check = numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples)
         if not model.base.exact:  # then there is no exact identity to prove; say so here
             check = replace(check, detail=check.detail + "; grouping numeric, not exact")
         checks.append(check)
@@ -207,7 +165,7 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
     and Pinocchio's forward kinematics of the spanning tree puts the two cut frames together."""
     import pinocchio as pin
 
-    from .closed_chain import check_closures
+    from ..derivation.closed_chain import check_closures
 
     desc = model.description
     out = []
@@ -240,44 +198,4 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
     return out
 
 
-def _numeric_check(name: str, ours: np.ndarray, ref: np.ndarray, tol: float, samples: int) -> Check:
-    diff = np.abs(ours - ref).reshape(samples, -1)
-    scale = np.abs(ref).reshape(samples, -1).max(axis=1)
-    floor = 1e-12 * max(float(scale.max()), 1.0)
-    rel = diff.max(axis=1) / np.maximum(scale, floor)
-    ok = bool(np.all(np.isfinite(ours))) and float(rel.max()) <= tol
-    return Check(name, ok, float(diff.max()), float(rel.max()), tol, f"{samples} samples")
-
-
-def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL, identities: str = "auto") -> Report:
-    """Check ``model`` against Pinocchio and the exact identities.
-
-    Parameters
-    ----------
-    model : GravityModel
-        From :func:`gravsym.derive` (with base parameters for the ``Y_b beta`` checks).
-    samples : int, keyword-only
-        Random configurations inside the joint limits (seeded by ``seed``).
-    tol : float, keyword-only
-        Relative tolerance of the numeric checks (max error over a sample divided by the
-        largest reference entry of that sample).
-    identities : {"auto", "proof", "points", "none"}, keyword-only
-        How the exact identities are checked: ``proof`` reduces the difference to the zero
-        polynomial modulo :math:`s_i^2 + c_i^2 - 1`; ``points`` evaluates it in exact rational
-        arithmetic at random points of the unit circles (a Schwartz-Zippel test); ``auto``
-        proves small models and uses points above 6 degrees of freedom.
-
-    Returns
-    -------
-    Report
-        ``report.passed`` is true only if every check passed; ``str(report)`` is the table.
-    """
-    from .identities import identity_checks
-
-    checks = compare_pinocchio(model, samples=samples, seed=seed, tol=tol)
-    if identities != "none":
-        checks += identity_checks(model, method=identities, seed=seed)
-    return Report(model.description.name, tuple(checks))
-
-
-__all__ = ["verify", "compare_pinocchio", "pinocchio_at", "Check", "Report", "pinocchio_model", "numeric_values"]
+__all__ = ["compare_pinocchio", "pinocchio_at", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]

@@ -18,9 +18,9 @@ from gravsym.io.table import load_table
 from gravsym.io.urdf_write import write_urdf
 from gravsym.model import JointKind, Mimic
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "robots"
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 N_CONFIGS = 200
 
 

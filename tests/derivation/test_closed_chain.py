@@ -11,10 +11,10 @@ import pytest
 import sympy as sp
 
 import gravsym
-from gravsym import closed_chain
+from gravsym.derivation import closed_chain
 from gravsym.errors import DescriptionError, UnsupportedError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIVEBAR = ROOT / "robots" / "fivebar.toml"
 
 
@@ -44,7 +44,7 @@ def test_fivebar_verifies_against_pinocchio(fivebar):
 def test_fivebar_end_effector_by_closure(fivebar):
     """Independent of gravsym's solver: at the solved angles both distal chains reach the
     same point, which lies on both circles about the elbows."""
-    from gravsym.ik import forward
+    from gravsym.measure.ik import forward
 
     Q = np.random.default_rng(2).uniform(-np.pi / 4, np.pi / 4, (20, 2))
     tip = forward(fivebar.description, Q)
@@ -57,7 +57,7 @@ def test_fivebar_end_effector_by_closure(fivebar):
 
 @pytest.mark.parametrize("robot", ["fivebar", "homerehab_numeric"])
 def test_generated_code_of_closed_chains(robot, tmp_path):
-    from gravsym.codegen.check import check_generated
+    from gravsym.prove.generated import check_generated
 
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler")

@@ -10,14 +10,15 @@ import pytest
 import sympy as sp
 
 import gravsym
-from gravsym.base_params import random_configurations
-from gravsym.gravity import tau_from_potential
-from gravsym.identities import identity_checks
+from gravsym.derivation.base import random_configurations
+from gravsym.derivation.gravity import tau_from_potential
+from gravsym.prove.identities import identity_checks
 from gravsym.io.urdf import load_urdf
-from gravsym.numeric import compile_matrix
-from gravsym.verify import _pin_configuration, verify
+from gravsym.derivation.numeric import compile_matrix
+from gravsym.prove.pinocchio import _pin_configuration
+from gravsym.prove import verify
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # Every fixed-base arm of the example-robot-data wheel (URDFs none of us wrote).
 ERD_ARMS = [
@@ -80,7 +81,7 @@ def test_base_parameter_count_equals_rank_of_pinocchio_regressor(erd):
         rng = np.random.default_rng(3)
         desc = model.description
         # configurations that respect the mimic joints, projected like gravsym does (J^T)
-        J = np.array(gravsym.kinematics.coordinate_jacobian(desc), dtype=float)
+        J = np.array(gravsym.derivation.kinematics.coordinate_jacobian(desc), dtype=float)
         theta = sp.lambdify([list(model.q)], list(desc.joint_coordinates()), "numpy")
         vidx = [pm.joints[pm.getJointId(j.name)].idx_v for j in desc.joints]
         rows = []

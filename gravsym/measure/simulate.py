@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base_params import random_configurations
-from .gravity import GravityModel
-from .numeric import compile_matrix
+from ..derivation.base import random_configurations
+from ..derivation.gravity import GravityModel
+from ..derivation.numeric import compile_matrix
 
 __all__ = ["Simulation", "workspace_grid", "simulate", "to_csv"]
 

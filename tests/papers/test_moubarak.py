@@ -9,9 +9,9 @@ import pytest
 import sympy as sp
 
 import gravsym
-from gravsym.kinematics import world_transforms
+from gravsym.derivation.kinematics import world_transforms
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXO = ROOT / "robots" / "moubarak_exo.toml"
 g = sp.Symbol("g", real=True)
 PI = sp.pi
@@ -102,7 +102,7 @@ def test_against_pinocchio(model):
 
 def test_measurement_form_equals_the_papers_coefficients(model):
     """gravsym's W(q) for the paper's eight measurements is the coefficient matrix of (4)-(11)."""
-    from gravsym.plan import MOUBARAK_PLAN, check_plan, measurement_form
+    from gravsym.measure.plan import MOUBARAK_PLAN, check_plan, measurement_form
 
     rank, cond = check_plan(model, MOUBARAK_PLAN)
     assert rank == model.base.count == 8 and cond < 1e3
@@ -116,7 +116,7 @@ def test_measurement_form_equals_the_papers_coefficients(model):
 
 
 def test_plan_that_does_not_fix_the_model(model):
-    from gravsym.plan import MOUBARAK_PLAN, PlanError, check_plan
+    from gravsym.measure.plan import MOUBARAK_PLAN, PlanError, check_plan
 
     with pytest.raises(PlanError, match="fixes 7 of 8 base parameters; unidentified: my_link2R, my_forearm"):
         check_plan(model, MOUBARAK_PLAN[1:])  # without C1

@@ -14,7 +14,7 @@ parameter: a rank-deficient ``W`` is refused, naming the parameters it cannot de
 
 Measurement files are CSV with a header: the configuration as joint columns (``q1 .. qN`` or
 the joint names) or, for a robot with a ``tool`` frame, Cartesian columns ``x, y, z`` (m, solved
-by :func:`gravsym.ik.inverse`), and the torques as ``tau1 .. tauN`` or ``tau_<joint>``.
+by :func:`gravsym.measure.ik.inverse`), and the torques as ``tau1 .. tauN`` or ``tau_<joint>``.
 """
 
 from __future__ import annotations
@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from . import __version__
-from .errors import DescriptionError, GravsymError
-from .gravity import GravityModel
-from .numeric import compile_matrix
+from ..version import __version__
+from ..errors import DescriptionError, GravsymError
+from ..derivation.gravity import GravityModel
+from ..derivation.numeric import compile_matrix
 
 __all__ = ["Measurements", "Identification", "read_measurements", "identify", "write_estimates", "read_estimates",
            "with_base_values", "plot_fit", "DataError", "LOSSES"]
@@ -234,7 +234,7 @@ def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str =
     rms = np.sqrt(np.mean(res ** 2, axis=0))
     sst = np.sum((tau - tau.mean(axis=0)) ** 2, axis=0)
     r2 = np.where(sst > 0, 1.0 - np.sum(res ** 2, axis=0) / np.where(sst > 0, sst, 1.0), np.nan)
-    from .report import gravity_scale
+    from ..derivation.gravity import gravity_scale
 
     G = gravity_scale(model)
     scale_g = float(G) if G is not None and sp.sympify(G).is_number else None
@@ -243,7 +243,7 @@ def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str =
 
 def write_estimates(ident: Identification, model: GravityModel, path, *, data: str = "") -> Path:
     """Write the estimates as JSON (atomic), for ``gravsym export-c --beta``."""
-    from .codegen import write_file
+    from ..io.files import write_file
 
     d = model.description
     doc = {
@@ -319,7 +319,7 @@ def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, co
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
-    from .codegen import write_file
+    from ..io.files import write_file
 
     return write_file(path, buf.getvalue())
 
@@ -332,7 +332,7 @@ def numeric_variant(description):
     src = Path(description.source)
     alt = src.with_name(src.stem + "_numeric" + src.suffix)
     if alt.exists():
-        from .io import load
+        from ..io import load
 
         return load(str(alt))
     syms = ", ".join(sorted(s.name for s in description.symbols()))

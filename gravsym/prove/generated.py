@@ -20,8 +20,9 @@ import numpy as np
 import sympy as sp
 
 from ..errors import GravsymError
-from ..gravity import GravityModel
-from ..verify import Check, _numeric_check, pinocchio_at, pinocchio_model
+from ..derivation.gravity import GravityModel
+from .check import Check, numeric_check
+from .pinocchio import pinocchio_at, pinocchio_model
 
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC", "-shared"]
 
@@ -74,7 +75,7 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
     Double-precision code must agree to ``tol`` (relative); float code is reported with its
     error and checked against 1e-4.
     """
-    from ..base_params import random_configurations
+    from ..derivation.base import random_configurations
 
     d = Path(directory)
     headers, modules = sorted(d.glob("*_gravity.h")), sorted(d.glob("*_gravity.py"))
@@ -91,12 +92,12 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             t = tol if real == "double" else 1e-4
             if hasattr(lib, "w_gravity"):
                 tau = np.array([_call(lib.w_gravity, real, q, out_size=N) for q in Q])
-                checks.append(_numeric_check(f"{h.name} gravity ({real})", tau, ref, t, samples))
+                checks.append(numeric_check(f"{h.name} gravity ({real})", tau, ref, t, samples))
             Yb = np.array([_call(lib.w_regressor, real, q, out_size=N * B).reshape(N, B) for q in Q])
             if beta is not None:
                 tb = np.array([_call(lib.w_gravity_beta, real, q, beta, out_size=N) for q in Q])
-                checks.append(_numeric_check(f"{h.name} gravity_beta ({real})", tb, ref, t, samples))
-                checks.append(_numeric_check(f"{h.name} base_regressor ({real})", Yb @ beta, ref, t, samples))
+                checks.append(numeric_check(f"{h.name} gravity_beta ({real})", tb, ref, t, samples))
+                checks.append(numeric_check(f"{h.name} base_regressor ({real})", Yb @ beta, ref, t, samples))
     for py in modules:
         spec = importlib.util.spec_from_file_location(f"_gravsym_generated_{py.stem}", py)
         mod = importlib.util.module_from_spec(spec)
@@ -105,8 +106,8 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
         except Exception as exc:  # noqa: BLE001 - any error in a generated file is reported
             raise GeneratedError(str(py), f"cannot be imported ({type(exc).__name__}: {exc})") from None
         if hasattr(mod, "gravity"):
-            checks.append(_numeric_check(f"{py.name} gravity", mod.gravity(Q), ref, tol, samples))
+            checks.append(numeric_check(f"{py.name} gravity", mod.gravity(Q), ref, tol, samples))
         if beta is not None:
-            checks.append(_numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples))
-            checks.append(_numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples))
+            checks.append(numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples))
+            checks.append(numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples))
     return checks
