@@ -5,7 +5,8 @@
   decimal string it was parsed from for any literal of up to 15 significant digits.
 * An angle within ``ANGLE_SNAP`` rad of a multiple of pi/12 becomes that exact multiple;
   any other angle stays an exact rational (and later sits inside ``sin``/``cos``).
-* Strings may be expressions (``"pi/2"``, ``"l1 + 0.1"``); their decimals become rationals too,
+* Strings may be expressions (``"pi/2"``, ``"l1 + 0.1"``) in the grammar of
+  :mod:`gravsym.io.expression` (read without ``eval``); their decimals become rationals too,
   and every free name becomes a real SymPy symbol.
 """
 
@@ -14,19 +15,15 @@ from __future__ import annotations
 import math
 
 import sympy as sp
-from sympy.parsing.sympy_parser import parse_expr, rationalize, standard_transformations
 
 from ..errors import DescriptionError
+from .expression import CONSTANTS, FUNCTIONS, MAX_BITS, parse
 
 ANGLE_SNAP = 1e-9
 AXIS_NOISE = 1e-12
 _PI12 = math.pi / 12
-_TRANSFORMS = standard_transformations + (rationalize,)
-_ALLOWED_FUNCS = {
-    "pi": sp.pi, "sqrt": sp.sqrt, "sin": sp.sin, "cos": sp.cos, "tan": sp.tan,
-    "asin": sp.asin, "acos": sp.acos, "atan": sp.atan, "atan2": sp.atan2,
-    "Rational": sp.Rational, "E": sp.E,
-}
+_ALLOWED_FUNCS = {**{n: f for n, (f, _) in FUNCTIONS.items()}, **CONSTANTS}
+"""Names with a meaning in the grammar (functions and constants): not usable as symbols."""
 
 
 def exact_number(value, where: str, what: str) -> sp.Expr:
@@ -34,6 +31,8 @@ def exact_number(value, where: str, what: str) -> sp.Expr:
     if isinstance(value, bool):
         raise DescriptionError(where, f"{what}: expected a number, got {value!r}")
     if isinstance(value, int):
+        if value.bit_length() > MAX_BITS:
+            raise DescriptionError(where, f"{what}: integer of {value.bit_length()} bits (at most {MAX_BITS})")
         return sp.Integer(value)
     if isinstance(value, float):
         if not math.isfinite(value):
@@ -42,7 +41,7 @@ def exact_number(value, where: str, what: str) -> sp.Expr:
     if isinstance(value, sp.Basic):
         return _check_finite(value, where, what)
     if isinstance(value, str):
-        return _check_finite(parse_expression(value, where, what), where, what)
+        return parse_expression(value, where, what)
     try:  # numpy scalars
         return exact_number(float(value), where, what)
     except (TypeError, ValueError):
@@ -50,35 +49,12 @@ def exact_number(value, where: str, what: str) -> sp.Expr:
 
 
 def parse_expression(text: str, where: str, what: str) -> sp.Expr:
-    """Parse ``text`` into an exact SymPy expression; free names become real symbols."""
-    s = text.strip()
-    if not s:
-        raise DescriptionError(where, f"{what}: empty value")
-    low = s.lower()
-    if low in {"nan", "inf", "+inf", "-inf", "infinity", "-infinity"}:
-        raise DescriptionError(where, f"{what}: non-finite number {text!r}")
-    try:
-        return sp.Rational(s)  # plain decimal / fraction literal: fast and exact
-    except ZeroDivisionError:
-        raise DescriptionError(where, f"{what}: non-finite value {text!r} (division by zero)") from None
-    except (TypeError, ValueError):
-        pass
-    try:
-        names = _free_names(s)
-        local = {n: sp.Symbol(n, real=True) for n in names if n not in _ALLOWED_FUNCS}
-        local.update(_ALLOWED_FUNCS)
-        expr = parse_expr(s, local_dict=local, transformations=_TRANSFORMS, evaluate=True)
-    except Exception as exc:  # SymPy raises many kinds here
-        raise DescriptionError(where, f"{what}: cannot read {text!r} as a number or expression ({type(exc).__name__})") from None
-    if not isinstance(expr, sp.Expr):
-        raise DescriptionError(where, f"{what}: {text!r} is not an expression")
-    return expr
+    """Parse ``text`` into an exact SymPy expression; free names become real symbols.
 
-
-def _free_names(s: str) -> set[str]:
-    import re
-
-    return set(re.findall(r"[A-Za-z_][A-Za-z_0-9]*", s))
+    The grammar and its bounds are :func:`gravsym.io.expression.parse`'s; nothing is evaluated
+    as Python. A number that is not a finite real (``sqrt(-1)``, ``asin(2)``) is refused.
+    """
+    return _check_finite(parse(text, where, what), where, what)
 
 
 def _check_finite(expr: sp.Expr, where: str, what: str) -> sp.Expr:
