@@ -57,6 +57,8 @@ row's ``name`` (default ``frame<j>``).
 
 from __future__ import annotations
 
+import difflib
+import logging
 import math
 import re
 import tomllib
@@ -85,13 +87,20 @@ _OPTIONAL = {
 }
 _ANGLES = {"alpha", "theta", "gamma"}
 _INERTIAL_KEYS = ("mass", "com", "inertia")
-_ROBOT_KEYS = ("name", "convention", "gravity", "known_zeros", "tool", "workspace")
+_ROBOT_KEYS = ("name", "convention", "gravity", "known_zeros", "tool", "workspace", "symbols")
 _TOP_KEYS = ("robot", "constants", "link", "loop")
 _LOOP_KEYS = ("name", "frames", "branch")
 _ROW_VAR = re.compile(r"^q([0-9]+)$")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z_0-9]*$")
 _RESERVED = re.compile(r"^(q|" + "|".join(KHALIL_NAMES) + r")[0-9]+$")
 _DEFAULT_GRAVITY = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100))
+MAX_TOML_BYTES = 4_000_000
+"""Largest table file read (bytes)."""
+MAX_TOML_DEPTH = 16
+"""Deepest nesting of arrays and inline tables (a table needs 3: ``inertial = { com = [..] }``)."""
+_DEGREES = (30, 45, 60, 90, 120, 135, 150, 180, 270, 360)
+
+log = logging.getLogger(__name__)
 
 
 def load_table(path, *, symbolic: bool = False) -> RobotDescription:
@@ -134,12 +143,18 @@ def load_table(path, *, symbolic: bool = False) -> RobotDescription:
         raise DescriptionError(where, "no such file") from None
     except OSError as exc:
         raise DescriptionError(where, f"cannot read file ({exc.strerror or type(exc).__name__})") from None
+    if len(data) > MAX_TOML_BYTES:
+        raise DescriptionError(where, f"file of {len(data)} bytes (a table is at most {MAX_TOML_BYTES})")
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
+        _check_nesting(text, where)
+        doc = tomllib.loads(text)
     except UnicodeDecodeError as exc:
         raise DescriptionError(where, f"not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise DescriptionError(where, f"malformed TOML: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # e.g. an integer of more than 4300 digits
+        raise DescriptionError(where, f"malformed TOML: {str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__}") from None
 
     desc = _Builder(where, doc, default_name=p.stem, source_hash=hash_source(data)).build()
     return desc.with_symbolic_inertials() if symbolic else desc
@@ -154,6 +169,7 @@ class _Builder:
         self.default_name = default_name
         self.source_hash = source_hash
         self.constants: dict[sp.Symbol, sp.Expr] = {}
+        self.symbols: set[str] = set()
 
     # -- errors ------------------------------------------------------------------------------
     def fail(self, what: str):
@@ -181,6 +197,7 @@ class _Builder:
             self.fail(f"[robot]: unknown convention {convention!r} (expected \"mdh\" or \"dh\")")
         convention = convention.lower()
 
+        self.symbols = self.read_symbols(robot.get("symbols", []))
         self.constants = self.read_constants(doc.get("constants", {}))
         gravity = _DEFAULT_GRAVITY
         if "gravity" in robot:
@@ -235,6 +252,32 @@ class _Builder:
             self.fail(f"{what}: step must be positive, got {step}")
         return (tuple(out), step)
 
+    def read_symbols(self, v) -> set[str]:
+        """``[robot] symbols = ["g", "m1", ...]``: the names that stay free symbols."""
+        what = "[robot]: symbols"
+        if not isinstance(v, list) or not all(isinstance(n, str) for n in v):
+            self.fail(f"{what}: expected a list of names, got {v!r}")
+        for n in v:
+            if not _IDENT.match(n) or n in _ALLOWED_FUNCS:
+                self.fail(f"{what}: {n!r} is not a usable symbol name")
+            if _RESERVED.match(n):
+                self.fail(f"{what}: '{n}' is reserved for coordinates and inertial symbols")
+        if len(set(v)) != len(v):
+            self.fail(f"{what}: duplicate names")
+        return set(v)
+
+    def check_names(self, e: sp.Expr, what: str, known) -> None:
+        """Every free name of an entry must be declared (a typo guard)."""
+        for s in sorted(e.free_symbols, key=lambda x: x.name):
+            if s.name in known:
+                continue
+            if _RESERVED.match(s.name):
+                self.fail(f"{what}: symbol '{s.name}' is reserved for coordinates and inertial symbols")
+            close = difflib.get_close_matches(s.name, sorted(set(known) | set(_ALLOWED_FUNCS)), n=1, cutoff=0.6)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            self.fail(f"{what}: unknown name '{s.name}'{hint}: a name must be a [constants] entry, "
+                      f"pi, E, or a free symbol listed in [robot] symbols")
+
     def read_constants(self, table) -> dict[sp.Symbol, sp.Expr]:
         if not isinstance(table, dict):
             self.fail("[constants] must be a table")
@@ -245,7 +288,11 @@ class _Builder:
                 self.fail(f"{what}: not a usable symbol name")
             if _RESERVED.match(key):
                 self.fail(f"{what}: name reserved for coordinates and inertial symbols")
+            if key in self.symbols:
+                self.fail(f"{what}: also listed in [robot] symbols")
             raw[sp.Symbol(key, real=True)] = self.value(v, what, substitute=False)
+        for s_, e in raw.items():
+            self.check_names(e, f"[constants]: '{s_.name}'", self.symbols | {k for k in table})
         # Constants may refer to each other in any order; resolve, refusing cycles.
         resolved = dict(raw)
         for _ in range(len(resolved) + 1):
@@ -267,12 +314,23 @@ class _Builder:
             e = exact_number(_scalar(v, self.where, what), self.where, what)
         except ZeroDivisionError:  # sp.Rational("1/0") inside exact.parse_expression
             self.fail(f"{what}: non-finite value {v!r} (division by zero)")
-        if substitute and self.constants and e.free_symbols:
-            e = exact_number(e.subs(self.constants), self.where, what)
-        for s in e.free_symbols:
-            if _RESERVED.match(s.name):
-                self.fail(f"{what}: symbol '{s.name}' is reserved for coordinates and inertial symbols")
-        return exact_angle(e, self.where, what) if angle else e
+        if substitute:
+            self.check_names(e, what, self.symbols | {c.name for c in self.constants})
+            if self.constants and e.free_symbols:
+                e = exact_number(e.subs(self.constants), self.where, what)
+        if angle:
+            e = exact_angle(e, self.where, what)
+            self.check_angle(e, what)
+        return e
+
+    def check_angle(self, e: sp.Expr, what: str) -> None:
+        """Warn about an angle that looks like degrees (radians are the unit)."""
+        if not e.is_number:
+            return
+        f = float(e)
+        if abs(f) > 2 * math.pi + 1e-9 or (f != 0 and not e.has(sp.pi) and abs(f) in _DEGREES):
+            log.warning("%s: %s: angle %s rad (%.6g degrees) looks like degrees: angles are in radians (write e.g. \"pi/2\" for 90 degrees)",
+                        self.where, what, e, math.degrees(f))
 
     def integer(self, v, what: str) -> int:
         if isinstance(v, bool) or not isinstance(v, int):
@@ -382,7 +440,7 @@ class _Builder:
         return [self.value(x, f"{what}[{i}]") for i, x in enumerate(v)]
 
     # -- assembly ----------------------------------------------------------------------------
-    def coordinate(self, v, label: str, rows: list[dict]) -> sp.Expr:
+    def coordinate(self, v, label: str, rows: list[dict]) -> sp.Expr:  # names checked by passive_coordinates
         """A passive row's coordinate: an expression of the row variables ``q<j>``."""
         what = f"{label}: column 'coordinate'"
         if isinstance(v, bool) or not isinstance(v, (str, int, float)):
@@ -483,7 +541,9 @@ class _Builder:
             for s in e.free_symbols:
                 m = _ROW_VAR.match(s.name)
                 if not m:
-                    self.fail(f"{r['label']}: column 'coordinate': unknown symbol '{s.name}' (use the row variables q<j> and [constants])")
+                    close = difflib.get_close_matches(s.name, sorted({c.name for c in self.constants} | {f"q{j}" for j in row_of}), n=1, cutoff=0.6)
+                    hint = f" (did you mean '{close[0]}'?)" if close else ""
+                    self.fail(f"{r['label']}: column 'coordinate': unknown symbol '{s.name}'{hint} (use the row variables q<j> and [constants])")
                 jj = int(m.group(1))
                 if jj in coord:
                     subs[s] = coord[jj]
@@ -540,6 +600,42 @@ class _Builder:
         if ba == bb:
             self.fail(f"{label} ('{name}'): both frames are on body '{ba}': that is no loop")
         return LoopClosure(name=name, body_a=ba, frame_a=sp.ImmutableMatrix(ta), body_b=bb, frame_b=sp.ImmutableMatrix(tb), branch=branch)
+
+
+def _check_nesting(text: str, where: str) -> None:
+    """Refuse arrays and inline tables nested deeper than :data:`MAX_TOML_DEPTH` before
+    ``tomllib`` recurses into them (500 levels raise ``RecursionError`` there). Brackets in
+    strings and comments are skipped; ``[[link]]`` headers open nothing."""
+    depth = 0
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\"'":
+            q3 = text.startswith(c * 3, i)
+            end = text.find(c * 3 if q3 else c, i + (3 if q3 else 1))
+            while c == '"' and end > 0 and not q3 and _escaped(text, end):
+                end = text.find(c, end + 1)
+            i = n if end < 0 else end + (3 if q3 else 1)
+            continue
+        if c == "#":
+            nl = text.find("\n", i)
+            i = n if nl < 0 else nl
+            continue
+        if c in "[{":
+            depth += 1
+            if depth > MAX_TOML_DEPTH:
+                line = text.count("\n", 0, i) + 1
+                raise DescriptionError(where, f"line {line}: arrays or tables nested more than {MAX_TOML_DEPTH} deep")
+        elif c in "]}":
+            depth = max(0, depth - 1)
+        i += 1
+
+
+def _escaped(text: str, k: int) -> bool:
+    b = 0
+    while k - 1 - b >= 0 and text[k - 1 - b] == "\\":
+        b += 1
+    return b % 2 == 1
 
 
 def _scalar(v, where: str, what: str):

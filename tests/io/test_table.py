@@ -161,6 +161,7 @@ def test_symbolic_table(tmp_path):
     text = """
 [robot]
 convention = "dh"
+symbols = ["L", "m2"]
 [constants]
 d1 = 0.3
 """ + """

@@ -131,6 +131,7 @@ def test_symbolic_description_refused(tmp_path):
     text = """
 [robot]
 convention = "mdh"
+symbols = ["l1"]
 [[link]]
 j = 1
 a = 0
