@@ -181,6 +181,10 @@ def cmd_info(args) -> int:
             print(f"     -  {j.name:<28} passive: {'closed form (atan2, sqrt)' if is_closed_form(c) else c}")
     for c in m.description.closures:
         print(f"loop '{c.name}': cut between {c.body_a} and {c.body_b}")
+    geo = sorted(s.name for s in d.geometry_symbols())
+    other = sorted(s.name for s in d.symbols() - d.geometry_symbols())
+    print("free symbols: " + ("none" if not geo + other else "; ".join(
+        f"{', '.join(names)} ({kind})" for names, kind in ((geo, "geometry"), (other, "inertial")) if names)))
     print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")
     print(f"base parameters: {m.base.count}{'' if m.base.exact else ' (grouping numeric, not exact)'}")
     return 0
@@ -390,10 +394,20 @@ def cmd_verify(args) -> int:
     return 0 if report.passed else 1
 
 
+class _LevelFormatter(logging.Formatter):
+    """``gravsym: warning: <message>`` for warnings, ``gravsym: <message>`` for information."""
+
+    def format(self, record):
+        tag = "" if record.levelno < logging.WARNING else f"{record.levelname.lower()}: "
+        return f"gravsym: {tag}{record.getMessage()}"
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
+    for h in logging.getLogger().handlers:
+        h.setFormatter(_LevelFormatter())
     try:
         commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
                     "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,

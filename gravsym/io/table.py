@@ -98,6 +98,9 @@ MAX_TOML_BYTES = 4_000_000
 """Largest table file read (bytes)."""
 MAX_TOML_DEPTH = 16
 """Deepest nesting of arrays and inline tables (a table needs 3: ``inertial = { com = [..] }``)."""
+MIN_GRAVITY = 1e-6
+"""Smallest magnitude of a numeric gravity vector (m/s^2); below it every base parameter
+vanishes numerically while staying nonzero exactly."""
 _DEGREES = (30, 45, 60, 90, 120, 135, 150, 180, 270, 360)
 
 log = logging.getLogger(__name__)
@@ -205,6 +208,11 @@ class _Builder:
             if not isinstance(g, list) or len(g) != 3:
                 self.fail(f"[robot]: gravity must be a list of 3 numbers, got {g!r}")
             gravity = tuple(self.value(v, f"[robot]: gravity[{i}]") for i, v in enumerate(g))
+            if all(x.is_number for x in gravity):
+                norm = math.hypot(*(float(x) for x in gravity))
+                if norm < MIN_GRAVITY:
+                    self.fail(f"[robot]: gravity of magnitude {norm:.3g} m/s^2 (at least {MIN_GRAVITY:g}): "
+                              "there is no gravity torque to model")
 
         known_zeros = robot.get("known_zeros", False)
         if not isinstance(known_zeros, bool):

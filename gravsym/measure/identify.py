@@ -272,8 +272,10 @@ def read_estimates(path, model: GravityModel) -> np.ndarray:
         values = [float(e["value"]) for e in entries]
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
+    except RecursionError:  # json.loads of deeply nested arrays
+        raise DataError(where, "not a gravsym estimates file (nested too deeply)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DataError(where, f"not a gravsym estimates file ({type(exc).__name__}: {exc})") from None
+        raise DataError(where, f"not a gravsym estimates file ({type(exc).__name__}: {str(exc)[:200]})") from None
     if tuple(names) != tuple(model.base.names):
         raise DataError(where, f"base parameters {names} do not match the model's {list(model.base.names)}")
     if not all(math.isfinite(v) for v in values):

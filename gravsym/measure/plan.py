@@ -116,7 +116,25 @@ def _rows_function(model: GravityModel):
     f = compile_matrix(model.definitions, model.Yb, model.q, syms)
     v = [float(vals[s]) for s in syms]
     N, B = model.dof, model.base.count
-    return lambda Q: np.asarray(f(np.atleast_2d(Q), v) if syms else f(np.atleast_2d(Q)), dtype=float).reshape(-1, N, B)
+    if B == 0:
+        raise PlanError(model.description.source, "the model has no base parameters (no gravity torque at any "
+                                                  "posture: zero gravity or no mass): there is nothing to measure")
+
+    def rows(Q):
+        # Postures outside a closed chain's assembly range give sqrt of negatives: nan rows,
+        # which the callers drop or refuse; they are not worth a warning each.
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            return np.asarray(f(np.atleast_2d(Q), v) if syms else f(np.atleast_2d(Q)), dtype=float).reshape(-1, N, B)
+
+    return rows
+
+
+def _limit(v, values: dict) -> float | None:
+    """A joint limit as a float (free geometry symbols at their plan values), or ``None``."""
+    if v is None:
+        return None
+    e = sp.sympify(v).xreplace(values)
+    return float(e) if e.is_number else None
 
 
 def numeric_stack(model: GravityModel, plan) -> np.ndarray:
@@ -148,20 +166,22 @@ def optimise_plan(model: GravityModel, *, extra: int = 0, limits: bool = True, s
     rng = np.random.default_rng(seed)
     d = model.description
     N, B = model.dof, model.base.count
+    values = _numeric_model_values(model)
     axes = []
     for j in d.independent_joints:
+        jlo, jhi = (_limit(j.lower, values), _limit(j.upper, values)) if limits else (None, None)
         if j.kind.is_revolute:
             lo, hi = -np.pi, np.pi - 1e-9
-            if limits and j.lower is not None:
-                lo = max(lo, float(j.lower))
-            if limits and j.upper is not None:
-                hi = min(hi, float(j.upper))
+            if jlo is not None:
+                lo = max(lo, jlo)
+            if jhi is not None:
+                hi = min(hi, jhi)
             step = np.radians(step_deg)
             k0, k1 = int(np.ceil(lo / step - 1e-9)), int(np.floor(hi / step + 1e-9))
             grid = step * np.arange(k0, k1 + 1)
         else:
-            lo = float(j.lower) if (limits and j.lower is not None) else -0.5
-            hi = float(j.upper) if (limits and j.upper is not None) else 0.5
+            lo = jlo if jlo is not None else -0.5
+            hi = jhi if jhi is not None else 0.5
             grid = np.linspace(lo, hi, 5)
         if not len(grid):
             raise PlanError(d.source, f"joint '{j.name}': its limits hold no posture of the {step_deg:g}-degree grid")
@@ -174,15 +194,17 @@ def optimise_plan(model: GravityModel, *, extra: int = 0, limits: bool = True, s
     Y = _rows_function(model)(P)  # (M, N, B)
     rows = Y.reshape(-1, B)
     idx = np.array([(m, j) for m in range(len(P)) for j in range(N)])
-    norms = np.linalg.norm(rows, axis=1)
-    keep = norms > 1e-12 * max(norms.max(), 1e-300)
+    finite = np.isfinite(rows).all(axis=1)  # infeasible postures of a closed chain are nan
+    norms = np.where(finite, np.linalg.norm(np.where(finite[:, None], rows, 0.0), axis=1), 0.0)
+    keep = finite & (norms > 1e-12 * max(norms.max(initial=0.0), 1e-300))
     rows, idx = rows[keep], idx[keep]
     K = B + extra
     if len(rows) < K or np.linalg.matrix_rank(rows) < B:
         r = np.linalg.matrix_rank(rows) if len(rows) else 0
         _, _, Vt = np.linalg.svd(rows) if len(rows) else (None, None, np.eye(B))
         bad = [model.base.names[k] for k in range(B) if np.abs(Vt[r:, k]).max() > 1e-6]
-        raise PlanError(d.source, "no plan inside the joint limits fixes the model; unidentified: " + ", ".join(bad))
+        span = "inside the joint limits" if limits else f"on the {step_deg:g}-degree grid of [-180, 180) degrees"
+        raise PlanError(d.source, f"no plan {span} fixes the model; unidentified: " + ", ".join(bad))
     _, _, piv = scipy.linalg.qr(rows.T, pivoting=True, mode="economic")
     chosen = list(piv[:K])
     best = condition(rows[chosen])
@@ -232,9 +254,9 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
             for i in range(N):
                 cell = r[col[f"q{i + 1}"]].strip()
                 try:
-                    e = parse_expression(cell, where, f"line {ln}: q{i + 1}")
-                except GravsymError:
-                    e = sp.nan
+                    e = parse_expression(cell, where, f"line {ln}: column 'q{i + 1}'")
+                except GravsymError as exc:
+                    raise DataError(where, exc.what) from None
                 if not e.is_number or not e.is_finite:
                     raise DataError(where, f"line {ln}: column 'q{i + 1}': not a finite number: {cell!r}")
                 post.append(e)

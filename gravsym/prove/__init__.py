@@ -46,4 +46,13 @@ def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: floa
     checks = compare_pinocchio(model, samples=samples, seed=seed, tol=tol)
     if identities != "none":
         checks += identity_checks(model, method=identities, seed=seed)
-    return Report(model.description.name, tuple(checks))
+    return Report(model.description.name, tuple(checks), notes=symbol_notes(model))
+
+
+def symbol_notes(model: GravityModel) -> tuple[str, ...]:
+    """The verdict's qualification for a description with free geometry symbols (lengths,
+    angles, gravity): the Pinocchio comparison ran at seeded random values of them."""
+    geo = sorted(s.name for s in model.description.geometry_symbols())
+    if not geo:
+        return ()
+    return (f"geometry symbols {', '.join(geo)} were given random values: the verdict holds for those values",)

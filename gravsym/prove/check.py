@@ -28,6 +28,8 @@ class Report:
 
     robot: str
     checks: tuple[Check, ...] = field(default_factory=tuple)
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    """Lines printed before the verdict that qualify it (e.g. symbols given random values)."""
 
     @property
     def passed(self) -> bool:
@@ -43,6 +45,7 @@ class Report:
             fr = "-" if c.max_rel is None else f"{c.max_rel:.3e}"
             ft = "exact" if c.tol is None else f"{c.tol:.0e}"
             lines.append(f"{c.name:<{w}} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
+        lines.extend(f"note: {n}" for n in self.notes)
         lines.append(f"overall: {'PASS' if self.passed else 'FAIL'} ({sum(c.passed for c in self.checks)}/{len(self.checks)} checks)")
         return "\n".join(lines)
 
