@@ -405,9 +405,9 @@ class _LevelFormatter(logging.Formatter):
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
-    for h in logging.getLogger().handlers:
-        h.setFormatter(_LevelFormatter())
+    handler = logging.StreamHandler()
+    handler.setFormatter(_LevelFormatter())
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, handlers=[handler])
     try:
         commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
                     "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,

@@ -138,3 +138,66 @@ def test_bad_option_values(capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("gravsym: error:")
+
+
+# -- issue 10: free symbols, degree warnings, plan hygiene ---------------------------------------
+
+SYMBOLIC_TABLE = """[robot]
+convention = "mdh"
+symbols = ["L1"]
+[[link]]
+j = 1
+a = 0
+sigma = 0
+mu = 1
+gamma = 0
+b = 0
+alpha = ALPHA
+d = "L1"
+theta = 0
+r = 0
+inertial = { mass = 1.0, com = [0.1, 0, 0] }
+"""
+
+
+def test_info_lists_free_symbols_and_verify_qualifies_its_verdict(tmp_path, capsys):
+    p = tmp_path / "sym.toml"
+    p.write_text(SYMBOLIC_TABLE.replace("ALPHA", '"pi/2"'))
+    code, out, err = run(capsys, "info", str(p))
+    assert code == 0 and "free symbols: L1 (geometry)" in out
+    code, out, err = run(capsys, "verify", str(p), "--samples", "20")
+    assert "note: geometry symbols L1 were given random values: the verdict holds for those values" in out
+    code, out, err = run(capsys, "info", "elbow3")
+    assert "free symbols: none" in out
+
+
+def test_degree_like_angle_is_one_warning_line(tmp_path, capsys):
+    p = tmp_path / "deg.toml"
+    p.write_text(SYMBOLIC_TABLE.replace("ALPHA", "-90"))
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "gravsym", "info", str(p)], capture_output=True, text=True, timeout=120)
+    code, lines = r.returncode, r.stderr.strip().splitlines()
+    assert code == 0 and len(lines) == 1 and lines[0].startswith("gravsym: warning: ") and "column 'alpha'" in lines[0]
+
+
+def test_plan_of_a_closed_chain_prints_no_numpy_warnings(tmp_path, capsys):
+    code, out, err = run(capsys, "plan", "fivebar")
+    assert "RuntimeWarning" not in err and len(err) < 300
+    assert code == 0 or (code == 2 and err.count("gravsym: error:") == 1 and "--limits" not in err)
+
+
+def test_plan_cell_with_code_is_refused_and_never_runs(tmp_path, capsys):
+    sentinel = tmp_path / "ran"
+    p = tmp_path / "plan.csv"
+    p.write_text(f"q1,q2,q3,joint\n__import__('os').system('touch {sentinel}'),0,0,1\n")
+    code, out, err = run(capsys, "plan", "elbow3", "--check", str(p))
+    assert code == 2 and err.count("\n") == 1 and "line 2: column 'q1'" in err and not sentinel.exists()
+
+
+def test_deep_json_beta_is_one_error_line(tmp_path, capsys):
+    p = tmp_path / "beta.json"
+    p.write_text("[" * 100000 + "]" * 100000)
+    code, out, err = run(capsys, "export-c", "elbow3", "--beta", str(p), "-o", str(tmp_path / "out"))
+    assert code == 2 and err.count("\n") == 1 and not (tmp_path / "out").exists()

@@ -17,7 +17,8 @@ Bounds, checked before the work they limit: :data:`MAX_LENGTH` characters (ASCII
 literal with a decimal exponent of at most :data:`MAX_EXP10`, exponents of ``**`` rational
 numbers with numerator and denominator at most :data:`MAX_POWER` (``9**9**9`` stops at
 ``9**9``), and exact numbers of at most :data:`MAX_BITS` bits in every intermediate result.
-Division by zero and results that are infinite, ``nan`` or complex are refused.
+Division by zero and numbers that are infinite, ``nan`` or complex (``sqrt(-1)``,
+``asin(2)``) are refused.
 
 Decimal literals become the exact rational they spell (``0.0825`` is ``33/400``).
 """
@@ -27,6 +28,7 @@ from __future__ import annotations
 import ast
 import math
 import re
+import warnings
 
 import sympy as sp
 
@@ -125,7 +127,9 @@ def _parse(text: str) -> sp.Expr:
     if s.lower().lstrip("+-") in {"nan", "inf", "infinity"}:
         raise _Refused(f"non-finite number {s!r}")
     try:
-        tree = ast.parse(s, mode="eval")
+        with warnings.catch_warnings():  # "invalid decimal literal" and the like: we refuse them anyway
+            warnings.simplefilter("ignore", SyntaxWarning)
+            tree = ast.parse(s, mode="eval")
     except (SyntaxError, ValueError, MemoryError, RecursionError):
         raise _Refused(f"cannot read {shown} as a number or expression") from None
     _check_shape(tree.body)
@@ -134,6 +138,10 @@ def _parse(text: str) -> sp.Expr:
         raise _Refused(f"{shown} is not an expression")
     if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
         raise _Refused(f"non-finite value in {shown}")
+    if expr.is_number:
+        v = complex(expr.evalf())
+        if not math.isfinite(v.real) or abs(v.imag) > 1e-300:
+            raise _Refused(f"{shown} is not a finite real number ({expr})")
     return expr
 
 

@@ -342,3 +342,53 @@ def test_branching_mdh_tree(tmp_path):
     d = load_table(_write(tmp_path, text))
     assert [(j.parent, j.child) for j in d.joints] == [("base", "link1"), ("link1", "link2"), ("link1", "link3")]
     assert d.parent_index() == (-1, 0, 0)
+
+
+# -- names, angles, nesting, gravity (issue 10) ---------------------------------------------------
+
+def test_typo_in_a_name_is_refused_with_a_suggestion(tmp_path):
+    text = MDH_HEAD + "[constants]\ninch = 0.0254\n" + mdh_row(1, d='"26.45*inh"', inertial="{ mass = 1.0 }")
+    msg = _error(tmp_path, text)
+    assert "link[1] (j = 1): column 'd': unknown name 'inh' (did you mean 'inch'?)" in msg
+
+
+def test_undeclared_free_name_is_refused_and_declared_one_stays_symbolic(tmp_path):
+    row = mdh_row(1, d='"L1"', inertial="{ mass = 1.0 }")
+    assert "unknown name 'L1'" in _error(tmp_path, MDH_HEAD + row)
+    head = MDH_HEAD.replace('convention = "mdh"', 'convention = "mdh"\nsymbols = ["L1"]')
+    d = load_table(_write(tmp_path, head + row))
+    assert {s.name for s in d.geometry_symbols()} == {"L1"}
+
+
+def test_a_constant_naming_an_unknown_symbol_is_refused(tmp_path):
+    text = MDH_HEAD + "[constants]\nL2 = \"2*L3\"\n" + mdh_row(1, d='"L2"')
+    assert "[constants]: 'L2': unknown name 'L3'" in _error(tmp_path, text)
+
+
+@pytest.mark.parametrize("alpha, warned", [("-90", True), ("180", True), ("7", True), ('"pi/2"', False), ("1.5707963267948966", False), ("0.3", False)])
+def test_angles_that_look_like_degrees_are_warned(tmp_path, caplog, alpha, warned):
+    caplog.set_level("WARNING", logger="gravsym.io.table")
+    load_table(_write(tmp_path, two_rows(alpha=alpha)))
+    hits = [r for r in caplog.records if "looks like degrees" in r.getMessage()]
+    assert bool(hits) == warned
+    if warned:
+        assert "link[2] (j = 2): column 'alpha'" in hits[0].getMessage()
+
+
+def test_deeply_nested_toml_is_refused_before_tomllib(tmp_path):
+    text = two_rows() + "\n[constants]\nx = " + "[" * 500 + "]" * 500 + "\n"
+    assert "nested more than" in _error(tmp_path, text)
+    # brackets inside strings and comments are not nesting
+    ok = two_rows(d='"0.3" # ' + "[" * 50) + "\n"
+    load_table(_write(tmp_path, ok))
+
+
+def test_huge_toml_integer_is_refused(tmp_path):
+    msg = _error(tmp_path, two_rows(d="1" * 5000))
+    assert "malformed TOML" in msg or "bits" in msg
+
+
+@pytest.mark.parametrize("g", ["[0, 0, 1e-300]", "[0, 0, 0]"])
+def test_negligible_gravity_is_refused(tmp_path, g):
+    text = MDH_HEAD.replace('convention = "mdh"', f'convention = "mdh"\ngravity = {g}') + mdh_row(1, inertial="{ mass = 1.0, com = [0.1, 0, 0] }")
+    assert "[robot]: gravity of magnitude" in _error(tmp_path, text)
