@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.gravsym-installed
 
-.PHONY: run test bench golden clean
+.PHONY: run test bench golden fuzz clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,12 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'
 	$(PY) bench/derive.py
 	$(PY) bench/codegen.py
+
+# The long fuzz profile (bench/fuzz.py): mutated inputs through every subcommand, in-process
+# and as subprocesses; fails on any traceback, hang, stray file or non-compiling output.
+fuzz: $(STAMP)
+	$(PY) bench/fuzz.py --runs 2000 --seed 1 --erd
+	$(PY) bench/fuzz.py --runs 300 --seed 2 --subprocess
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,55 @@
+"""A short seeded profile of the mutation fuzzer (bench/fuzz.py); ``make fuzz`` runs a long one.
+
+Every run must end as a clean success (generated code compiles), a clean refusal (exit 2, one
+``gravsym: error:`` line, nothing written) or a ``verify`` verdict: no traceback, hang, stray
+file, executed payload or messy refusal.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+_SPEC = importlib.util.spec_from_file_location("gravsym_fuzz", Path(__file__).resolve().parents[1] / "bench" / "fuzz.py")
+fuzz = importlib.util.module_from_spec(_SPEC)
+sys.modules["gravsym_fuzz"] = fuzz
+_SPEC.loader.exec_module(fuzz)
+
+
+@pytest.mark.parametrize("seed", [11])
+def test_short_fuzz_profile_has_no_failures(seed):
+    results = fuzz.run(40, seed, limit=60)
+    failures = [r for r in results if r.outcome in fuzz.FAILURES]
+    assert not failures, "\n".join(f"{r.outcome}: {' '.join(r.command)} on {r.source} ({r.mutator}): {r.detail}" for r in failures)
+    # not vacuous: the profile both refuses and succeeds
+    outcomes = {r.outcome for r in results}
+    assert "refusal" in outcomes and "success" in outcomes
+
+
+def test_code_execution_payloads_never_run():
+    results = fuzz.run(12, 5, limit=60, mutators=["code"])
+    assert all(r.outcome in ("refusal", "success", "verdict") for r in results), [(r.outcome, r.detail) for r in results]
+    assert sum(r.outcome == "refusal" for r in results) >= 6
+
+
+def test_classifier_catches_what_it_should(tmp_path):
+    """The harness's classes on hand-made outcomes (so a broken harness cannot pass silently)."""
+    out = tmp_path / "out"
+    s = tmp_path / "SENTINEL"
+    c = fuzz.classify
+    assert c(2, "", "gravsym: error: x: y\n", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "refusal"
+    assert c(2, "", "gravsym: error: x\nRuntimeWarning: z\n", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "messy"
+    assert c(-1, "", "", "Traceback\nKeyError: 1\n", command=["info"], out=out, sentinel=s, stray=set())[0] == "traceback"
+    assert c(None, "", "", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "hang"
+    assert c(0, "", "", None, command=["info"], out=out, sentinel=s, stray={"x.h"})[0] == "stray"
+    out.mkdir()
+    (out / "m.py").write_text("def f(:\n")
+    assert c(0, "", "", None, command=["export-numpy"], out=out, sentinel=s, stray=set())[0] == "bad-output"
+    (out / "m.py").unlink()
+    (out / "half.h").write_text("x")
+    assert c(2, "", "gravsym: error: x: y\n", None, command=["export-c"], out=out, sentinel=s, stray=set())[0] == "messy"
+    s.write_text("")
+    assert c(0, "", "", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "executed"
