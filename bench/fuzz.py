@@ -350,8 +350,31 @@ def classify(code, stdout, stderr, tb, *, command, out: Path, sentinel: Path, st
     return "messy", f"exit {code}; stderr {len(stderr)} chars: {(others or errors or [''])[0][:150]}; written {written[:3]}"
 
 
+def run_case(k: int, src: str, kind: str, data: bytes, mut: str, template: list, rng: random.Random, work: Path,
+             *, limit: float, runner) -> Result:
+    """One run: mutate ``data`` with ``mut``, run ``template`` on it in a fresh folder, classify."""
+    case = work / f"run{k:05d}"
+    case.mkdir()
+    sentinel = case / "SENTINEL"
+    mutated = MUTATORS[mut](data, rng, Ctx(kind, sentinel))
+    inp = case / f"input{Path(src).suffix}"
+    inp.write_bytes(mutated)
+    out = case / "out"
+    argv = [a.format(**{"in": inp, "out": out, "robot": DATA_ROBOT}) for a in template]
+    before = _snapshot(case, out)
+    code, stdout, stderr, tb = runner(argv, case, limit)
+    stray = _snapshot(case, out) - before - {"SENTINEL"}
+    outcome, detail = classify(code, stdout, stderr, tb, command=template, out=out, sentinel=sentinel, stray=stray)
+    if outcome in FAILURES and os.environ.get("GRAVSYM_FUZZ_KEEP"):
+        keep = REPO / "bench" / "fuzz-failures"
+        keep.mkdir(exist_ok=True)
+        shutil.copy(inp, keep / f"run{k}-{mut}{inp.suffix}")
+    shutil.rmtree(case, ignore_errors=True)
+    return Result(outcome, template, src, mut, detail)
+
+
 def run(runs: int, seed: int, *, limit: float = 60.0, use_subprocess: bool = False, erd: bool = False,
-        mutators=None, sources=None, commands=None, log=print) -> list[Result]:
+        mutators=None, sources=None, log=print) -> list[Result]:
     """``runs`` seeded random (input, mutation, command) runs; the list of results."""
     rng = random.Random(seed)
     results = []
@@ -365,29 +388,28 @@ def run(runs: int, seed: int, *, limit: float = 60.0, use_subprocess: bool = Fal
             src = rng.choice(names)
             kind, data = inputs[src]
             mut = rng.choice(muts)
-            case = work / f"run{k:05d}"
-            case.mkdir()
-            sentinel = case / "SENTINEL"
-            mutated = MUTATORS[mut](data, rng, Ctx(kind, sentinel))
-            inp = case / f"input{Path(src).suffix}"
-            inp.write_bytes(mutated)
-            cmds = DATA_COMMANDS.get(src, DESCRIPTION_COMMANDS)
-            cmds = [c for c in cmds if commands is None or c[0] in commands] or cmds
-            template = rng.choice(cmds)
-            out = case / "out"
-            argv = [a.format(**{"in": inp, "out": out, "robot": DATA_ROBOT}) for a in template]
-            before = _snapshot(case, out)
-            code, stdout, stderr, tb = runner(argv, case, limit)
-            stray = _snapshot(case, out) - before - {"SENTINEL"}
-            outcome, detail = classify(code, stdout, stderr, tb, command=template, out=out, sentinel=sentinel, stray=stray)
-            results.append(Result(outcome, template, src, mut, detail))
-            if outcome in FAILURES:
-                log(f"[{k}] {outcome}: {' '.join(template)} on {src} mutated by {mut}: {detail}")
-                keep = REPO / "bench" / "fuzz-failures"
-                if os.environ.get("GRAVSYM_FUZZ_KEEP"):
-                    keep.mkdir(exist_ok=True)
-                    shutil.copy(inp, keep / f"seed{seed}-run{k}-{mut}{inp.suffix}")
-            shutil.rmtree(case, ignore_errors=True)
+            template = rng.choice(DATA_COMMANDS.get(src, DESCRIPTION_COMMANDS))
+            r = run_case(k, src, kind, data, mut, template, rng, work, limit=limit, runner=runner)
+            results.append(r)
+            if r.outcome in FAILURES:
+                log(f"[{k}] {r.outcome}: {' '.join(template)} on {src} mutated by {mut}: {r.detail}")
+    return results
+
+
+def every_command(seed: int, mutators, *, robot: str = "elbow3_mdh.toml", limit: float = 60.0) -> list[Result]:
+    """Every subcommand on ``robot`` and on the written CSV/JSON, once per mutator (seeded)."""
+    rng = random.Random(seed)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="gravsym-fuzz-") as tmp:
+        work = Path(tmp)
+        inputs = seeds_inputs(work, erd=False)
+        cases = [(robot, t) for t in DESCRIPTION_COMMANDS] + [(n, t) for n, ts in DATA_COMMANDS.items() for t in ts]
+        k = 0
+        for src, template in cases:
+            for mut in mutators:
+                kind, data = inputs[src]
+                results.append(run_case(k, src, kind, data, mut, template, rng, work, limit=limit, runner=_inprocess))
+                k += 1
     return results
 
 

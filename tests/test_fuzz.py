@@ -53,3 +53,16 @@ def test_classifier_catches_what_it_should(tmp_path):
     assert c(2, "", "gravsym: error: x: y\n", None, command=["export-c"], out=out, sentinel=s, stray=set())[0] == "messy"
     s.write_text("")
     assert c(0, "", "", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "executed"
+
+
+def test_every_subcommand_on_generated_bad_inputs():
+    """Each subcommand (the ones ``gravsym --help`` lists) on a hostile number and on a
+    code-execution payload in the table and in the CSV/JSON files gravsym writes."""
+    from gravsym.cli import build_parser
+
+    results = fuzz.every_command(3, ["number", "code"])
+    ran = {r.command[0] for r in results}
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert ran == set(sub.choices), set(sub.choices) - ran
+    bad = [r for r in results if r.outcome not in ("success", "refusal", "verdict")]
+    assert not bad, [(r.outcome, r.command[0], r.source, r.detail) for r in bad]

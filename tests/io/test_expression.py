@@ -161,3 +161,49 @@ r = 0
     with pytest.raises(DescriptionError, match=r"link\[1\] \(j = 1\): column 'd'"):
         load_table(p)
     assert not sentinel.exists() and not os.path.exists("pwned")
+
+
+_TABLE = """[robot]
+convention = "mdh"
+symbols = ["L1"]
+[constants]
+h = 0.3
+[[link]]
+j = 1
+a = 0
+sigma = 0
+mu = 1
+gamma = 0
+b = 0
+alpha = {alpha}
+d = {d}
+theta = 0
+r = "h"
+limits = [-1, 1]
+inertial = {{ mass = {mass}, com = [0.1, 0, 0] }}
+"""
+
+_TOML_VALUE = st.one_of(
+    st.lists(_ALPHABET, max_size=20).map("".join).map(lambda t: '"' + t.replace("\\\\", "").replace('"', "") + '"'),
+    st.floats(allow_nan=True, allow_infinity=True).map(lambda f: repr(f) if f == f and abs(f) != float("inf") else str(f).lower()),
+    st.integers(-10 ** 400, 10 ** 400).map(str),
+    _EXPR.map(lambda c: '"' + c[0] + '"'),
+)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.sampled_from(["alpha", "d", "mass"]), _TOML_VALUE)
+def test_table_entries_load_or_fail_with_one_line(tmp_path, column, value):
+    """A valid table with one entry replaced by a generated value: it loads, or one
+    DescriptionError names the file; nothing else escapes."""
+    from gravsym.io.table import load_table
+
+    vals = {"alpha": '"pi/2"', "d": '"L1"', "mass": "1.0", column: value}
+    p = tmp_path / "t.toml"
+    p.write_text(_TABLE.format(**vals))
+    try:
+        d = load_table(p)
+    except DescriptionError as exc:
+        assert str(exc).startswith(f"{p}: ") and "\n" not in str(exc)
+    else:
+        assert all(not e.has(sp.zoo, sp.nan, sp.oo, sp.I) for e in d.joints[0].origin)
