@@ -209,7 +209,8 @@ def model_markdown(model: GravityModel) -> str:
         "| --- | --- | --- | --- | --- |",
     ]
     for j in md["joints"]:
-        lo, hi = (_limit_text(j[k]) for k in ("lower", "upper"))
+        lo = "-" if j["lower"] is None else f"{float(sp.sympify(j['lower'])):.6g}"
+        hi = "-" if j["upper"] is None else f"{float(sp.sympify(j['upper'])):.6g}"
         out.append(f"| {j['q']} | {j['name']} | {j['kind']} | {lo} | {hi} |")
     for j in md["dependent_joints"]:
         out.append(f"| - | {j['name']} | mimic of {j['mimics']} (x{j['multiplier']} + {j['offset']}) | | |")
@@ -230,12 +231,3 @@ GravityModel._repr_latex_ = model_latex
 
 
 __all__ = ["model_dict", "model_json", "model_markdown", "model_latex", "equations_text", "gravity_scale", "SIGN_CONVENTION", "UNITS"]
-
-
-def _limit_text(v) -> str:
-    """A joint limit of the model summary: ``-`` for none, 6 digits for a number, else the
-    expression (symbolic limits of a symbolic description)."""
-    if v is None:
-        return "-"
-    e = sp.sympify(v)  # v is the model's own sstr output, not file text
-    return f"{float(e):.6g}" if e.is_number else str(e)

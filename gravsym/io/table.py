@@ -412,6 +412,9 @@ class _Builder:
         if not isinstance(v, list) or len(v) != 2:
             self.fail(f"{what}: expected [lower, upper], got {v!r}")
         lo, up = (self.value(x, f"{what}[{i}]", angle=sigma == 0) for i, x in enumerate(v))
+        for i, x in enumerate((lo, up)):
+            if not x.is_number:
+                self.fail(f"{what}[{i}]: a limit must be a number (after [constants]), got {x}")
         if lo.is_number and up.is_number and not bool(lo <= up):
             self.fail(f"{what}: lower {lo} > upper {up}")
         return lo, up

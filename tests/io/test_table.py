@@ -392,3 +392,9 @@ def test_huge_toml_integer_is_refused(tmp_path):
 def test_negligible_gravity_is_refused(tmp_path, g):
     text = MDH_HEAD.replace('convention = "mdh"', f'convention = "mdh"\ngravity = {g}') + mdh_row(1, inertial="{ mass = 1.0, com = [0.1, 0, 0] }")
     assert "[robot]: gravity of magnitude" in _error(tmp_path, text)
+
+
+def test_symbolic_limits_are_refused(tmp_path):
+    head = MDH_HEAD.replace('convention = "mdh"', 'convention = "mdh"\nsymbols = ["h"]')
+    msg = _error(tmp_path, head + mdh_row(1, limits='["-h", "h"]', inertial="{ mass = 1.0 }"))
+    assert "column 'limits'[0]: a limit must be a number" in msg
