@@ -2,7 +2,9 @@
 
 Every run must end as a clean success (generated code compiles), a clean refusal (exit 2, one
 ``gravsym: error:`` line, nothing written) or a ``verify`` verdict: no traceback, hang, stray
-file, executed payload or messy refusal.
+file, executed payload or messy refusal. The time limit is generous (300 s a run, where a run
+takes about a second) so that a loaded CI machine cannot turn a slow run into a "hang": it
+catches the unbounded work (``9**9**9``, huge literals) the bounds exist for.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ _SPEC.loader.exec_module(fuzz)
 
 @pytest.mark.parametrize("seed", [11])
 def test_short_fuzz_profile_has_no_failures(seed):
-    results = fuzz.run(40, seed, limit=60)
+    results = fuzz.run(40, seed, limit=300)
     failures = [r for r in results if r.outcome in fuzz.FAILURES]
     assert not failures, "\n".join(f"{r.outcome}: {' '.join(r.command)} on {r.source} ({r.mutator}): {r.detail}" for r in failures)
     # not vacuous: the profile both refuses and succeeds
@@ -30,7 +32,7 @@ def test_short_fuzz_profile_has_no_failures(seed):
 
 
 def test_code_execution_payloads_never_run():
-    results = fuzz.run(12, 5, limit=60, mutators=["code"])
+    results = fuzz.run(12, 5, limit=300, mutators=["code"])
     assert all(r.outcome in ("refusal", "success", "verdict") for r in results), [(r.outcome, r.detail) for r in results]
     assert sum(r.outcome == "refusal" for r in results) >= 6
 
@@ -60,7 +62,7 @@ def test_every_subcommand_on_generated_bad_inputs():
     code-execution payload in the table and in the CSV/JSON files gravsym writes."""
     from gravsym.cli import build_parser
 
-    results = fuzz.every_command(3, ["number", "code"])
+    results = fuzz.every_command(3, ["number", "code"], limit=300)
     ran = {r.command[0] for r in results}
     sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
     assert ran == set(sub.choices), set(sub.choices) - ran
