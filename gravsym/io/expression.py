@@ -34,14 +34,14 @@ import sympy as sp
 
 from ..errors import DescriptionError
 
-__all__ = ["parse", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_NODES", "MAX_DEPTH", "MAX_DIGITS",
+__all__ = ["parse", "check_size", "FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_NODES", "MAX_DEPTH", "MAX_DIGITS",
            "MAX_EXP10", "MAX_POWER", "MAX_BITS"]
 
 MAX_LENGTH = 1000
 """Characters in one expression."""
 MAX_NODES = 400
 """Nodes of its syntax tree."""
-MAX_DEPTH = 40
+MAX_DEPTH = 100
 """Nesting depth of its syntax tree."""
 MAX_DIGITS = 60
 """Digits of one numeric literal."""
@@ -73,6 +73,23 @@ _HINTS = {
     ast.Compare: "comparisons are not part of the grammar",
     ast.BoolOp: "'and'/'or' are not part of the grammar",
 }
+
+
+MAX_TREE = 20000
+"""Nodes of an expression after substitution of constants (:func:`check_size`)."""
+
+
+def check_size(expr: sp.Expr, where: str, what: str) -> sp.Expr:
+    """Refuse an expression, typically after constants were substituted into it, with more
+    than :data:`MAX_TREE` nodes or an exact number beyond :data:`MAX_BITS` bits (constants
+    defined as powers of each other: ``x1 = "x0**16"``, ``x2 = "x1**16"``, ...)."""
+    for k, node in enumerate(sp.preorder_traversal(expr)):
+        if k > MAX_TREE:
+            raise DescriptionError(where, f"{what}: expression of more than {MAX_TREE} terms after substituting the constants")
+        if isinstance(node, sp.Rational) and max(abs(node.p).bit_length(), node.q.bit_length()) > MAX_BITS:
+            raise DescriptionError(where, f"{what}: number beyond {MAX_BITS} bits (about 1e{int(MAX_BITS * math.log10(2))}) "
+                                          "after substituting the constants")
+    return expr
 
 
 class _Refused(Exception):

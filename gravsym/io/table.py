@@ -70,6 +70,7 @@ import sympy as sp
 from ..errors import DescriptionError
 from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure, RobotDescription, hash_source
 from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
+from .expression import check_size
 
 __all__ = ["load_table"]
 
@@ -307,7 +308,7 @@ class _Builder:
             pending = [s for s, e in resolved.items() if e.free_symbols & resolved.keys()]
             if not pending:
                 break
-            resolved = {s: e.subs(resolved) for s, e in resolved.items()}
+            resolved = {s: check_size(e.subs(resolved), self.where, f"[constants]: '{s.name}'") for s, e in resolved.items()}
         else:
             names = ", ".join(sorted(s.name for s in pending))
             self.fail(f"[constants]: circular definitions ({names})")
@@ -325,7 +326,7 @@ class _Builder:
         if substitute:
             self.check_names(e, what, self.symbols | {c.name for c in self.constants})
             if self.constants and e.free_symbols:
-                e = exact_number(e.subs(self.constants), self.where, what)
+                e = exact_number(check_size(e.subs(self.constants), self.where, what), self.where, what)
         if angle:
             e = exact_angle(e, self.where, what)
             self.check_angle(e, what)
@@ -461,7 +462,7 @@ class _Builder:
         except ZeroDivisionError:
             self.fail(f"{what}: division by zero")
         if self.constants and e.free_symbols:
-            e = exact_number(e.subs(self.constants), self.where, what)
+            e = exact_number(check_size(e.subs(self.constants), self.where, what), self.where, what)
         return e
 
     def assemble(self, name: str, convention: str, rows: list[dict], gravity, loops=()) -> RobotDescription:

@@ -398,3 +398,9 @@ def test_symbolic_limits_are_refused(tmp_path):
     head = MDH_HEAD.replace('convention = "mdh"', 'convention = "mdh"\nsymbols = ["h"]')
     msg = _error(tmp_path, head + mdh_row(1, limits='["-h", "h"]', inertial="{ mass = 1.0 }"))
     assert "column 'limits'[0]: a limit must be a number" in msg
+
+
+def test_constants_that_grow_by_substitution_are_refused(tmp_path):
+    consts = "[constants]\nx0 = 10\n" + "".join(f'x{k} = "x{k - 1}**16"\n' for k in range(1, 9))
+    msg = _error(tmp_path, MDH_HEAD + consts + mdh_row(1, d='"x8"'))
+    assert "[constants]: 'x3': number beyond 1100 bits" in msg
