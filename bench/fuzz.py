@@ -15,6 +15,8 @@ them in a fresh temporary folder with a time limit. Each run is classified:
 ``refusal``    exit 2, exactly one ``gravsym: error:`` line (``gravsym: warning:`` lines
                allowed), nothing written in the output folder
 ``messy``      exit 2 with other output on stderr or files written
+``noisy``      exit 0 or a verdict, with stderr lines that are not ``gravsym: warning:`` (NumPy
+               RuntimeWarnings; in ``--subprocess`` mode also C++ messages of urdfdom)
 ``traceback``  an exception escaped (in-process) or a traceback on stderr
 ``hang``       over the time limit
 ``bad-output`` generated code that does not compile
@@ -26,7 +28,8 @@ Usage::
     python bench/fuzz.py --runs 300 --seed 1            # in-process (fast), long profile
     python bench/fuzz.py --runs 100 --subprocess        # each run as ``python -m gravsym``
 
-The exit status is 1 when any run is a traceback, hang, bad-output, stray, executed or messy.
+The exit status is 1 when any run is a traceback, hang, bad-output, stray, executed, messy or
+noisy.
 ``tests/test_fuzz.py`` runs a short seeded profile in CI; ``make fuzz`` a long one.
 """
 
@@ -50,7 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-FAILURES = ("traceback", "hang", "bad-output", "stray", "executed", "messy")
+FAILURES = ("traceback", "hang", "bad-output", "stray", "executed", "messy", "noisy")
 
 # -- mutations ----------------------------------------------------------------------------------
 
@@ -338,11 +341,14 @@ def classify(code, stdout, stderr, tb, *, command, out: Path, sentinel: Path, st
         return "stray", ", ".join(sorted(stray))[:200]
     lines = [line for line in stderr.splitlines() if line.strip()]
     written = [str(p.relative_to(out)) for p in out.rglob("*")] if out.exists() else []
-    if code == 0:
-        bad = _compiles(out) if out.exists() else ""
-        return ("bad-output", bad) if bad else ("success", "")
-    if code == 1 and command[0] == "verify" and not lines:
-        return "verdict", stdout.strip().splitlines()[-1] if stdout.strip() else ""
+    noise = [line for line in lines if not line.startswith("gravsym: warning:")]
+    if code == 0 or (code == 1 and command[0] == "verify"):
+        bad = _compiles(out) if code == 0 and out.exists() else ""
+        if bad:
+            return "bad-output", bad
+        if noise:
+            return "noisy", f"exit {code}; stderr: {noise[0][:150]}"
+        return ("success", "") if code == 0 else ("verdict", stdout.strip().splitlines()[-1] if stdout.strip() else "")
     errors = [line for line in lines if line.startswith("gravsym: error:")]
     others = [line for line in lines if not line.startswith(("gravsym: error:", "gravsym: warning:"))]
     if code == 2 and len(errors) == 1 and not others and not written:

@@ -46,6 +46,9 @@ def test_classifier_catches_what_it_should(tmp_path):
     assert c(2, "", "gravsym: error: x\nRuntimeWarning: z\n", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "messy"
     assert c(-1, "", "", "Traceback\nKeyError: 1\n", command=["info"], out=out, sentinel=s, stray=set())[0] == "traceback"
     assert c(None, "", "", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "hang"
+    assert c(0, "", "x.py:3: RuntimeWarning: overflow\n", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "noisy"
+    assert c(0, "", "gravsym: warning: f: angle\n", None, command=["info"], out=out, sentinel=s, stray=set())[0] == "success"
+    assert c(1, "overall: FAIL\n", "", None, command=["verify"], out=out, sentinel=s, stray=set())[0] == "verdict"
     assert c(0, "", "", None, command=["info"], out=out, sentinel=s, stray={"x.h"})[0] == "stray"
     out.mkdir()
     (out / "m.py").write_text("def f(:\n")
