@@ -383,7 +383,12 @@ def cmd_verify(args) -> int:
 
     d = _load(args)
     m = derive(d)
-    report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
+    import numpy as np
+
+    # Values near the double range (a length of 1e308) overflow in both implementations: the
+    # checks then FAIL on their non-finite errors, which the table says; no RuntimeWarnings.
+    with np.errstate(over="ignore", invalid="ignore"):
+        report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
     if args.generated:
         from dataclasses import replace
 
