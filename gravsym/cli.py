@@ -99,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--tol", type=_positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
     s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
+    _learn_parsers(sub)
     return p
 
 
@@ -397,7 +398,7 @@ def main(argv=None) -> int:
     try:
         commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
                     "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,
-                    "plan": cmd_plan, "calibrate": cmd_calibrate}
+                    "plan": cmd_plan, "calibrate": cmd_calibrate, **LEARN_COMMANDS}
         return commands[args.command](args)
     except GravsymError as exc:
         print(f"gravsym: error: {exc}", file=sys.stderr)
@@ -414,3 +415,192 @@ def _num(v) -> str:
     if v is None:
         return "-"
     return f"{float(v):.6g}" if v.is_number else str(v)
+
+
+# -- learned models (gravsym.learn) --------------------------------------------------------
+
+def _learn_parsers(sub) -> None:
+    from .learn.compare import MODEL_NAMES
+
+    robot_help = "the robot (description): x, y, z columns through its inverse kinematics; the structured learner on its base regressor"
+    s = sub.add_parser("learn", help="learn a gravity model from measured static torques (CSV) and save it (JSON, safe to load)")
+    s.add_argument("data", help="CSV: q1..qN (or joint names, or x,y,z with --robot) and tau1..tauN")
+    s.add_argument("--robot", help=robot_help)
+    s.add_argument("--model", choices=MODEL_NAMES, default="structured", help="the learner (default structured: gravsym's)")
+    s.add_argument("--inputs", choices=["xyz", "joints"], help="features of a scikit-learn model (default xyz when the data has them)")
+    s.add_argument("--energy", action="store_true", help="structured learner: the energy model even with a robot (no base regressor)")
+    s.add_argument("--residual", action="store_true", help="structured learner: add the bounded residual (Extra Trees)")
+    s.add_argument("--n-estimators", type=_positive_int, help="size of the ensembles (default: the paper's / scikit-learn's)")
+    s.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
+
+    for name, what in (("predict", "write tau1..tauN predicted by a learned model for the rows of a CSV"),
+                       ("evaluate", "RMSE and R2 of a learned model per joint and overall against a CSV's torques")):
+        s = sub.add_parser(name, help=what)
+        s.add_argument("model", help="model file written by 'gravsym learn'")
+        s.add_argument("data", help="CSV with the model's configuration columns" + (" and tau1..tauN" if name == "evaluate" else ""))
+        s.add_argument("--robot", help="the robot (default: the one recorded in the model file)")
+        if name == "predict":
+            s.add_argument("-o", "--output", metavar="OUT", help="CSV to write (default: standard output)")
+
+    s = sub.add_parser("compare", help="the HomeRehab paper's Tables II and III (and region hold-outs) on a measurement CSV")
+    s.add_argument("data", help="CSV: x, y, z (or joints) and tau1..tauN")
+    s.add_argument("--robot", help="adds gravsym's structured learner (on q) and the region hold-out table")
+    s.add_argument("-o", "--output", help="CSV of the tables (default <data>_compare.csv)")
+    s.add_argument("--n-estimators", type=_positive_int, help="size of the ensembles (default: the paper's)")
+    s.add_argument("--no-memory", action="store_true", help="skip the peak-memory runs (a second fit per model)")
+
+    s = sub.add_parser("validate", help="the HomeRehab hold-still experiment (120 points, Figs. 6-7) on the virtual device")
+    s.add_argument("robot", help="homerehab (robots/homerehab_numeric.toml) or a path to it")
+    s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
+    s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
+    s.add_argument("--n-estimators", type=_positive_int, help="size of the ensembles (default: the paper's)")
+
+
+def _learn_robot(path):
+    """``(GravityModel, description)`` of a robot for learning, its numeric variant if symbolic."""
+    from .derivation import derive
+    from .io import load
+    from .measure.identify import numeric_variant
+
+    d = numeric_variant(load(path))
+    return derive(d), d
+
+
+def _robot_record(d) -> dict:
+    return {"name": d.name, "source": d.source.replace("\\", "/"), "sha256": d.source_hash}
+
+
+def cmd_learn(args) -> int:
+    from pathlib import Path
+
+    from .learn.data import fit_learner, read_data
+    from .learn.persist import LearnedModel, metrics, save_model
+
+    model = d = None
+    if args.robot:
+        model, d = _learn_robot(args.robot)
+    meas = read_data(args.data, model=model)
+    inputs = args.inputs or ("xyz" if meas.points is not None else "joints")
+    base = model if (args.model == "structured" and not args.energy) else None
+    kinds = None if d is None else "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+    est = fit_learner(args.model, meas, inputs=inputs, model=base, kinds=None if base is not None else kinds,
+                      residual=args.residual, n_estimators=args.n_estimators)
+    joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
+    lm = LearnedModel(args.model, est, inputs, joints, None if d is None else _robot_record(d), Path(args.data).name, len(meas.Q))
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs); "
+          f"training RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}")
+    if args.model == "structured":
+        print("structured part: " + ", ".join(f"{n} {c:.6g}" for n, c in zip(est.names_, est.coef_)))
+    print(f"wrote {save_model(lm, args.output)}")
+    return 0
+
+
+def _learned(args):
+    from .learn.persist import ModelFileError, load_model
+    from .learn.data import read_data
+
+    import json
+    from pathlib import Path
+
+    try:  # the recorded robot, before the file is loaded in full (a base-mode model needs it)
+        robot = json.loads(Path(args.model).read_text(encoding="utf-8")).get("robot")
+    except (OSError, ValueError, AttributeError):
+        robot = None
+    model = None
+    path = args.robot or (robot.get("source") if isinstance(robot, dict) else None)
+    if path:
+        if not args.robot and not Path(path).exists():
+            raise ModelFileError(args.model, f"the recorded robot {path} is not found: give it with --robot")
+        model, _ = _learn_robot(path)
+    lm = load_model(args.model, model=model)
+    meas = read_data(args.data, model=model) if model is not None else read_data(args.data)
+    if meas.Q.shape[1] != len(lm.joint_names):
+        raise ModelFileError(args.data, f"{meas.Q.shape[1]} joints in the data, the model has {len(lm.joint_names)}")
+    return lm, meas
+
+
+def cmd_predict(args) -> int:
+    from .io.files import write_file
+
+    lm, meas = _learned(args)
+    tau = lm.predict(meas.Q, meas.points)
+    text = ",".join(f"tau{i + 1}" for i in range(tau.shape[1])) + "\n" + "".join(",".join(f"{v:.10g}" for v in row) + "\n" for row in tau)
+    if args.output:
+        print(f"wrote {write_file(args.output, text)}: {len(tau)} rows")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .learn.persist import metrics
+
+    lm, meas = _learned(args)
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    print(f"model '{lm.name}' on {len(meas.Q)} rows of {args.data}")
+    print(f"{'joint':<12} {'RMSE (N m)':>11} {'R2':>9}")
+    for n, a, b in zip(lm.joint_names, rmse, r2):
+        print(f"{n:<12} {a:>11.4g} {b:>9.4f}")
+    print(f"{'overall':<12} {all_rmse:>11.4g} {all_r2:>9.4f}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from pathlib import Path
+
+    from .io.files import write_file
+    from .learn.compare import csv_text, markdown, region_holdout, table2, table3, table3_estimator
+    from .learn.data import check_rows, read_data
+    from .learn.structured import StructuredGravity
+
+    model = d = None
+    if args.robot:
+        model, d = _learn_robot(args.robot)
+    meas = read_data(args.data, model=model)
+    check_rows(meas, "compare", minimum=40)
+    X = meas.points if meas.points is not None else meas.Q
+    structured = regions = None
+    if model is not None:
+        kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+        structured = (lambda: StructuredGravity(kinds=kinds), meas.Q)
+    t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
+    t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
+    if model is not None and meas.points is not None:
+        regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
+            "structured": (structured[0], True),
+            "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
+    print(markdown(t2, t3, regions), end="")
+    out = args.output or str(Path(args.data).with_suffix("")) + "_compare.csv"
+    print(f"wrote {write_file(out, csv_text(t2, t3, regions))}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from pathlib import Path
+
+    from .io.files import write
+    from .learn.validate import counts_table, figure6, figure7, run_validation
+    from .learn.virtual import HOMEREHAB_UNMODELLED
+
+    path = args.robot
+    if path == "homerehab":
+        here = Path("robots/homerehab_numeric.toml")
+        path = str(here if here.exists() else Path(__file__).resolve().parents[1] / "robots" / "homerehab_numeric.toml")
+    model, d = _learn_robot(path)
+    if d.workspace is None or d.dof != 3:
+        from .errors import UnsupportedError
+
+        raise UnsupportedError(d.source, "the hold-still validation is the HomeRehab experiment: a 3-joint robot with a [robot] workspace")
+    v = run_validation(model, unmodelled=HOMEREHAB_UNMODELLED if args.unmodelled else None, n_estimators=args.n_estimators)
+    print(counts_table(v), end="")
+    if args.output:
+        tag = "_unmodelled" if args.unmodelled else ""
+        rows = ["model,held_inside,held_outside"] + [f"{n},{int(v.held(n)[~v.outside].sum())},{int(v.held(n)[v.outside].sum())}" for n in v.predicted]
+        files = {f"validation{tag}.csv": "\n".join(rows) + "\n", f"fig6{tag}.png": figure6(v), f"fig7{tag}.png": figure7(v)}
+        for p in write(args.output, files):
+            print(f"wrote {p}")
+    return 0
+
+
+LEARN_COMMANDS = {"learn": cmd_learn, "predict": cmd_predict, "evaluate": cmd_evaluate, "compare": cmd_compare, "validate": cmd_validate}

@@ -48,9 +48,14 @@ def workspace_grid(description) -> np.ndarray:
 
 
 def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float = 0.05, noise: float = 0.02,
-             outlier_fraction: float = 0.0, outlier_size: float = 0.5, count: int = 2000) -> Simulation:
+             outlier_fraction: float = 0.0, outlier_size: float = 0.5, count: int = 2000,
+             unmodelled=None) -> Simulation:
     """Measurements of ``model`` (numeric parameters) on its workspace grid or at ``count``
-    random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic)."""
+    random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic).
+
+    ``unmodelled``, if given, is a function ``Q (M, N) -> (M, N)`` of extra holding torques
+    that no description holds (springs, cables: :mod:`gravsym.learn.virtual`); they are added
+    to the true torque ``tau_true`` (and so to the measurements)."""
     d = model.description
     if d.workspace is not None:
         from .ik import inverse
@@ -62,6 +67,8 @@ def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float =
         Q = random_configurations(model, count, rng, within_limits=True)
     f = compile_matrix(model.definitions, model.tau, model.q)
     tau_true = np.asarray(f(Q), dtype=float).reshape(len(Q), model.dof)
+    if unmodelled is not None:
+        tau_true = tau_true + np.asarray(unmodelled(Q), dtype=float).reshape(tau_true.shape)
     tau = tau_true + rng.uniform(-friction, friction, tau_true.shape) + rng.normal(0.0, noise, tau_true.shape)
     n_out = int(round(outlier_fraction * len(Q)))
     if n_out:

@@ -1,0 +1,15 @@
+"""Stage 6, learning: gravity torques from measured static data, when no closed form can be
+derived or to compare with the HomeRehab paper's learned models.
+
+- :mod:`.structured`: :class:`~.structured.StructuredGravity`, gravity's own form (base
+  regressor or energy model with sparse selection) and a bounded residual;
+- :mod:`.compare`: the paper's eight estimators, Tables II and III, region hold-outs;
+- :mod:`.virtual`: the virtual HomeRehab (friction band, noise, springs and cables);
+- :mod:`.validate`: the 120-point hold-still experiment, Figs. 6 and 7;
+- :mod:`.persist`: model files safe to load (JSON; scikit-learn through skops, trusted types);
+- :mod:`.data`: measurement files for learning.
+"""
+
+from .structured import StructuredGravity
+
+__all__ = ["StructuredGravity"]

@@ -1,0 +1,65 @@
+"""Measurement files for learning: :func:`gravsym.measure.identify.read_measurements` with or
+without a derived model, and the checks a learner needs before it fits."""
+
+from __future__ import annotations
+
+import re
+from types import SimpleNamespace
+
+from ..measure.identify import DataError, Measurements, read_csv, read_measurements
+
+__all__ = ["read_data", "check_rows", "MIN_ROWS", "fit_learner"]
+
+MIN_ROWS = 10
+"""Fewest measurement rows any learner accepts."""
+
+
+def read_data(path, *, model=None, description=None) -> Measurements:
+    """Read a measurement CSV: for ``model`` (a GravityModel: joint names, ``x, y, z``
+    through its inverse kinematics), for a ``description`` that could not be derived
+    (joint columns only), or, with neither, ``q1..qN`` and ``tau1..tauN``."""
+    if model is not None:
+        return read_measurements(path, model)
+    if description is not None:
+        shim = SimpleNamespace(description=description, dof=description.dof)
+        header, col, _ = read_csv(path)
+        if all(c in col for c in ("x", "y", "z")):
+            raise DataError(str(path), f"x, y, z columns need the robot's inverse kinematics, which needs its derivation; "
+                                       f"give joint columns ({', '.join(description.joint_names)} or q1..q{description.dof})")
+        return read_measurements(path, shim)
+    header, col, _ = read_csv(path)
+    N = len([h for h in header if re.fullmatch(r"tau\d+", h)])
+    if N == 0:
+        raise DataError(str(path), f"header: no torque columns tau1..tauN; found {', '.join(header)}")
+    if all(c in col for c in ("x", "y", "z")):
+        raise DataError(str(path), "x, y, z columns need a robot (--robot) for its inverse kinematics")
+    names = tuple(f"q{i + 1}" for i in range(N))
+    shim = SimpleNamespace(description=SimpleNamespace(joint_names=names, source=str(path)), dof=N)
+    return read_measurements(path, shim)
+
+
+def check_rows(meas: Measurements, name: str, *, minimum: int = MIN_ROWS) -> None:
+    """Refuse data with fewer than ``minimum`` rows for the model ``name``."""
+    if len(meas.Q) < minimum:
+        raise DataError(meas.source, f"{len(meas.Q)} data rows: too few for model '{name}' (needs at least {minimum})")
+
+
+def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds=None, joint_names=None,
+                residual: bool = False, n_estimators: int | None = None):
+    """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator."""
+    from .compare import table3_estimator
+    from .structured import StructuredGravity
+
+    check_rows(meas, name)
+    if name == "structured":
+        est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, residual="trees" if residual else None,
+                                **({} if n_estimators is None else {"residual_estimators": n_estimators}))
+        return est.fit(meas.Q, meas.tau)
+    X = meas.points if inputs == "xyz" else meas.Q
+    if X is None:
+        raise DataError(meas.source, "--inputs xyz needs x, y, z columns; the data has joint columns")
+    return table3_estimator(name, n_estimators=n_estimators).fit(X, meas.tau)
+
+
+def kinds_of(description) -> str:
+    return "".join("R" if j.kind.is_revolute else "P" for j in description.independent_joints)

@@ -1,0 +1,329 @@
+"""The structured learner: a gravity model that extrapolates because it has gravity's form.
+
+For any chain of revolute and prismatic joints the potential ``V(q)`` is a finite sum of
+products of ``sin q_j``, ``cos q_j`` (revolute) and ``q_j`` (prismatic), and the holding
+torque is its gradient, ``tau_g = dV/dq``. :class:`StructuredGravity` fits that structure:
+
+* with a description (``model=`` a :class:`~gravsym.derivation.GravityModel`), the base
+  parameters ``beta`` of ``tau_g = Y_b(q) beta`` by least squares
+  (:func:`gravsym.measure.identify.identify`, which refuses rank-deficient data by name);
+* without one, an **energy model**: one coefficient vector ``c`` shared by all joints,
+
+  .. math:: V(q) = \\sum_k c_k \\phi_k(q), \\qquad \\tau_j = \\sum_k c_k \\frac{\\partial \\phi_k}{\\partial q_j},
+
+  over the bounded library of products ``phi_k = prod_j f_j(q_j)``, ``f_j`` in
+  ``{1, sin q_j, cos q_j}`` (revolute) or ``{1, q_j}`` (prismatic), at most ``max_order``
+  non-constant factors, selected sparsely by sequential thresholded least squares (STLSQ:
+  fit, drop every term whose torque contribution has an RMS below ``threshold`` N m, refit,
+  until the set is stable).
+
+An optional residual model (``residual="trees"``: Extra Trees on ``q``) learns what the
+structure cannot hold (springs, cables); trees are bounded by the torques they were trained
+on, so the residual cannot blow up outside the data as a polynomial would.
+
+The structured part is a SymPy expression (:meth:`StructuredGravity.expression`) and a
+:class:`~gravsym.derivation.GravityModel` (:meth:`StructuredGravity.gravity_model`) that
+:func:`gravsym.codegen.c.c_header` and :func:`gravsym.codegen.numpy.numpy_module` print like
+a derived one. The estimator follows scikit-learn's API: ``X`` is ``q`` ``(M, N)`` in rad
+(m for prismatic), ``y`` is ``tau`` ``(M, N)`` in N m (N), ``tau_g = dV/dq``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import sympy as sp
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.utils.validation import check_is_fitted
+
+from ..measure.identify import DataError
+
+__all__ = ["StructuredGravity", "library", "MAX_TERMS"]
+
+MAX_TERMS = 4096
+"""Largest energy library accepted (it bounds the work any data file can cause)."""
+
+MIN_DISTINCT = 3
+
+
+def library(kinds: str, max_order: int) -> list[tuple[int, ...]]:
+    """The energy library: one code per joint and term (0: 1; revolute 1: sin, 2: cos;
+    prismatic 1: q), at least one and at most ``max_order`` non-constant factors, in a fixed
+    order (by order, then lexicographic)."""
+    choices = [(0, 1, 2) if k == "R" else (0, 1) for k in kinds]
+    terms = [t for t in itertools.product(*choices) if 1 <= sum(c != 0 for c in t) <= max_order]
+    terms.sort(key=lambda t: (sum(c != 0 for c in t), t))
+    if len(terms) > MAX_TERMS:
+        raise DataError("structured learner", f"energy library of {len(terms)} terms exceeds {MAX_TERMS}: lower max_order")
+    return terms
+
+
+def term_name(term, kinds) -> str:
+    parts = []
+    for j, (c, k) in enumerate(zip(term, kinds), start=1):
+        if c:
+            parts.append(f"q{j}" if k == "P" else ("s" if c == 1 else "c") + str(j))
+    return "*".join(parts)
+
+
+def _factors(Q, kinds):
+    """Values and derivatives of each joint's factor codes: ``F[j][c]``, ``D[j][c]`` (M,)."""
+    F, D = [], []
+    one, zero = np.ones(len(Q)), np.zeros(len(Q))
+    for j, k in enumerate(kinds):
+        q = Q[:, j]
+        if k == "R":
+            s, c = np.sin(q), np.cos(q)
+            F.append((one, s, c))
+            D.append((zero, c, -s))
+        else:
+            F.append((one, q))
+            D.append((zero, one))
+    return F, D
+
+
+def energy_design(Q, terms, kinds) -> np.ndarray:
+    """``d phi_k / d q_j`` at every configuration, ``(M, N, L)``."""
+    Q = np.atleast_2d(Q)
+    F, D = _factors(Q, kinds)
+    M, N = Q.shape
+    W = np.zeros((M, N, len(terms)))
+    for k, t in enumerate(terms):
+        for j in range(N):
+            if t[j] == 0:
+                continue
+            col = D[j][t[j]].copy()
+            for i in range(N):
+                if i != j and t[i]:
+                    col *= F[i][t[i]]
+            W[:, j, k] = col
+    return W
+
+
+class StructuredGravity(RegressorMixin, BaseEstimator):
+    """Gravity torques ``tau_g(q) = dV/dq`` learned in gravity's own form (see the module notes).
+
+    Parameters
+    ----------
+    model : GravityModel or None
+        With a model, fit its base parameters; without, the energy model.
+    kinds : str or None
+        ``"R"``/``"P"`` per joint (energy model; default all revolute).
+    joint_names : tuple of str or None
+        Names used in messages (default ``q1 .. qN``).
+    max_order : int
+        Largest number of non-constant factors in an energy term.
+    threshold : float
+        STLSQ: smallest RMS torque contribution (N m) of a kept term.
+    residual : {None, "trees"}
+        Also fit a bounded residual model (Extra Trees on ``q``).
+    residual_estimators, residual_min_leaf, random_state : int
+        Settings of the residual Extra Trees.
+
+    Attributes
+    ----------
+    n_joints_ : int
+    terms_ : list of tuple of int
+        Energy model: the selected library terms (codes as in :func:`library`).
+    coef_ : ndarray
+        Energy coefficients ``c`` (N m, N for a prismatic factor) or base parameters ``beta``.
+    names_ : tuple of str
+        A name per coefficient (``s1*c2``, or the base parameters' names).
+    residual_ : estimator or None
+    """
+
+    def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=3, threshold=0.01, residual=None,
+                 residual_estimators=50, residual_min_leaf=5, random_state=0):
+        self.model = model
+        self.kinds = kinds
+        self.joint_names = joint_names
+        self.max_order = max_order
+        self.threshold = threshold
+        self.residual = residual
+        self.residual_estimators = residual_estimators
+        self.residual_min_leaf = residual_min_leaf
+        self.random_state = random_state
+
+    # -- checks -------------------------------------------------------------------------
+    def _kinds(self, N):
+        if self.model is not None:
+            return "".join("R" if j.kind.is_revolute else "P" for j in self.model.description.independent_joints)
+        kinds = self.kinds if self.kinds is not None else "R" * N
+        if len(kinds) != N or set(kinds) - {"R", "P"}:
+            raise ValueError(f"kinds must be {N} letters R or P, got {kinds!r}")
+        return kinds
+
+    def _names(self, N):
+        if self.model is not None:
+            return tuple(self.model.joint_names)
+        return tuple(self.joint_names) if self.joint_names is not None else tuple(f"q{i + 1}" for i in range(N))
+
+    def _check(self, X, y=None):
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise ValueError(f"X must be 2-D (M, N), got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X has non-finite values")
+        if y is not None:
+            y = np.asarray(y, dtype=float)
+            if y.shape != X.shape:
+                raise ValueError(f"y must have the shape of X {X.shape} (one torque per joint), got {y.shape}")
+            if not np.all(np.isfinite(y)):
+                raise ValueError("y has non-finite values")
+        return X, y
+
+    # -- fit / predict --------------------------------------------------------------------
+    def fit(self, X, y):
+        """Fit to configurations ``X`` (M, N) and holding torques ``y`` (M, N); returns ``self``.
+
+        Raises
+        ------
+        DataError
+            A joint with fewer than three distinct values, or rank-deficient data (the
+            message names the joints, base parameters or terms it cannot determine).
+        """
+        Q, tau = self._check(X, y)
+        M, N = Q.shape
+        names = self._names(N)
+        kinds = self._kinds(N)
+        if self.model is not None and self.model.dof != N:
+            raise ValueError(f"the model has {self.model.dof} joints, X has {N} columns")
+        few = [f"{names[j]} ({len(np.unique(Q[:, j]))})" for j in range(N) if len(np.unique(Q[:, j])) < MIN_DISTINCT]
+        if few:
+            raise DataError("structured learner", f"the data cannot determine the structure: fewer than {MIN_DISTINCT} distinct "
+                                                  f"values of {', '.join(few)}")
+        if self.model is not None:
+            from ..measure.identify import identify
+
+            ident = identify(self.model, Q, tau, where="structured learner")
+            self.terms_ = []
+            self.coef_ = np.asarray(ident.beta, float)
+            self.names_ = tuple(self.model.base.names)
+        else:
+            terms = library(kinds, self.max_order)
+            W = energy_design(Q, terms, kinds).reshape(M * N, -1)
+            self._rank_check(W, terms, kinds)
+            yv = tau.reshape(-1)
+            keep = np.arange(len(terms))
+            coef = np.zeros(len(terms))
+            for _ in range(50):
+                c, *_ = np.linalg.lstsq(W[:, keep], yv, rcond=None)
+                contrib = np.abs(c) * np.linalg.norm(W[:, keep], axis=0) / np.sqrt(len(yv))
+                small = contrib < self.threshold
+                if not small.any():
+                    coef[:] = 0.0
+                    coef[keep] = c
+                    break
+                if small.all():
+                    small = contrib < contrib.max()
+                keep = keep[~small]
+            else:  # pragma: no cover - STLSQ drops at least one term per pass
+                coef[keep] = c
+            self.terms_ = [terms[k] for k in keep]
+            self.coef_ = coef[keep]
+            self.names_ = tuple(term_name(t, kinds) for t in self.terms_)
+        self.n_joints_ = N
+        self.kinds_ = kinds
+        self.residual_ = None
+        if self.residual is not None:
+            if self.residual != "trees":
+                raise ValueError(f"residual must be None or 'trees', got {self.residual!r}")
+            from sklearn.ensemble import ExtraTreesRegressor
+
+            r = tau - self._structured(Q)
+            self.residual_ = ExtraTreesRegressor(n_estimators=self.residual_estimators, min_samples_leaf=self.residual_min_leaf,
+                                                 random_state=self.random_state).fit(Q, r)
+        return self
+
+    def _rank_check(self, W, terms, kinds):
+        norms = np.linalg.norm(W, axis=0)
+        _, s, Vt = np.linalg.svd(W / np.where(norms > 0, norms, 1.0), full_matrices=False)
+        rank = int(np.sum(s > 1e-10 * s[0]))
+        if rank < len(terms):
+            null = Vt[rank:]
+            bad = [term_name(terms[k], kinds) for k in range(len(terms)) if np.abs(null[:, k]).max() > 1e-3]
+            raise DataError("structured learner", f"rank-deficient data: rank {rank} of {len(terms)} energy terms; the data cannot "
+                                                  f"separate {', '.join(bad[:12])}{' ...' if len(bad) > 12 else ''}")
+        return None
+
+    def _structured(self, Q):
+        if self.model is not None:
+            from ..measure.identify import regressor_stack
+
+            return regressor_stack(self.model, Q) @ self.coef_
+        return energy_design(Q, self.terms_, self.kinds_) @ self.coef_
+
+    def predict(self, X):
+        """Holding torques ``tau_g = dV/dq`` (M, N) at configurations ``X`` (M, N), N m (N)."""
+        check_is_fitted(self, "coef_")
+        Q, _ = self._check(X)
+        if Q.shape[1] != self.n_joints_:
+            raise ValueError(f"X has {Q.shape[1]} columns, the model {self.n_joints_}")
+        out = self._structured(Q)
+        if self.residual_ is not None:
+            out = out + self.residual_.predict(Q).reshape(out.shape)
+        return out
+
+    # -- symbolic -------------------------------------------------------------------------
+    def expression(self, q=None) -> sp.Matrix:
+        """The structured part, ``tau_g(q)`` as a SymPy column in ``q`` (default ``q1 .. qN``);
+        the residual model (if any) is not in it."""
+        check_is_fitted(self, "coef_")
+        if q is None:
+            q = tuple(sp.Symbol(f"q{i + 1}", real=True) for i in range(self.n_joints_))
+        Y = self._symbolic_design(q, trig=False)
+        return Y * sp.Matrix([sp.Float(float(c), 17) for c in self.coef_])
+
+    def _symbolic_design(self, q, *, trig: bool):
+        """``N x L``: d phi_k / d q_j in ``q`` (with ``s_i``, ``c_i`` symbols when ``trig``)."""
+        if self.model is not None:
+            sub = dict(zip(self.model.q, q))
+            return sp.Matrix(self.model.expand_definitions(self.model.Yb)).xreplace(sub)
+        f, df = [], []
+        for j, (qj, k) in enumerate(zip(q, self.kinds_), start=1):
+            if k == "R":
+                s, c = (sp.Symbol(f"s{j}", real=True), sp.Symbol(f"c{j}", real=True)) if trig else (sp.sin(qj), sp.cos(qj))
+                f.append((sp.Integer(1), s, c))
+                df.append((sp.Integer(0), c, -s))
+            else:
+                f.append((sp.Integer(1), qj))
+                df.append((sp.Integer(0), sp.Integer(1)))
+        N = self.n_joints_
+        Y = sp.zeros(N, len(self.terms_))
+        for k, t in enumerate(self.terms_):
+            for j in range(N):
+                if t[j]:
+                    Y[j, k] = df[j][t[j]] * sp.Mul(*[f[i][t[i]] for i in range(N) if i != j])
+        return Y
+
+    def gravity_model(self, description):
+        """The structured part as a :class:`~gravsym.derivation.GravityModel` of
+        ``description`` for code generation: base mode, the model with ``beta`` built in;
+        energy mode, ``Y`` = the selected terms' gradients, ``beta`` = their coefficients
+        (grouping: the identity)."""
+        from dataclasses import replace
+
+        from ..derivation.base import BaseParameters
+        from ..derivation.gravity import GravityModel
+        from ..measure.identify import with_base_values
+
+        check_is_fitted(self, "coef_")
+        if self.model is not None:
+            return with_base_values(self.model, self.coef_)
+        d = description
+        if d.dof != self.n_joints_:
+            raise ValueError(f"{d.source}: {d.dof} joints, the learned model {self.n_joints_}")
+        q = d.coordinates()
+        trig = []
+        for j, (qj, k) in enumerate(zip(q, self.kinds_), start=1):
+            if k == "R":
+                trig += [(sp.Symbol(f"s{j}", real=True), sp.sin(qj)), (sp.Symbol(f"c{j}", real=True), sp.cos(qj))]
+        Y = sp.ImmutableMatrix(self._symbolic_design(q, trig=True))
+        L = len(self.terms_)
+        beta = tuple(sp.Float(float(c), 17) for c in self.coef_)
+        tau = sp.ImmutableMatrix(sp.Matrix(Y) * sp.Matrix(beta))
+        base = BaseParameters(indices=tuple(range(L)), names=self.names_, K=sp.ImmutableMatrix(sp.eye(L)), beta=beta, exact=False)
+        m = GravityModel(description=d, q=tuple(q), pi=tuple(sp.Symbol(n) for n in self.names_), parameter_names=self.names_,
+                         definitions=tuple(trig), tau=tau, Y=Y, trig=tuple(trig), base=None)
+        return replace(m, base=base)

@@ -1,0 +1,176 @@
+"""The virtual HomeRehab: the paper's experiments on a simulated device.
+
+The device is the numeric model ``robots/homerehab_numeric.toml`` (base parameters = the
+paper's eq. 3) measured as :func:`gravsym.measure.simulate.simulate` does: at every grid
+point the static torque is
+
+.. math:: \\tau_m = \\tau_g(q) + u(q) + f + n, \\qquad f_i \\sim U(-F, F), \\quad n_i \\sim N(0, \\sigma^2),
+
+where ``F`` is the static-friction band of each joint (a hold-still measurement leaves any
+torque within it), ``sigma`` the torque sensor's noise and ``u(q)`` the unmodelled effects
+(:class:`Unmodelled`, off by default).
+
+**Calibration (done once).** ``sigma`` is the sensor level of ``gravsym simulate``
+(:data:`NOISE`, 0.02 N m); ``F`` (:data:`FRICTION`) is the value at which Extra Trees
+(50 estimators, ``max_features=3``, ``random_state=0``) trained on 80 % of the 4920-point grid
+has a test MSE equal to the paper's 0.0156 (N m)^2, found by bisection
+(:func:`calibrate_friction`; ``python bench/learn.py --calibrate`` reruns it). Every other
+figure of Tables II-III and of the validation is then a prediction.
+
+**Hold-still test.** The PID brings the device to a point and its torque is replaced by the
+model's ``tau_hat``; static friction holds joint ``i`` when
+``|tau_hat_i - tau_true_i| <= F`` (:func:`holds`), and the device stays still when every
+joint holds.
+
+**Validation points.** The paper's 120 points (``x`` in 10 values, ``y`` in 3, ``z`` in 4)
+are in the paper's frame, whose placement against the measured box is not in the text; the
+box is 0.8 m wide in ``x`` and centred there (``|x| >= 0.4`` m is outside). gravsym's grid
+(``[robot] workspace``) is x in [-0.35, 0.45], y in [0.14, 0.36], z in [-0.24, -0.06] m, so
+:func:`validation_points` maps the paper's points by the translation
+``(+0.05, +0.18, -0.50)`` m: x by the offset of the two boxes' centres; y and z put the
+paper's (y, z) grid inside gravsym's box (y in [0.25, 0.33], z in [-0.21, -0.09] m) where all
+120 points are reachable inside the joint limits (centring y exactly, +0.14, would put
+theta3 below its 60 degree limit at x = -0.48 m). The same 36 points (``|x_paper| >= 0.4``)
+are then outside the box, all in x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import GravsymError
+
+__all__ = ["FRICTION", "NOISE", "PAPER_X", "PAPER_Y", "PAPER_Z", "OFFSET", "Unmodelled", "HOMEREHAB_UNMODELLED",
+           "validation_points", "inside_workspace", "holds", "calibrate_friction"]
+
+FRICTION = 0.1745
+"""Static-friction band ``F`` of each HomeRehab joint, N m (calibrated, see the module notes)."""
+
+NOISE = 0.02
+"""Torque sensor noise (standard deviation), N m."""
+
+PAPER_X = (-0.53, -0.43, -0.33, -0.23, -0.13, -0.03, 0.03, 0.13, 0.23, 0.43)
+PAPER_Y = (0.07, 0.11, 0.15)
+PAPER_Z = (0.29, 0.33, 0.37, 0.41)
+OFFSET = (0.05, 0.18, -0.50)
+"""Translation from the paper's frame to gravsym's (m), see the module notes."""
+
+
+class SpecError(GravsymError):
+    """An unmodelled-effect option that cannot be used."""
+
+
+@dataclass(frozen=True)
+class Unmodelled:
+    """Holding torques no description holds, added to ``tau_g`` (N m).
+
+    ``springs``: ``(joint, k, q0)``, a torsion spring of stiffness ``k`` (N m/rad) and rest
+    angle ``q0`` (rad) on joint index ``joint``: the motor must add ``k (q - q0)``.
+    ``cables``: ``(joint, T r, q_c, w)``, a cable of tension ``T`` over a pulley of radius
+    ``r`` that goes taut around ``q_c`` over a width ``w`` (rad): ``T r tanh((q - q_c) / w)``.
+
+    .. math:: u_j(q) = \\sum_{springs} k (q_j - q_0) + \\sum_{cables} T r \\tanh\\frac{q_j - q_c}{w}
+    """
+
+    springs: tuple[tuple[int, float, float], ...] = ()
+    cables: tuple[tuple[int, float, float, float], ...] = ()
+
+    def __call__(self, Q) -> np.ndarray:
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = np.zeros_like(Q)
+        for j, k, q0 in self.springs:
+            out[:, j] += k * (Q[:, j] - q0)
+        for j, tr, qc, w in self.cables:
+            out[:, j] += tr * np.tanh((Q[:, j] - qc) / w)
+        return out
+
+    def __bool__(self) -> bool:
+        return bool(self.springs or self.cables)
+
+
+HOMEREHAB_UNMODELLED = Unmodelled(springs=((1, 0.4, 1.0),), cables=((2, 0.3, 2.4, 0.3),))
+"""The switched-on effects of ``gravsym validate homerehab --unmodelled``: a 0.4 N m/rad
+spring on theta2 resting at 1 rad, and a cable of T r = 0.3 N m on theta3 taut around 2.4 rad."""
+
+
+def parse_spring(text: str, dof: int) -> tuple[int, float, float]:
+    """``"J:K:Q0"`` (joint number from 1, N m/rad, rad) for ``--spring``."""
+    return _parse(text, dof, 3, "--spring", "J:K:Q0")
+
+
+def parse_cable(text: str, dof: int) -> tuple[int, float, float, float]:
+    """``"J:TR:QC:W"`` (joint number from 1, N m, rad, rad > 0) for ``--cable``."""
+    v = _parse(text, dof, 4, "--cable", "J:TR:QC:W")
+    if not v[3] > 0:
+        raise SpecError("--cable", f"{text!r}: the width W must be > 0")
+    return v
+
+
+def _parse(text, dof, n, where, form):
+    import math
+
+    parts = text.split(":")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(parts) != n or len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise SpecError(where, f"{text!r}: expected {form} (numbers)")
+    j = vals[0]
+    if j != int(j) or not 1 <= j <= dof:
+        raise SpecError(where, f"{text!r}: joint number must be 1..{dof}")
+    return (int(j) - 1, *vals[1:])
+
+
+def validation_points() -> tuple[np.ndarray, np.ndarray]:
+    """The paper's 120 validation points in gravsym's frame ``(120, 3)`` (x slowest, z
+    fastest) and the mask of the 36 the paper counts as outside (``|x_paper| >= 0.4`` m)."""
+    X, Y, Z = np.meshgrid(PAPER_X, PAPER_Y, PAPER_Z, indexing="ij")
+    paper = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+    return paper + np.array(OFFSET), np.abs(paper[:, 0]) >= 0.4 - 1e-12
+
+
+def inside_workspace(description, points) -> np.ndarray:
+    """Whether each point ``(M, 3)`` lies in the description's measured box (``[robot] workspace``)."""
+    (xr, yr, zr), _ = description.workspace
+    p = np.atleast_2d(points)
+    ok = np.ones(len(p), bool)
+    for i, (lo, hi) in enumerate((xr, yr, zr)):
+        ok &= (p[:, i] >= lo - 1e-9) & (p[:, i] <= hi + 1e-9)
+    return ok
+
+
+def holds(tau_applied, tau_true, band) -> np.ndarray:
+    """Hold-still test: ``(M,)`` true where every joint's torque error is within its
+    static-friction band, ``|tau_applied - tau_true| <= band`` (``band`` scalar or ``(N,)``, N m)."""
+    err = np.abs(np.asarray(tau_applied, float) - np.asarray(tau_true, float))
+    return np.all(err <= np.broadcast_to(np.asarray(band, float), err.shape[-1:]), axis=-1)
+
+
+def calibrate_friction(points, tau_true, *, target_mse: float = 0.0156, noise: float = NOISE, seed: int = 0,
+                       lo: float = 0.0, hi: float = 0.5, iterations: int = 12, n_estimators: int = 50) -> float:
+    """The friction band ``F`` (N m) at which Extra Trees' 80/20 test MSE on the grid equals
+    ``target_mse`` (bisection; the friction and noise draws come from ``seed``)."""
+    from .compare import split, table3_estimator
+
+    X = np.asarray(points, float)
+    T = np.asarray(tau_true, float)
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-1.0, 1.0, T.shape)
+    n = rng.normal(0.0, noise, T.shape)
+
+    def mse(F):
+        y = T + F * u + n
+        tr, te = split(len(X), 0.8)
+        est = table3_estimator("extra_trees", n_estimators=n_estimators).fit(X[tr], y[tr])
+        return float(np.mean((est.predict(X[te]) - y[te]) ** 2))
+
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if mse(mid) < target_mse:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
