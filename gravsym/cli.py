@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="output folder (default generated/<name>)")
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
     s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
+    s.add_argument("--data", help="measured static torques (CSV): if the description cannot be derived, learn the model from them")
 
     s = sub.add_parser("export-c", help="write the embedded C header <prefix>_gravity.h")
     _robot_args(s)
@@ -75,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--noise", type=_nonnegative_float, default=0.02, help="torque sensor noise, standard deviation, N m (default 0.02)")
     s.add_argument("--outliers", type=_fraction, default=0.0, help="fraction of points with a gross error (default 0)")
     s.add_argument("--count", type=_positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
+    s.add_argument("--spring", action="append", default=[], metavar="J:K:Q0", help="unmodelled torsion spring on joint J (from 1): k (q - q0), N m/rad, rad (repeatable)")
+    s.add_argument("--cable", action="append", default=[], metavar="J:TR:QC:W", help="unmodelled cable on joint J: TR tanh((q - QC)/W), N m, rad (repeatable)")
 
     s = sub.add_parser("identify", help="fit the base parameters to measured static torques (CSV)")
     _robot_args(s)
@@ -204,13 +207,21 @@ def cmd_generate(args) -> int:
         check_prefix(args.prefix)  # before any derivation work
     d = _load(args)
     t = time.perf_counter()
-    m = derive(d)
+    from .errors import UnsupportedError
+
+    try:
+        m = derive(d)
+    except UnsupportedError as exc:
+        if not args.data:
+            raise
+        return _generate_learned(args, d, exc)
+    if args.data:
+        print(f"derived {d.name}: --data {args.data} not used (the fallback learns only when derivation is infeasible)")
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
     prefix = args.prefix  # None: each builder takes the robot's name
     out = args.output or f"generated/{d.name}"
     files = {f"{d.name}_model.json": model_json(m), f"{d.name}_model.md": model_markdown(m)}
     from .codegen.routine import check_numeric_geometry
-    from .errors import UnsupportedError
 
     try:
         check_numeric_geometry(m)
@@ -318,10 +329,18 @@ def cmd_simulate(args) -> int:
     if d is not d0:
         print(f"using the numeric variant {d.source}")
     m = derive(d)
-    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers, count=args.count)
+    unmodelled = None
+    if args.spring or args.cable:
+        from .learn.virtual import Unmodelled, parse_cable, parse_spring
+
+        unmodelled = Unmodelled(tuple(parse_spring(t, m.dof) for t in args.spring), tuple(parse_cable(t, m.dof) for t in args.cable))
+    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers, count=args.count,
+                   unmodelled=unmodelled)
     note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
             f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
             f"{sim.outliers} outliers, seed {args.seed}")
+    if unmodelled is not None:
+        note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
     p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))
     t1 = sim.tau_true[:, 0]
     print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
@@ -600,6 +619,18 @@ def cmd_validate(args) -> int:
         files = {f"validation{tag}.csv": "\n".join(rows) + "\n", f"fig6{tag}.png": figure6(v), f"fig7{tag}.png": figure7(v)}
         for p in write(args.output, files):
             print(f"wrote {p}")
+    return 0
+
+
+def _generate_learned(args, d, exc) -> int:
+    from .io.files import write
+    from .learn.fallback import learn_fallback
+
+    print(f"derivation infeasible: {exc.what}")
+    files, acc = learn_fallback(d, args.data, why=exc.what, real=args.real, prefix=args.prefix)
+    for path in write(args.output or f"generated/{d.name}", files):
+        print(f"wrote {path}")
+    print(f"LEARNED model from {args.data}: {acc}")
     return 0
 
 

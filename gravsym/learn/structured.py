@@ -133,7 +133,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     residual_ : estimator or None
     """
 
-    def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=3, threshold=0.01, residual=None,
+    def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=3, threshold=0.02, residual=None,
                  residual_estimators=50, residual_min_leaf=5, random_state=0):
         self.model = model
         self.kinds = kinds

@@ -1,0 +1,61 @@
+"""The automatic fallback of ``gravsym generate ROBOT --data DATA.csv``: when the description
+cannot be derived (the check that failed is given as ``why``), learn the structured energy
+model from the measured static torques and write the same outputs as a derived model (the
+summary, the C header, the NumPy module), each marked as learned, with its accuracy.
+
+Accuracy is measured on a hold-out: the model is fitted on a seeded 80 % of the rows and its
+RMSE and R2 are computed on the other 20 %; the written model is then fitted on all rows.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..version import __version__
+from .compare import split
+from .data import check_rows, read_data
+from .persist import metrics
+from .structured import StructuredGravity
+
+__all__ = ["learn_fallback"]
+
+
+def learn_fallback(description, data, *, why: str, real: str = "double", prefix: str | None = None) -> tuple[dict[str, str], str]:
+    """``({filename: text}, one-line accuracy)`` of the learned model of ``description``."""
+    from ..codegen.c import c_header
+    from ..codegen.numpy import numpy_module
+
+    d = description
+    meas = read_data(data, description=d)
+    check_rows(meas, "structured")
+    kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+    make = lambda: StructuredGravity(kinds=kinds, joint_names=tuple(d.joint_names))  # noqa: E731
+    tr, te = split(len(meas.Q), 0.8)
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau[te], make().fit(meas.Q[tr], meas.tau[tr]).predict(meas.Q[te]))
+    est = make().fit(meas.Q, meas.tau)
+    gm = est.gravity_model(d)
+    src = Path(str(data)).name
+    acc = f"hold-out (20% of {len(meas.Q)} rows) RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}"
+    note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}), not derived: {why}"
+    files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note))
+    for name, text in numpy_module(gm, prefix=prefix).items():
+        files[name] = f"# LEARNED model, not derived: {' '.join(note.split())}\n" + text
+    doc = {
+        "generated_by": f"gravsym {__version__}", "robot": d.name, "source_sha256": d.source_hash, "learned": True,
+        "why_not_derived": why, "data": src, "rows": len(meas.Q), "model": "structured energy model",
+        "joint_names": list(d.joint_names), "sign_convention": "tau_g = dV/dq",
+        "terms": [{"name": n, "coefficient": float(c)} for n, c in zip(est.names_, est.coef_)],
+        "holdout": {"rmse_per_joint": [float(v) for v in rmse], "r2_per_joint": [float(v) for v in r2],
+                    "rmse": all_rmse, "r2": all_r2},
+    }
+    files[f"{d.name}_model.json"] = json.dumps(doc, indent=1) + "\n"
+    md = [f"# {d.name}: LEARNED gravity model", "",
+          f"Not derived: {why}", "",
+          f"Learned by gravsym {__version__} from `{src}` ({len(meas.Q)} rows): the structured energy model "
+          "V(q) = sum_k c_k phi_k(q), tau_g = dV/dq, over products of sin q_j, cos q_j (q_j for prismatic joints).", "",
+          f"Accuracy, {acc}.", "", "| joint | hold-out RMSE (N m) | R2 |", "| --- | --- | --- |"]
+    md += [f"| {n} | {a:.4g} | {b:.4f} |" for n, a, b in zip(d.joint_names, rmse, r2)]
+    md += ["", "| term phi_k | c_k |", "| --- | --- |"] + [f"| {n} | {c:.8g} |" for n, c in zip(est.names_, est.coef_)]
+    files[f"{d.name}_model.md"] = "\n".join(md) + "\n"
+    return files, acc
