@@ -166,6 +166,10 @@ def load_model(path, *, model=None) -> LearnedModel:
                 raise ValueError("structured model stored as sklearn")
         elif e["kind"] == "structured":
             params = {k: e["params"][k] for k in ("max_order", "threshold", "residual", "residual_estimators", "residual_min_leaf", "random_state")}
+            pk, pj = e["params"].get("kinds"), e["params"].get("joint_names")
+            if not (pk is None or isinstance(pk, str)) or not (pj is None or (isinstance(pj, list) and all(isinstance(n, str) for n in pj))):
+                raise ValueError("params kinds or joint_names")
+            params["joint_names"] = None if pj is None else tuple(pj)
             coef = np.array([float(c) for c in e["coef"]])
             if not np.all(np.isfinite(coef)):
                 raise ValueError("non-finite coefficient")
@@ -189,7 +193,7 @@ def load_model(path, *, model=None) -> LearnedModel:
                         raise ValueError(f"term {t}")
                 if len(terms) != len(coef):
                     raise ValueError("terms and coef lengths")
-                est = StructuredGravity(kinds=kinds, **params)
+                est = StructuredGravity(kinds=pk, **params)
                 est.terms_ = terms
             else:
                 raise ValueError(f"mode {e['mode']!r}")
