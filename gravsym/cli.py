@@ -582,12 +582,13 @@ def cmd_compare(args) -> int:
     structured = regions = None
     if model is not None:
         kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
-        structured = (lambda: StructuredGravity(kinds=kinds), meas.Q)
+        makers = {"structured": lambda: StructuredGravity(model=model), "structured_energy": lambda: StructuredGravity(kinds=kinds)}
+        structured = (meas.Q, makers)
     t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
     t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
     if model is not None and meas.points is not None:
         regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
-            "structured": (structured[0], True),
+            **{n: (f, True) for n, f in makers.items()},
             "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
     print(markdown(t2, t3, regions), end="")
     out = args.output or str(Path(args.data).with_suffix("")) + "_compare.csv"

@@ -33,7 +33,8 @@ QUERY_REPEATS = 200
 TABLE3 = ("extra_trees", "knn", "linear", "ridge", "lasso", "random_forest", "decision_tree", "gradient_boosting")
 LABELS = {"extra_trees": "Extra Trees", "knn": "K-Nearest Neighbors", "linear": "Linear Regression", "ridge": "Ridge Regression",
           "lasso": "Lasso", "random_forest": "Random Forest", "decision_tree": "Decision Trees",
-          "gradient_boosting": "Multi-output Gradient Boosting", "structured": "gravsym structured"}
+          "gradient_boosting": "Multi-output Gradient Boosting", "structured": "gravsym structured",
+          "structured_energy": "gravsym structured (energy, no description)", "structured+residual": "gravsym structured + residual"}
 MODEL_NAMES = TABLE3 + ("structured",)
 
 PAPER_TABLE2 = {0.8: 0.958, 0.4: 0.943, 0.2: 0.931, 0.05: 0.899}
@@ -142,29 +143,31 @@ def table2(X, y, *, shares=(0.8, 0.4, 0.2, 0.05), n_estimators: int | None = Non
 
 
 def table3(X, y, *, names=TABLE3, n_estimators: int | None = None, memory: bool = True, structured=None) -> list[Row]:
-    """Table III rows (80/20 split) for ``names``; ``structured``: optionally ``(make, Q)``,
-    gravsym's learner fitted on the configurations ``Q`` of the same rows."""
+    """Table III rows (80/20 split) for ``names``; ``structured``: optionally
+    ``(Q, {name: make})``, gravsym's learners fitted on the configurations ``Q`` of the same rows."""
     tr, te = split(len(X), 0.8)
     rows = []
     for n in names:
         _, r = evaluate_estimator(lambda: table3_estimator(n, n_estimators=n_estimators), X[tr], y[tr], X[te], y[te], memory=memory)
         rows.append(Row(n, *list(r.__dict__.values())[1:]))
     if structured is not None:
-        make, Q = structured
-        _, r = evaluate_estimator(make, Q[tr], y[tr], Q[te], y[te], memory=memory)
-        rows.append(Row("structured", *list(r.__dict__.values())[1:]))
+        Q, makers = structured
+        for n, make in makers.items():
+            _, r = evaluate_estimator(make, Q[tr], y[tr], Q[te], y[te], memory=memory)
+            rows.append(Row(n, *list(r.__dict__.values())[1:]))
     return rows
 
 
 def region_holdout(X, Q, y, *, makers: dict) -> list[tuple[str, str, float, float]]:
     """Region hold-out: train on one region, test inside (a random 20 % of it, held out) and
-    outside. Regions: ``x < median`` (test the other side of x) and all but the top level of
-    z. ``makers``: ``name -> (make, uses_q)``. Returns ``[(split, name, rmse_in, rmse_out)]``."""
+    outside. Regions: ``x < median`` (test the other side of x), all but the top level of
+    z (test that level), and ``z < median`` (test the upper half). ``makers``: ``name -> (make, uses_q)``. Returns ``[(split, name, rmse_in, rmse_out)]``."""
     out = []
     xs = X[:, 0]
     zs = X[:, 2]
     zlev = np.unique(np.round(zs, 9))
-    regions = {"x < median (test x > median)": xs < np.median(xs), f"z < {zlev[-1]:.2f} (test z = {zlev[-1]:.2f})": zs < zlev[-1] - 1e-9}
+    regions = {"x < median (test x > median)": xs < np.median(xs), f"z < {zlev[-1]:.2f} (test z = {zlev[-1]:.2f})": zs < zlev[-1] - 1e-9,
+               "z < median (test z > median)": zs < np.median(zs)}
     for label, train_region in regions.items():
         idx = np.flatnonzero(train_region)
         tr_local, te_local = split(len(idx), 0.8)

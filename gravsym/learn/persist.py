@@ -182,8 +182,11 @@ def load_model(path, *, model=None) -> LearnedModel:
                     raise ValueError("base mode without robot")
                 if names != tuple(model.base.names):
                     raise ModelFileError(where, f"base parameters {list(names)} do not match the robot's {list(model.base.names)}")
+                from .structured import compile_regressor
+
                 est = StructuredGravity(model=model, **params)
                 est.terms_ = []
+                est.regressor_ = compile_regressor(model)
             elif e["mode"] == "energy":
                 terms = [tuple(int(c) for c in t) for t in e["terms"]]
                 if len(kinds) != len(joints) or set(kinds) - {"R", "P"}:

@@ -15,7 +15,9 @@ torque is its gradient, ``tau_g = dV/dq``. :class:`StructuredGravity` fits that 
   ``{1, sin q_j, cos q_j}`` (revolute) or ``{1, q_j}`` (prismatic), at most ``max_order``
   non-constant factors, selected sparsely by sequential thresholded least squares (STLSQ:
   fit, drop every term whose torque contribution has an RMS below ``threshold`` N m, refit,
-  until the set is stable).
+  until the set is stable), run on the terms up to each order ``1 .. max_order``: the lowest
+  order whose residual RMS is within ``threshold / 4`` of the best is kept. (Higher-order
+  terms that the data cannot tell apart cancel inside the data and blow up outside it.)
 
 An optional residual model (``residual="trees"``: Extra Trees on ``q``) learns what the
 structure cannot hold (springs, cables); trees are bounded by the torques they were trained
@@ -101,6 +103,45 @@ def energy_design(Q, terms, kinds) -> np.ndarray:
     return W
 
 
+def compile_regressor(model):
+    """``Q (M, N) -> Y_b (M, N, B)``, compiled once."""
+    from ..derivation.numeric import compile_matrix
+
+    return compile_matrix(model.definitions, model.Yb, model.q)
+
+
+def _stlsq(W, y, threshold):
+    """Sequential thresholded least squares: fit, drop every term whose torque contribution
+    has an RMS below ``threshold`` (N m), refit, until the set is stable; ``(indices, coef)``."""
+    keep = np.arange(W.shape[1])
+    norms = np.linalg.norm(W, axis=0) / np.sqrt(len(y))
+    while True:
+        c, *_ = np.linalg.lstsq(W[:, keep], y, rcond=None)
+        small = np.abs(c) * norms[keep] < threshold
+        if not small.any():
+            return keep, c
+        if small.all():
+            small = np.abs(c) * norms[keep] < (np.abs(c) * norms[keep]).max()
+        keep = keep[~small]
+
+
+def _select(W, y, orders, threshold):
+    """Sparse selection with the order chosen too: STLSQ on the terms up to each order
+    (``orders[k]`` is term k's number of factors); the lowest order whose residual RMS is
+    within ``threshold / 4`` of the best is kept. ``(indices, coef)``."""
+    fits = []
+    for o in range(1, int(orders.max()) + 1):
+        cols = np.flatnonzero(orders <= o)
+        keep, c = _stlsq(W[:, cols], y, threshold)
+        rms = float(np.sqrt(np.mean((y - W[:, cols[keep]] @ c) ** 2)))
+        fits.append((rms, cols[keep], c))
+    best = min(f[0] for f in fits)
+    for rms, keep, c in fits:
+        if rms <= best + threshold / 4:
+            return keep, c
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 class StructuredGravity(RegressorMixin, BaseEstimator):
     """Gravity torques ``tau_g(q) = dV/dq`` learned in gravity's own form (see the module notes).
 
@@ -115,7 +156,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     max_order : int
         Largest number of non-constant factors in an energy term.
     threshold : float
-        STLSQ: smallest RMS torque contribution (N m) of a kept term.
+        STLSQ: smallest RMS torque contribution (N m) of a kept term (and the order tolerance).
     residual : {None, "trees"}
         Also fit a bounded residual model (Extra Trees on ``q``).
     residual_estimators, residual_min_leaf, random_state : int
@@ -131,6 +172,8 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     names_ : tuple of str
         A name per coefficient (``s1*c2``, or the base parameters' names).
     residual_ : estimator or None
+    regressor_ : callable
+        Base mode: the compiled ``Y_b``, ``Q (M, N) -> (M, N, B)``.
     """
 
     def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=3, threshold=0.02, residual=None,
@@ -198,28 +241,17 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
 
             ident = identify(self.model, Q, tau, where="structured learner")
             self.terms_ = []
+            self.regressor_ = compile_regressor(self.model)
             self.coef_ = np.asarray(ident.beta, float)
             self.names_ = tuple(self.model.base.names)
         else:
             terms = library(kinds, self.max_order)
             W = energy_design(Q, terms, kinds).reshape(M * N, -1)
             self._rank_check(W, terms, kinds)
-            yv = tau.reshape(-1)
-            keep = np.arange(len(terms))
+            orders = np.array([sum(c != 0 for c in t) for t in terms])
+            keep, c = _select(W, tau.reshape(-1), orders, self.threshold)
             coef = np.zeros(len(terms))
-            for _ in range(50):
-                c, *_ = np.linalg.lstsq(W[:, keep], yv, rcond=None)
-                contrib = np.abs(c) * np.linalg.norm(W[:, keep], axis=0) / np.sqrt(len(yv))
-                small = contrib < self.threshold
-                if not small.any():
-                    coef[:] = 0.0
-                    coef[keep] = c
-                    break
-                if small.all():
-                    small = contrib < contrib.max()
-                keep = keep[~small]
-            else:  # pragma: no cover - STLSQ drops at least one term per pass
-                coef[keep] = c
+            coef[keep] = c
             self.terms_ = [terms[k] for k in keep]
             self.coef_ = coef[keep]
             self.names_ = tuple(term_name(t, kinds) for t in self.terms_)
@@ -249,9 +281,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
 
     def _structured(self, Q):
         if self.model is not None:
-            from ..measure.identify import regressor_stack
-
-            return regressor_stack(self.model, Q) @ self.coef_
+            return self.regressor_(Q).reshape(len(Q), self.n_joints_, -1) @ self.coef_
         return energy_design(Q, self.terms_, self.kinds_) @ self.coef_
 
     def predict(self, X):
