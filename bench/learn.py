@@ -1,0 +1,143 @@
+"""Learned models on the virtual HomeRehab: training time and one-query prediction time of the
+paper's eight estimators and gravsym's structured learner, beside the paper's Table III.
+
+In one run on this machine: the 4920-point grid measured with the calibrated friction band
+and noise (:mod:`gravsym.learn.virtual`, seed 0), the 80/20 split of ``gravsym compare``;
+each model's training time (one ``fit``) and one-query prediction time (median of 200
+``predict`` calls on one row); for the structured learner also the generated NumPy module's
+``gravity(q)`` on one query and the generated C ``gravity`` (gcc -O2, ns per call over 10^6
+calls). Ratios are against Extra Trees measured in the same run (and the paper's figure).
+Targets: the structured learner under 20 us per query in Python (NumPy), under 1 us in C.
+
+    .venv/bin/python bench/learn.py
+    .venv/bin/python bench/learn.py --calibrate     # rerun the friction calibration (bisection)
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gravsym  # noqa: E402
+from gravsym.learn.compare import LABELS, PAPER_TABLE3, TABLE3, _query_time, _t, split, table3_estimator  # noqa: E402
+from gravsym.learn.structured import StructuredGravity  # noqa: E402
+from gravsym.learn.virtual import FRICTION, NOISE, calibrate_friction  # noqa: E402
+from gravsym.measure.simulate import simulate  # noqa: E402
+
+C_MAIN = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <time.h>
+#include "HEADER"
+int main(void) {
+    static double Q[1024][3];
+    unsigned s = 12345u;
+    for (int i = 0; i < 1024; ++i)
+        for (int j = 0; j < 3; ++j) { s = s * 1664525u + 1013904223u; Q[i][j] = LO[j] + (HI[j] - LO[j]) * (s >> 8) / 16777216.0; }
+    double tau[3], acc = 0.0, best = 1e30;
+    for (int rep = 0; rep < 5; ++rep) {
+        struct timespec a, b;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        for (int k = 0; k < 1000000; ++k) { PREFIX_gravity(Q[k & 1023], tau); acc += tau[0] + tau[1] + tau[2]; }
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        double ns = ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / 1e6;
+        if (ns < best) best = ns;
+    }
+    printf("%.3f %g\n", best, acc);
+    return 0;
+}
+"""
+
+
+def c_time(header: Path, prefix: str, lo, hi) -> float:
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return float("nan")
+    src = (C_MAIN.replace("HEADER", str(header)).replace("PREFIX", prefix)
+           .replace("LO[j]", "((const double[3]){%r, %r, %r})[j]" % tuple(lo))
+           .replace("HI[j]", "((const double[3]){%r, %r, %r})[j]" % tuple(hi)))
+    with tempfile.TemporaryDirectory() as tmp:
+        c, exe = Path(tmp) / "t.c", Path(tmp) / "t"
+        c.write_text(src)
+        subprocess.run([cc, "-std=c99", "-O2", str(c), "-o", str(exe), "-lm"], check=True)
+        out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
+    return float(out[0]) * 1e-9
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calibrate", action="store_true", help="rerun the friction calibration and print it")
+    args = ap.parse_args()
+    model = gravsym.derive(gravsym.load(ROOT / "robots" / "homerehab_numeric.toml"))
+    sim = simulate(model, np.random.default_rng(0), friction=FRICTION, noise=NOISE)
+    if args.calibrate:
+        t = time.perf_counter()
+        F = calibrate_friction(sim.points, sim.tau_true)
+        print(f"friction band F = {F:.4f} N m (Extra Trees 80/20 MSE = 0.0156 at noise {NOISE} N m; {time.perf_counter() - t:.1f} s)")
+        print(f"gravsym.learn.virtual.FRICTION = {FRICTION}")
+        return 0
+    tr, te = split(len(sim.Q), 0.8)
+    rows = []
+    for name in TABLE3:
+        est = table3_estimator(name)
+        t = time.perf_counter()
+        est.fit(sim.points[tr], sim.tau[tr])
+        rows.append((name, time.perf_counter() - t, _query_time(est, sim.points[te][0])))
+    kinds = "RRR"
+    for name, make in (("structured", lambda: StructuredGravity(model=model)), ("structured_energy", lambda: StructuredGravity(kinds=kinds))):
+        est = make()
+        t = time.perf_counter()
+        est.fit(sim.Q[tr], sim.tau[tr])
+        rows.append((name, time.perf_counter() - t, _query_time(est, sim.Q[te][0])))
+    energy = est
+    et_train, et_query = rows[0][1], rows[0][2]
+    print("Training and one-query prediction time, virtual HomeRehab (4920 points, 80/20)")
+    print()
+    print("| model | training | paper | one query (Python) | paper | query / Extra Trees' (same run) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, tt, tq in rows:
+        p = PAPER_TABLE3.get(name)
+        print(f"| {LABELS.get(name, name)} | {_t(tt)} | {_t(p[2]) if p else ''} | {_t(tq)} | {_t(p[3]) if p else ''} | {tq / et_query:.3g} |")
+    from gravsym.codegen import write
+    from gravsym.codegen.c import c_header
+    from gravsym.codegen.numpy import numpy_module
+
+    gm = energy.gravity_model(model.description)
+    with tempfile.TemporaryDirectory() as tmp:
+        write(tmp, {**c_header(gm, parameters_note="learned (bench)"), **numpy_module(gm)})
+        ns: dict = {}
+        exec(compile((Path(tmp) / "homerehab_numeric_gravity.py").read_text(), "generated", "exec"), ns)
+        q = sim.Q[te][0]
+        assert np.allclose(ns["gravity"](q), energy.predict(q[None])[0], atol=1e-12)
+        g = ns["gravity"]
+        g(q)
+        ts = []
+        for _ in range(2000):
+            t = time.perf_counter()
+            g(q)
+            ts.append(time.perf_counter() - t)
+        py = float(np.median(ts))
+        lo, hi = [float(v) for v in sim.Q.min(axis=0)], [float(v) for v in sim.Q.max(axis=0)]
+        c = c_time(Path(tmp) / "homerehab_numeric_gravity.h", "homerehab_numeric", lo, hi)
+    print()
+    print(f"structured learner (energy model, {len(energy.coef_)} terms), generated code, one query:")
+    print(f"  NumPy module gravity(q): {_t(py)}  (target < 20 us: {'met' if py < 20e-6 else 'NOT met'}; "
+          f"{et_query / py:.0f}x faster than Extra Trees' predict in this run, {PAPER_TABLE3['extra_trees'][3] / py:.0f}x the paper's 2.64 ms)")
+    print(f"  C gravity (gcc -O2):     {c * 1e9:.1f} ns  (target < 1 us: {'met' if c < 1e-6 else 'NOT met'}; "
+          f"{et_query / c:.0f}x faster than Extra Trees' predict in this run)")
+    print(f"  Extra Trees training in this run: {_t(et_train)} (paper {_t(PAPER_TABLE3['extra_trees'][2])})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
