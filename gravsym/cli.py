@@ -469,7 +469,7 @@ def _learn_parsers(sub) -> None:
     s.add_argument("--no-memory", action="store_true", help="skip the peak-memory runs (a second fit per model)")
 
     s = sub.add_parser("validate", help="the HomeRehab hold-still experiment (120 points, Figs. 6-7) on the virtual device")
-    s.add_argument("robot", help="homerehab (robots/homerehab_numeric.toml) or a path to it")
+    s.add_argument("robot", help="homerehab (its numeric variant robots/homerehab_numeric.toml) or a path to it")
     s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
     s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
     s.add_argument("--n-estimators", type=_positive_int, help="size of the ensembles (default: the paper's)")
@@ -597,17 +597,11 @@ def cmd_compare(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from pathlib import Path
-
     from .io.files import write
     from .learn.validate import counts_table, figure6, figure7, run_validation
     from .learn.virtual import HOMEREHAB_UNMODELLED
 
-    path = args.robot
-    if path == "homerehab":
-        here = Path("robots/homerehab_numeric.toml")
-        path = str(here if here.exists() else Path(__file__).resolve().parents[1] / "robots" / "homerehab_numeric.toml")
-    model, d = _learn_robot(path)
+    model, d = _learn_robot(args.robot)
     if d.workspace is None or d.dof != 3:
         from .errors import UnsupportedError
 

@@ -45,7 +45,7 @@ from ..errors import GravsymError
 __all__ = ["FRICTION", "NOISE", "PAPER_X", "PAPER_Y", "PAPER_Z", "OFFSET", "Unmodelled", "HOMEREHAB_UNMODELLED",
            "validation_points", "inside_workspace", "holds", "calibrate_friction"]
 
-FRICTION = 0.1745
+FRICTION = 0.1763
 """Static-friction band ``F`` of each HomeRehab joint, N m (calibrated, see the module notes)."""
 
 NOISE = 0.02
