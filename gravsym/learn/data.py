@@ -33,6 +33,9 @@ def read_data(path, *, model=None, description=None) -> Measurements:
         raise DataError(str(path), f"header: no torque columns tau1..tauN; found {', '.join(header)}")
     if all(c in col for c in ("x", "y", "z")):
         raise DataError(str(path), "x, y, z columns need a robot (--robot) for its inverse kinematics")
+    nq = len([h for h in header if re.fullmatch(r"q\d+", h)])
+    if nq != N:
+        raise DataError(str(path), f"header: {nq} joint columns q1..qN and {N} torque columns tau1..tauN; they must match")
     names = tuple(f"q{i + 1}" for i in range(N))
     shim = SimpleNamespace(description=SimpleNamespace(joint_names=names, source=str(path)), dof=N)
     return read_measurements(path, shim)

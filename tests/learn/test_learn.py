@@ -148,6 +148,15 @@ def test_structure_flags_by_name():
         StructuredGravity().fit(Q2, np.zeros_like(Q2))
 
 
+def test_energy_model_with_a_prismatic_joint():
+    rng = np.random.default_rng(3)
+    Q = np.column_stack([rng.uniform(-1.5, 1.5, 200), rng.uniform(0.1, 0.8, 200)])
+    # V = 2 q2 sin q1 + 3 cos q1 (a prismatic joint on a rotating arm), tau = dV/dq
+    tau = np.column_stack([2 * Q[:, 1] * np.cos(Q[:, 0]) - 3 * np.sin(Q[:, 0]), 2 * np.sin(Q[:, 0])])
+    est = StructuredGravity(kinds="RP").fit(Q, tau)
+    assert dict(zip(est.names_, np.round(est.coef_, 9))) == {"c1": 3.0, "s1*q2": 2.0}
+
+
 def test_estimator_api():
     from sklearn.base import clone
     from sklearn.exceptions import NotFittedError
@@ -306,6 +315,22 @@ def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
     assert not (tmp_path / "none").exists()
 
 
+def test_cli_simulate_with_spring_and_cable(model, tmp_path, capsys):
+    out = tmp_path / "sc.csv"
+    assert main(["simulate", str(NUMERIC), "--friction", "0", "--noise", "0", "--spring", "2:0.4:1.0", "--cable", "3:0.3:2.4:0.3",
+                 "-o", str(out)]) == 0
+    text = out.read_text().splitlines()
+    assert "--spring 2:0.4:1.0 --cable 3:0.3:2.4:0.3" in text[0]
+    A = np.array([[float(v) for v in ln.split(",")] for ln in text[2:]])
+    from gravsym.measure.ik import inverse
+
+    Q = inverse(model.description, A[:5, :3])
+    extra = np.column_stack([np.zeros(5), 0.4 * (Q[:, 1] - 1.0), 0.3 * np.tanh((Q[:, 2] - 2.4) / 0.3)])
+    assert np.allclose(A[:5, 3:], eq1(Q) + extra, atol=1e-8)
+    _fails(capsys, "simulate", NUMERIC, "--spring", "4:1:0", "-o", tmp_path / "x.csv", written=[tmp_path / "x.csv"])
+    _fails(capsys, "simulate", NUMERIC, "--cable", "1:1:0:0", "-o", tmp_path / "x.csv", written=[tmp_path / "x.csv"])
+
+
 def test_cli_bad_inputs(files, tmp_path, capsys):
     few = tmp_path / "few.csv"
     few.write_text("\n".join((files / "q.csv").read_text().splitlines()[:6]) + "\n")
@@ -330,4 +355,7 @@ def test_cli_bad_inputs(files, tmp_path, capsys):
     doc["version"] = FORMAT_VERSION + 1
     (tmp_path / "newer.json").write_text(json.dumps(doc))
     assert "newer" in _fails(capsys, "predict", tmp_path / "newer.json", files / "xyz.csv", "-o", tmp_path / "q.csv", written=[tmp_path / "q.csv"])
+    mixed = tmp_path / "mixed.csv"
+    mixed.write_text("q1,q2,q3,tau1,tau2\n" + "".join(f"{i / 10},{i / 7},{i / 5},1,2\n" for i in range(20)))
+    assert "3 joint columns q1..qN and 2 torque columns" in _fails(capsys, "learn", mixed, "-o", tmp_path / "e.json", written=[tmp_path / "e.json"])
     assert "x, y, z columns need a robot" in _fails(capsys, "learn", files / "xyz.csv", "-o", tmp_path / "d.json", written=[tmp_path / "d.json"])
