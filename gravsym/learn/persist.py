@@ -205,7 +205,7 @@ def load_model(path, *, model=None) -> LearnedModel:
             est.coef_ = coef
             est.names_ = names
             est.kinds_ = kinds
-            est.n_joints_ = len(joints)
+            est.n_joints_ = est.n_features_in_ = len(joints)
             est.residual_ = None if e["residual"] is None else _skops_load(e["residual"], where)
         else:
             raise ValueError(f"estimator kind {e['kind']!r}")

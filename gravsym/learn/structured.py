@@ -164,7 +164,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
 
     Attributes
     ----------
-    n_joints_ : int
+    n_joints_, n_features_in_ : int
     terms_ : list of tuple of int
         Energy model: the selected library terms (codes as in :func:`library`).
     coef_ : ndarray
@@ -203,17 +203,13 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         return tuple(self.joint_names) if self.joint_names is not None else tuple(f"q{i + 1}" for i in range(N))
 
     def _check(self, X, y=None):
-        X = np.asarray(X, dtype=float)
-        if X.ndim != 2:
-            raise ValueError(f"X must be 2-D (M, N), got shape {X.shape}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("X has non-finite values")
+        from sklearn.utils.validation import check_array
+
+        X = check_array(X, dtype=float, ensure_min_samples=1)
         if y is not None:
-            y = np.asarray(y, dtype=float)
+            y = check_array(y, dtype=float, ensure_2d=False)
             if y.shape != X.shape:
                 raise ValueError(f"y must have the shape of X {X.shape} (one torque per joint), got {y.shape}")
-            if not np.all(np.isfinite(y)):
-                raise ValueError("y has non-finite values")
         return X, y
 
     # -- fit / predict --------------------------------------------------------------------
@@ -226,6 +222,8 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             A joint with fewer than three distinct values, or rank-deficient data (the
             message names the joints, base parameters or terms it cannot determine).
         """
+        if y is None:
+            raise ValueError(f"{type(self).__name__} requires y to be passed, but the target y is None")
         Q, tau = self._check(X, y)
         M, N = Q.shape
         names = self._names(N)
@@ -256,6 +254,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             self.coef_ = coef[keep]
             self.names_ = tuple(term_name(t, kinds) for t in self.terms_)
         self.n_joints_ = N
+        self.n_features_in_ = N
         self.kinds_ = kinds
         self.residual_ = None
         if self.residual is not None:

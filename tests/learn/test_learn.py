@@ -148,6 +148,24 @@ def test_structure_flags_by_name():
         StructuredGravity().fit(Q2, np.zeros_like(Q2))
 
 
+def test_check_estimator_where_it_applies():
+    """scikit-learn's common checks: every one passes except those that fit a 1-D y (one
+    target), which a gravity model refuses: its torques are a gradient, one per joint."""
+    import warnings
+
+    from sklearn.utils.estimator_checks import check_estimator
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        results = check_estimator(StructuredGravity(), on_fail=None)
+    failed = [r for r in results if r["status"] == "failed"]
+    passed = [r for r in results if r["status"] == "passed"]
+    assert len(passed) >= 20
+    other = [(r["check_name"], str(r["exception"])[:120]) for r in failed
+             if "y must have the shape of X" not in str(r["exception"]) and "y must have the shape of X" not in repr(r["exception"].__cause__)]
+    assert other == []
+
+
 def test_energy_model_with_a_prismatic_joint():
     rng = np.random.default_rng(3)
     Q = np.column_stack([rng.uniform(-1.5, 1.5, 200), rng.uniform(0.1, 0.8, 200)])
