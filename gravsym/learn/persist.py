@@ -12,7 +12,8 @@ the training ``data`` file name and ``rows``, and ``estimator``:
   factor codes, ``coef``; ``mode`` ``"base"``: the base parameters' ``names`` and ``coef``, the
   regressor is re-derived from the robot, whose hash must match), its residual trees if any
   as below;
-* a scikit-learn estimator as ``skops`` bytes (base64). Loading lists its types first and
+* the linear models (:data:`LINEAR`) as their coefficients and intercepts;
+* any other scikit-learn estimator as ``skops`` bytes (base64). Loading lists its types first and
   refuses any type outside scikit-learn's own (``sklearn.*``) and skops' default safe set.
 """
 
@@ -34,6 +35,8 @@ __all__ = ["LearnedModel", "save_model", "model_json", "load_model", "FORMAT", "
 FORMAT = "gravsym-learned-model"
 FORMAT_VERSION = 1
 MAX_FILE_BYTES = 512 * 1024 * 1024
+LINEAR = ("linear", "ridge", "lasso")
+"""Table III models stored in plain JSON (coefficients and intercepts)."""
 
 
 class ModelFileError(DataError):
@@ -102,6 +105,8 @@ def model_json(lm: LearnedModel) -> str:
              "names": list(est.names_), "coef": [float(c) for c in est.coef_], "terms": [list(t) for t in est.terms_],
              "params": {k: v for k, v in est.get_params().items() if k not in ("model",)},
              "residual": None if est.residual_ is None else _skops_dump(est.residual_)}
+    elif lm.name in LINEAR:
+        e = {"kind": "linear", "coef": np.asarray(est.coef_, float).tolist(), "intercept": np.atleast_1d(est.intercept_).astype(float).tolist()}
     else:
         e = {"kind": "sklearn", "skops": _skops_dump(est)}
     doc = {"format": FORMAT, "version": FORMAT_VERSION, "generated_by": f"gravsym {__version__}", "model": lm.name,
@@ -164,6 +169,17 @@ def load_model(path, *, model=None) -> LearnedModel:
             est = _skops_load(e["skops"], where)
             if name == "structured":
                 raise ValueError("structured model stored as sklearn")
+        elif e["kind"] == "linear":
+            from .compare import table3_estimator
+
+            if name not in LINEAR:
+                raise ValueError(f"model {name!r} stored as linear")
+            coef = np.array(e["coef"], dtype=float)
+            intercept = np.array(e["intercept"], dtype=float)
+            if coef.ndim != 2 or intercept.shape != (coef.shape[0],) or not (np.all(np.isfinite(coef)) and np.all(np.isfinite(intercept))):
+                raise ValueError("linear coefficients")
+            est = table3_estimator(name)
+            est.coef_, est.intercept_, est.n_features_in_ = coef, intercept, coef.shape[1]
         elif e["kind"] == "structured":
             params = {k: e["params"][k] for k in ("max_order", "threshold", "residual", "residual_estimators", "residual_min_leaf", "random_state")}
             pk, pj = e["params"].get("kinds"), e["params"].get("joint_names")

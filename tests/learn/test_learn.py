@@ -231,6 +231,8 @@ def test_file_round_trips(model, sim, tmp_path):
         LearnedModel("extra_trees", table3_estimator("extra_trees", n_estimators=3).fit(sim.points, sim.tau), "xyz", model.joint_names, rec),
         LearnedModel("gradient_boosting", table3_estimator("gradient_boosting", n_estimators=3).fit(sim.points, sim.tau), "xyz", model.joint_names, rec),
         LearnedModel("knn", table3_estimator("knn").fit(sim.Q, sim.tau), "joints", model.joint_names, None),
+        LearnedModel("ridge", table3_estimator("ridge").fit(sim.points, sim.tau), "xyz", model.joint_names, rec),
+        LearnedModel("lasso", table3_estimator("lasso").fit(sim.points, sim.tau), "xyz", model.joint_names, rec),
     ]
     for k, lm in enumerate(cases):
         p = save_model(lm, tmp_path / f"m{k}.json")
@@ -243,6 +245,10 @@ def test_file_round_trips(model, sim, tmp_path):
             doc["estimator"].pop("skops", None)
             doc["estimator"].pop("residual", None)
         assert a == b
+        plain = lm.name in ("ridge", "lasso") or (lm.name == "structured" and lm.estimator.residual is None)
+        if plain:
+            assert model_json(back) == p.read_text()  # plain JSON: byte for byte
+            assert "skops" not in p.read_text()
 
 
 def test_files_that_are_refused(model, sim, tmp_path):
