@@ -522,7 +522,11 @@ def _learned(args):
     import json
     from pathlib import Path
 
+    from .learn.persist import MAX_FILE_BYTES
+
     try:  # the recorded robot, before the file is loaded in full (a base-mode model needs it)
+        if Path(args.model).stat().st_size > MAX_FILE_BYTES:
+            raise ModelFileError(args.model, f"larger than {MAX_FILE_BYTES // 2 ** 20} MB")
         robot = json.loads(Path(args.model).read_text(encoding="utf-8")).get("robot")
     except (OSError, ValueError, AttributeError):
         robot = None
