@@ -537,7 +537,12 @@ def _learned(args):
             raise ModelFileError(args.model, f"the recorded robot {path} is not found: give it with --robot")
         model, _ = _learn_robot(path)
     lm = load_model(args.model, model=model)
-    meas = read_data(args.data, model=model) if model is not None else read_data(args.data)
+    if args.command == "predict":
+        from .learn.data import read_configurations
+
+        meas = read_configurations(args.data, joint_names=lm.joint_names, model=model)
+    else:
+        meas = read_data(args.data, model=model)
     if meas.Q.shape[1] != len(lm.joint_names):
         raise ModelFileError(args.data, f"{meas.Q.shape[1]} joints in the data, the model has {len(lm.joint_names)}")
     return lm, meas

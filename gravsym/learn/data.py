@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 from ..measure.identify import DataError, Measurements, read_csv, read_measurements
 
-__all__ = ["read_data", "check_rows", "MIN_ROWS", "fit_learner"]
+__all__ = ["read_data", "read_configurations", "check_rows", "MIN_ROWS", "fit_learner"]
 
 MIN_ROWS = 10
 """Fewest measurement rows any learner accepts."""
@@ -39,6 +39,50 @@ def read_data(path, *, model=None, description=None) -> Measurements:
     names = tuple(f"q{i + 1}" for i in range(N))
     shim = SimpleNamespace(description=SimpleNamespace(joint_names=names, source=str(path)), dof=N)
     return read_measurements(path, shim)
+
+
+def read_configurations(path, *, joint_names, model=None) -> Measurements:
+    """The configurations of a CSV that may have no torque columns (``gravsym predict``):
+    ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``.
+    With torque columns this is :func:`read_data`; ``tau`` is then empty (M, 0) otherwise."""
+    import math
+
+    import numpy as np
+
+    where = str(path)
+    header, col, rows = read_csv(path)
+    if any(re.fullmatch(r"tau\d+|tau_.+", h) for h in header):
+        return read_data(path, model=model)
+    N = len(joint_names)
+    cart = all(c in col for c in ("x", "y", "z"))
+    options = [["x", "y", "z"]] if cart else [[f"q{i + 1}" for i in range(N)], list(joint_names)]
+    cols = next(([col[c] for c in o] for o in options if all(c in col for c in o)), None)
+    if cols is None:
+        raise DataError(where, f"header: missing configuration columns, expected {' or '.join('(' + ', '.join(o) + ')' for o in options)}; "
+                               f"found {', '.join(header)}")
+    if cart and model is None:
+        raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
+    data = []
+    for r, row in enumerate(rows, start=2):
+        vals = []
+        for c in cols:
+            text = row[c].strip() if c < len(row) else ""
+            try:
+                v = float(text)
+            except ValueError:
+                raise DataError(where, f"line {r}: column '{header[c]}': not a number: {text!r}") from None
+            if not math.isfinite(v):
+                raise DataError(where, f"line {r}: column '{header[c]}': non-finite value {text!r}")
+            vals.append(v)
+        data.append(vals)
+    if not data:
+        raise DataError(where, "no data rows after the header")
+    A = np.array(data)
+    if cart:
+        from ..measure.ik import inverse
+
+        return Measurements(Q=inverse(model.description, A, where=where), tau=np.zeros((len(A), 0)), points=A, source=where)
+    return Measurements(Q=A, tau=np.zeros((len(A), 0)), points=None, source=where)
 
 
 def check_rows(meas: Measurements, name: str, *, minimum: int = MIN_ROWS) -> None:

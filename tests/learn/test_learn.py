@@ -297,7 +297,12 @@ def test_cli_learn_predict_evaluate(files, tmp_path, capsys):
         assert lines[0] == "tau1,tau2,tau3" and len(lines) == 601
     capsys.readouterr()
     assert main(["predict", str(tmp_path / "structured2.json"), str(files / "xyz.csv")]) == 0
-    assert capsys.readouterr().out.startswith("tau1,tau2,tau3\n")
+    full = capsys.readouterr().out
+    assert full.startswith("tau1,tau2,tau3\n")
+    bare = tmp_path / "bare.csv"  # configurations only: predict needs no torque columns
+    bare.write_text("".join(",".join(ln.split(",")[:3]) + "\n" for ln in (files / "xyz.csv").read_text().splitlines() if not ln.startswith("#")))
+    assert main(["predict", str(tmp_path / "structured2.json"), str(bare)]) == 0
+    assert capsys.readouterr().out == full
 
 
 def test_cli_compare(files, tmp_path, capsys):
