@@ -101,7 +101,10 @@ def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds
     if name == "structured":
         est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, residual="trees" if residual else None,
                                 **({} if n_estimators is None else {"residual_estimators": n_estimators}))
-        return est.fit(meas.Q, meas.tau)
+        try:
+            return est.fit(meas.Q, meas.tau)
+        except DataError as exc:  # name the file
+            raise DataError(meas.source, exc.what) from None
     X = meas.points if inputs == "xyz" else meas.Q
     if X is None:
         raise DataError(meas.source, "--inputs xyz needs x, y, z columns; the data has joint columns")

@@ -46,6 +46,9 @@ __all__ = ["StructuredGravity", "library", "MAX_TERMS"]
 MAX_TERMS = 4096
 """Largest energy library accepted (it bounds the work any data file can cause)."""
 
+MAX_DESIGN = 40_000_000
+"""Largest energy design matrix (rows x joints x terms values, 320 MB) a fit builds."""
+
 MIN_DISTINCT = 3
 
 
@@ -244,6 +247,9 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             self.names_ = tuple(self.model.base.names)
         else:
             terms = library(kinds, self.max_order)
+            if M * N * len(terms) > MAX_DESIGN:
+                raise DataError("structured learner", f"{M} rows x {N} joints x {len(terms)} energy terms exceed {MAX_DESIGN} values: "
+                                                      "use fewer rows or a lower max_order")
             W = energy_design(Q, terms, kinds).reshape(M * N, -1)
             self._rank_check(W, terms, kinds)
             orders = np.array([sum(c != 0 for c in t) for t in terms])

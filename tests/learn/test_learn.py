@@ -384,6 +384,10 @@ def test_cli_bad_inputs(files, tmp_path, capsys):
     doc["version"] = FORMAT_VERSION + 1
     (tmp_path / "newer.json").write_text(json.dumps(doc))
     assert "newer" in _fails(capsys, "predict", tmp_path / "newer.json", files / "xyz.csv", "-o", tmp_path / "q.csv", written=[tmp_path / "q.csv"])
+    flat = tmp_path / "flat.csv"  # q2 held at one value: the structure cannot be determined
+    flat.write_text("q1,q2,q3,tau1,tau2,tau3\n" + "".join(f"{i / 10},0.5,{i / 5},1,2,3\n" for i in range(20)))
+    assert f"{flat}: the data cannot determine the structure: fewer than 3 distinct values of q2 (1)" in _fails(
+        capsys, "learn", flat, "-o", tmp_path / "f.json", written=[tmp_path / "f.json"])
     mixed = tmp_path / "mixed.csv"
     mixed.write_text("q1,q2,q3,tau1,tau2\n" + "".join(f"{i / 10},{i / 7},{i / 5},1,2\n" for i in range(20)))
     assert "3 joint columns q1..qN and 2 torque columns" in _fails(capsys, "learn", mixed, "-o", tmp_path / "e.json", written=[tmp_path / "e.json"])
