@@ -324,6 +324,11 @@ def test_cli_validate(tmp_path, capsys):
     assert int(row["Extra Trees"][4]) <= 18  # fails most of the 36 outside, as in the paper
     for f in ("validation.csv", "fig6.png", "fig7.png"):
         assert (tmp_path / f).read_bytes()[:4] in (b"mode", b"\x89PNG")
+    assert main(["validate", "homerehab", "--unmodelled", "--n-estimators", "5"]) == 0  # the spring and the cable on
+    text = capsys.readouterr().out
+    row = {ln.split("|")[1].strip(): ln.split("|") for ln in text.splitlines() if ln.startswith("| ") and "---" not in ln}
+    assert "spring and cable on" in text and row["gravsym structured + residual"][2].strip() == "84"
+    assert int(row["analytical"][2]) < 84  # the description knows no spring: the analytical model no longer holds
 
 
 def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
