@@ -208,6 +208,8 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     def _check(self, X, y=None):
         from sklearn.utils.validation import check_array
 
+        if y is None and type(X) is np.ndarray and X.dtype == np.float64 and X.ndim == 2 and X.shape[0] and np.isfinite(X).all():
+            return X, None  # the common case of predict, without check_array's cost (~50 us a call)
         X = check_array(X, dtype=float, ensure_min_samples=1)
         if y is not None:
             y = check_array(y, dtype=float, ensure_2d=False)
