@@ -33,18 +33,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gravsym", description="Exact symbolic gravity compensation: tau_g(q), regressor, base parameters, proof against Pinocchio.")
     p.add_argument("--version", action="version", version=f"gravsym {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (the exit code still tells)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    common = argparse.ArgumentParser(add_help=False)  # -q after the subcommand too
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="print nothing but errors")
 
-    s = sub.add_parser("info", help="joints, bodies, parameters and the base-parameter count")
+    def add(name, **kw):
+        return sub.add_parser(name, parents=[common], **kw)
+
+    s = add("info", help="joints, bodies, parameters and the base-parameter count")
     _robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
 
-    s = sub.add_parser("generate", help="write the model summary (JSON and Markdown with LaTeX)")
+    s = add("generate", help="write the model summary (JSON and Markdown with LaTeX)")
     _robot_args(s)
     s.add_argument("-o", "--output", help="output folder (default generated/<name>)")
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
     s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
 
-    s = sub.add_parser("export-c", help="write the embedded C header <prefix>_gravity.h")
+    s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
     _robot_args(s)
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type (default double)")
@@ -53,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plan", metavar="PLAN", help="also write <prefix>_gravity_measured(q, c, tau): the model in measurement form, "
                                                    "the plan's measured torques c given at run time")
 
-    s = sub.add_parser("plan", help="choose the static torque measurements (posture, joint) that fix the gravity model")
+    s = add("plan", help="choose the static torque measurements (posture, joint) that fix the gravity model")
     _robot_args(s)
     s.add_argument("--extra", type=_nonnegative_int, default=0, help="measurements beyond the minimum (least squares; default 0)")
     s.add_argument("--limits", action="store_true", help="keep the postures inside the joint limits")
@@ -61,13 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
     s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
 
-    s = sub.add_parser("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
+    s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
     _robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
     s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques)")
     s.add_argument("--plan", metavar="PLAN", help="the plan the measurements must follow (postures and joints)")
     s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the base parameters (JSON) for 'gravsym export-c --beta'")
 
-    s = sub.add_parser("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
+    s = add("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
     _robot_args(s)
     s.add_argument("-o", "--output", help="CSV file (default <name>_measurements.csv)")
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -76,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--outliers", type=_fraction, default=0.0, help="fraction of points with a gross error (default 0)")
     s.add_argument("--count", type=_positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
 
-    s = sub.add_parser("identify", help="fit the base parameters to measured static torques (CSV)")
+    s = add("identify", help="fit the base parameters to measured static torques (CSV)")
     _robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
     s.add_argument("data", help="CSV: q1..qN (or joint names, or x,y,z for a robot with a tool frame) and tau1..tauN")
     s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the estimates (JSON) for 'gravsym export-c --beta'")
     s.add_argument("--loss", choices=["linear", "huber", "soft_l1", "cauchy"], default="linear", help="least-squares loss (default linear; the others are robust to outliers)")
@@ -86,14 +95,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot-start", type=_nonnegative_int, default=0, help="first plotted point (default 0)")
     s.add_argument("--plot-count", type=_positive_int, default=2000, help="plotted consecutive points (default 2000)")
 
-    s = sub.add_parser("export-numpy", help="write the NumPy module <prefix>_gravity.py")
+    s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     _robot_args(s)
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
     s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
 
-    s = sub.add_parser("verify", help="prove the model against Pinocchio and exact identities")
+    s = add("verify", help="prove the model against Pinocchio and exact identities")
     _robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
     s.add_argument("--samples", type=_positive_int, default=1000, help="random configurations inside the joint limits (default 1000)")
     s.add_argument("--seed", type=int, default=0, help="seed of the configurations (default 0)")
     s.add_argument("--tol", type=_positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
@@ -161,9 +171,27 @@ def _load(args):
 
 def cmd_info(args) -> int:
     from .derivation import derive
+    from .model import is_closed_form
 
     d = _load(args)
     m = derive(d)
+    joints = [{"coordinate": str(q), "name": j.name, "kind": j.kind.value, "lower": _value(j.lower), "upper": _value(j.upper)}
+              for q, j in zip(m.q, d.independent_joints)]
+    dependent = []
+    for j in m.description.joints:
+        if j.mimic is not None:
+            dependent.append({"name": j.name, "mimic": {"joint": j.mimic.joint, "multiplier": str(j.mimic.multiplier), "offset": str(j.mimic.offset)}})
+        elif j.passive:
+            c = j.coordinate
+            dependent.append({"name": j.name, "passive": "closed form (atan2, sqrt)" if is_closed_form(c) else str(c)})
+    if args.json:
+        _print_json({"robot": d.name, "source": str(d.source), "gravity": [_value(g) for g in d.gravity], "bodies": len(d.bodies),
+                     "root": d.root, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
+                     "independent_joints": joints, "dependent_joints": dependent,
+                     "loops": [{"name": c.name, "body_a": c.body_a, "body_b": c.body_b} for c in m.description.closures],
+                     "parameters": len(m.pi), "symbolic": bool(args.symbolic), "base_parameters": m.base.count,
+                     "base_grouping_exact": bool(m.base.exact)})
+        return 0
     print(f"robot: {d.name}  ({d.source})")
     print(f"gravity: ({', '.join(str(g) for g in d.gravity)}) m/s^2 in the base frame")
     print(f"bodies: {len(d.bodies)} (root '{d.root}' + {len(d.moving_bodies)} moving, fixed links merged)")
@@ -171,19 +199,36 @@ def cmd_info(args) -> int:
     for q, j in zip(m.q, d.independent_joints):
         lim = "" if j.lower is None and j.upper is None else f"  [{_num(j.lower)}, {_num(j.upper)}]"
         print(f"  {str(q):>4}  {j.name:<28} {j.kind.value}{lim}")
-    from .model import is_closed_form
-
-    for j in m.description.joints:
-        if j.mimic is not None:
-            print(f"     -  {j.name:<28} mimic: {j.mimic.multiplier}*{j.mimic.joint} + {j.mimic.offset}")
-        elif j.passive:
-            c = j.coordinate
-            print(f"     -  {j.name:<28} passive: {'closed form (atan2, sqrt)' if is_closed_form(c) else c}")
+    for e in dependent:
+        if "mimic" in e:
+            mi = e["mimic"]
+            print(f"     -  {e['name']:<28} mimic: {mi['multiplier']}*{mi['joint']} + {mi['offset']}")
+        else:
+            print(f"     -  {e['name']:<28} passive: {e['passive']}")
     for c in m.description.closures:
         print(f"loop '{c.name}': cut between {c.body_a} and {c.body_b}")
     print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")
     print(f"base parameters: {m.base.count}{'' if m.base.exact else ' (grouping numeric, not exact)'}")
     return 0
+
+
+def _value(v):
+    """A number of a description for JSON: a float when numeric, its text when symbolic, ``None`` if absent."""
+    if v is None:
+        return None
+    import sympy as sp
+
+    v = sp.sympify(v)
+    return float(v) if v.is_number else str(v)
+
+
+def _print_json(doc) -> None:
+    """One strict JSON document on stdout (non-finite numbers as ``null``)."""
+    import json
+
+    from .measure.identify import finite_json
+
+    print(json.dumps(finite_json(doc), indent=1, allow_nan=False))
 
 
 EQUATIONS_MAX_DOF = 4
@@ -292,15 +337,24 @@ def cmd_calibrate(args) -> int:
                 raise DataError(args.measurements, f"measurement {k} (joint {m.joint_names[a.joint]} at {[round(float(x), 6) for x in a.posture]}) "
                                                    f"is not the plan's (joint {m.joint_names[b.joint]} at {[round(float(x), 6) for x in b.posture]})")
     beta, Ap, res = calibrate(m, plan, taus)
-    print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
-    for n, b in zip(m.base.names, beta):
-        print(f"  {n:<20} {b: .8g}")
-    if len(plan) > m.base.count:
-        print(f"least squares: residual rms {float(np.sqrt(np.mean(res ** 2))):.4g} N m over {len(plan)} measurements")
+    over = len(plan) > m.base.count
+    rms = float(np.sqrt(np.mean(res ** 2))) if over else None
+    wrote = []
     if args.output:
         ident = Identification(tuple(m.base.names), beta, np.full(len(beta), np.nan), np.zeros(m.dof), np.full(m.dof, np.nan),
                                condition(Ap), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)  # cond(A^+) = cond(A)
-        print(f"wrote {write_estimates(ident, m, args.output, data=args.measurements)}")
+        wrote.append(str(write_estimates(ident, m, args.output, data=args.measurements)))
+    if args.json:
+        _print_json({"robot": d.name, "measurements": len(plan), "base_parameters": [{"name": n, "value": float(b)} for n, b in zip(m.base.names, beta)],
+                     "condition_number": condition(Ap), "residual_rms": rms, "wrote": wrote})
+        return 0
+    print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
+    for n, b in zip(m.base.names, beta):
+        print(f"  {n:<20} {b: .8g}")
+    if over:
+        print(f"least squares: residual rms {rms:.4g} N m over {len(plan)} measurements")
+    for w in wrote:
+        print(f"wrote {w}")
     return 0
 
 
@@ -330,21 +384,29 @@ def cmd_simulate(args) -> int:
 
 def cmd_identify(args) -> int:
     from .derivation import derive
-    from .measure.identify import identify, numeric_variant, plot_fit, read_measurements, write_estimates
+    from .measure.identify import estimates_document, identify_file, numeric_variant, plot_fit, predicted_window, write_estimates
 
     d0 = _load(args)
     d = numeric_variant(d0)
     m = derive(d)
-    meas = read_measurements(args.data, m)
-    res = identify(m, meas.Q, meas.tau, loss=args.loss, f_scale=args.f_scale, where=args.data)
+    res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
     known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
-    print(res.table(m.base.beta if known else None))
+    model_beta = m.base.beta if known else None
+    wrote = []
     if args.output:
-        print(f"wrote {write_estimates(res, m, args.output, data=args.data)}")
+        wrote.append(str(write_estimates(res, m, args.output, data=args.data)))
     if args.plot:
-        path = plot_fit(meas.tau, res.predicted, args.plot, start=args.plot_start, count=args.plot_count,
-                        title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")
-        print(f"wrote {path}")
+        tau, pred = predicted_window(m, args.data, res.beta, start=args.plot_start, count=args.plot_count)
+        wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
+                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")))
+    if args.json:
+        doc = estimates_document(res, m, data=args.data, model_beta=model_beta)
+        doc["wrote"] = wrote
+        _print_json(doc)
+        return 0
+    print(res.table(model_beta))
+    for w in wrote:
+        print(f"wrote {w}")
     return 0
 
 
@@ -386,24 +448,49 @@ def cmd_verify(args) -> int:
         from .prove.generated import check_generated
 
         report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
-    print(report.table())
+    if args.json:
+        _print_json({"robot": report.robot, "checks": [{"name": c.name, "passed": bool(c.passed), "max_abs_err": c.max_abs, "max_rel_err": c.max_rel,
+                                                        "tolerance": c.tol, "detail": c.detail} for c in report.checks],
+                     "passed": report.passed, "passed_checks": sum(c.passed for c in report.checks), "total_checks": len(report.checks)})
+    else:
+        print(report.table())
     return 0 if report.passed else 1
 
 
 def main(argv=None) -> int:
+    import contextlib
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="gravsym: %(message)s")
+    level = logging.ERROR if args.quiet else logging.INFO if args.verbose else logging.WARNING
+    logging.basicConfig(level=level, format="gravsym: %(message)s")
+    from .progress import set_enabled
+
+    set_enabled(not args.quiet)
+    commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
+                "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,
+                "plan": cmd_plan, "calibrate": cmd_calibrate}
     try:
-        commands = {"info": cmd_info, "generate": cmd_generate, "verify": cmd_verify, "export-c": cmd_export_c,
-                    "export-numpy": cmd_export_numpy, "simulate": cmd_simulate, "identify": cmd_identify,
-                    "plan": cmd_plan, "calibrate": cmd_calibrate}
-        return commands[args.command](args)
+        with open(os.devnull, "w") if args.quiet else contextlib.nullcontext() as null, \
+                contextlib.redirect_stdout(null) if args.quiet else contextlib.nullcontext():
+            code = commands[args.command](args)
+        sys.stdout.flush()
+        return code
     except GravsymError as exc:
         print(f"gravsym: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader closed the pipe (gravsym info ur5 | head -3): its choice, not an error.
+        # Python would flush stdout again at exit and fail; point it at /dev/null instead.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 0
     except KeyboardInterrupt:  # pragma: no cover
         return 130
+    finally:
+        set_enabled(True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,16 +5,29 @@ Static measurements ``(q_m, tau_m)`` stack into the linear system
 .. math:: \\begin{bmatrix} Y_b(q_1) \\\\ \\vdots \\\\ Y_b(q_M) \\end{bmatrix} \\beta =
           \\begin{bmatrix} \\tau_1 \\\\ \\vdots \\\\ \\tau_M \\end{bmatrix}, \\qquad W \\beta = y,
 
-solved by linear least squares (SciPy), or with a robust loss (``scipy.optimize.least_squares``
-with ``huber``, ``soft_l1`` or ``cauchy``) when some measurements are outliers. Standard
+solved by linear least squares, or with a robust loss (``huber``, ``soft_l1`` or ``cauchy``,
+defined as in ``scipy.optimize.least_squares``) when some measurements are outliers. Standard
 errors come from :math:`\\mathrm{cov}\\,\\hat\\beta = \\hat\\sigma^2 (W^T W)^{-1}`, with
 :math:`\\hat\\sigma^2 = \\lVert r \\rVert^2 / (MN - B)` (linear) or the robust scale
 :math:`(1.4826\\,\\mathrm{MAD}(r))^2` (robust losses). The data must excite every base
 parameter: a rank-deficient ``W`` is refused, naming the parameters it cannot determine.
 
-Measurement files are CSV with a header: the configuration as joint columns (``q1 .. qN`` or
-the joint names) or, for a robot with a ``tool`` frame, Cartesian columns ``x, y, z`` (m, solved
-by :func:`gravsym.measure.ik.inverse`), and the torques as ``tau1 .. tauN`` or ``tau_<joint>``.
+The fit streams: the data are read in chunks and only a triangular factor is kept. For each
+joint ``i`` the stacked QR factorisation of ``[W_i, y_i]`` is updated chunk by chunk
+(``R <- qr([R; W_i,chunk y_i,chunk])``, Householder, no normal equations), so memory is
+O(B^2 + chunk) whatever the number of rows. Stacking the N per-joint factors gives the factor of
+the whole system: ``beta`` solves the triangular system, the residual norm of joint ``i`` for
+any ``beta`` is ``||R_i [beta; -1]||``, and the column norms and singular values of ``W`` are
+those of ``R``. A robust loss is solved by iteratively reweighted least squares, one pass over
+the chunks per iteration (weights :math:`\\rho'(r^2 / C^2)`, the stationarity condition of
+``least_squares``' cost), and the medians of the MAD scales are exact order statistics found in
+a few histogram passes. Torques are scaled internally by a power of two, so that values up to
+the largest double (1e200 N m) neither overflow nor lose the fit.
+
+Measurement files are CSV with a header (or Parquet, same columns): the configuration as joint
+columns (``q1 .. qN`` or the joint names) or, for a robot with a ``tool`` frame, Cartesian
+columns ``x, y, z`` (m, solved by :func:`gravsym.measure.ik.inverse`), and the torques as
+``tau1 .. tauN`` or ``tau_<joint>``.
 """
 
 from __future__ import annotations
@@ -22,21 +35,31 @@ from __future__ import annotations
 import csv
 import json
 import math
+import tempfile
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import sympy as sp
 
 from ..version import __version__
 from ..errors import DescriptionError, GravsymError
+from ..progress import progress
 from ..derivation.gravity import GravityModel
 from ..derivation.numeric import compile_matrix
 
-__all__ = ["Measurements", "Identification", "read_measurements", "identify", "write_estimates", "read_estimates",
-           "with_base_values", "plot_fit", "DataError", "LOSSES"]
+__all__ = ["Measurements", "Identification", "read_measurements", "iter_measurements", "identify", "identify_file",
+           "identify_chunks", "estimates_document", "write_estimates", "read_estimates", "with_base_values", "plot_fit",
+           "DataError", "LOSSES", "CHUNK_ROWS"]
 
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
+CHUNK_ROWS = 1 << 16
+"""Rows per chunk of the streaming reader and fit."""
+CHUNK_BYTES = 1 << 23
+"""Bytes of CSV read at a time; a line longer than this is refused."""
+PARQUET_SUFFIXES = (".parquet", ".pq")
 
 
 class DataError(GravsymError):
@@ -56,74 +79,235 @@ class Measurements:
 def read_csv(path) -> tuple[list[str], dict[str, int], list[list[str]]]:
     """``(header, column index, data rows)`` of a CSV with a header row; blank lines and lines
     starting with ``#`` are skipped. Raises :class:`DataError` for a missing, unreadable or
-    empty file and for duplicate column names."""
+    empty file, a field longer than ``csv.field_size_limit()`` and duplicate column names."""
     where = str(path)
     try:
         with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
+            reader = csv.reader(f)
+            try:
+                rows = list(reader)
+            except csv.Error as exc:
+                raise DataError(where, f"line {reader.line_num}: {exc}") from None
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(where, f"cannot read ({exc})") from None
-    rows = [r for r in rows if r and not (len(r) == 1 and not r[0].strip()) and not r[0].lstrip().startswith("#")]
+    rows = [r for r in rows if not _skipped(r)]
     if not rows:
         raise DataError(where, "empty file (expected a header and data rows)")
-    header = [h.strip() for h in rows[0]]
-    col = {h: i for i, h in enumerate(header)}
-    if len(col) != len(header):
-        raise DataError(where, f"header: duplicate column names in {header}")
+    header, col = _header(rows[0], where)
     return header, col, rows[1:]
 
 
-def read_measurements(path, model: GravityModel) -> Measurements:
-    """Read a measurement CSV for ``model`` (see the module notes for the columns)."""
-    where = str(path)
-    d = model.description
+def _skipped(row: list[str]) -> bool:
+    """A blank line or a comment (first cell starting with ``#``)."""
+    return not row or (len(row) == 1 and not row[0].strip()) or row[0].lstrip().startswith("#")
+
+
+def _header(cells, where) -> tuple[list[str], dict[str, int]]:
+    header = [str(h).strip() for h in cells]
+    col = {h: i for i, h in enumerate(header)}
+    if len(col) != len(header):
+        raise DataError(where, f"header: duplicate column names in {header}")
+    return header, col
+
+
+def _measurement_columns(header: list[str], col: dict[str, int], model: GravityModel, where: str) -> tuple[bool, list[str]]:
+    """``(cartesian, names)``: the configuration columns (``x, y, z`` or per joint) then the torque columns."""
     N = model.dof
-    header, col, rows = read_csv(path)
-    names = list(d.joint_names)
+    names = list(model.description.joint_names)
 
     def pick(options: list[list[str]], what: str):
         for opt in options:
             if all(o in col for o in opt):
-                return [col[o] for o in opt]
+                return opt
         want = " or ".join("(" + ", ".join(o) + ")" for o in options)
         raise DataError(where, f"header: missing {what} columns, expected {want}; found {', '.join(header)}")
 
     cart = all(c in col for c in ("x", "y", "z"))
-    if cart:
-        cfg_cols = [col["x"], col["y"], col["z"]]
-    else:
-        cfg_cols = pick([[f"q{i + 1}" for i in range(N)], names], "configuration")
-    tau_cols = pick([[f"tau{i + 1}" for i in range(N)], [f"tau_{n}" for n in names]], "torque")
-    data = []
-    for r, row in enumerate(rows, start=2):
-        vals = []
-        for c in cfg_cols + tau_cols:
-            if c >= len(row) or not row[c].strip():
-                raise DataError(where, f"line {r}: missing value in column '{header[c]}'")
-            try:
-                v = float(row[c])
-            except ValueError:
-                raise DataError(where, f"line {r}: column '{header[c]}': not a number: {row[c].strip()!r}") from None
-            if not math.isfinite(v):
-                raise DataError(where, f"line {r}: column '{header[c]}': non-finite value {row[c].strip()!r}")
-            vals.append(v)
-        data.append(vals)
-    if not data:
-        raise DataError(where, "no data rows after the header")
-    A = np.array(data)
-    k = len(cfg_cols)
-    tau = A[:, k:]
-    if cart:
-        from .ik import inverse
+    cfg = ["x", "y", "z"] if cart else pick([[f"q{i + 1}" for i in range(N)], names], "configuration")
+    tau = pick([[f"tau{i + 1}" for i in range(N)], [f"tau_{n}" for n in names]], "torque")
+    return cart, cfg + tau
 
-        points = A[:, :k]
-        Q = inverse(d, points, where=where)
-    else:
-        points = None
-        Q = A[:, :k]
-    return Measurements(Q=Q, tau=tau, points=points, source=where)
+
+# -- reading: CSV and Parquet, in chunks ------------------------------------------------------------
+
+def _csv_line_blocks(path, where) -> Iterator[tuple[int, list[str]]]:
+    """``(number of the first line, lines)`` of a text file, read ``CHUNK_BYTES`` at a time."""
+    try:
+        f = open(path, "rb")
+    except FileNotFoundError:
+        raise DataError(where, "no such file") from None
+    except OSError as exc:
+        raise DataError(where, f"cannot read ({exc})") from None
+    with f:
+        line, rest = 1, b""
+        while True:
+            try:
+                block = f.read(CHUNK_BYTES)
+            except OSError as exc:
+                raise DataError(where, f"cannot read ({exc})") from None
+            data = rest + block
+            if not block:
+                if data:
+                    yield line, [_decode(data, where, line)]
+                return
+            cut = data.rfind(b"\n") + 1
+            if not cut:
+                if len(data) > CHUNK_BYTES:
+                    raise DataError(where, f"line {line}: longer than {CHUNK_BYTES} bytes")
+                rest = data
+                continue
+            text, rest = data[:cut], data[cut:]
+            lines = _decode(text, where, line).split("\n")[:-1]
+            yield line, lines
+            line += len(lines)
+
+
+def _decode(b: bytes, where, line) -> str:
+    try:
+        return b.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataError(where, f"cannot read (not UTF-8 text after line {line}: {exc.reason})") from None
+
+
+def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str], where: str) -> np.ndarray:
+    """The numbers in columns ``idx`` of CSV ``lines`` (line numbers from ``first``); a fast
+    path (NumPy's C parser) and, when it fails, the exact Python one for the message."""
+    if not lines:
+        return np.zeros((0, len(idx)))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data" for a block of comments
+            A = np.loadtxt(lines, delimiter=",", comments="#", usecols=idx, ndmin=2, dtype=float, quotechar='"')
+        if A.shape[1] == len(idx) and np.isfinite(A).all():
+            return A
+    except ValueError:
+        pass
+    out = []
+    reader = csv.reader(lines)
+    n = first
+    try:
+        for row in reader:
+            n = first + reader.line_num - 1
+            if _skipped(row):
+                continue
+            vals = []
+            for c in idx:
+                if c >= len(row) or not row[c].strip():
+                    raise DataError(where, f"line {n}: missing value in column '{header[c]}'")
+                try:
+                    v = float(row[c])
+                except ValueError:
+                    raise DataError(where, f"line {n}: column '{header[c]}': not a number: {row[c].strip()[:40]!r}") from None
+                if not math.isfinite(v):
+                    raise DataError(where, f"line {n}: column '{header[c]}': non-finite value {row[c].strip()!r}")
+                vals.append(v)
+            out.append(vals)
+    except csv.Error as exc:
+        raise DataError(where, f"line {first + reader.line_num - 1}: {exc}") from None
+    return np.array(out, dtype=float).reshape(-1, len(idx))
+
+
+def _csv_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarray]]:
+    header = None
+    for first, lines in _csv_line_blocks(path, where):
+        start = 0
+        if header is None:
+            for i, ln in enumerate(lines):
+                if ln.strip() and not ln.lstrip().startswith("#"):
+                    try:
+                        cells = next(csv.reader([ln]))
+                    except csv.Error as exc:
+                        raise DataError(where, f"line {first + i}: {exc}") from None
+                    header, col = _header(cells, where)
+                    cart, names = _measurement_columns(header, col, model, where)
+                    idx = [col[c] for c in names]
+                    start = i + 1
+                    break
+            else:
+                continue
+        for a in range(start, len(lines), chunk_rows):
+            A = _parse_rows(lines[a:a + chunk_rows], first + a, idx, header, where)
+            if len(A):
+                yield cart, A
+    if header is None:
+        raise DataError(where, "empty file (expected a header and data rows)")
+
+
+def _parquet_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarray]]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise DataError(where, "reading Parquet needs pyarrow: pip install 'gravsym[parquet]'") from None
+    if not Path(path).exists():
+        raise DataError(where, "no such file")
+    try:
+        pf = pq.ParquetFile(path)
+        schema = pf.schema_arrow
+    except (OSError, pa.ArrowException) as exc:
+        raise DataError(where, f"not a readable Parquet file ({exc})") from None
+    header, col = _header(schema.names, where)
+    cart, names = _measurement_columns(header, col, model, where)
+    for n in names:
+        t = schema.field(n).type
+        if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_decimal(t)):
+            raise DataError(where, f"column '{n}': type {t} is not numeric")
+    row = 1
+    try:
+        for batch in pf.iter_batches(batch_size=chunk_rows, columns=names):
+            A = np.empty((batch.num_rows, len(names)))
+            for k, n in enumerate(names):
+                arr = batch.column(n)
+                if arr.null_count:
+                    bad = int(np.flatnonzero(np.asarray(arr.is_null()))[0])
+                    raise DataError(where, f"row {row + bad}: missing value in column '{n}'")
+                A[:, k] = arr.to_numpy(zero_copy_only=False).astype(float)
+            fin = np.isfinite(A)
+            if not fin.all():
+                r, k = np.argwhere(~fin)[0]
+                raise DataError(where, f"row {row + r}: column '{names[k]}': non-finite value {A[r, k]!r}")
+            row += len(A)
+            if len(A):
+                yield cart, A
+    except (OSError, pa.ArrowException) as exc:
+        raise DataError(where, f"cannot read row {row} on ({exc})") from None
+
+
+def iter_measurements(path, model: GravityModel, *, chunk_rows: int = CHUNK_ROWS) -> Iterator[Measurements]:
+    """The measurements of a CSV or Parquet file (``.parquet``, ``.pq``) for ``model``, as
+    consecutive :class:`Measurements` of at most ``chunk_rows`` rows (memory O(chunk_rows));
+    the column rules are in the module notes. Raises :class:`DataError` for a missing or empty
+    file, a missing column, a missing, non-numeric or non-finite value (naming the line or row and
+    the column), and :class:`~gravsym.measure.ik.WorkspaceError` for an unreachable point."""
+    where = str(path)
+    reader = _parquet_chunks if Path(path).suffix.lower() in PARQUET_SUFFIXES else _csv_chunks
+    N = model.dof
+    solve = None
+    rows = 0
+    for cart, A in reader(path, model, where, chunk_rows):
+        if cart:
+            if solve is None:
+                from .ik import inverse_solver
+
+                solve = inverse_solver(model.description)
+            points = A[:, :3]
+            yield Measurements(Q=solve(points, where=where, first_row=rows + 1), tau=A[:, 3:], points=points, source=where)
+        else:
+            yield Measurements(Q=A[:, :N], tau=A[:, N:], points=None, source=where)
+        rows += len(A)
+    if not rows:
+        raise DataError(where, "no data rows after the header")
+
+
+def read_measurements(path, model: GravityModel) -> Measurements:
+    """Read a whole measurement file (CSV or Parquet) for ``model`` into memory (see
+    :func:`iter_measurements` to stream it)."""
+    parts = list(iter_measurements(path, model))
+    pts = [p.points for p in parts]
+    return Measurements(Q=np.concatenate([p.Q for p in parts]), tau=np.concatenate([p.tau for p in parts]),
+                        points=None if pts[0] is None else np.concatenate(pts), source=str(path))
 
 
 @dataclass(frozen=True)
@@ -132,9 +316,10 @@ class Identification:
 
     ``beta`` and ``se`` in the units of the base parameters (kg, kg m); ``scale`` is the
     gravity magnitude ``G`` when gravity lies along one axis, so that ``G beta`` are the
-    parameters in N m that papers print (``None`` otherwise). ``rms`` and ``r2`` per joint;
-    ``condition`` is the condition number of the stacked regressor with its columns scaled to
-    unit norm.
+    parameters in N m that papers print (``None`` otherwise). ``rms`` and ``r2`` per joint
+    (``r2`` is ``nan`` for a joint whose torque does not vary); ``condition`` is the condition
+    number of the stacked regressor with its columns scaled to unit norm. ``predicted`` is
+    ``Y_b(q) beta`` at every row for an in-memory fit, empty (0 x N) for a streamed one.
     """
 
     names: tuple[str, ...]
@@ -157,29 +342,198 @@ class Identification:
         if model_beta is not None:
             head += f" {'model value':>12} {'|err|/se':>8}"
         lines = [f"identified {len(self.names)} base parameters from {self.rows} measurements ({self.loss} loss)", head, "-" * len(head)]
-        for k, n in enumerate(self.names):
-            line = f"{k + 1:>2}  {n:<18} {self.beta[k]:>13.6g} {self.se[k]:>10.3g}"
+        for k, row in enumerate(self._rows(model_beta)):
+            line = f"{k + 1:>2}  {row['name']:<18} {row['value']:>13.6g} {_fmt(row['std_err'], '>10.3g')}"
             if G is not None:
-                line += f" {G * self.beta[k]:>12.6g} {G * self.se[k]:>9.3g}"
+                line += f" {row['p']:>12.6g} {_fmt(row['p_std_err'], '>9.3g')}"
             if model_beta is not None:
-                mv = float(model_beta[k]) * (G if G is not None else 1.0)
-                z = abs(float(model_beta[k]) - self.beta[k]) / self.se[k] if self.se[k] > 0 else float("inf")
-                line += f" {mv:>12.6g} {z:>8.2f}"
+                line += f" {row.get('model_p', row['model_value']):>12.6g} {_fmt(row['z'], '>8.2f')}"
             lines.append(line)
-        lines.append("per joint: " + "; ".join(f"tau{i + 1} rms {r:.4g} N m, R^2 {q:.6f}" for i, (r, q) in enumerate(zip(self.rms, self.r2))))
+        lines.append("per joint: " + "; ".join(f"tau{i + 1} rms {r:.4g} N m, R^2 {_fmt(q, '.6f').strip()}" for i, (r, q) in enumerate(zip(self.rms, self.r2))))
         lines.append(f"condition number (columns scaled to unit norm): {self.condition:.4g}")
         return "\n".join(lines)
+
+    def _rows(self, model_beta=None) -> list[dict]:
+        G = self.scale
+        out = []
+        for k, n in enumerate(self.names):
+            b, s = float(self.beta[k]), float(self.se[k])
+            row = {"name": n, "value": b, "std_err": s}
+            if G is not None:
+                row.update(p=G * b, p_std_err=G * s)
+            if model_beta is not None:
+                mv = float(model_beta[k])
+                row.update(model_value=mv, z=abs(mv - b) / s if s > 0 else math.nan)
+                if G is not None:
+                    row["model_p"] = G * mv
+            out.append(row)
+        return out
+
+    def document(self, model_beta=None) -> dict:
+        """The content of :meth:`table` as a JSON-ready dict (non-finite numbers as ``None``)."""
+        doc = {"loss": self.loss, "rows": self.rows, "condition_number": self.condition,
+               "base_parameters": self._rows(model_beta), "gravity_scale": self.scale,
+               "rms_per_joint": [float(v) for v in self.rms], "r2_per_joint": [float(v) for v in self.r2]}
+        return finite_json(doc)
+
+
+def _fmt(v: float, spec: str) -> str:
+    """``v`` formatted, or ``-`` (same width) where it is undefined (nan, inf)."""
+    if math.isfinite(v):
+        return format(v, spec)
+    width = "".join(ch for ch in spec.split(".")[0] if ch.isdigit())
+    return format("-", f">{width}" if width else "")
+
+
+def finite_json(obj):
+    """``obj`` with every non-finite float replaced by ``None`` (strict JSON has no NaN/Infinity)."""
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def _regressor_function(model: GravityModel) -> Callable[[np.ndarray], np.ndarray]:
+    """``f(Q) -> Y_b`` ``(M, N, B)``, compiled once."""
+    f = compile_matrix(model.definitions, model.Yb, model.q)
+    N, B = model.dof, model.base.count
+    return lambda Q: np.asarray(f(np.atleast_2d(Q)), dtype=float).reshape(-1, N, B)
 
 
 def regressor_stack(model: GravityModel, Q: np.ndarray) -> np.ndarray:
     """``Y_b`` at every configuration, ``(M, N, B)``."""
-    f = compile_matrix(model.definitions, model.Yb, model.q)
-    return np.asarray(f(np.atleast_2d(Q)), dtype=float).reshape(len(Q), model.dof, model.base.count)
+    return _regressor_function(model)(Q)
 
 
-def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str = "linear", f_scale: float | None = None,
-             where: str = "") -> Identification:
-    """Fit the base parameters to static torques ``tau`` (M x N) measured at ``Q`` (M x N).
+# -- the streaming fit -----------------------------------------------------------------------------
+
+def _qr_update(R: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The triangular factor of ``[R; A]`` (square, zero-padded while rows are few)."""
+    n = R.shape[1]
+    r = np.linalg.qr(np.vstack([R, A]), mode="r")
+    if r.shape[0] < n:
+        r = np.vstack([r, np.zeros((n - r.shape[0], n))])
+    return r
+
+
+def _rho_prime(loss: str, z: np.ndarray) -> np.ndarray:
+    """``rho'(z)`` of ``scipy.optimize.least_squares``' losses, ``z = (r / f_scale)^2``: the IRLS weights."""
+    if loss == "huber":
+        return np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0)))
+    if loss == "soft_l1":
+        return 1.0 / np.sqrt(1.0 + z)
+    return 1.0 / (1.0 + z)  # cauchy
+
+
+def _order_statistics(values: Callable[[], Iterable[np.ndarray]], n: int, ks: list[int], *, cap: int = 1 << 20,
+                      bins: int = 4096) -> list[float]:
+    """The ``ks``-th smallest (0-based) of ``n`` values streamed by ``values()``, exactly: a
+    bracket narrowed by histogram passes until it holds at most ``cap`` values, which are sorted."""
+    lo, hi, below, first = -np.inf, np.inf, 0, True
+    for _ in range(200):
+        kept, kept_n = [], 0
+        counts = np.zeros(bins, dtype=np.int64)
+        vmin, vmax = np.inf, -np.inf
+        edges = None if first else np.linspace(lo, hi, bins + 1)
+        for v in values():
+            v = np.ravel(v)
+            m = v if first else v[(v >= lo) & (v < hi)]
+            if not m.size:
+                continue
+            vmin, vmax = min(vmin, float(m.min())), max(vmax, float(m.max()))
+            if kept is not None:
+                kept.append(m.copy())
+                kept_n += m.size
+                if kept_n > cap:
+                    kept = None
+            if edges is not None:
+                counts += np.bincount(np.clip(np.searchsorted(edges, m, side="right") - 1, 0, bins - 1), minlength=bins)
+        if kept is not None:
+            s = np.sort(np.concatenate(kept))
+            return [float(s[k - below]) for k in ks]
+        if vmin == vmax:
+            return [vmin] * len(ks)
+        if first:
+            lo, hi, first = vmin, float(np.nextafter(vmax, np.inf)), False
+            continue
+        cum = below + np.cumsum(counts)
+        b1 = int(np.searchsorted(cum, ks[0], side="right"))
+        b2 = int(np.searchsorted(cum, ks[-1], side="right"))
+        below = int(cum[b1 - 1]) if b1 > 0 else below
+        lo, hi = float(edges[b1]), float(edges[b2 + 1])
+    raise RuntimeError("order statistics did not converge")  # pragma: no cover - the bracket halves at least
+
+
+def _median(values: Callable[[], Iterable[np.ndarray]], n: int) -> float:
+    """``numpy.median`` of ``n`` streamed values (the mean of the two middle ones for even ``n``)."""
+    a, b = _order_statistics(values, n, [(n - 1) // 2, n // 2])
+    return a if a == b else (a + b) / 2
+
+
+def _mad_scale(values: Callable[[], Iterable[np.ndarray]], n: int) -> float:
+    """``1.4826 * median(|v - median(v)|)``, exactly, over streamed values."""
+    med = _median(values, n)
+    return 1.4826 * _median(lambda: (np.abs(v - med) for v in values()), n)
+
+
+class _Spill:
+    """The chunks of a source, kept in an anonymous temporary file on the first pass, so that
+    later passes (robust losses) read floats back instead of parsing and solving IK again."""
+
+    def __init__(self, source: Callable[[], Iterable[tuple[np.ndarray, np.ndarray]]], N: int):
+        self.source, self.N, self.file, self.done = source, N, None, False
+
+    def __call__(self):
+        if self.done:
+            self.file.seek(0)
+            while True:
+                A = np.fromfile(self.file, count=CHUNK_ROWS * 2 * self.N)
+                if not A.size:
+                    return
+                A = A.reshape(-1, 2 * self.N)
+                yield A[:, :self.N], A[:, self.N:]
+        else:
+            self.file = tempfile.TemporaryFile(prefix="gravsym-", suffix=".f64")
+            for Q, tau in self.source():
+                np.hstack([Q, tau]).astype(float).tofile(self.file)
+                yield Q, tau
+            self.file.flush()
+            self.done = True
+
+    def close(self):
+        if self.file is not None:
+            self.file.close()
+
+
+def identify_chunks(model: GravityModel, chunks: Callable[[], Iterable[tuple[np.ndarray, np.ndarray]]], *,
+                    loss: str = "linear", f_scale: float | None = None, where: str = "", spill: bool = False,
+                    desc: str = "") -> Identification:
+    """Fit the base parameters to static torques streamed in chunks.
+
+    Parameters
+    ----------
+    model : GravityModel
+        A model with numeric geometry and its base parameters.
+    chunks : callable
+        ``chunks()`` returns a fresh iterable of ``(Q, tau)`` pairs (M_k x N each; rad or m,
+        and N m or N); called once per pass (one pass for the linear loss, more for robust ones).
+    loss : {"linear", "huber", "soft_l1", "cauchy"}, keyword-only
+        ``scipy.optimize.least_squares``' loss; the robust ones are solved by IRLS.
+    f_scale : float, keyword-only
+        Residual scale ``C`` of a robust loss, N m (default 1.4826 MAD of the linear fit's residuals).
+    spill : bool, keyword-only
+        Keep the chunks of the first pass in a temporary file for the later passes (for sources
+        that are expensive to read: files, Cartesian points).
+
+    Returns
+    -------
+    Identification
+        ``predicted`` is empty; see :func:`identify` for an in-memory fit.
 
     Raises
     ------
@@ -188,78 +542,182 @@ def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str =
         fewer equations than parameters, or an unknown loss.
     """
     import scipy.linalg
-    import scipy.optimize
 
+    name = where or "identify"
     if loss not in LOSSES:
-        raise DataError(where or "identify", f"unknown loss {loss!r} (expected {', '.join(LOSSES)})")
+        raise DataError(name, f"unknown loss {loss!r} (expected {', '.join(LOSSES)})")
     if model.base is None:
         raise ValueError("identification needs the base parameters")
     B, N = model.base.count, model.dof
-    Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    tau = np.atleast_2d(np.asarray(tau, dtype=float))
-    Yb = regressor_stack(model, Q)
-    W = Yb.reshape(-1, B)
-    y = tau.reshape(-1)
-    if W.shape[0] <= B:
-        raise DataError(where or "identify", f"{W.shape[0]} torque values for {B} base parameters: need more measurements")
-    norms = np.linalg.norm(W, axis=0)
+    Yf = _regressor_function(model)
+    source = _Spill(chunks, N) if spill and loss != "linear" else chunks
+    try:
+        return _fit(model, Yf, source, B, N, loss, f_scale, name, desc, scipy.linalg)
+    finally:
+        if isinstance(source, _Spill):
+            source.close()
+
+
+def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identification:
+    Rj = np.zeros((N, B + 1, B + 1))  # per joint: R of [W_i, y_i / s]
+    s = 1.0  # torque scale, a power of two: every y / s is at most 1 in magnitude
+    M = 0
+    mean, M2 = np.zeros(N), np.zeros(N)  # per joint, of y / s (Chan's parallel update)
+    label = (desc or name) + ": linear pass"
+    for Q, tau in progress(source(), desc=label):
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        tau = np.atleast_2d(np.asarray(tau, dtype=float))
+        if not len(Q):
+            continue
+        top = float(np.abs(tau).max())
+        if top > s:
+            s_new = 2.0 ** math.ceil(math.log2(top))
+            f = s / s_new
+            Rj[:, :, B] *= f
+            mean *= f
+            M2 *= f * f
+            s = s_new
+        ys = tau / s
+        W = Yf(Q)
+        for i in range(N):
+            Rj[i] = _qr_update(Rj[i], np.column_stack([W[:, i, :], ys[:, i]]))
+        m = len(Q)
+        cm = ys.mean(axis=0)
+        c2 = ((ys - cm) ** 2).sum(axis=0)
+        delta = cm - mean
+        tot = M + m
+        mean = mean + delta * (m / tot)
+        M2 = M2 + c2 + delta ** 2 * (M * m / tot)
+        M = tot
+    if M * N <= B:
+        raise DataError(name, f"{M * N} torque values for {B} base parameters: need more measurements")
+    R = _qr_update(np.zeros((B + 1, B + 1)), Rj.reshape(-1, B + 1))
+    RW = R[:B, :B]
+    norms = np.linalg.norm(RW, axis=0)  # the column norms of W (Q is orthogonal)
     names = model.base.names
     zero = [names[k] for k in range(B) if norms[k] <= 1e-12 * max(norms.max(), 1e-300)]
     if zero:
-        raise DataError(where or "identify", f"rank-deficient data: the configurations do not excite {', '.join(zero)}")
-    Ws = W / norms
-    U, s, Vt = np.linalg.svd(Ws, full_matrices=False)
-    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    rank = int(np.sum(s > 1e-9 * s[0]))
+        raise DataError(name, f"rank-deficient data: the configurations do not excite {', '.join(zero)}")
+    _, sv, Vt = np.linalg.svd(RW / norms)  # the singular values of W with unit-norm columns
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    rank = int(np.sum(sv > 1e-9 * sv[0]))
     if rank < B:
         null = Vt[rank:]
         bad = [names[k] for k in range(B) if np.abs(null[:, k]).max() > 1e-3]
-        raise DataError(where or "identify", f"rank-deficient data: rank {rank} of {B}; these base parameters cannot be "
-                                             f"identified from it (only combinations of them): {', '.join(bad)}")
-    beta = scipy.linalg.lstsq(W, y)[0]
-    r = y - W @ beta
-    dof = max(W.shape[0] - B, 1)
-    sigma2 = float(r @ r) / dof
+        raise DataError(name, f"rank-deficient data: rank {rank} of {B}; these base parameters cannot be "
+                              f"identified from it (only combinations of them): {', '.join(bad)}")
+    beta = la.solve_triangular(RW, R[:B, B])
+
+    def rss_per_joint(b):
+        v = np.concatenate([b, [-1.0]])
+        return np.array([float(np.sum((Rj[i] @ v) ** 2)) for i in range(N)])
+
+    n_values = M * N
+
+    def residuals(b):
+        return lambda: ((tau / s - Yf(Q) @ b) for Q, tau in source())
+
+    sigma2 = float(rss_per_joint(beta).sum()) / max(n_values - B, 1)
     if loss != "linear":
-        scale = f_scale if f_scale is not None else max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
-        sol = scipy.optimize.least_squares(lambda b: W @ b - y, beta, loss=loss, f_scale=scale, method="trf", x_scale="jac")
-        beta = sol.x
-        r = y - W @ beta
-        sigma2 = (1.4826 * float(np.median(np.abs(r - np.median(r))))) ** 2
-    inv = Vt.T @ np.diag(1.0 / s ** 2) @ Vt  # (Ws^T Ws)^-1
-    cov = sigma2 * inv / np.outer(norms, norms)
-    se = np.sqrt(np.diag(cov))
-    pred = (W @ beta).reshape(-1, N)
-    res = tau - pred
-    rms = np.sqrt(np.mean(res ** 2, axis=0))
-    sst = np.sum((tau - tau.mean(axis=0)) ** 2, axis=0)
-    r2 = np.where(sst > 0, 1.0 - np.sum(res ** 2, axis=0) / np.where(sst > 0, sst, 1.0), np.nan)
+        if f_scale is not None:
+            C = f_scale / s
+        else:
+            C = max(_mad_scale(residuals(beta), n_values), 1e-12 / s)
+        for it in range(500):
+            Rw = np.zeros((B + 1, B + 1))
+            for Q, tau in progress(source(), desc=f"{desc or name}: {loss} pass {it + 1}"):
+                W = Yf(Q)
+                ys = tau / s
+                r = ys - W @ beta
+                sw = np.sqrt(_rho_prime(loss, (r / C) ** 2))
+                Rw = _qr_update(Rw, np.column_stack([(W * sw[..., None]).reshape(-1, B), (ys * sw).reshape(-1)]))
+            new = la.solve_triangular(Rw[:B, :B], Rw[:B, B])
+            step = float(np.abs(new - beta).max())
+            beta = new
+            if step <= 1e-13 * max(float(np.abs(beta).max()), 1e-300):
+                break
+        sigma2 = _mad_scale(residuals(beta), n_values) ** 2
+    rss = rss_per_joint(beta)
+    inv = Vt.T @ np.diag(1.0 / sv ** 2) @ Vt  # (Ws^T Ws)^-1
+    se = np.sqrt(np.diag(sigma2 * inv / np.outer(norms, norms))) * s
+    rms = np.sqrt(rss / M) * s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = np.where(M2 > 0, 1.0 - rss / np.where(M2 > 0, M2, 1.0), np.nan)
     from ..derivation.gravity import gravity_scale
 
     G = gravity_scale(model)
     scale_g = float(G) if G is not None and sp.sympify(G).is_number else None
-    return Identification(tuple(names), beta, se, rms, r2, cond, len(Q), loss, pred, scale_g)
+    return Identification(tuple(names), beta * s + 0.0, se, rms, r2, cond, M, loss, np.zeros((0, N)), scale_g)
+
+
+def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str = "linear", f_scale: float | None = None,
+             where: str = "") -> Identification:
+    """Fit the base parameters to static torques ``tau`` (M x N, N m or N) measured at ``Q``
+    (M x N, rad or m), in memory: :func:`identify_chunks` over chunks of ``CHUNK_ROWS`` rows,
+    with ``predicted`` (``Y_b(q) beta`` at every row, the torque ``tau_g = dV/dq`` of the
+    identified model) filled in.
+
+    Raises
+    ------
+    DataError
+        Rank-deficient data (the message names the base parameters the data cannot determine),
+        fewer equations than parameters, or an unknown loss.
+    """
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    tau = np.atleast_2d(np.asarray(tau, dtype=float))
+
+    def chunks():
+        for a in range(0, len(Q), CHUNK_ROWS):
+            yield Q[a:a + CHUNK_ROWS], tau[a:a + CHUNK_ROWS]
+
+    res = identify_chunks(model, chunks, loss=loss, f_scale=f_scale, where=where)
+    return replace(res, predicted=regressor_stack(model, Q) @ res.beta)
+
+
+def identify_file(model: GravityModel, path, *, loss: str = "linear", f_scale: float | None = None,
+                  chunk_rows: int = CHUNK_ROWS) -> Identification:
+    """:func:`identify_chunks` over a measurement file (CSV or Parquet) read in chunks of
+    ``chunk_rows`` rows: memory O(B^2 + chunk) whatever the file's length."""
+    where = str(path)
+    return identify_chunks(model, lambda: ((m.Q, m.tau) for m in iter_measurements(path, model, chunk_rows=chunk_rows)),
+                           loss=loss, f_scale=f_scale, where=where, spill=True, desc=Path(where).name)
+
+
+def predicted_window(model: GravityModel, path, beta, *, start: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(tau, Y_b(q) beta)`` of rows ``start .. start + count - 1`` of a measurement file
+    (streamed: only the window is kept), for :func:`plot_fit`."""
+    Yf = _regressor_function(model)
+    taus, preds, row = [], [], 0
+    for m in iter_measurements(path, model):
+        a, b = max(start - row, 0), min(start + count - row, len(m.Q))
+        if a < b:
+            taus.append(m.tau[a:b])
+            preds.append(Yf(m.Q[a:b]) @ beta)
+        row += len(m.Q)
+        if row >= start + count:
+            break
+    N = model.dof
+    return (np.concatenate(taus) if taus else np.zeros((0, N))), (np.concatenate(preds) if preds else np.zeros((0, N)))
 
 
 def write_estimates(ident: Identification, model: GravityModel, path, *, data: str = "") -> Path:
     """Write the estimates as JSON (atomic), for ``gravsym export-c --beta``."""
     from ..io.files import write_file
 
+    doc = estimates_document(ident, model, data=data)
+    doc["base_parameters"] = [{k: e[k] for k in ("name", "value", "std_err")} for e in doc["base_parameters"]]
+    return write_file(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def estimates_document(ident: Identification, model: GravityModel, *, data: str = "", model_beta=None) -> dict:
+    """The estimates as a strict-JSON dict: provenance (gravsym version, robot, source hash,
+    data file) and :meth:`Identification.document` (undefined numbers, such as the standard
+    errors of an exact fit through a plan or ``R^2`` of a constant torque, are ``null``)."""
     d = model.description
-    doc = {
-        "generated_by": f"gravsym {__version__}",
-        "robot": d.name,
-        "source_sha256": d.source_hash,
-        "data": Path(data).name if data else "",
-        "loss": ident.loss,
-        "rows": ident.rows,
-        "condition_number": ident.condition,
-        "base_parameters": [{"name": n, "value": float(b), "std_err": float(s)} for n, b, s in zip(ident.names, ident.beta, ident.se)],
-        "gravity_scale": ident.scale,
-        "rms_per_joint": [float(v) for v in ident.rms],
-        "r2_per_joint": [float(v) for v in ident.r2],
-    }
-    return write_file(path, json.dumps(doc, indent=1) + "\n")
+    doc = {"generated_by": f"gravsym {__version__}", "robot": d.name, "source_sha256": d.source_hash,
+           "data": Path(data).name if data else ""}
+    doc.update(ident.document(model_beta))
+    return doc
 
 
 def read_estimates(path, model: GravityModel) -> np.ndarray:
@@ -269,7 +727,7 @@ def read_estimates(path, model: GravityModel) -> np.ndarray:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
         entries = doc["base_parameters"]
         names = [e["name"] for e in entries]
-        values = [float(e["value"]) for e in entries]
+        values = [float(e["value"]) for e in entries]  # a null value is refused (TypeError)
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -289,8 +747,10 @@ def with_base_values(model: GravityModel, beta) -> GravityModel:
     return replace(model, tau=tau, base=replace(model.base, beta=tuple(b)))
 
 
-def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, count: int = 2000, title: str = "") -> Path:
-    """Measured against model torques over ``count`` consecutive points (the paper's Fig. 5), PNG."""
+def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, count: int = 2000, title: str = "",
+             first: int = 0) -> Path:
+    """Measured against model torques over ``count`` consecutive points from row ``start`` (the
+    paper's Fig. 5), PNG; ``first`` is the row number of ``tau[0]`` (a window of a long file)."""
     try:
         import matplotlib
 
@@ -300,7 +760,7 @@ def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, co
         raise DataError(str(path), "plotting needs matplotlib: pip install 'gravsym[plot]'") from None
     import io
 
-    sl = slice(start, start + count)
+    sl = slice(max(start - first, 0), max(start - first, 0) + count)
     t, p = tau[sl], predicted[sl]
     n = t.shape[1]
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)

@@ -2,7 +2,8 @@
 
 Used where measurements come as Cartesian positions (the HomeRehab data are ``x, y, z``
 of the handle). The forward map is exact (SymPy) and compiled once; the inverse is a
-batched Newton iteration from the nearest of a grid of seeds inside the joint limits, for
+batched Newton iteration from the nearest of a grid of seeds inside the joint limits (found
+with a k-d tree, in chunks of rows so that memory does not grow with the data), for
 robots whose actuated coordinates are as many as the tool point's (three).
 """
 
@@ -15,7 +16,7 @@ from ..errors import DescriptionError, GravsymError
 from ..derivation.kinematics import world_transforms
 from ..model import RobotDescription
 
-__all__ = ["tool_position", "forward", "inverse", "WorkspaceError"]
+__all__ = ["tool_position", "forward", "inverse", "inverse_solver", "WorkspaceError"]
 
 
 class WorkspaceError(GravsymError):
@@ -36,18 +37,20 @@ def tool_position(description: RobotDescription) -> sp.Matrix:
 
 
 def _compile(description: RobotDescription, *, jacobian: bool = True):
+    """Batched ``x(Q)`` ``(M, 3)`` and ``J(Q)`` ``(M, 3, N)``, both vectorised over the rows."""
     q = list(description.coordinates())
     x = tool_position(description)
     f = sp.lambdify([q], list(x), modules="numpy", cse=True)
-    fj = sp.lambdify([q], x.jacobian(sp.Matrix(q)), modules="numpy", cse=True) if jacobian else None
+    Jm = x.jacobian(sp.Matrix(q))
+    fj = sp.lambdify([q], list(Jm), modules="numpy", cse=True) if jacobian else None
 
     def fx(Q):
-        out = np.array(np.broadcast_arrays(*f(list(Q.T))), dtype=float)
+        out = np.array(np.broadcast_arrays(*f(list(Q.T)), np.empty(len(Q))), dtype=float)[:-1]
         return out.T
 
     def fJ(Q):
-        out = np.array([np.array(fj(list(qq)), dtype=float) for qq in Q])
-        return out
+        out = np.array(np.broadcast_arrays(*fj(list(Q.T)), np.empty(len(Q))), dtype=float)[:-1]
+        return out.T.reshape(len(Q), Jm.rows, Jm.cols)
 
     return fx, fJ
 
@@ -68,6 +71,10 @@ def _limits(description):
     return np.array(lo), np.array(hi)
 
 
+IK_CHUNK = 1 << 14
+"""Rows solved together: the working memory of :func:`inverse` is O(IK_CHUNK x nearest seeds)."""
+
+
 def inverse(description: RobotDescription, X: np.ndarray, *, where: str = "", tol: float = 1e-10, seeds: int = 9) -> np.ndarray:
     """Configurations ``(M, N)`` inside the joint limits that put the tool at ``X`` ``(M, 3)``.
 
@@ -76,20 +83,34 @@ def inverse(description: RobotDescription, X: np.ndarray, *, where: str = "", to
     WorkspaceError
         The first point (row number, coordinates) with no solution inside the limits.
     """
+    return inverse_solver(description, tol=tol, seeds=seeds)(X, where=where)
+
+
+def inverse_solver(description: RobotDescription, *, tol: float = 1e-10, seeds: int = 9):
+    """``solve(X, *, where="", first_row=1) -> Q``: :func:`inverse` compiled once, for data
+    read in chunks (``first_row`` numbers the rows of ``X`` in error messages).
+
+    Newton's method on the tool position, started from the nearest of a ``seeds``-per-joint
+    grid inside the limits (a k-d tree of the grid's tool points, then the next nearest up to
+    12 for the points that did not converge inside the limits). Memory is O(chunk), whatever
+    the number of rows: the rows are solved in chunks of :data:`IK_CHUNK`.
+    """
+    from scipy.spatial import cKDTree
+
     d = description
     N = d.dof
     if N != 3:
         raise DescriptionError(d.source, f"inverse kinematics of the tool point needs 3 actuated joints, the robot has {N}")
-    X = np.atleast_2d(np.asarray(X, dtype=float))
     fx, fJ = _compile(d)
     lo, hi = _limits(d)
+    rev = np.array([j.kind.is_revolute for j in d.independent_joints])
     dep = [(k, j) for k, j in enumerate(d.joints) if j.dependent and (j.lower is not None or j.upper is not None)]
     th = sp.lambdify([list(d.coordinates())], [d.joint_coordinates()[k] for k, _ in dep], modules="numpy") if dep else None
 
     def dependent_inside(q):
         if th is None:
             return np.ones(len(q), bool)
-        vals = np.array(np.broadcast_arrays(*th(list(q.T))), dtype=float)
+        vals = np.array(np.broadcast_arrays(*th(list(q.T)), np.empty(len(q))), dtype=float)[:-1]
         ok = np.ones(len(q), bool)
         for row, (_, j) in zip(vals, dep):
             a = -np.inf if j.lower is None else float(j.lower)
@@ -101,35 +122,51 @@ def inverse(description: RobotDescription, X: np.ndarray, *, where: str = "", to
 
     axes = [np.linspace(a, b, seeds) for a, b in zip(lo, hi)]
     S = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, N)
-    XS = fx(S)
-    Q = np.empty((len(X), N))
-    ok = np.zeros(len(X), bool)
-    dist = ((X[:, None, :] - XS[None, :, :]) ** 2).sum(-1)
-    order = np.argsort(dist, axis=1)
-    for attempt in range(min(12, len(S))):
-        todo = np.flatnonzero(~ok)
-        if not len(todo):
-            break
-        q = S[order[todo, attempt]].copy()
+    tree = cKDTree(fx(S))
+    nearest = min(12, len(S))
+
+    def newton(q, X):
         for _ in range(50):
-            r = fx(q) - X[todo]
+            r = fx(q) - X
             J = fJ(q)
             try:
                 step = np.linalg.solve(J, r[..., None])[..., 0]
             except np.linalg.LinAlgError:
-                step = np.array([np.linalg.lstsq(Jk, rk, rcond=None)[0] for Jk, rk in zip(J, r)])
+                step = (np.linalg.pinv(J) @ r[..., None])[..., 0]
             q = q - step
-            if np.abs(step).max() < 1e-14:
+            if not len(q) or np.abs(step).max() < 1e-14:
                 break
-        rev = np.array([j.kind.is_revolute for j in d.independent_joints])
         q[:, rev] = lo[rev] + np.mod(q[:, rev] - lo[rev] + 1e-12, 2 * np.pi) - 1e-12  # the turn that starts at the lower limit
-        res = np.abs(fx(q) - X[todo]).max(axis=1)
-        inside = np.all((q >= lo - 1e-9) & (q <= hi + 1e-9), axis=1) & dependent_inside(q)
-        good = (res < tol) & inside
-        Q[todo[good]] = q[good]
-        ok[todo[good]] = True
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        x = ", ".join(f"{v:.6g}" for v in X[i])
-        raise WorkspaceError(where or d.source, f"row {i + 1}: point ({x}) m is outside the reachable workspace inside the joint limits")
-    return Q
+        good = (np.abs(fx(q) - X).max(axis=1) < tol) & np.all((q >= lo - 1e-9) & (q <= hi + 1e-9), axis=1) & dependent_inside(q)
+        return q, good
+
+    def solve_chunk(X):
+        Q = np.empty((len(X), N))
+        _, first = tree.query(X, k=1)
+        q, ok = newton(S[first], X)
+        Q[ok] = q[ok]
+        todo = np.flatnonzero(~ok)
+        if len(todo) and nearest > 1:
+            _, order = tree.query(X[todo], k=nearest)
+            for attempt in range(1, nearest):
+                q, good = newton(S[order[:, attempt]], X[todo])
+                Q[todo[good]] = q[good]
+                ok[todo[good]] = True
+                order, todo = order[~good], todo[~good]
+                if not len(todo):
+                    break
+        return Q, ok
+
+    def solve(X, *, where: str = "", first_row: int = 1) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        Q = np.empty((len(X), N))
+        for a in range(0, len(X), IK_CHUNK):
+            Qc, ok = solve_chunk(X[a:a + IK_CHUNK])
+            if not ok.all():
+                i = a + int(np.flatnonzero(~ok)[0])
+                x = ", ".join(f"{v:.6g}" for v in X[i])
+                raise WorkspaceError(where or d.source, f"row {first_row + i}: point ({x}) m is outside the reachable workspace inside the joint limits")
+            Q[a:a + IK_CHUNK] = Qc
+        return Q
+
+    return solve
