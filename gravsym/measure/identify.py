@@ -12,17 +12,23 @@ errors come from :math:`\\mathrm{cov}\\,\\hat\\beta = \\hat\\sigma^2 (W^T W)^{-1
 :math:`(1.4826\\,\\mathrm{MAD}(r))^2` (robust losses). The data must excite every base
 parameter: a rank-deficient ``W`` is refused, naming the parameters it cannot determine.
 
-The fit streams: the data are read in chunks and only a triangular factor is kept. For each
-joint ``i`` the stacked QR factorisation of ``[W_i, y_i]`` is updated chunk by chunk
-(``R <- qr([R; W_i,chunk y_i,chunk])``, Householder, no normal equations), so memory is
-O(B^2 + chunk) whatever the number of rows. Stacking the N per-joint factors gives the factor of
-the whole system: ``beta`` solves the triangular system, the residual norm of joint ``i`` for
-any ``beta`` is ``||R_i [beta; -1]||``, and the column norms and singular values of ``W`` are
-those of ``R``. A robust loss is solved by iteratively reweighted least squares, one pass over
-the chunks per iteration (weights :math:`\\rho'(r^2 / C^2)`, the stationarity condition of
-``least_squares``' cost), and the medians of the MAD scales are exact order statistics found in
-a few histogram passes. Torques are scaled internally by a power of two, so that values up to
-the largest double (1e200 N m) neither overflow nor lose the fit.
+The fit streams: the data are read in chunks and only (B+1) x (B+1) matrices per joint are
+kept, so memory is O(B^2 + chunk) whatever the number of rows. The first chunk is solved by
+QR (``b0``); then, for each joint ``i``, the Gram matrix ``G_i`` of ``[W_i, y_i - W_i b0]`` is
+accumulated. Centred on ``b0``, the residual column stays at the size of the residuals, so the
+residual sum of squares of joint ``i`` at any ``beta`` is
+``[beta - b0; -1]^T G_i [beta - b0; -1]`` without cancellation against ``||y||^2``, and the normal
+equations give only the small correction ``beta - b0`` (error about ``cond^2 eps |beta - b0|``).
+The condition check: when the condition number (columns scaled to unit norm, from the Gram
+matrix) exceeds :data:`GRAM_CONDITION_MAX`, a second pass builds the stacked QR factor of each
+joint (``R <- qr([R; W_i y_i])``, Householder), whose singular values give the exact rank,
+condition number and the parameters a rank-deficient data set cannot determine. A robust loss
+is solved by iteratively reweighted least squares in correction form, one pass over the chunks
+per iteration (weights :math:`\rho'(r^2 / C^2)`: the stationarity condition of
+``least_squares``' cost, with the residual computed directly at every pass), and the medians of
+the MAD scales are exact order statistics found in a few histogram passes. Torques are scaled
+internally by a power of two, so that values up to the largest double (1e200 N m) neither
+overflow nor lose the fit.
 
 Measurement files are CSV with a header (or Parquet, same columns): the configuration as joint
 columns (``q1 .. qN`` or the joint names) or, for a robot with a ``tool`` frame, Cartesian
@@ -558,13 +564,24 @@ def identify_chunks(model: GravityModel, chunks: Callable[[], Iterable[tuple[np.
             source.close()
 
 
+GRAM_CONDITION_MAX = 1e5
+"""Above this condition number (columns scaled to unit norm) the accumulated Gram matrix would
+lose more than ``cond^2 eps ~ 1e-6`` relative accuracy: the fit makes a second pass that builds
+the stacked QR factor of the data instead (exact rank, condition and null space)."""
+
+
 def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identification:
-    Rj = np.zeros((N, B + 1, B + 1))  # per joint: R of [W_i, y_i / s]
+    # Pass 1: per joint i the Gram matrix of [W_i, r0_i], r0 = y / s - W b0, with b0 the QR
+    # solution of the first chunk. Centring on b0 keeps the Gram entries of the residual column
+    # at the residuals' size, so ||W_i b - y_i||^2 = [b - b0; -1]^T G_i [b - b0; -1] has no
+    # cancellation against ||y||^2, and the normal equations only give the small correction
+    # b - b0 (error ~ cond^2 eps |b - b0|, checked against GRAM_CONDITION_MAX).
+    Gj = np.zeros((N, B + 1, B + 1))
     s = 1.0  # torque scale, a power of two: every y / s is at most 1 in magnitude
+    b0 = None
     M = 0
     mean, M2 = np.zeros(N), np.zeros(N)  # per joint, of y / s (Chan's parallel update)
-    label = (desc or name) + ": linear pass"
-    for Q, tau in progress(source(), desc=label):
+    for Q, tau in progress(source(), desc=(desc or name) + ": linear pass"):
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         tau = np.atleast_2d(np.asarray(tau, dtype=float))
         if not len(Q):
@@ -573,14 +590,20 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         if top > s:
             s_new = 2.0 ** math.ceil(math.log2(top))
             f = s / s_new
-            Rj[:, :, B] *= f
+            Gj[:, :B, B] *= f
+            Gj[:, B, :B] *= f
+            Gj[:, B, B] *= f * f
             mean *= f
             M2 *= f * f
+            if b0 is not None:
+                b0 = b0 * f
             s = s_new
         ys = tau / s
         W = Yf(Q)
-        for i in range(N):
-            Rj[i] = _qr_update(Rj[i], np.column_stack([W[:, i, :], ys[:, i]]))
+        if b0 is None:
+            b0 = np.linalg.lstsq(W.reshape(-1, B), ys.reshape(-1), rcond=None)[0]
+        X = np.concatenate([W, (ys - W @ b0)[..., None]], axis=2).transpose(1, 0, 2)  # (N, m, B + 1)
+        Gj += np.matmul(X.transpose(0, 2, 1), X)
         m = len(Q)
         cm = ys.mean(axis=0)
         c2 = ((ys - cm) ** 2).sum(axis=0)
@@ -591,31 +614,49 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         M = tot
     if M * N <= B:
         raise DataError(name, f"{M * N} torque values for {B} base parameters: need more measurements")
-    R = _qr_update(np.zeros((B + 1, B + 1)), Rj.reshape(-1, B + 1))
-    RW = R[:B, :B]
-    norms = np.linalg.norm(RW, axis=0)  # the column norms of W (Q is orthogonal)
+    G = Gj.sum(axis=0)
+    norms = np.sqrt(np.diag(G)[:B])  # the column norms of W
     names = model.base.names
     zero = [names[k] for k in range(B) if norms[k] <= 1e-12 * max(norms.max(), 1e-300)]
     if zero:
         raise DataError(name, f"rank-deficient data: the configurations do not excite {', '.join(zero)}")
-    _, sv, Vt = np.linalg.svd(RW / norms)  # the singular values of W with unit-norm columns
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-    rank = int(np.sum(sv > 1e-9 * sv[0]))
-    if rank < B:
-        null = Vt[rank:]
-        bad = [names[k] for k in range(B) if np.abs(null[:, k]).max() > 1e-3]
-        raise DataError(name, f"rank-deficient data: rank {rank} of {B}; these base parameters cannot be "
-                              f"identified from it (only combinations of them): {', '.join(bad)}")
-    beta = la.solve_triangular(RW, R[:B, B])
+    ev, V = np.linalg.eigh(G[:B, :B] / np.outer(norms, norms))
+    ev, V = ev[::-1], V[:, ::-1]
+    cond = float(np.sqrt(ev[0] / ev[-1])) if ev[-1] > 0 else float("inf")
+    if cond <= GRAM_CONDITION_MAX:
+        sv, Vt = np.sqrt(ev), V.T
+        beta = b0 + la.solve(G[:B, :B], G[:B, B], assume_a="pos")
 
-    def rss_per_joint(b):
-        v = np.concatenate([b, [-1.0]])
-        return np.array([float(np.sum((Rj[i] @ v) ** 2)) for i in range(N)])
+        def rss_per_joint(b):
+            v = np.concatenate([b - b0, [-1.0]])
+            return np.maximum(np.einsum("a,iab,b->i", v, Gj, v), 0.0)
+    else:  # the stated condition check: a second pass, stacked QR (Householder), per joint
+        Rj = np.zeros((N, B + 1, B + 1))
+        for Q, tau in progress(source(), desc=(desc or name) + ": QR pass"):
+            W = Yf(Q)
+            ys = np.atleast_2d(np.asarray(tau, dtype=float)) / s
+            for i in range(N):
+                Rj[i] = _qr_update(Rj[i], np.column_stack([W[:, i, :], ys[:, i]]))
+        R = _qr_update(np.zeros((B + 1, B + 1)), Rj.reshape(-1, B + 1))
+        RW = R[:B, :B]
+        _, sv, Vt = np.linalg.svd(RW / norms)  # the singular values of W with unit-norm columns
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        rank = int(np.sum(sv > 1e-9 * sv[0]))
+        if rank < B:
+            null = Vt[rank:]
+            bad = [names[k] for k in range(B) if np.abs(null[:, k]).max() > 1e-3]
+            raise DataError(name, f"rank-deficient data: rank {rank} of {B}; these base parameters cannot be "
+                                  f"identified from it (only combinations of them): {', '.join(bad)}")
+        beta = la.solve_triangular(RW, R[:B, B])
+
+        def rss_per_joint(b):
+            v = np.concatenate([b, [-1.0]])
+            return np.array([float(np.sum((Rj[i] @ v) ** 2)) for i in range(N)])
 
     n_values = M * N
 
     def residuals(b):
-        return lambda: ((tau / s - Yf(Q) @ b) for Q, tau in source())
+        return lambda: ((np.atleast_2d(tau) / s - Yf(Q) @ b) for Q, tau in source())
 
     sigma2 = float(rss_per_joint(beta).sum()) / max(n_values - B, 1)
     if loss != "linear":
@@ -624,17 +665,18 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         else:
             C = max(_mad_scale(residuals(beta), n_values), 1e-12 / s)
         for it in range(500):
-            Rw = np.zeros((B + 1, B + 1))
+            # IRLS in correction form: beta += (W^T D W)^-1 W^T D r, r the residual at beta
+            # (computed directly, so the fixed point is the exact stationary point)
+            Gw, gw = np.zeros((B, B)), np.zeros(B)
             for Q, tau in progress(source(), desc=f"{desc or name}: {loss} pass {it + 1}"):
-                W = Yf(Q)
-                ys = tau / s
-                r = ys - W @ beta
-                sw = np.sqrt(_rho_prime(loss, (r / C) ** 2))
-                Rw = _qr_update(Rw, np.column_stack([(W * sw[..., None]).reshape(-1, B), (ys * sw).reshape(-1)]))
-            new = la.solve_triangular(Rw[:B, :B], Rw[:B, B])
-            step = float(np.abs(new - beta).max())
-            beta = new
-            if step <= 1e-13 * max(float(np.abs(beta).max()), 1e-300):
+                W = Yf(Q).reshape(-1, B)
+                r = (np.atleast_2d(tau) / s).reshape(-1) - W @ beta
+                Ww = W * _rho_prime(loss, (r / C) ** 2)[:, None]
+                Gw += Ww.T @ W
+                gw += Ww.T @ r
+            step = la.solve(Gw, gw, assume_a="pos")
+            beta = beta + step
+            if float(np.abs(step).max()) <= 1e-13 * max(float(np.abs(beta).max()), 1e-300):
                 break
         sigma2 = _mad_scale(residuals(beta), n_values) ** 2
     rss = rss_per_joint(beta)
