@@ -61,7 +61,7 @@ __all__ = ["Measurements", "Identification", "read_measurements", "iter_measurem
            "DataError", "LOSSES", "CHUNK_ROWS"]
 
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
-CHUNK_ROWS = 1 << 16
+CHUNK_ROWS = 1 << 15
 """Rows per chunk of the streaming reader and fit."""
 CHUNK_BYTES = 1 << 23
 """Bytes of CSV read at a time; a line longer than this is refused."""
@@ -250,7 +250,7 @@ def _parquet_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.n
     if not Path(path).exists():
         raise DataError(where, "no such file")
     try:
-        pf = pq.ParquetFile(path)
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)  # read column chunks as needed: memory O(batch)
         schema = pf.schema_arrow
     except (OSError, pa.ArrowException) as exc:
         raise DataError(where, f"not a readable Parquet file ({exc})") from None

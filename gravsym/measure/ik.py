@@ -55,6 +55,26 @@ def _compile(description: RobotDescription, *, jacobian: bool = True):
     return fx, fJ
 
 
+def _solve3(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``J^-1 r`` for a batch of 3 x 3 systems (Cramer's rule, vectorised); rows whose ``J`` is
+    (nearly) singular take the least-squares step of the pseudo-inverse."""
+    a, b, c = J[:, 0], J[:, 1], J[:, 2]
+    bxc = np.cross(b, c)
+    det = np.einsum("ij,ij->i", a, bxc)
+    scale = np.abs(J).reshape(len(J), -1).max(axis=1) ** 3
+    ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
+    out = np.empty_like(r)
+    if ok.any():
+        Jo, ro, d = J[ok], r[ok], det[ok]
+        c0, c1, c2 = Jo[:, :, 0], Jo[:, :, 1], Jo[:, :, 2]
+        out[ok, 0] = np.einsum("ij,ij->i", ro, np.cross(c1, c2)) / d
+        out[ok, 1] = np.einsum("ij,ij->i", c0, np.cross(ro, c2)) / d
+        out[ok, 2] = np.einsum("ij,ij->i", c0, np.cross(c1, ro)) / d
+    if not ok.all():
+        out[~ok] = (np.linalg.pinv(J[~ok]) @ r[~ok][..., None])[..., 0]
+    return out
+
+
 def forward(description: RobotDescription, Q: np.ndarray) -> np.ndarray:
     """Tool positions ``(M, 3)`` at configurations ``Q`` ``(M, N)``."""
     fx, _ = _compile(description, jacobian=False)
@@ -126,15 +146,14 @@ def inverse_solver(description: RobotDescription, *, tol: float = 1e-10, seeds: 
     nearest = min(12, len(S))
 
     def newton(q, X):
+        active = np.arange(len(q))  # rows still moving: converged rows stop iterating
         for _ in range(50):
-            r = fx(q) - X
-            J = fJ(q)
-            try:
-                step = np.linalg.solve(J, r[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                step = (np.linalg.pinv(J) @ r[..., None])[..., 0]
-            q = q - step
-            if not len(q) or np.abs(step).max() < 1e-14:
+            qa = q[active]
+            step = _solve3(fJ(qa), fx(qa) - X[active])
+            q[active] = qa - step
+            moving = np.abs(step).max(axis=1) >= 1e-14
+            active = active[moving]
+            if not len(active):
                 break
         q[:, rev] = lo[rev] + np.mod(q[:, rev] - lo[rev] + 1e-12, 2 * np.pi) - 1e-12  # the turn that starts at the lower limit
         good = (np.abs(fx(q) - X).max(axis=1) < tol) & np.all((q >= lo - 1e-9) & (q <= hi + 1e-9), axis=1) & dependent_inside(q)
