@@ -138,3 +138,99 @@ def test_bad_option_values(capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("gravsym: error:")
+
+
+# -- everyday use: closed pipes, --json, -q (issue 13) -------------------------------------------
+
+def _strict_json(text):
+    def refuse(token):
+        raise AssertionError(f"non-JSON token {token}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_output_into_a_closed_pipe_ends_quietly():
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before gravsym writes (what `| head -3` does mid-output)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, "-m", "gravsym", "info", "elbow3"], stdout=w, stderr=subprocess.PIPE, env=env, timeout=300)
+    os.close(w)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == b""
+
+
+def test_info_json_has_the_table_content(capsys):
+    code, table, _ = run(capsys, "info", "homerehab")
+    code_j, out, _ = run(capsys, "info", "homerehab", "--json")
+    assert code == code_j == 0
+    doc = _strict_json(out)
+    assert doc["robot"] == "homerehab" and f"robot: {doc['robot']}  ({doc['source']})" in table
+    assert f"base parameters: {doc['base_parameters']}" in table and f"parameters: {doc['parameters']} " in table
+    assert doc["coordinates"] == 3 and [j["coordinate"] for j in doc["independent_joints"]] == ["q1", "q2", "q3"]
+    for j in doc["independent_joints"]:
+        assert f"{j['name']:<28} {j['kind']}" in table
+    assert doc["gravity"][2] == "-g" and [lp["name"] for lp in doc["loops"]] == ["pantograph"]
+    assert {e["name"] for e in doc["dependent_joints"]} <= set(table.split())
+
+
+def test_verify_json_and_exit_code(capsys, tmp_path):
+    code, out, _ = run(capsys, "verify", "elbow3", "--samples", "50", "--json")
+    doc = _strict_json(out)
+    assert code == 0 and doc["passed"] is True and doc["passed_checks"] == doc["total_checks"] == len(doc["checks"]) > 0
+    _, table, _ = run(capsys, "verify", "elbow3", "--samples", "50")
+    for c in doc["checks"]:
+        assert c["name"] in table and c["passed"] is True
+    src = (ROOT / "robots" / "elbow3_mdh.toml").read_text()
+    (tmp_path / "e.toml").write_text(src)
+    code, out, _ = run(capsys, "verify", str(tmp_path / "e.toml"), "--samples", "20", "--tol", "1e-300", "--json")
+    doc = _strict_json(out)
+    assert code == 1 and doc["passed"] is False and any(not c["passed"] for c in doc["checks"])
+
+
+def test_identify_and_calibrate_json(capsys, tmp_path):
+    data = tmp_path / "d.csv"
+    assert main(["simulate", "elbow3", "-o", str(data), "--count", "300"]) == 0
+    capsys.readouterr()
+    est = tmp_path / "est.json"
+    code, out, _ = run(capsys, "identify", "elbow3", str(data), "--json", "-o", str(est))
+    doc = _strict_json(out)
+    assert code == 0 and doc["wrote"] == [str(est)] and doc["rows"] == 300
+    written = _strict_json(est.read_text())
+    assert [e["value"] for e in doc["base_parameters"]] == [e["value"] for e in written["base_parameters"]]
+    _, table, _ = run(capsys, "identify", "elbow3", str(data))
+    for k, e in enumerate(doc["base_parameters"], start=1):
+        row = next(ln for ln in table.splitlines() if ln.split()[:2] == [str(k), e["name"]])
+        cells = row.split()
+        assert float(cells[2]) == pytest.approx(e["value"], rel=1e-5) and float(cells[3]) == pytest.approx(e["std_err"], rel=1e-2)
+        assert float(cells[-1]) == pytest.approx(e["z"], abs=0.006)
+    for i, (rms, r2) in enumerate(zip(doc["rms_per_joint"], doc["r2_per_joint"]), start=1):
+        assert f"tau{i} rms {rms:.4g} N m, R^2 {r2:.6f}" in table
+    plan = tmp_path / "plan.csv"
+    assert main(["plan", "elbow3", "--limits", "-o", str(plan)]) == 0
+    capsys.readouterr()
+    rows = plan.read_text().splitlines()
+    meas = tmp_path / "meas.csv"
+    meas.write_text(rows[0] + ",tau\n" + "\n".join(f"{r},{0.5 + k}" for k, r in enumerate(rows[1:])) + "\n")
+    code, out, _ = run(capsys, "calibrate", "elbow3", str(meas), "--json")
+    doc = _strict_json(out)
+    assert code == 0 and doc["measurements"] == len(rows) - 1 and doc["residual_rms"] is None and doc["wrote"] == []
+    _, table, _ = run(capsys, "calibrate", "elbow3", str(meas))
+    for e in doc["base_parameters"]:
+        assert f"  {e['name']:<20} {e['value']: .8g}" in table
+
+
+def test_quiet_prints_only_errors(capsys, tmp_path):
+    est = tmp_path / "est.json"
+    data = tmp_path / "d.csv"
+    for argv in (["-q", "info", "elbow3"], ["info", "elbow3", "-q"], ["-q", "simulate", "elbow3", "-o", str(data), "--count", "200"],
+                 ["identify", "elbow3", str(data), "-o", str(est), "-q"], ["-q", "verify", "elbow3", "--samples", "20"],
+                 ["-q", "info", "elbow3", "--json"]):
+        code, out, err = run(capsys, *argv)
+        assert code == 0 and out == "" and err == "", argv
+    assert _strict_json(est.read_text())["rows"] == 200  # quiet, not idle
+    code, out, err = run(capsys, "-q", "identify", "elbow3", str(tmp_path / "missing.csv"))
+    assert code == 2 and out == "" and err.startswith("gravsym: error: ") and err.count("\n") == 1
