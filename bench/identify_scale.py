@@ -5,7 +5,7 @@ streamed to disk in blocks (never held in memory): ur5 with ``q1..q6`` columns (
 same rows as Parquet), and homerehab_numeric with ``x, y, z`` columns (CSV: random points of
 the paper's 4920-point workspace grid, so every row goes through the inverse kinematics).
 Each file is identified by ``gravsym identify`` in its own subprocess; printed: the wall time,
-the subprocess's peak resident memory (``os.wait4`` rusage ``ru_maxrss``), the time per
+the subprocess's peak resident memory (its ``VmHWM``), the time per
 million rows, and the ratios against the anchors measured in the same run: the smallest file of
 the same kind (time and memory per row: flat when the fit streams) and, for ``x, y, z``, the
 ``q`` run of the same size (the issue's target is within 3x).
@@ -80,17 +80,29 @@ def write_xyz(model, rows: int, path: Path, seed: int, grid, Qgrid) -> None:
             np.savetxt(out, np.hstack([grid[k], tau]), fmt="%.10g", delimiter=",")
 
 
+CHILD = """
+import sys
+from gravsym.cli import main
+code = main(["-q", "identify", sys.argv[1], sys.argv[2]])
+hwm = [ln.split()[1] for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+sys.stderr.write("VmHWM " + hwm[0] + "\\n")
+sys.exit(code)
+"""
+
+
 def run(robot: str, path: Path) -> tuple[float, float]:
-    """``(wall seconds, peak RSS in MB)`` of ``gravsym -q identify robot path`` in a subprocess."""
+    """``(wall seconds, peak RSS in MB)`` of ``gravsym -q identify robot path`` in a subprocess.
+
+    The peak is the child's own ``VmHWM`` (Linux): the rusage ``ru_maxrss`` of a child also
+    counts the parent's resident size at the fork, which here is the data generator's."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     t = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "gravsym", "-q", "identify", robot, str(path)], env=env)
-    _, status, usage = os.wait4(p.pid, 0)
+    p = subprocess.run([sys.executable, "-c", CHILD, robot, str(path)], env=env, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t
-    p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
-        raise SystemExit(f"gravsym identify {robot} {path} failed with exit code {p.returncode}")
-    return wall, usage.ru_maxrss / 1024.0  # Linux: kilobytes
+        raise SystemExit(f"gravsym identify {robot} {path} failed with exit code {p.returncode}: {p.stderr}")
+    kb = [ln.split()[1] for ln in p.stderr.splitlines() if ln.startswith("VmHWM ")]
+    return wall, float(kb[-1]) / 1024.0
 
 
 def main(argv=None) -> int:
@@ -111,7 +123,7 @@ def main(argv=None) -> int:
     kinds = [("q, csv", "ur5"), ("q, parquet", "ur5"), ("x,y,z, csv", "homerehab_numeric")]
     if args.no_parquet:
         kinds = [k for k in kinds if k[0] != "q, parquet"]
-    print(f"gravsym identify on seeded logs; {os.cpu_count()} cores; peak memory = subprocess ru_maxrss")
+    print(f"gravsym identify on seeded logs; {os.cpu_count()} cores; peak memory = VmHWM of the identify subprocess")
     print(f"{'columns':<11} {'robot':<18} {'rows':>10} {'file MB':>8} {'time s':>8} {'peak MB':>8} {'s/1e6 rows':>10} "
           f"{'t/row vs 1e4':>12} {'xyz/q time':>10}")
     results: dict[tuple[str, int], float] = {}

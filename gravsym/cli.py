@@ -84,10 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--outliers", type=_fraction, default=0.0, help="fraction of points with a gross error (default 0)")
     s.add_argument("--count", type=_positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
 
-    s = add("identify", help="fit the base parameters to measured static torques (CSV)")
+    s = add("identify", help="fit the base parameters to measured static torques (CSV or Parquet, streamed)")
     _robot_args(s)
     s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
-    s.add_argument("data", help="CSV: q1..qN (or joint names, or x,y,z for a robot with a tool frame) and tau1..tauN")
+    s.add_argument("data", help="CSV or Parquet (.parquet): q1..qN (or joint names, or x,y,z for a robot with a tool frame) and tau1..tauN")
     s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the estimates (JSON) for 'gravsym export-c --beta'")
     s.add_argument("--loss", choices=["linear", "huber", "soft_l1", "cauchy"], default="linear", help="least-squares loss (default linear; the others are robust to outliers)")
     s.add_argument("--f-scale", type=_positive_float, help="residual scale of a robust loss, N m (default 1.4826 MAD of the linear fit)")

@@ -564,10 +564,11 @@ def identify_chunks(model: GravityModel, chunks: Callable[[], Iterable[tuple[np.
             source.close()
 
 
-GRAM_CONDITION_MAX = 1e5
-"""Above this condition number (columns scaled to unit norm) the accumulated Gram matrix would
-lose more than ``cond^2 eps ~ 1e-6`` relative accuracy: the fit makes a second pass that builds
-the stacked QR factor of the data instead (exact rank, condition and null space)."""
+GRAM_CONDITION_MAX = 1e4
+"""Above this condition number (columns scaled to unit norm) the normal equations of the
+correction ``beta - b0`` would lose more than ``cond^2 eps ~ 2e-8`` of it (and the Gram matrix's
+small singular values their accuracy): the fit makes a second pass that builds the stacked QR
+factor of the data instead (exact rank, condition and null space)."""
 
 
 def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identification:
