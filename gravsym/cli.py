@@ -216,9 +216,8 @@ def _value(v):
     """A number of a description for JSON: a float when numeric, its text when symbolic, ``None`` if absent."""
     if v is None:
         return None
-    import sympy as sp
-
-    v = sp.sympify(v)
+    if isinstance(v, (int, float)):
+        return float(v)
     return float(v) if v.is_number else str(v)
 
 

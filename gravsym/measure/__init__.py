@@ -4,8 +4,8 @@ Takes a derived model and measured (or simulated) static torques, and gives what
 measures and fits on the real device:
 
 - :mod:`.simulate`: seeded virtual measurements (friction band, sensor noise);
-- :mod:`.identify`: the measurement CSV format, least squares (linear or robust) for the
-  base parameters, standard errors, estimates files;
+- :mod:`.identify`: the measurement format (CSV or Parquet, read in chunks), streamed least
+  squares (linear or robust) for the base parameters, standard errors, estimates files;
 - :mod:`.plan`: which postures to measure (stacked regressor, condition, optimised plans)
   and calibration from a plan's torques;
 - :mod:`.ik`: tool-point kinematics, for data given as ``x, y, z`` positions.
