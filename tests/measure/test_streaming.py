@@ -255,3 +255,19 @@ def test_inverse_kinematics_memory_is_per_chunk(models):
     # the rows x seeds distance array took 24 KB per row (1.4 GB here); now a few chunks of
     # IK_CHUNK rows, whatever the number of rows
     assert peak < 40e6, peak
+
+
+@pytest.mark.parametrize("loss", ["linear", "huber"])
+def test_the_qr_pass_of_the_condition_check_gives_the_same_fit(models, tmp_path, monkeypatch, loss):
+    m = _model(models, "homerehab_numeric")
+    sim = simulate(m, np.random.default_rng(4), outlier_fraction=0.02)
+    path = tmp_path / "d.csv"
+    path.write_text(to_csv(sim, m))
+    gram = identify_file(m, path, loss=loss, chunk_rows=1000)
+    monkeypatch.setattr(ident_mod, "GRAM_CONDITION_MAX", 0.0)  # every data set takes the stacked-QR pass
+    qr = identify_file(m, path, loss=loss, chunk_rows=1000)
+    assert _rel(qr.beta, gram.beta) < 1e-10 and _rel(qr.se, gram.se) < 1e-10 and _rel(qr.rms, gram.rms) < 1e-10
+    assert qr.condition == pytest.approx(gram.condition, rel=1e-10)
+    if loss == "linear":
+        meas = read_measurements(path, m)
+        assert _rel(qr.beta, _reference(m, meas.Q, meas.tau)[0]) < 1e-10
