@@ -565,6 +565,8 @@ def _learn_parsers(add) -> None:
         s.add_argument("--robot", help="the robot (default: the one recorded in the model file)")
         if name == "predict":
             s.add_argument("-o", "--output", metavar="OUT", help="CSV to write (default: standard output)")
+        else:
+            s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
 
     s = add("compare", help="the HomeRehab paper's Tables II and III (and region hold-outs) on a measurement CSV")
     s.add_argument("data", help="CSV: x, y, z (or joints) and tau1..tauN")
@@ -671,6 +673,11 @@ def cmd_evaluate(args) -> int:
 
     lm, meas = _learned(args)
     rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    if args.json:
+        _print_json({"model": lm.name, "data": str(args.data), "rows": len(meas.Q),
+                     "joints": [{"name": n, "rmse": float(a), "r2": float(b)} for n, a, b in zip(lm.joint_names, rmse, r2)],
+                     "overall": {"rmse": float(all_rmse), "r2": float(all_r2)}})
+        return 0
     print(f"model '{lm.name}' on {len(meas.Q)} rows of {args.data}")
     print(f"{'joint':<12} {'RMSE (N m)':>11} {'R2':>9}")
     for n, a, b in zip(lm.joint_names, rmse, r2):

@@ -291,6 +291,11 @@ def test_cli_learn_predict_evaluate(files, tmp_path, capsys):
         text = capsys.readouterr().out
         overall = [ln for ln in text.splitlines() if ln.startswith("overall")][0].split()
         assert float(overall[1]) < (0.2 if name != "linear" else 0.5) and len(text.splitlines()) == 6
+        assert main(["evaluate", str(out), str(data), "--json"]) == 0  # the same content, strict JSON
+        doc = json.loads(capsys.readouterr().out, parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
+        assert doc["rows"] == 600 and f"{doc['overall']['rmse']:.4g}" == overall[1] and f"{doc['overall']['r2']:.4f}" == overall[2]
+        for j, ln in zip(doc["joints"], text.splitlines()[2:5]):
+            assert ln.split() == [j["name"], f"{j['rmse']:.4g}", f"{j['r2']:.4f}"]
         pred = tmp_path / f"{name}{len(extra)}.csv"
         assert main(["predict", str(out), str(data), "-o", str(pred)]) == 0
         lines = pred.read_text().splitlines()
