@@ -82,17 +82,17 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = f"{arg}[{k}]"
+    pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
     by_arg: dict = {}
-    for s, e in r.trig:
+    for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
-    for qi, fs in by_arg.items():
+    for arg, fs in by_arg.items():
         if len(fs) == 2:  # both: one sincos call where the compiler has it
             lines.append(f"    {rtype} {fs['sin']}, {fs['cos']};")
-            lines.append(f"    {P}_SINCOS({names[qi]}, &{fs['sin']}, &{fs['cos']});")
+            lines.append(f"    {P}_SINCOS({pr(arg)}, &{fs['sin']}, &{fs['cos']});")
         else:
             (fn, s), = fs.items()
-            lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({names[qi]});")
-    pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
+            lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({pr(arg)});")
     for s, e in r.assignments:
         lines.append(f"    const {rtype} {s} = {pr(e)};")
     for i, e in enumerate(r.outputs):

@@ -129,8 +129,9 @@ def rational_point(rng: np.random.Generator, model: GravityModel) -> dict:
     """Exact values of the trigonometric symbols and prismatic coordinates at a random point.
 
     Each revolute coordinate gets :math:`\\sin q = 2t/(1+t^2)`, :math:`\\cos q = (1-t^2)/(1+t^2)`
-    for a random rational ``t``. Returns ``{}`` when a joint's sine is of an expression other
-    than ``+-q_i`` (a mimic with a multiplier or offset), which has no rational point.
+    for a random rational ``t`` (of ``q_i / D_i`` when the trigonometric symbols of ``q_i`` are
+    those of ``q_i / D_i``, see :func:`gravsym.derivation.gravity.derive_tree`). Returns ``{}``
+    when a trigonometric symbol is of another expression, which has no rational point.
     """
     values: dict[sp.Symbol, sp.Expr] = {}
     t = {}
@@ -142,9 +143,18 @@ def rational_point(rng: np.random.Generator, model: GravityModel) -> dict:
             values[qi] = r
     for s, e in model.trig:
         arg = e.args[0]
-        if arg not in t:
+        qs = arg.free_symbols
+        # the argument is q_i or q_i / D_i (a coordinate with rational mimics), or a dependent
+        # angle with a pair of its own: in every case any point on its circle
+        if len(qs) == 1 and next(iter(qs)) in t and (arg / next(iter(qs))).is_Rational:
+            key = next(iter(qs))
+        elif qs and qs <= set(t):
+            key = arg
+        else:
             return {}
-        tt = t[arg]
+        if key not in t:
+            t[key] = sp.Rational(int(rng.integers(-97, 98)), int(rng.integers(1, 60)))
+        tt = t[key]
         values[s] = 2 * tt / (1 + tt * tt) if e.func is sp.sin else (1 - tt * tt) / (1 + tt * tt)
     return values
 

@@ -122,23 +122,60 @@ class _Definitions:
         return sp.Matrix([self(e) for e in v])
 
 
+MAX_ANGLE_DENOMINATOR = 4
+"""Largest common denominator of a coordinate's mimic multipliers whose angles are written
+exactly through ``sin(q/D)``, ``cos(q/D)``; a larger one gives the dependent angle a
+trigonometric pair of its own (exact identities still hold; the grouping may be numeric)."""
+
+
 def _trig_symbols(description: RobotDescription, taken: set[str]):
-    """``(sin, cos)`` symbol pairs per revolute tree joint, shared by mimics of ``+-q``."""
+    """``(sin, cos)`` symbol pairs per revolute tree joint, shared by mimics.
+
+    Every revolute coordinate ``q_i`` gets ``s_i = sin(q_i)``, ``c_i = cos(q_i)``. A dependent
+    joint whose angle is a rational linear combination of revolute coordinates plus a constant
+    (a URDF mimic ``theta = a q + b`` with any rational ``a``, a parallelogram) gets its sine and
+    cosine as polynomials in those symbols: with :math:`D_i` the least common denominator of
+    the coefficients of :math:`q_i`, the trigonometric symbols of :math:`q_i` are those of
+    :math:`q_i / D_i` (``s_i_D = sin(q_i/D_i)``), and ``s_i``, ``c_i`` and every mimic's sine and
+    cosine are exact polynomials in them (:func:`sympy.expand_trig`), so that the one circle
+    relation per coordinate stays the only relation (exact proofs, rational points), for
+    :math:`D_i \\le` :data:`MAX_ANGLE_DENOMINATOR`; other dependent angles get a pair of their
+    own. A joint whose angle is a constant (multiplier 0) gets the numbers ``sin(b)``, ``cos(b)``.
+    """
     q = dict(zip(description.joint_names, description.coordinates()))
     thetas = description.joint_coordinates()
     sp_, cp = "s", "c"
-    while any(re.fullmatch(rf"(?:{sp_}|{cp})m?\d+", n) for n in taken):
+    while any(re.fullmatch(rf"(?:{sp_}|{cp})(?:m?\d+|\d+_\d+)", n) for n in taken):
         sp_, cp = "_" + sp_, "_" + cp
+    revolute = [qi for name, qi in q.items() if description.joint(name).kind.is_revolute]
+    denominators = {qi: 1 for qi in revolute}
+    for k, j in enumerate(description.joints):
+        coeffs = _linear_coefficients(thetas[k], set(revolute)) if j.kind.is_revolute else None
+        for qi, a in (coeffs or {}).items():
+            denominators[qi] = int(sp.ilcm(denominators[qi], sp.Rational(a).q))
+    # sin(D x) in sin x, cos x has degree D: beyond a few, the polynomial costs accuracy and size,
+    # and the dependent angle gets a (sin, cos) pair of its own instead
+    denominators = {qi: (D if D <= MAX_ANGLE_DENOMINATOR else 1) for qi, D in denominators.items()}
     defs: list[tuple[sp.Symbol, sp.Expr]] = []
+    expanded: list[tuple[sp.Symbol, sp.Expr]] = []
     per_joint: list[tuple[sp.Expr, sp.Expr] | None] = []
     own: dict[sp.Symbol, tuple[sp.Symbol, sp.Symbol]] = {}
+    base_trig: dict[sp.Symbol, tuple[sp.Symbol, sp.Symbol, int]] = {}  # q_i -> (sin, cos of q_i/D_i, D_i)
     for i, (name, qi) in enumerate(q.items(), start=1):
         if description.joint(name).kind.is_revolute:
             s, c = sp.Symbol(f"{sp_}{i}", real=True), sp.Symbol(f"{cp}{i}", real=True)
             own[qi] = (s, c)
-            defs += [(s, sp.sin(qi)), (c, sp.cos(qi))]
+            D = denominators[qi]
+            if D == 1:
+                defs += [(s, sp.sin(qi)), (c, sp.cos(qi))]
+                base_trig[qi] = (s, c, 1)
+            else:
+                sd, cd = sp.Symbol(f"{sp_}{i}_{D}", real=True), sp.Symbol(f"{cp}{i}_{D}", real=True)
+                defs += [(sd, sp.sin(qi / D)), (cd, sp.cos(qi / D))]
+                base_trig[qi] = (sd, cd, D)
+                ss, cc = _multiple_angle(D, sd, cd)
+                expanded += [(s, ss), (c, cc)]
     extra = 0
-    expanded: list[tuple[sp.Symbol, sp.Expr]] = []
     for k, j in enumerate(description.joints):
         if not j.kind.is_revolute:
             per_joint.append(None)
@@ -149,42 +186,77 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
         elif (-th) in own:
             s, c = own[-th]
             per_joint.append((-s, c))
+        elif not th.free_symbols:  # a mimic with multiplier 0: a constant angle
+            per_joint.append((sp.sin(th), sp.cos(th)))
         else:
             extra += 1
             s, c = sp.Symbol(f"{sp_}m{extra}", real=True), sp.Symbol(f"{cp}m{extra}", real=True)
-            lin = _linear_trig(th, own)
+            lin = _linear_trig(th, base_trig)
             if lin is None and is_closed_form(th):
                 # a closed form (atan2, sqrt): sin and cos of it are algebraic expressions, plain definitions
                 expanded += [(s, sp.sin(th)), (c, sp.cos(th))]
-            elif lin is None:
-                defs += [(s, sp.sin(th)), (c, sp.cos(th))]
-            else:  # an integer combination of revolute coordinates: products of their sin/cos
+            elif lin is None:  # its own pair, of the argument without a leading minus sign
+                sign = -1 if th.could_extract_minus_sign() else 1
+                defs += [(s, sp.sin(sign * th)), (c, sp.cos(sign * th))]
+                per_joint.append((sign * s, c))
+                continue
+            else:  # a rational combination of revolute coordinates: products of their sin/cos
                 expanded += [(s, lin[0]), (c, lin[1])]
             per_joint.append((s, c))
     return defs, expanded, per_joint
 
 
-def _linear_trig(th, own: dict):
-    """``(sin th, cos th)`` in the joints' own sine/cosine symbols when ``th`` is an integer
-    combination of revolute coordinates plus a constant (parallelograms, pantographs); else None."""
+def _multiple_angle(n: int, s, c):
+    """``(sin(n x), cos(n x))`` as polynomials in ``s = sin x``, ``c = cos x`` (exact)."""
+    x = sp.Dummy("x", real=True)
+    out = []
+    for f in (sp.sin, sp.cos):
+        e = sp.expand(sp.expand_trig(f(n * x)))
+        out.append(e.xreplace({sp.sin(x): s, sp.cos(x): c}))
+    return tuple(out)
+
+
+def _linear_coefficients(th, revolute: set):
+    """``{q_i: a_i}`` when ``th`` is ``sum a_i q_i + b`` with rational ``a_i`` over revolute
+    coordinates and a constant ``b``; else None."""
     if is_closed_form(th):
         return None  # atan2, sqrt, ...: a nonlinear closure
     th = sp.expand(th)
     qs = th.free_symbols
-    if not qs or not qs <= set(own):
+    if not qs or not qs <= revolute:
         return None
     poly = sp.Poly(th, *sorted(qs, key=lambda x: x.name))
-    if poly.total_degree() > 1 or any(not poly.coeff_monomial(qi).is_Integer for qi in qs):
+    if poly.total_degree() > 1:
         return None
+    coeffs = {qi: poly.coeff_monomial(qi) for qi in qs}
+    if not all(a.is_Rational for a in coeffs.values()):
+        return None
+    return coeffs
+
+
+def _linear_trig(th, base_trig: dict):
+    """``(sin th, cos th)`` as polynomials in the coordinates' trigonometric symbols when ``th``
+    is a rational combination of revolute coordinates plus a constant (mimics, parallelograms,
+    pantographs); else None. ``base_trig`` maps ``q_i`` to the symbols of ``sin(q_i/D_i)``,
+    ``cos(q_i/D_i)`` and ``D_i``, the common denominator of ``q_i``'s coefficients."""
+    coeffs = _linear_coefficients(th, set(base_trig))
+    if coeffs is None:
+        return None
+    if any(not (a * base_trig[qi][2]).is_Integer for qi, a in coeffs.items()):
+        return None  # a denominator above MAX_ANGLE_DENOMINATOR: the angle has a pair of its own
+    const = sp.expand(th) - sum(a * qi for qi, a in coeffs.items())
+    u = {qi: sp.Dummy(f"u_{qi}", real=True) for qi in coeffs}
+    arg = sum(sp.Integer(a * base_trig[qi][2]) * u[qi] for qi, a in coeffs.items()) + const
     trig = {}
-    for qi, (s, c) in own.items():
-        trig[sp.sin(qi)] = s
-        trig[sp.cos(qi)] = c
+    for qi, (s, c, _) in base_trig.items():
+        if qi in u:
+            trig[sp.sin(u[qi])] = s
+            trig[sp.cos(u[qi])] = c
     out = []
     for f in (sp.sin, sp.cos):
-        e = sp.expand(sp.expand_trig(f(th)))
+        e = sp.expand(sp.expand_trig(f(arg)))
         e = e.xreplace(trig)
-        if e.atoms(sp.sin, sp.cos) - {a for a in e.atoms(sp.sin, sp.cos) if not a.free_symbols}:
+        if any(a.free_symbols for a in e.atoms(sp.sin, sp.cos)):
             return None
         out.append(e)
     return tuple(out)

@@ -183,6 +183,25 @@ def _identity(model, name, exprs, method, seed) -> Check:
     return Check(name, bad == 0, detail=f"exact at 3 random rational points: {trivial}{len(exprs)} evaluated, {bad} nonzero")
 
 
+def _in_model_trig(model: GravityModel, e):
+    """``e`` in the model's trigonometric symbols: a dependent angle with a pair of its own
+    first, then sines and cosines of combined coordinates expanded in those of ``q_i / D_i``
+    (``D_i = 1`` unless the coordinate has rational mimics), as the model's definitions have them."""
+    own = {f: s for s, f in model.trig}
+    e = sp.sympify(e).xreplace(own)
+    scale = {}
+    for _, f in model.trig:
+        arg = f.args[0]
+        if len(arg.free_symbols) == 1:
+            qi = next(iter(arg.free_symbols))
+            ratio = qi / arg
+            if ratio.is_Integer and ratio > 1:
+                scale[qi] = ratio
+    v = {qi: sp.Dummy(f"v_{qi}", real=True) for qi in scale}
+    e = sp.expand_trig(e.xreplace({qi: scale[qi] * v[qi] for qi in scale}))
+    return e.xreplace({v[qi]: qi / scale[qi] for qi in scale}).xreplace(own)
+
+
 def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0) -> list[Check]:
     """The exact identities ``Y pi == tau``, ``tau == dV/dq`` and ``Y_b beta == tau``."""
     Y, tau = sp.Matrix(model.Y), sp.Matrix(model.tau)
@@ -192,7 +211,7 @@ def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0)
     if any(j.dependent for j in model.description.joints):
         # sin/cos of combined coordinates (closed chains, mimics) in those of each coordinate,
         # as the model's own definitions have them
-        tau_pe = tau_pe.applyfunc(lambda e: sp.expand_trig(e))
+        tau_pe = tau_pe.applyfunc(lambda e: _in_model_trig(model, e))
     out.append(_identity(model, "tau_g == dV/dq (potential energy)", list(tau_pe - tau), method, seed))
     if model.base is not None and model.base.exact:
         K = sp.Matrix(model.base.K)
