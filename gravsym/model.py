@@ -47,6 +47,19 @@ UNITS = "SI: q in rad (revolute) or m (prismatic); tau in N m or N; masses kg; f
 """The sign convention and units every generated file and summary states."""
 
 
+def negative_principal_moment(inertia_com) -> float | None:
+    """The most negative principal moment of ``(ixx, ixy, ixz, iyy, iyz, izz)`` (kg m^2) when
+    the inertia is not positive semi-definite (beyond 1e-12 relative to the largest), else
+    ``None``; ``None`` also when an entry is symbolic. One check for tables and URDF."""
+    import numpy as np
+
+    if not all(sp.sympify(x).is_number for x in inertia_com):
+        return None
+    ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in inertia_com)
+    eig = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    return float(eig[0]) if eig[0] < -1e-12 * max(1.0, abs(eig[-1])) else None
+
+
 class JointKind(enum.Enum):
     """Kinds of moving joint. Fixed joints are merged away by the loaders."""
 

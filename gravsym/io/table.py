@@ -62,11 +62,10 @@ import re
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError
-from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure, RobotDescription, hash_source
+from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure, RobotDescription, hash_source, negative_principal_moment
 from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
 
 __all__ = ["load_table"]
@@ -369,11 +368,9 @@ class _Builder:
             self.fail(f"{what}: negative mass {mass}")
         com = self._vector(v.get("com", [0, 0, 0]), 3, f"{what}: com")
         inertia = self._vector(v.get("inertia", [0] * 6), 6, f"{what}: inertia")
-        if all(x.is_number for x in inertia):
-            ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in inertia)
-            eig = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
-            if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-                self.fail(f"{what}: inertia is not positive semi-definite (principal moment {eig[0]:.6g})")
+        neg = negative_principal_moment(inertia)
+        if neg is not None:
+            self.fail(f"{what}: inertia is not positive semi-definite (principal moment {neg:.6g})")
         return Inertial.from_com(mass, com, inertia)
 
     def _vector(self, v, n: int, what: str) -> list[sp.Expr]:

@@ -12,17 +12,38 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 
 import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError, UnsupportedError
-from ..model import Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source, topological_order
+from ..model import (Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source, negative_principal_moment,
+                     topological_order)
 from .exact import exact_angle, exact_number, homogeneous, rpy_matrix, unit_axis
 
 log = logging.getLogger(__name__)
 
 _MOVING = {"revolute": JointKind.REVOLUTE, "continuous": JointKind.CONTINUOUS, "prismatic": JointKind.PRISMATIC}
+
+MAX_MAGNITUDE = 1e6
+"""Largest magnitude of a number gravsym uses from a URDF (lengths m, angles rad, masses kg,
+inertias kg m^2, mimic multipliers and offsets): beyond it a value is a typo or a stand-in for
+infinity (``1e308``), and is refused naming the element. A joint limit beyond it (``-1e16``
+for "unlimited", as some files write) is read as no limit on that side."""
+
+MIN_AXIS_NORM = 1e-6
+"""A joint axis shorter than this is refused: gravsym normalises an axis, Pinocchio takes a
+near-zero one as written, and no direction can be read from it."""
+
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+# numeric attributes: (element, attribute) -> number of values; those gravsym uses are bounded
+_USED = {("origin", "xyz"): 3, ("origin", "rpy"): 3, ("axis", "xyz"): 3, ("mass", "value"): 1,
+         **{("inertia", k): 1 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+         ("mimic", "multiplier"): 1, ("mimic", "offset"): 1}
+_OTHER = {("limit", "lower"): 1, ("limit", "upper"): 1, ("limit", "effort"): 1, ("limit", "velocity"): 1, ("dynamics", "damping"): 1, ("dynamics", "friction"): 1,
+          ("calibration", "rising"): 1, ("calibration", "falling"): 1,
+          **{("safety_controller", k): 1 for k in ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")}}
 
 
 def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gravity=None) -> RobotDescription:
@@ -56,9 +77,20 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         raise DescriptionError(where, "no such file")
     data = open(path, "rb").read()
     try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DescriptionError(where, f"not UTF-8 (byte {exc.start}): save the URDF as UTF-8, the encoding URDF parsers read") from None
+    try:
         root = etree.fromstring(data, parser=etree.XMLParser(remove_blank_text=True, resolve_entities=False))
     except etree.XMLSyntaxError as exc:
         raise DescriptionError(where, f"malformed XML: {exc}") from None
+    encoding = (root.getroottree().docinfo.encoding or "UTF-8").upper()
+    if encoding not in {"UTF-8", "UTF8", "ASCII", "US-ASCII"}:
+        raise DescriptionError(where, f"declares encoding {encoding}: save the URDF as UTF-8, the encoding URDF parsers read")
+    if str(where).endswith(".xacro") or any(  # xacro elements or ${...} / $(...) substitutions left
+            isinstance(e.tag, str) and (e.tag.startswith("{") and "xacro" in e.tag.split("}")[0]
+                                        or any("${" in v or "$(" in v for v in e.attrib.values())) for e in root.iter()):
+        raise DescriptionError(where, "a xacro file: expand it with xacro first (xacro robot.urdf.xacro > robot.urdf)")
     if root.tag != "robot":
         raise DescriptionError(where, f"root element is <{root.tag}>, expected <robot>")
     etree.strip_tags(root, etree.Comment)
@@ -85,13 +117,13 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     children_of = {}
     for j in robot.joints:
         if j.parent not in links:
-            raise DescriptionError(where, f"joint '{j.name}': parent link '{j.parent}' does not exist")
+            raise DescriptionError(where, f"joint {j.name!r}: parent link {j.parent!r} does not exist")
         if j.child not in links:
-            raise DescriptionError(where, f"joint '{j.name}': child link '{j.child}' does not exist")
+            raise DescriptionError(where, f"joint {j.name!r}: child link {j.child!r} does not exist")
         if j.child in children_of:
             raise DescriptionError(
                 where,
-                f"joint '{j.name}': link '{j.child}' already has parent joint '{children_of[j.child].name}' "
+                f"joint {j.name!r}: link {j.child!r} already has parent joint {children_of[j.child].name!r} "
                 "(a kinematic loop; URDF describes trees only, give closed chains as an MDH table)",
             )
         children_of[j.child] = j
@@ -103,7 +135,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     # Exact origin of every joint, and the kind.
     origins, kinds = {}, {}
     for j in robot.joints:
-        elem = f"joint '{j.name}'"
+        elem = f"joint {j.name!r}"
         if j.type == "fixed" or j.type in _MOVING:
             kinds[j.name] = j.type
         elif j.type == "floating":
@@ -117,20 +149,22 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
                 raise UnsupportedError(where, f"{elem}: floating joint below the root link")
             kinds[j.name] = "fixed"
         else:
-            raise UnsupportedError(where, f"{elem}: joint type '{j.type}' is not supported (revolute, continuous, prismatic, fixed)")
+            raise UnsupportedError(where, f"{elem}: joint type {j.type!r} is not supported (revolute, continuous, prismatic, fixed)")
         origins[j.name] = _origin(raw_joint_origin.get(j.name), where, elem)
 
     # Walk from the root, merging fixed joints: owner body and T_owner_link for every link.
     order = topological_order([_Edge(j) for j in robot.joints], root_link, where)
     owner = {root_link: (root_link, sp.eye(4))}
-    inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where)}
+    inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where, check_psd=False)}
     lumped_from_inertial = {root_link: links[root_link].inertial is not None}
     joints: list[Joint] = []
     for edge in order:
         j = edge.joint
         parent_owner, t_owner_parent = owner[j.parent]
         t = sp.Matrix(t_owner_parent * origins[j.name])
-        li = _link_inertial(links[j.child], raw_inertial_origin, where)
+        # the root body does not move: links welded to it enter no output, their inertia is not checked
+        li = _link_inertial(links[j.child], raw_inertial_origin, where,
+                            check_psd=not (kinds[j.name] == "fixed" and parent_owner == root_link))
         if kinds[j.name] == "fixed":
             owner[j.child] = (parent_owner, t)
             inertials[parent_owner] = inertials[parent_owner] + li.transformed(t)
@@ -144,7 +178,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     names = {j.name for j in joints}
     for j in joints:
         if j.mimic is not None and j.mimic.joint not in names:
-            raise DescriptionError(where, f"joint '{j.name}': mimics '{j.mimic.joint}', which is not a moving joint")
+            raise DescriptionError(where, f"joint {j.name!r}: mimics {j.mimic.joint!r}, which is not a moving joint")
     # A moved link with no <inertial> anywhere on it is accepted as a massless intermediate
     # ("virtual") link when other joints hang on it (a spherical joint written as three
     # revolute ones); on a leaf, nothing would be carried: that is a forgotten inertial.
@@ -153,7 +187,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         if not lumped_from_inertial[j.child] and j.child not in has_children and not allow_massless:
             raise DescriptionError(
                 where,
-                f"link '{j.child}' (moved by joint '{j.name}') has no <inertial>, nor has any link fixed to it; "
+                f"link {j.child!r} (moved by joint {j.name!r}) has no <inertial>, nor has any link fixed to it; "
                 "give one (a zero mass is allowed) or pass --allow-massless",
             )
     if not joints:
@@ -182,24 +216,71 @@ class _Edge:
 
 
 def _check_elements(root, where: str) -> None:
-    """Catch what yourdfpy would accept silently or crash on without naming the element."""
+    """Catch what yourdfpy would accept silently (a duplicate name drops an element), crash on,
+    or read differently from Pinocchio (non-ASCII digits, a revolute joint without limits),
+    naming the element."""
+    for tag in ("joint", "link"):
+        seen = {}
+        for e in root.findall(tag):
+            name = e.get("name")
+            if name is None:
+                raise DescriptionError(where, f"<{tag}> on line {e.sourceline} has no name")
+            if not name.strip():
+                raise DescriptionError(where, f"<{tag}> on line {e.sourceline} has an empty name")
+            if name in seen:
+                raise DescriptionError(where, f"two {tag}s named {name!r} (lines {seen[name]} and {e.sourceline}): names must be unique")
+            seen[name] = e.sourceline
     for j in root.findall("joint"):
         name = j.get("name")
-        if name is None:
-            raise DescriptionError(where, f"<joint> on line {j.sourceline} has no name")
         if j.get("type") is None:
-            raise DescriptionError(where, f"joint '{name}': missing type")
+            raise DescriptionError(where, f"joint {name!r}: missing type")
         for tag in ("parent", "child"):
             e = j.find(tag)
             if e is None or e.get("link") is None:
-                raise DescriptionError(where, f"joint '{name}': missing <{tag} link=...>")
+                raise DescriptionError(where, f"joint {name!r}: missing <{tag} link=...>")
+        _check_numbers(j, where, f"joint {name!r}")
+        if j.get("type") in ("revolute", "prismatic"):
+            lim = j.find("limit")
+            missing = [a for a in ("effort", "velocity") if lim is None or lim.get(a) is None]
+            if lim is None:
+                raise DescriptionError(where, f"joint {name!r}: a {j.get('type')} joint needs <limit lower upper effort velocity> "
+                                              "(URDF requires it; a revolute joint without limits is type continuous)")
+            if missing:
+                raise DescriptionError(where, f"joint {name!r}: <limit> without {' and '.join(missing)} (URDF requires them)")
     for lk in root.findall("link"):
-        if lk.get("name") is None:
-            raise DescriptionError(where, f"<link> on line {lk.sourceline} has no name")
         inertial = lk.find("inertial")
         if inertial is not None:
             if inertial.find("mass") is None or inertial.find("mass").get("value") is None:
-                raise DescriptionError(where, f"link '{lk.get('name')}': <inertial> without <mass value=...>")
+                raise DescriptionError(where, f"link {lk.get('name')!r}: <inertial> without <mass value=...>")
+            _check_numbers(inertial, where, f"link {lk.get('name')!r} inertial")
+
+
+def _check_numbers(elem, where: str, what: str) -> None:
+    """Every numeric attribute of ``elem``'s children: ASCII decimal numbers (Python's ``float``
+    takes other scripts' digits and ``nan``; URDF parsers do not), the right count, finite, and
+    those gravsym uses within :data:`MAX_MAGNITUDE`."""
+    for child in elem:
+        if not isinstance(child.tag, str):
+            continue
+        for attr, text in child.attrib.items():
+            key = (child.tag, attr)
+            count = _USED.get(key) or _OTHER.get(key)
+            if count is None:
+                continue
+            parts = text.split()
+            label = f"{what} <{child.tag} {attr}>"
+            if len(parts) != count:
+                raise DescriptionError(where, f"{label}: expected {count} number{'s' if count > 1 else ''}, got {text!r}")
+            for p in parts:
+                if not _NUMBER.fullmatch(p):
+                    raise DescriptionError(where, f"{label}: {p!r} is not a decimal number")
+                v = float(p)
+                if not math.isfinite(v):
+                    raise DescriptionError(where, f"{label}: non-finite number {p!r}")
+                if key in (("limit", "effort"), ("limit", "velocity")) and v < 0:
+                    raise DescriptionError(where, f"{label}: negative {attr} {p}")
+                if key in _USED and abs(v) > MAX_MAGNITUDE:
+                    raise DescriptionError(where, f"{label}: {p} is beyond the bound {MAX_MAGNITUDE:g} on values gravsym reads")
 
 
 def _origin(elem, where: str, what: str) -> sp.Matrix:
@@ -225,11 +306,11 @@ def _triple(text: str, where: str, what: str, *, angle: bool):
     return out
 
 
-def _link_inertial(link, raw_origin, where: str) -> Inertial:
+def _link_inertial(link, raw_origin, where: str, *, check_psd: bool = True) -> Inertial:
     inertial = link.inertial
     if inertial is None:
         return Inertial.zero()
-    what = f"link '{link.name}' inertial"
+    what = f"link {link.name!r} inertial"
     m = exact_number(inertial.mass if inertial.mass is not None else 0.0, where, f"{what} mass")
     if m < 0:
         raise DescriptionError(where, f"{what}: negative mass {inertial.mass}")
@@ -242,18 +323,25 @@ def _link_inertial(link, raw_origin, where: str) -> Inertial:
         if not math.isfinite(float(v)):
             raise DescriptionError(where, f"{what}: non-finite {lab} {v}")
         exact.append(exact_number(float(v), where, f"{what} {lab}"))
+    neg = negative_principal_moment(exact) if check_psd else None
+    if neg is not None:
+        raise DescriptionError(where, f"{what}: inertia is not positive semi-definite (principal moment {neg:.6g})")
     return Inertial.from_com(m, origin[:3, 3], exact, rotation=origin[:3, :3])
 
 
 def _joint(j, kind: str, parent: str, origin: sp.Matrix, where: str) -> Joint:
-    what = f"joint '{j.name}'"
-    axis = unit_axis([float(a) for a in (j.axis if j.axis is not None else (1.0, 0.0, 0.0))], where, f"{what} axis")
+    what = f"joint {j.name!r}"
+    raw_axis = [float(a) for a in (j.axis if j.axis is not None else (1.0, 0.0, 0.0))]
+    if math.hypot(*raw_axis) < MIN_AXIS_NORM:
+        raise DescriptionError(where, f"{what}: axis {' '.join(repr(a) for a in raw_axis)} is (nearly) zero, "
+                                      f"length below {MIN_AXIS_NORM:g}: give a unit vector")
+    axis = unit_axis(raw_axis, where, f"{what} axis")
     lower = upper = None
     jk = _MOVING[kind]
     if j.limit is not None and jk is not JointKind.CONTINUOUS:
-        if j.limit.lower is not None:
+        if j.limit.lower is not None and abs(float(j.limit.lower)) <= MAX_MAGNITUDE:
             lower = exact_number(float(j.limit.lower), where, f"{what} limit lower")
-        if j.limit.upper is not None:
+        if j.limit.upper is not None and abs(float(j.limit.upper)) <= MAX_MAGNITUDE:
             upper = exact_number(float(j.limit.upper), where, f"{what} limit upper")
         if lower is not None and upper is not None and lower > upper:
             raise DescriptionError(where, f"{what}: limit lower {j.limit.lower} > upper {j.limit.upper}")

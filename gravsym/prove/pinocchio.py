@@ -64,7 +64,13 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
     desc = substitute(description, values) if values else description
     src = description.source
     if from_source and src.endswith(".urdf") and not description.geometry_symbols():
-        pm = pin.buildModelFromUrdf(src)
+        try:
+            pm = pin.buildModelFromUrdf(src)
+        except (ValueError, RuntimeError) as exc:  # gravsym read it: a disagreement to report, not a crash
+            from ..errors import VerificationError
+
+            first = (str(exc).strip().splitlines() or ["?"])[0]
+            raise VerificationError(src, f"Pinocchio cannot read this URDF, which gravsym read ({first})") from None
     else:
         from ..io import write_urdf
 

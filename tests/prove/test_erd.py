@@ -20,6 +20,8 @@ REFUSED = {
     "ur_description/urdf/ur3.urdf": "no <link> elements",
     # the file's mimic tags name joints that do not exist ('index_q1' for 'Left_index_q1')
     "alex_description/urdf/alex_psyonic_hands.urdf": "mimics 'index_q1', which is not a moving joint",
+    # a moving link whose inertia has a negative principal moment (-0.0027 kg m^2)
+    "romeo_description/urdf/romeo_laas_small.urdf": "link 'LHipPitch_link' inertial: inertia is not positive semi-definite",
 }
 
 
