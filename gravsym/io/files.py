@@ -13,6 +13,14 @@ from ..errors import OutputError
 __all__ = ["write", "write_file"]
 
 
+def _file_mode() -> int:
+    """The mode ``open()`` would give a new file: ``0o666`` less the process umask (``mkstemp``
+    makes ``0o600``, which would hide generated code from the rest of a team)."""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def write_file(path, content: str | bytes) -> Path:
     """Write one file atomically (:func:`write` into its folder); returns its path."""
     p = Path(path)
@@ -22,7 +30,8 @@ def write_file(path, content: str | bytes) -> Path:
 def write(directory, files: dict[str, str | bytes]) -> list[Path]:
     """Write ``files`` into ``directory`` atomically: every file goes to a temporary file first,
     then all are renamed into place; on any error the temporaries are removed and nothing
-    is left half-written.
+    is left half-written. The files get the mode a plain ``open()`` would give them
+    (``0o666`` less the umask).
 
     Raises
     ------
@@ -37,12 +46,14 @@ def write(directory, files: dict[str, str | bytes]) -> list[Path]:
     if not os.access(d, os.W_OK):
         raise OutputError(str(d), "output folder is not writable")
     temps: list[tuple[str, Path]] = []
+    mode = _file_mode()
     try:
         for name in sorted(files):
             if "/" in name or "\\" in name or name.startswith("."):
                 raise OutputError(str(d), f"refusing to write file name {name!r}")
             fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{name}.", suffix=".tmp")
             temps.append((tmp, d / name))
+            os.fchmod(fd, mode)
             content = files[name]
             if isinstance(content, bytes):
                 with os.fdopen(fd, "wb") as fh:

@@ -31,15 +31,15 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tempfile
 
 import numpy as np
 import sympy as sp
 import yourdfpy
 from lxml import etree
 
-from ..errors import DescriptionError, OutputError, UnsupportedError
+from ..errors import DescriptionError, UnsupportedError
 from ..model import JointKind, RobotDescription
+from .files import write_file
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def write_urdf(description: RobotDescription, path=None) -> str:
     tree = _Writer(robot=robot, build_scene_graph=False, load_meshes=False).write_xml()
     text = etree.tostring(tree, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode("utf-8")
     if path is not None:
-        _write_atomic(os.fspath(path), text)
+        write_file(os.fspath(path), text)
     return text
 
 
@@ -191,22 +191,3 @@ def _joint(j):
         limit=limit,
         mimic=mimic,
     )
-
-
-def _write_atomic(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".gravsym-", suffix=".urdf.tmp", dir=folder)
-    except OSError as exc:
-        raise OutputError(path, f"cannot write ({exc.strerror or type(exc).__name__})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a URDF is meant to be shared
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise OutputError(path, f"cannot write ({exc.strerror or type(exc).__name__})") from None
