@@ -82,9 +82,36 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
         for body, j in zip(desc.moving_bodies, desc.joints):
             jid = pm.getJointId(j.name)
             params = np.array([float(v) for v in body.inertial.params()], dtype=float)
-            pm.inertias[jid] = pin.Inertia.FromDynamicParameters(params)
+            pm.inertias[jid] = pinocchio_inertia(params)
     pm.gravity.linear = np.array([float(v) for v in desc.gravity], dtype=float)
     return pm
+
+
+def pinocchio_inertia(params: np.ndarray):
+    """``pin.Inertia`` of ten parameters in :data:`gravsym.model.PARAMETER_KINDS` order (body
+    frame: mass kg, first moment kg m, inertia about the origin kg m^2).
+
+    Built from mass, centre of mass and the inertia about it, as Pinocchio's constructor takes
+    them; ``Inertia.FromDynamicParameters`` divides by the mass and gives ``nan`` for a massless
+    body (allowed: every massless table row), which would fail every comparison of a correct
+    model. A massless body has no centre of mass: its first moment must be zero, and its inertia
+    about the origin is its rotational inertia.
+
+    Notes
+    -----
+    .. math:: c = mc / m, \\qquad I_c = I_O - m (c^T c\\, E - c c^T)
+    """
+    import pinocchio as pin
+
+    m, mc = float(params[0]), np.asarray(params[1:4], dtype=float)
+    ixx, ixy, iyy, ixz, iyz, izz = (float(v) for v in params[4:10])
+    io = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if m == 0.0:
+        if np.any(mc != 0.0):
+            raise ValueError("a massless body with a non-zero first moment has no centre of mass")
+        return pin.Inertia(0.0, np.zeros(3), io)
+    c = mc / m
+    return pin.Inertia(m, c, io - m * (float(c @ c) * np.eye(3) - np.outer(c, c)))
 
 
 def _pin_configuration(pm, description, theta_tree: np.ndarray):
@@ -204,4 +231,4 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
     return out
 
 
-__all__ = ["compare_pinocchio", "pinocchio_at", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]
+__all__ = ["compare_pinocchio", "pinocchio_at", "pinocchio_inertia", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]
