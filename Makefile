@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.gravsym-installed
 
-.PHONY: run test bench golden clean
+.PHONY: run test test-long bench golden clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,11 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q -n auto
+
+# The long property runs: thousands of random robots against Pinocchio (C and NumPy), 20 times
+# the hostile-name and mutated-URDF examples (GRAVSYM_LONG=1; unseeded, so each run explores).
+test-long: $(STAMP)
+	GRAVSYM_LONG=1 $(PY) -m pytest -q -n auto tests/prove/test_random_robots.py tests/io/test_urdf_hostile.py tests/codegen/test_hostile_names.py
 
 # Regenerate generated/ (the golden files the tests compare byte for byte).
 GOLDEN := $(sort $(basename $(notdir $(wildcard robots/*.urdf robots/*.toml)))) panda ur5

@@ -13,6 +13,8 @@ import subprocess
 from dataclasses import replace
 
 import numpy as np
+import os
+
 import pytest
 import sympy as sp
 from hypothesis import HealthCheck, example, given, settings
@@ -21,7 +23,7 @@ from hypothesis import strategies as st
 import gravsym
 from gravsym.codegen.c import ConstantError, c_header
 from gravsym.codegen.numpy import numpy_module
-from gravsym.model import Body, Joint
+from gravsym.model import Body
 
 GCC, GXX = shutil.which("gcc"), shutil.which("g++")
 HOSTILE = ["??/", "??=", "a??/\nb", "/*", "*/", "x */ int y; /*", "line\nbreak", "\u202eevil\u202c", "\u2066iso\u2069",
@@ -32,6 +34,8 @@ _chars = st.characters(blacklist_characters="\x00", blacklist_categories=["Cs"])
 name_text = st.one_of(st.sampled_from(HOSTILE), st.text(_chars, min_size=1, max_size=12),
                       st.text(st.characters(categories=["Cc", "Cf", "Zl", "Zp", "Po", "Sm"], blacklist_characters="\x00"),
                               min_size=1, max_size=6))
+
+LONG = os.environ.get("GRAVSYM_LONG") == "1"  # make test-long: 20 times the examples
 
 
 def _renamed(desc, robot: str, joints: list[str], bodies: list[str]):
@@ -72,7 +76,7 @@ def _compile(tmp, header: str, prefix: str, n: int):
 
 
 @pytest.mark.skipif(GCC is None or GXX is None, reason="needs gcc and g++")
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=8 * (20 if LONG else 1), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(robot=name_text, names=st.lists(name_text, min_size=7, max_size=7, unique=True))
 @example(robot="".join(HOSTILE), names=HOSTILE[0:7])
 @example(robot="??/", names=HOSTILE[7:14])

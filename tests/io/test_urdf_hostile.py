@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import re
 
+import os
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -21,6 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 ELBOW3 = (ROOT / "robots" / "elbow3.urdf").read_text()
 _FIRST_AXIS = '<axis xyz="0 0 1"/>'
 assert _FIRST_AXIS in ELBOW3
+
+LONG = os.environ.get("GRAVSYM_LONG") == "1"  # make test-long: 20 times the examples
 
 
 def _mutations():
@@ -123,7 +127,7 @@ def _pinocchio_loads(path) -> bool:
     return True
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=100 * (20 if LONG else 1), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(spot=st.sampled_from(range(len(_SPOTS))), value=number_text, repeat=st.sampled_from([1, 3]))
 def test_mutated_numbers_refused_cleanly_or_read_as_pinocchio_reads(tmp_path_factory, spot, value, repeat):
     m = _SPOTS[spot]
@@ -140,7 +144,7 @@ def test_mutated_numbers_refused_cleanly_or_read_as_pinocchio_reads(tmp_path_fac
     assert _pinocchio_loads(path), f"gravsym read {m.group(1)}={text!r}, Pinocchio does not"
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25 * (20 if LONG else 1), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_mutated_names_never_drop_an_element(tmp_path_factory, data):
     """Renaming a joint or link to another's name (or to blank) is refused; a joint never vanishes."""
