@@ -148,14 +148,21 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
     while any(re.fullmatch(rf"(?:{sp_}|{cp})(?:m?\d+|\d+_\d+)", n) for n in taken):
         sp_, cp = "_" + sp_, "_" + cp
     revolute = [qi for name, qi in q.items() if description.joint(name).kind.is_revolute]
-    denominators = {qi: 1 for qi in revolute}
+    # sin(D x) in sin x, cos x has degree D: beyond a few, the polynomial costs accuracy and size,
+    # so D collects the denominators (smallest first) while it stays within MAX_ANGLE_DENOMINATOR;
+    # an angle whose coefficient it does not clear gets a (sin, cos) pair of its own
+    dens: dict[sp.Symbol, set[int]] = {qi: set() for qi in revolute}
     for k, j in enumerate(description.joints):
         coeffs = _linear_coefficients(thetas[k], set(revolute)) if j.kind.is_revolute else None
         for qi, a in (coeffs or {}).items():
-            denominators[qi] = int(sp.ilcm(denominators[qi], sp.Rational(a).q))
-    # sin(D x) in sin x, cos x has degree D: beyond a few, the polynomial costs accuracy and size,
-    # and the dependent angle gets a (sin, cos) pair of its own instead
-    denominators = {qi: (D if D <= MAX_ANGLE_DENOMINATOR else 1) for qi, D in denominators.items()}
+            dens[qi].add(int(sp.Rational(a).q))
+    denominators = {}
+    for qi, ds in dens.items():
+        D = 1
+        for d in sorted(ds):
+            if int(sp.ilcm(D, d)) <= MAX_ANGLE_DENOMINATOR:
+                D = int(sp.ilcm(D, d))
+        denominators[qi] = D
     defs: list[tuple[sp.Symbol, sp.Expr]] = []
     expanded: list[tuple[sp.Symbol, sp.Expr]] = []
     per_joint: list[tuple[sp.Expr, sp.Expr] | None] = []
@@ -176,12 +183,15 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
                 ss, cc = _multiple_angle(D, sd, cd)
                 expanded += [(s, ss), (c, cc)]
     extra = 0
+    shared: dict[sp.Expr, tuple[sp.Expr, sp.Expr]] = {}  # one pair per distinct dependent angle
     for k, j in enumerate(description.joints):
         if not j.kind.is_revolute:
             per_joint.append(None)
             continue
         th = thetas[k]
-        if th in own:
+        if th in shared:
+            per_joint.append(shared[th])
+        elif th in own:
             per_joint.append(own[th])
         elif (-th) in own:
             s, c = own[-th]
@@ -198,10 +208,12 @@ def _trig_symbols(description: RobotDescription, taken: set[str]):
             elif lin is None:  # its own pair, of the argument without a leading minus sign
                 sign = -1 if th.could_extract_minus_sign() else 1
                 defs += [(s, sp.sin(sign * th)), (c, sp.cos(sign * th))]
-                per_joint.append((sign * s, c))
+                shared[th] = (sign * s, c)
+                per_joint.append(shared[th])
                 continue
             else:  # a rational combination of revolute coordinates: products of their sin/cos
                 expanded += [(s, lin[0]), (c, lin[1])]
+            shared[th] = (s, c)
             per_joint.append((s, c))
     return defs, expanded, per_joint
 

@@ -77,3 +77,27 @@ def test_mimic_of_a_prismatic_joint(tmp_path):
     out = tmp_path / "gen"
     write(out, {**c_header(model), **numpy_module(model)})
     assert all(c.passed for c in check_generated(model, out, samples=100))
+
+
+def test_mimics_sharing_an_angle_and_mixed_denominators(tmp_path):
+    """Two joints mimicking q with the same multiplier and offset share one sine/cosine pair
+    (the C printer once declared only one of two identical pairs); multipliers 1.5 and 0.3 on
+    the same coordinate: the half-angle takes 1.5, 0.3 gets a pair of its own."""
+    text = URDF.format(kind="revolute", m="1.5", o="-0.2").replace("</robot>", (
+        ' <link name="d"><inertial><origin xyz="0.1 0 0.1"/><mass value="0.4"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>\n'
+        ' <link name="e"><inertial><origin xyz="0 0.1 0"/><mass value="0.3"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>\n'
+        ' <joint name="jd" type="revolute"><parent link="c"/><child link="d"/><origin xyz="0.2 0 0"/><axis xyz="1 0 0"/>'
+        '<limit lower="-3" upper="3" effort="1" velocity="1"/><mimic joint="j2" multiplier="1.5" offset="-0.2"/></joint>\n'
+        ' <joint name="je" type="revolute"><parent link="d"/><child link="e"/><origin xyz="0.2 0 0"/><axis xyz="0 1 0"/>'
+        '<limit lower="-3" upper="3" effort="1" velocity="1"/><mimic joint="j2" multiplier="0.3" offset="0.1"/></joint>\n</robot>'))
+    path = tmp_path / "mimic_arm.urdf"
+    path.write_text(text)
+    model = gravsym.derive(gravsym.load(str(path)))
+    args = sorted(str(e.args[0]) for _, e in model.trig)
+    assert args == sorted(["q1", "q1", "q2/2", "q2/2", "3*q2/10 + 1/10", "3*q2/10 + 1/10"])
+    report = verify(model, samples=100, identities="points")
+    assert report.passed, report.table()
+    out = tmp_path / "gen"
+    write(out, {**c_header(model), **numpy_module(model)})
+    checks = check_generated(model, out, samples=100)
+    assert checks and all(c.passed for c in checks), "\n".join(map(str, checks))

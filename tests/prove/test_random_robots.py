@@ -125,12 +125,29 @@ def _rel(ours, ref) -> float:
     return float((np.abs(ours - ref).max(axis=-1) / scale).max())
 
 
+def _settings(test):
+    return settings(max_examples=BATCHES // 2, deadline=None, derandomize=not LONG, database=None, phases=[Phase.generate],
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture, HealthCheck.data_too_large])(test)
+
+
+# two tests (different derandomized examples) so that pytest-xdist runs them on two cores; no
+# shrinking (Phase.generate only): each step would rebuild 8 robots, and the failing URDF is printed
 @pytest.mark.skipif(GCC is None, reason="needs gcc")
-@settings(max_examples=BATCHES, deadline=None, derandomize=not LONG, database=None, phases=[Phase.generate],
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture, HealthCheck.data_too_large])
+@_settings
 @given(batch=st.lists(robots(), min_size=BATCH, max_size=BATCH))
-def test_random_robots_generated_code_matches_pinocchio(tmp_path_factory, batch):
-    # no shrinking (Phase.generate only): each step would rebuild 8 robots; the failing URDF is printed
+def test_random_robots_a(tmp_path_factory, batch):
+    _check_batch(tmp_path_factory, batch)
+
+
+@pytest.mark.skipif(GCC is None, reason="needs gcc")
+@_settings
+@given(batch=st.lists(robots(), min_size=BATCH, max_size=BATCH))
+def test_random_robots_b(tmp_path_factory, batch):
+    _check_batch(tmp_path_factory, batch)
+
+
+def _check_batch(tmp_path_factory, batch):
+    """Generated C (one compile for the batch) and NumPy code of every robot against Pinocchio."""
     tmp = tmp_path_factory.mktemp("rand")
     rng = np.random.default_rng(0)
     cases, shim = [], []
