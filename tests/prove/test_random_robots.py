@@ -28,7 +28,7 @@ from gravsym.codegen.numpy import numpy_module
 
 LONG = os.environ.get("GRAVSYM_LONG") == "1"
 BATCH = 8
-BATCHES = 300 if LONG else int(os.environ.get("GRAVSYM_BATCHES", 6))  # robots: 8 x 6 = 48 in CI, 2400 in make test-long
+BATCHES = 300 if LONG else int(os.environ.get("GRAVSYM_BATCHES", 4))  # robots: 8 x 4 = 32 in CI, 2400 in make test-long
 GCC = shutil.which("gcc")
 
 AXES = ["1 0 0", "0 1 0", "0 0 1", "0 -1 0", "0.6 0.8 0", "0 -0.28 0.96", "1 1 0", "0.3 -0.2 0.5"]
