@@ -109,9 +109,16 @@ def pinocchio_inertia(params: np.ndarray):
     if m == 0.0:
         if np.any(mc != 0.0):
             raise ValueError("a massless body with a non-zero first moment has no centre of mass")
-        return pin.Inertia(0.0, np.zeros(3), io)
-    c = mc / m
-    return pin.Inertia(m, c, io - m * (float(c @ c) * np.eye(3) - np.outer(c, c)))
+        c, ic = np.zeros(3), io
+    else:
+        c = mc / m
+        ic = io - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+    # set through the attributes: the (m, c, I) constructor refuses an inertia that is not
+    # positive definite, which random symbolic values and bad inputs may give; the reference
+    # only needs the numbers (physical consistency is the loaders' check)
+    out = pin.Inertia.Zero()
+    out.mass, out.lever, out.inertia = m, c, ic
+    return out
 
 
 def _pin_configuration(pm, description, theta_tree: np.ndarray):

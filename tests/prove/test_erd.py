@@ -73,6 +73,15 @@ def test_floating_base_is_refused_unless_fixed(tmp_path):
     assert welded.tau == fixed.tau
 
 
-def test_massless_leaf_needs_allow_massless():
-    with pytest.raises(gravsym.DescriptionError, match="has no <inertial>"):
-        gravsym.load(ERD / "romeo_description/urdf/romeo_laas_small.urdf")
+def test_massless_leaf_needs_allow_massless(tmp_path):
+    # (romeo_laas_small.urdf was the example; it is now refused earlier, for a non-PSD inertia)
+    import re
+
+    from gravsym.io import resolve
+
+    text = resolve("elbow3").read_text()
+    path = tmp_path / "leaf.urdf"
+    path.write_text(re.sub(r'(<link name="link3">)\s*<inertial>.*?</inertial>', r"\1", text, flags=re.S))
+    with pytest.raises(gravsym.DescriptionError, match="link 'link3' .* has no <inertial>"):
+        gravsym.load(path)
+    assert gravsym.load(path, allow_massless=True).body("link3").inertial.mass == 0
