@@ -196,7 +196,7 @@ def cmd_generate(args) -> int:
     from .derivation import derive
     from .report import equations_text, model_json, model_markdown
 
-    from .codegen.c import c_header, check_prefix
+    from .codegen.c import c_header, check_prefix, default_prefix
     from .codegen.numpy import numpy_module
 
     if args.prefix is not None:
@@ -206,8 +206,9 @@ def cmd_generate(args) -> int:
     m = derive(d)
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
     prefix = args.prefix  # None: each builder takes the robot's name
-    out = args.output or f"generated/{d.name}"
-    files = {f"{d.name}_model.json": model_json(m), f"{d.name}_model.md": model_markdown(m)}
+    stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
+    out = args.output or f"generated/{stem}"
+    files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
     from .codegen.routine import check_numeric_geometry
     from .errors import UnsupportedError
 

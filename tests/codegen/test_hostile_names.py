@@ -130,3 +130,23 @@ def test_non_finite_constants_are_refused(plain):
     c_header(big)  # fine in double
     with pytest.raises(ConstantError, match="not a finite float"):
         c_header(big, real="float")
+
+
+def test_cli_generate_and_verify_generated_with_hostile_urdf_names(tmp_path, capsys):
+    """End to end through a URDF: the robot's name holds '/', a newline, trigraphs, a bidi
+    override, triple quotes and '\\N' (file names come from the identifier, not the raw name)."""
+    from lxml import etree
+
+    from gravsym.cli import main
+    from gravsym.io import resolve
+
+    root = etree.fromstring(resolve("elbow3").read_bytes())
+    root.set("name", 'a*/b??/\nc\u202e"""\\N{x}')
+    root.find("joint").set("name", "j */ ??= \u2066")
+    path = tmp_path / "hostile.urdf"
+    path.write_bytes(etree.tostring(root, xml_declaration=True, encoding="UTF-8"))
+    out = tmp_path / "gen"
+    assert main(["generate", str(path), "-o", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"a__b____c_____N_x__{s}" for s in ("gravity.h", "gravity.py", "model.json", "model.md"))
+    assert main(["verify", str(path), "--samples", "30", "--generated", str(out)]) == 0
+    assert "overall: PASS" in capsys.readouterr().out
