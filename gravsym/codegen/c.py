@@ -27,6 +27,46 @@ class OptionError(GravsymError):
     """A code-generation option that is not valid (a bad prefix or real type)."""
 
 
+class ConstantError(GravsymError):
+    """A constant of the generated code that is not a finite number of its real type."""
+
+
+FLOAT_MAX = 3.4028234663852886e38
+
+
+def finite_constant(v: float, *, real: str = "double") -> float:
+    """``v`` if it is finite in ``real`` (a literal that folds to ``inf``, ``1e308 * 10``, or
+    beyond ``FLT_MAX`` in float, would not compile or would compute nonsense); else
+    :class:`ConstantError`."""
+    import math
+
+    if not math.isfinite(v) or (real == "float" and abs(v) > FLOAT_MAX):
+        raise ConstantError("code generation", f"constant {v!r} is not a finite {real}")
+    return v
+
+
+def check_constants(model: GravityModel, *, real: str = "double") -> None:
+    """Every numeric base parameter (built-in ``BETA_DEFAULT``) finite, naming the first that is not."""
+    for k, (name, b) in enumerate(zip(model.base.names, model.base.beta)):
+        if sp.sympify(b).is_number:
+            try:
+                finite_constant(float(b), real=real)
+            except (ConstantError, OverflowError, TypeError):
+                raise ConstantError(model.description.source or "code generation",
+                                    f"base parameter beta[{k}] {name!r} = {sp.sstr(b)[:40]} is not a finite {real}: "
+                                    "refusing to generate code with it") from None
+
+
+def c_comment(text) -> str:
+    """``text`` safe inside a C block comment: printable ASCII only (other characters, and the
+    backslash and ``?`` of line splices and trigraphs such as ``??/``, as ``<U+XXXX>``), and no
+    ``/*`` or ``*/``."""
+    out = "".join(ch if (" " <= ch <= "~" and ch not in "\\?") else f"<U+{ord(ch):04X}>" for ch in str(text))
+    while "*/" in out or "/*" in out:
+        out = out.replace("*/", "* /").replace("/*", "/ *")
+    return out
+
+
 def check_prefix(prefix: str, where: str = "--prefix") -> str:
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix or ""):
         raise OptionError(where, f"{prefix!r} is not a C identifier (letters, digits, underscores; not starting with a digit)")
@@ -46,7 +86,7 @@ class _Printer(C99CodePrinter):
         self._float = real_type is float32
 
     def _lit(self, v: float) -> str:
-        s = repr(float(v))
+        s = repr(finite_constant(float(v), real="float" if self._float else "double"))
         if "e" not in s and "." not in s and "inf" not in s and "nan" not in s:
             s += ".0"
         return s + ("f" if self._float else "")
@@ -82,17 +122,17 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = f"{arg}[{k}]"
+    pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
     by_arg: dict = {}
-    for s, e in r.trig:
+    for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
-    for qi, fs in by_arg.items():
+    for arg, fs in by_arg.items():
         if len(fs) == 2:  # both: one sincos call where the compiler has it
             lines.append(f"    {rtype} {fs['sin']}, {fs['cos']};")
-            lines.append(f"    {P}_SINCOS({names[qi]}, &{fs['sin']}, &{fs['cos']});")
+            lines.append(f"    {P}_SINCOS({pr(arg)}, &{fs['sin']}, &{fs['cos']});")
         else:
             (fn, s), = fs.items()
-            lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({names[qi]});")
-    pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
+            lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({pr(arg)});")
     for s, e in r.assignments:
         lines.append(f"    const {rtype} {s} = {pr(e)};")
     for i, e in enumerate(r.outputs):
@@ -102,7 +142,18 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
 
 
 def _c_string(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A C string literal of ``s``'s UTF-8 bytes: printable ASCII as itself (``?`` as ``\\?``, so
+    that no trigraph forms), every other byte as a three-digit octal escape."""
+    out = []
+    for b in str(s).encode("utf-8"):
+        ch = chr(b)
+        if ch in '\\"?':
+            out.append("\\" + ch)
+        elif 0x20 <= b < 0x7F:
+            out.append(ch)
+        else:
+            out.append(f"\\{b:03o}")
+    return '"' + "".join(out) + '"'
 
 
 def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
@@ -126,6 +177,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     P = prefix.upper()
+    check_constants(model, real=real)
     printer = _Printer(REALS[real])
     rs = routines(model)
     if plan is not None:
@@ -141,19 +193,19 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     out = [
         f"/* {prefix}_gravity.h -- generated by gravsym {__version__}; do not edit. */",
         "/*",
-        f" * Robot: {d.name}, from {src} (sha256 {d.source_hash})",
+        f" * Robot: {c_comment(d.name)}, from {c_comment(src)} (sha256 {d.source_hash})",
         f" * Sign convention: {SIGN_CONVENTION}.",
         " * Units: SI. Joint order (q[i], tau[i]):",
     ]
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
-        out.append(f" *   [{i}] {j.name}: q in {u}, tau in {tu}")
+        out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
     if parameters_note:
-        out.append(f" * Built-in parameters: {parameters_note}.")
+        out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
     out.append(" * Base parameters beta[k] and their exact grouping (parameters in the body frames):")
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
         grp = grouping(model, k)
         val = f" = {float(beta):.17g}" if sp.sympify(beta).is_number else ""
-        out.append(f" *   beta[{k}] {name} = {sp.sstr(grp)}{val}")
+        out.append(f" *   beta[{k}] {c_comment(name)} = {c_comment(sp.sstr(grp))}{val}")
     out += [
         f" * {prefix}_base_regressor writes Y row-major: Y[i*{P}_B + k] = d tau[i] / d beta[k].",
         " * No allocation, no I/O, no mutable state: every function is reentrant.",
@@ -239,7 +291,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         sigs["gravity_measured"] = (
             f"void {prefix}_gravity_measured(const {rtype} q[{P}_N], const {rtype} c[{P}_K], {rtype} tau[{P}_N])",
             "tau_g(q) = W(q) c in measurement form: c[k] is the static torque measured on joint\n   "
-            + "\n   ".join(f"c[{k}]: {names[m.joint]} at q = ({', '.join(sp.sstr(v) for v in m.posture)})" for k, m in enumerate(plan))
+            + "\n   ".join(f"c[{k}]: {c_comment(names[m.joint])} at q = ({', '.join(sp.sstr(v) for v in m.posture)})" for k, m in enumerate(plan))
             + "\n   (recalibrate by measuring again; no recompile).")
     for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
         if key not in rs:
