@@ -196,9 +196,16 @@ DESCRIPTION_COMMANDS = [
     ["info", "{in}"], ["generate", "{in}", "-o", "{out}"], ["export-c", "{in}", "-o", "{out}"],
     ["export-numpy", "{in}", "-o", "{out}"], ["verify", "{in}", "--samples", "5", "--identities", "none"],
     ["plan", "{in}", "-o", "{out}/plan.csv"], ["simulate", "{in}", "-o", "{out}/sim.csv", "--count", "30"],
+    ["validate", "{in}", "--n-estimators", "2"],
 ]
 DATA_COMMANDS = {
-    "sim.csv": [["identify", "{robot}", "{in}", "-o", "{out}/est.json"]],
+    "sim.csv": [["identify", "{robot}", "{in}", "-o", "{out}/est.json"],
+                ["learn", "{in}", "--robot", "{robot}", "-o", "{out}/learned.json"],
+                ["learn", "{in}", "--model", "linear", "-o", "{out}/learned.json"],
+                ["evaluate", "{seed}/learned.json", "{in}"],
+                ["compare", "{in}", "-o", "{out}/compare.csv", "--n-estimators", "2", "--no-memory"]],
+    # a learned model file (gravsym learn of the simulated data): the file itself is mutated
+    "learned.json": [["predict", "{in}", "{seed}/sim.csv", "-o", "{out}/pred.csv"], ["evaluate", "{in}", "{seed}/sim.csv"]],
     "plan.csv": [["plan", "{robot}", "--check", "{in}"], ["export-c", "{robot}", "--plan", "{in}", "-o", "{out}"]],
     "meas.csv": [["calibrate", "{robot}", "{in}", "-o", "{out}/est.json"]],
     "est.json": [["export-c", "{robot}", "--beta", "{in}", "-o", "{out}"], ["export-numpy", "{robot}", "--beta", "{in}", "-o", "{out}"]],
@@ -240,7 +247,8 @@ def seeds_inputs(work: Path, *, erd: bool) -> dict[str, tuple[str, bytes]]:
     gen.mkdir()
     for argv in (["simulate", DATA_ROBOT, "-o", str(gen / "sim.csv"), "--count", "40"],
                  ["plan", DATA_ROBOT, "-o", str(gen / "plan.csv")],
-                 ["identify", DATA_ROBOT, str(gen / "sim.csv"), "-o", str(gen / "est.json")]):
+                 ["identify", DATA_ROBOT, str(gen / "sim.csv"), "-o", str(gen / "est.json")],
+                 ["learn", str(gen / "sim.csv"), "--robot", DATA_ROBOT, "-o", str(gen / "learned.json")]):
         code, _, err, exc = _inprocess(argv, gen, 120)
         if code != 0:
             raise RuntimeError(f"seed command {argv} failed: {err or exc}")
@@ -366,7 +374,7 @@ def run_case(k: int, src: str, kind: str, data: bytes, mut: str, template: list,
     inp = case / f"input{Path(src).suffix}"
     inp.write_bytes(mutated)
     out = case / "out"
-    argv = [a.format(**{"in": inp, "out": out, "robot": DATA_ROBOT}) for a in template]
+    argv = [a.format(**{"in": inp, "out": out, "robot": DATA_ROBOT, "seed": work / "seed"}) for a in template]
     before = _snapshot(case, out)
     code, stdout, stderr, tb = runner(argv, case, limit)
     stray = _snapshot(case, out) - before - {"SENTINEL"}

@@ -624,20 +624,16 @@ def cmd_learn(args) -> int:
 
 
 def _learned(args):
-    from .learn.persist import ModelFileError, load_model
-    from .learn.data import read_data
-
-    import json
     from pathlib import Path
 
-    from .learn.persist import MAX_FILE_BYTES
+    from .io.files import read_json
+    from .learn.data import read_data
+    from .learn.persist import MAX_FILE_BYTES, ModelFileError, load_model
 
     try:  # the recorded robot, before the file is loaded in full (a base-mode model needs it)
-        if Path(args.model).stat().st_size > MAX_FILE_BYTES:
-            raise ModelFileError(args.model, f"larger than {MAX_FILE_BYTES // 2 ** 20} MB")
-        robot = json.loads(Path(args.model).read_text(encoding="utf-8")).get("robot")
+        robot = read_json(args.model, max_bytes=MAX_FILE_BYTES).get("robot")
     except (OSError, ValueError, AttributeError):
-        robot = None
+        robot = None  # load_model below names what is wrong with the file
     model = None
     path = args.robot or (robot.get("source") if isinstance(robot, dict) else None)
     if path:

@@ -4,13 +4,15 @@ so that a failure leaves nothing half-written."""
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
 from pathlib import Path
 
 from ..errors import OutputError
 
-__all__ = ["write", "write_file"]
+__all__ = ["write", "write_file", "read_json"]
 
 
 def _file_mode() -> int:
@@ -70,3 +72,51 @@ def write(directory, files: dict[str, str | bytes]) -> list[Path]:
             if os.path.exists(tmp):
                 os.unlink(tmp)
     return [final for _, final in temps]
+
+
+MAX_JSON_BYTES = 64 * 2 ** 20
+"""Largest JSON file gravsym reads (estimates, learned models)."""
+_MAX_INT_DIGITS = 18
+
+
+def _refuse_constant(token: str):
+    raise ValueError(f"non-finite number {token}")
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise ValueError(f"number {text[:40]} beyond the double range")
+    return v
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > _MAX_INT_DIGITS:
+        raise ValueError(f"integer of {len(text.lstrip('-'))} digits")
+    return int(text)
+
+
+def read_json(path, *, max_bytes: int = MAX_JSON_BYTES):
+    """Read a JSON file that gravsym wrote (or a stranger edited), strictly and within bounds.
+
+    Only finite numbers (no ``NaN``/``Infinity`` tokens, no literal beyond the double range,
+    integers of at most 18 digits), at most ``max_bytes`` bytes, nesting within Python's
+    recursion limit. Callers wrap the errors in their own :class:`~gravsym.errors.GravsymError`
+    naming the file.
+
+    Raises
+    ------
+    FileNotFoundError, OSError, UnicodeDecodeError
+        The file cannot be read as UTF-8 text.
+    ValueError
+        Not JSON, or over a bound (the message says which).
+    """
+    p = Path(path)
+    size = p.stat().st_size
+    if size > max_bytes:
+        raise ValueError(f"larger than {max_bytes // 2 ** 20} MB")
+    text = p.read_text(encoding="utf-8")
+    try:
+        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float, parse_int=_bounded_int)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.files import read_json
 from ..version import __version__
 from ..measure.identify import DataError
 
@@ -138,13 +139,11 @@ def load_model(path, *, model=None) -> LearnedModel:
     where = str(path)
     p = Path(path)
     try:
-        if p.stat().st_size > MAX_FILE_BYTES:
-            raise ModelFileError(where, f"larger than {MAX_FILE_BYTES // 2 ** 20} MB")
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        doc = read_json(p, max_bytes=MAX_FILE_BYTES)
     except FileNotFoundError:
         raise ModelFileError(where, "no such file") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ModelFileError(where, f"not a gravsym model file ({type(exc).__name__})") from None
+        raise ModelFileError(where, f"not a gravsym model file ({type(exc).__name__}: {str(exc)[:200]})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ModelFileError(where, f"not a gravsym model file (no \"format\": \"{FORMAT}\")")
     v = doc.get("version")
@@ -227,7 +226,7 @@ def load_model(path, *, model=None) -> LearnedModel:
             raise ValueError(f"estimator kind {e['kind']!r}")
     except ModelFileError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise ModelFileError(where, f"malformed model file ({type(exc).__name__}: {exc})") from None
     return LearnedModel(name, est, inputs, joints, robot, str(doc.get("data", "")), int(doc.get("rows", 0)))
 

@@ -766,15 +766,15 @@ def estimates_document(ident: Identification, model: GravityModel, *, data: str 
 def read_estimates(path, model: GravityModel) -> np.ndarray:
     """The base-parameter values of an estimates file, checked against ``model``'s base set."""
     where = str(path)
+    from ..io.files import read_json
+
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc = read_json(path)
         entries = doc["base_parameters"]
         names = [e["name"] for e in entries]
         values = [float(e["value"]) for e in entries]  # a null value is refused (TypeError)
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
-    except RecursionError:  # json.loads of deeply nested arrays
-        raise DataError(where, "not a gravsym estimates file (nested too deeply)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise DataError(where, f"not a gravsym estimates file ({type(exc).__name__}: {str(exc)[:200]})") from None
     if tuple(names) != tuple(model.base.names):
