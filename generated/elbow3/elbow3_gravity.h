@@ -79,13 +79,14 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
     ELBOW3_SINCOS(q[1], &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = (9.81)*s2;
-    const elbow3_real t1 = (9.81)*c2;
-    const elbow3_real t2 = beta[2]*(-c3*t1 + (9.81)*s2*s3);
-    const elbow3_real t3 = c3*t0 + s3*t1;
+    const elbow3_real t0 = (9.81)*s3;
+    const elbow3_real t1 = (9.81)*c3;
+    const elbow3_real t2 = c2*t0 + s2*t1;
+    const elbow3_real t3 = c2*t1 - s2*t0;
+    const elbow3_real t4 = beta[2]*t3 - beta[3]*t2;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*c2 - beta[1]*t0 - beta[3]*t3 - t2;
-    tau[2] = -beta[3]*t3 - t2;
+    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t4;
+    tau[2] = t4;
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -98,20 +99,21 @@ static inline void elbow3_base_regressor(const elbow3_real q[ELBOW3_N], elbow3_r
     ELBOW3_SINCOS(q[2], &s3, &c3);
     const elbow3_real t0 = (9.81)*c2;
     const elbow3_real t1 = (9.81)*s2;
-    const elbow3_real t2 = c3*t0 - s3*t1;
-    const elbow3_real t3 = -c3*t1 - s3*t0;
+    const elbow3_real t2 = c3*t1 + s3*t0;
+    const elbow3_real t3 = c3*t0 - s3*t1;
+    const elbow3_real t4 = -t2;
     Y[0] = 0.0;
     Y[1] = 0.0;
     Y[2] = 0.0;
     Y[3] = 0.0;
     Y[4] = t0;
     Y[5] = -t1;
-    Y[6] = t2;
-    Y[7] = t3;
+    Y[6] = t3;
+    Y[7] = t4;
     Y[8] = 0.0;
     Y[9] = 0.0;
-    Y[10] = t2;
-    Y[11] = t3;
+    Y[10] = t3;
+    Y[11] = t4;
 }
 
 #endif /* ELBOW3_GRAVITY_H */

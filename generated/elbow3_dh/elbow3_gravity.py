@@ -49,14 +49,15 @@ def gravity_beta(q, beta):
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
     c3 = numpy.cos(q[..., 2])
-    t0 = (9.81)*s2
-    t1 = (9.81)*c2
-    t2 = beta[..., 2]*(-c3*t1 + (9.81)*s2*s3)
-    t3 = c3*t0 + s3*t1
+    t0 = (9.81)*s3
+    t1 = (9.81)*c3
+    t2 = c2*t0 + s2*t1
+    t3 = c2*t1 - s2*t0
+    t4 = beta[..., 2]*t3 - beta[..., 3]*t2
     tau = numpy.empty(batch + (3,))
     tau[..., 0] = 0.0
-    tau[..., 1] = (9.81)*beta[..., 0]*c2 - beta[..., 1]*t0 - beta[..., 3]*t3 - t2
-    tau[..., 2] = -beta[..., 3]*t3 - t2
+    tau[..., 1] = (9.81)*beta[..., 0]*c2 - 9.81*beta[..., 1]*s2 + t4
+    tau[..., 2] = t4
     return tau
 
 
@@ -69,8 +70,9 @@ def base_regressor(q):
     c3 = numpy.cos(q[..., 2])
     t0 = (9.81)*c2
     t1 = (9.81)*s2
-    t2 = c3*t0 - s3*t1
-    t3 = -c3*t1 - s3*t0
+    t2 = c3*t1 + s3*t0
+    t3 = c3*t0 - s3*t1
+    t4 = -t2
     Y = numpy.empty(batch + (3, 4,))
     Y[..., 0, 0] = 0.0
     Y[..., 0, 1] = 0.0
@@ -78,10 +80,10 @@ def base_regressor(q):
     Y[..., 0, 3] = 0.0
     Y[..., 1, 0] = t0
     Y[..., 1, 1] = -t1
-    Y[..., 1, 2] = t2
-    Y[..., 1, 3] = t3
+    Y[..., 1, 2] = t3
+    Y[..., 1, 3] = t4
     Y[..., 2, 0] = 0.0
     Y[..., 2, 1] = 0.0
-    Y[..., 2, 2] = t2
-    Y[..., 2, 3] = t3
+    Y[..., 2, 2] = t3
+    Y[..., 2, 3] = t4
     return Y

@@ -68,23 +68,26 @@ static inline void homerehab_numeric_gravity(const homerehab_numeric_real q[HOME
     HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = c2*c3;
-    const homerehab_numeric_real t1 = s2*s3;
-    const homerehab_numeric_real t2 = t0 - t1;
-    const homerehab_numeric_real t3 = c2*s3;
-    const homerehab_numeric_real t4 = c3*s2;
-    const homerehab_numeric_real t5 = (0.075)*t3 + (0.075)*t4 - 0.03429153924566768;
-    const homerehab_numeric_real t6 = (0.07849133537206932)*t0 - 0.07849133537206932*t1 + (0.44)*t3 + (0.44)*t4 + 0.32968909276248726;
-    const homerehab_numeric_real t7 = (0.44)*c2*c3 - 0.44*t1 - 0.07849133537206932*t3 - 0.07849133537206932*t4;
-    const homerehab_numeric_real t8 = (9.81)*s1;
-    const homerehab_numeric_real t9 = (0.73575)*s1;
-    const homerehab_numeric_real t10 = t3 + t4;
-    const homerehab_numeric_real t11 = (0.77)*s1;
-    const homerehab_numeric_real t12 = (4.3164)*s1;
-    const homerehab_numeric_real t13 = -c2*t10*t11 + c2*t12*t2 - c3*t10*t9 + s2*t10*t12 + s2*t11*t2;
-    tau[0] = (9.81)*c1*(c2*t6 + (0.075)*c3*t2 - s2*t7 + s3*t5 - 0.2089704383282365) - 3.33*s1;
-    tau[1] = -c2*t7*t8 - s2*t6*t8 + s3*t2*t9 + t13;
-    tau[2] = c3*t5*t8 + t13;
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = c2*t2;
+    const homerehab_numeric_real t4 = s2*t2;
+    const homerehab_numeric_real t5 = s3*t2;
+    const homerehab_numeric_real t6 = c3*t2;
+    const homerehab_numeric_real t7 = t1*t5;
+    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
+    const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
+    const homerehab_numeric_real t11 = (0.44)*t0;
+    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t13 = (0.44)*t1;
+    const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
+    const homerehab_numeric_real t15 = t13 - t14;
+    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
+    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365) - 3.33*s1;
+    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
+    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -98,14 +101,15 @@ static inline void homerehab_numeric_gravity_beta(const homerehab_numeric_real q
     HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = (9.81)*c1;
-    const homerehab_numeric_real t1 = (9.81)*s1;
-    const homerehab_numeric_real t2 = c2*t0;
-    const homerehab_numeric_real t3 = c2*s3 + c3*s2;
-    const homerehab_numeric_real t4 = c2*c3 - s2*s3;
-    tau[0] = beta[0]*t0 - beta[1]*t1 + beta[2]*t2 + beta[3]*s3*t0 - beta[4]*(-s2*t0*t3 - t2*t4);
-    tau[1] = -beta[2]*s2*t1;
-    tau[2] = beta[3]*c3*t1 + beta[4]*(-c2*t1*t3 + (9.81)*s1*s2*t4);
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = s2*t2;
+    const homerehab_numeric_real t4 = (9.81)*c1;
+    const homerehab_numeric_real t5 = c2*t4;
+    tau[0] = beta[0]*t4 - beta[1]*t2 + beta[2]*t5 + beta[3]*s3*t4 + beta[4]*(s2*t0*t4 + t1*t5);
+    tau[1] = -beta[2]*t3;
+    tau[2] = beta[3]*c3*t2 + beta[4]*(-c2*t0*t2 + t1*t3);
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -118,26 +122,27 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = (9.81)*c1;
-    const homerehab_numeric_real t1 = (9.81)*s1;
-    const homerehab_numeric_real t2 = c2*t0;
-    const homerehab_numeric_real t3 = c2*s3 + c3*s2;
-    const homerehab_numeric_real t4 = c2*c3 - s2*s3;
-    Y[0] = t0;
-    Y[1] = -t1;
-    Y[2] = t2;
-    Y[3] = s3*t0;
-    Y[4] = s2*t0*t3 + t2*t4;
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = s2*t2;
+    const homerehab_numeric_real t4 = (9.81)*c1;
+    const homerehab_numeric_real t5 = c2*t4;
+    Y[0] = t4;
+    Y[1] = -t2;
+    Y[2] = t5;
+    Y[3] = s3*t4;
+    Y[4] = s2*t0*t4 + t1*t5;
     Y[5] = 0.0;
     Y[6] = 0.0;
-    Y[7] = -s2*t1;
+    Y[7] = -t3;
     Y[8] = 0.0;
     Y[9] = 0.0;
     Y[10] = 0.0;
     Y[11] = 0.0;
     Y[12] = 0.0;
-    Y[13] = c3*t1;
-    Y[14] = -c2*t1*t3 + (9.81)*s1*s2*t4;
+    Y[13] = c3*t2;
+    Y[14] = -c2*t0*t2 + t1*t3;
 }
 
 #endif /* HOMEREHAB_NUMERIC_GRAVITY_H */

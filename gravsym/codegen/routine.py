@@ -8,6 +8,7 @@ products (SymPy's ``create_expand_pow_optimization``), so printers never emit ``
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -71,25 +72,129 @@ def beta_symbols(model: GravityModel) -> tuple[sp.Symbol, ...]:
     return tuple(sp.Symbol(f"beta{k}", real=True) for k in range(model.base.count))
 
 
-def _substitute_nested(model: GravityModel, exprs):
-    """Substitute non-trigonometric definitions without expanding (nested trees)."""
+def _fold_constants(e):
+    """Each irrational constant subexpression (``-73*sqrt(2)/20000 + 7735484874/10**12``,
+    ``sin(3927/2500)``) as one 30-digit Float: one literal in the generated code, correctly
+    rounded from the exact value, instead of operations on rounded pieces."""
+    if e.is_Atom:
+        return e
+    if e.is_number:
+        return e if e.is_Rational else sp.Float(e.evalf(30), 30)
+    args = [_fold_constants(a) for a in e.args]
+    return e.func(*args) if any(a is not b for a, b in zip(args, e.args)) else e
+
+
+def _dag_cse(model: GravityModel, exprs, symbols):
+    """Common subexpressions over the recursion's own DAG of definitions.
+
+    The definitions already share what the recursion shares, so they are kept as the DAG they
+    are, not expanded into trees for ``cse`` to rediscover (that costs ``ordered`` and
+    ``_node_count`` over trees that grow exponentially with the chain length):
+
+    1. identical definitions (after the previous ones are merged, and up to sign: a negated
+       definition keeps its sign in its users, where negations cancel or become subtractions)
+       become one, and a definition that is a symbol or a number is substituted;
+    2. a definition used by one expression only is substituted into it (each at most once, so
+       the expressions stay as large as the definitions together);
+    3. SymPy's ``cse`` runs once over these small expressions and the outputs, finding what
+       they share beyond the recursion's structure (products of sines and cosines, ...);
+    4. the assignments are ordered by first use (definition order, each ``cse`` temporary just
+       before its first user) and named ``symbols`` in that order: deterministic output.
+
+    Returns ``(assignments, outputs)``.
+    """
     trig = {s for s, _ in model.trig}
-    subs = {}
+    alias: dict = {}
+    seen: dict = {}
+    kept = []
     for s, e in needed_definitions(model.definitions, exprs):
-        if s not in trig:
-            subs[s] = e.xreplace(subs)
-    return [sp.sympify(e).xreplace(subs) for e in exprs]
+        if s in trig:
+            continue
+        e = _fold_constants(e)
+        e = e.xreplace(alias) if alias else e
+        sign = 1
+        if e.could_extract_minus_sign():  # keep -x as a sign in its users: negations cancel there
+            e, sign = -e, -1
+        if e.is_Atom or not e.free_symbols:
+            alias[s] = sign * e
+        elif e in seen:
+            alias[s] = sign * seen[e]
+        else:
+            seen[e] = s
+            kept.append((s, e))
+            if sign < 0:
+                alias[s] = -s
+    outs = [_fold_constants(sp.sympify(e)).xreplace(alias) for e in exprs]
+    uses: dict = {}
+    for e in [e for _, e in kept] + outs:
+        for x in e.free_symbols:
+            uses[x] = uses.get(x, 0) + 1
+    inline: dict = {}
+    shared = []
+    for s, e in kept:
+        e = e.xreplace(inline) if inline else e
+        if uses.get(s, 0) == 1:
+            inline[s] = e
+        elif uses.get(s, 0) > 1:
+            shared.append((s, e))
+    outs = [e.xreplace(inline) for e in outs]
+    taken = {x.name for _, e in shared for x in e.free_symbols} | {x.name for e in outs for x in e.free_symbols}
+    tmp = "_cse"
+    while any(n.startswith(tmp) for n in taken):
+        tmp = "_" + tmp
+    # plain cse: its "basic" optimizations factor constants out and cost ~15% more operations here
+    repl, reduced = sp.cse([e for _, e in shared] + outs, symbols=sp.numbered_symbols(tmp, real=True), order="canonical")
+    temps = dict(repl)
+    red_shared, outs = reduced[: len(shared)], reduced[len(shared):]
+    value = {}  # a shared definition that cse reduced to one symbol is that symbol
+    for (s, _), e in zip(shared, red_shared):
+        value[s] = e
+    order = []
+    done: set = set()
+
+    def emit(sym):
+        stack = [(sym, False)]
+        while stack:
+            x, ready = stack.pop()
+            if x in done:
+                continue
+            e = temps[x] if x in temps else value[x]
+            if ready:
+                done.add(x)
+                order.append((x, e))
+                continue
+            stack.append((x, True))
+            stack.extend((y, False) for y in sorted(e.free_symbols, key=lambda y: y.name, reverse=True)
+                         if (y in temps or y in value) and y not in done)
+
+    for s, _ in shared:
+        emit(s)
+    for e in outs:
+        for y in sorted(e.free_symbols, key=lambda y: y.name):
+            if y in temps or y in value:
+                emit(y)
+    # rename in emission order; an assignment that is a bare symbol or a number is substituted
+    names = iter(symbols)
+    rename: dict = {}
+    assignments = []
+    for x, e in order:
+        e = e.xreplace(rename)
+        if e.is_Atom or not e.free_symbols:
+            rename[x] = e
+            continue
+        rename[x] = next(names)
+        assignments.append((rename[x], e))
+    return assignments, [e.xreplace(rename) for e in outs]
 
 
 def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) -> Routine:
-    full = _substitute_nested(model, exprs)
+    exprs = [sp.sympify(e) for e in exprs]
     trig_syms = {s for s, _ in model.trig}
-    taken = {s.name for e in full for s in e.free_symbols}
+    taken = {s.name for s, _ in model.definitions} | {s.name for e in exprs for s in e.free_symbols}
     prefix = "t"
     while any(re.fullmatch(rf"{prefix}\d+", n) for n in taken):
         prefix = "t" + prefix
-    # plain cse: its "basic" optimizations factor constants out and cost ~15% more operations here
-    repl, reduced = sp.cse(full, symbols=sp.numbered_symbols(prefix, real=True), order="canonical")
+    repl, reduced = _dag_cse(model, exprs, sp.numbered_symbols(prefix, real=True))
     repl = [(s, _expand_pow(e)) for s, e in repl]
     reduced = [_expand_pow(e) for e in reduced]
     used = set()
@@ -117,7 +222,15 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     ``gravity`` (parameters built in; only for a numeric robot), ``gravity_beta`` (base
     parameters at run time) and ``base_regressor`` (``Y_b``, row-major ``N x B``). All
     compute ``tau_g = dV/dq``, the torque that holds the robot static.
+
+    A pure function of the (immutable) model: the C header, the NumPy module and the
+    operation counts of one model share one computation (a small memo of recent models).
     """
+    return dict(_routines(model))
+
+
+@functools.lru_cache(maxsize=4)
+def _routines(model: GravityModel) -> dict[str, Routine]:
     if model.base is None:
         raise ValueError("code generation needs the base parameters (derive(..., base=True))")
     check_numeric_geometry(model)
@@ -129,7 +242,7 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     numeric = all(sp.sympify(v).is_number for v in model.base.beta)
     if numeric:
         out["gravity"] = _routine(model, "gravity", [("q", q)], "tau", list(model.tau), (N,))
-    tau_beta = [sum((Yb[i, k] * beta[k] for k in range(B)), sp.Integer(0)) for i in range(N)]
+    tau_beta = [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)]
     out["gravity_beta"] = _routine(model, "gravity_beta", [("q", q), ("beta", beta)], "tau", tau_beta, (N,))
     out["base_regressor"] = _routine(model, "base_regressor", [("q", q)], "Y", list(Yb), (N, B))
     return out
@@ -151,5 +264,5 @@ def measured_routine(model: GravityModel, plan) -> Routine:
             for k in range(model.base.count)]
     Yb = sp.Matrix(model.Yb)
     N, B = model.dof, model.base.count
-    tau = [sum((Yb[i, k] * beta[k] for k in range(B)), sp.Integer(0)) for i in range(N)]
+    tau = [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)]
     return _routine(model, "gravity_measured", [("q", tuple(model.q)), ("c", c)], "tau", tau, (N,))
