@@ -223,8 +223,8 @@ def cmd_generate(args) -> int:
         print(f"wrote {path}")
     if skipped is not None:
         print(f"no C or NumPy code: {skipped}")
-    eq = equations_text(m)
-    if eq is not None and m.dof <= EQUATIONS_MAX_DOF:
+    eq = equations_text(m) if m.dof <= EQUATIONS_MAX_DOF else None
+    if eq is not None:
         print(eq)
     return 0
 

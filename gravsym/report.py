@@ -19,7 +19,8 @@ from .derivation.numeric import needed_definitions
 from .model import SIGN_CONVENTION, UNITS, is_closed_form
 
 EXPAND_LIMIT = 4000
-"""Above this many operations the expanded form is not written; the definitions are."""
+"""Above this many operations, or terms bounded before expanding, the expanded form is not
+written; the definitions are."""
 
 
 def _trig_only_expand(model: GravityModel, exprs):
@@ -33,15 +34,44 @@ def _trig_only_expand(model: GravityModel, exprs):
     return [sp.expand(sp.sympify(e).xreplace(subs)) for e in exprs]
 
 
+def expanded_terms_bound(model: GravityModel, exprs) -> int:
+    """An upper bound on the number of terms of ``exprs`` expanded in ``s_i, c_i`` (before
+    cancellations), computed over the definitions' DAG without expanding anything: a sum
+    has at most the terms of its arguments together, a product at most their product."""
+    trig = {s for s, _ in model.trig}
+    known: dict = {}
+
+    def terms(e) -> int:
+        if e.is_Symbol:
+            return known.get(e, 1)
+        if e.is_Atom:
+            return 1
+        if e.is_Add:
+            return sum(terms(a) for a in e.args)
+        if e.is_Mul:
+            n = 1
+            for a in e.args:
+                n *= terms(a)
+            return n
+        if e.is_Pow and e.exp.is_Integer and e.exp > 0:
+            return terms(e.base) ** int(e.exp)
+        return 1  # a function of constants or of a closed form: one factor
+
+    for s, e in needed_definitions(model.definitions, exprs):
+        if s not in trig:
+            known[s] = terms(e)
+    return sum(terms(sp.sympify(e)) for e in exprs)
+
+
 def expanded_base_form(model: GravityModel):
-    """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large."""
+    """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large (decided before
+    expanding, from :func:`expanded_terms_bound`: a 20-joint chain's expansion never ends)."""
     if model.base is None:
         return None
     if closed_form_closure(model):
         return None  # a closed form with sqrt and atan2 (five-bar): no polynomial form to print
     Yb = sp.Matrix(model.Yb)
-    # cheap size estimate first: the number of definitions the base regressor needs
-    if len(needed_definitions(model.definitions, list(Yb))) > EXPAND_LIMIT // 4:
+    if expanded_terms_bound(model, list(Yb)) > EXPAND_LIMIT:
         return None
     vals = _trig_only_expand(model, list(Yb))
     if sum(sp.count_ops(v) for v in vals) > EXPAND_LIMIT:

@@ -331,6 +331,66 @@ def potential_energy(description: RobotDescription) -> sp.Expr:
     return v
 
 
+def potential_gradient(description: RobotDescription) -> tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], sp.Matrix]:
+    """``tau_g = dV/dq`` by the potential-energy route, written over definitions.
+
+    The same route as :func:`tau_from_potential` (world transforms, potential energy,
+    differentiation), kept as a DAG so that it scales with the chain length: every entry of
+    each world transform :math:`(R_{0k}, p_{0k})` is a named definition, and the derivatives
+    are carried forward through the definitions by the chain rule,
+    :math:`\frac{dx}{dq_i} = \frac{\partial e}{\partial q_i} + \sum_y \frac{\partial e}{\partial y}\frac{dy}{dq_i}`
+    for each definition :math:`x = e(y, q)` (SymPy's ``diff`` on each small expression), so
+    nothing is expanded or differentiated as a tree (a 20-joint chain's tree takes minutes).
+
+    Only for open trees whose joint coordinates are the independent ones (no mimic, no loop);
+    the expressions are in ``sin(q_i)``, ``cos(q_i)``.
+
+    Returns
+    -------
+    definitions : tuple of (sympy.Symbol, sympy.Expr)
+        In evaluation order (names not clashing with the description's symbols).
+    tau : sympy.Matrix
+        ``dV/dq`` (N x 1) over ``definitions``: the holding torque, Pinocchio's
+        ``computeGeneralizedGravity``, in N m or N.
+    """
+    desc = description
+    if desc.is_closed or any(j.dependent for j in desc.joints):
+        raise ValueError("potential_gradient needs an open tree without dependent joints")
+    q = desc.coordinates()
+    index = {qi: i for i, qi in enumerate(q)}
+    d = _Definitions({s.name for s in desc.symbols()} | {qi.name for qi in q}, prefix="v")
+    parents = desc.parent_index()
+    thetas = desc.joint_coordinates()
+    world: list[tuple[sp.Matrix, sp.Matrix]] = []
+    for k, joint in enumerate(desc.joints):
+        r, p = local_transform(joint, thetas[k])
+        if parents[k] >= 0:
+            rp, pp = world[parents[k]]
+            r, p = rp * r, pp + rp * p
+        world.append((sp.Matrix(3, 3, [d(e) for e in r]), d.vector(p)))
+    g0 = sp.Matrix(desc.gravity)
+    v = sp.Integer(0)
+    for (r, pos), body in zip(world, desc.moving_bodies):
+        v -= g0.dot(body.inertial.mass * pos + r * sp.Matrix(body.inertial.first_moment))
+    deriv: dict = {}  # definition -> {coordinate index: its derivative}
+
+    def gradient(e) -> dict:
+        deps = [y for y in e.free_symbols if y in deriv]
+        wrt = {index[x] for x in e.free_symbols if x in index} | {i for y in deps for i in deriv[y]}
+        out = {}
+        for i in sorted(wrt):
+            terms = [sp.diff(e, q[i])] + [sp.diff(e, y) * deriv[y][i] for y in sorted(deps, key=lambda y: y.name) if i in deriv[y]]
+            gi = sp.Add(*terms)
+            if gi != 0:
+                out[i] = gi
+        return out
+
+    for sym, e in list(d.items):
+        deriv[sym] = {i: d(gi) for i, gi in gradient(e).items()}
+    gv = gradient(v)
+    return tuple(d.items), sp.Matrix([gv.get(i, sp.Integer(0)) for i in range(len(q))])
+
+
 def tau_from_potential(description: RobotDescription, *, expand: bool = False) -> sp.Matrix:
     """``tau_g = dV/dq`` by differentiating :func:`potential_energy` (the independent route).
 

@@ -18,6 +18,8 @@ value of the symbols. Two exact methods:
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import sympy as sp
 from sympy.polys.domains import QQ
@@ -25,7 +27,7 @@ from sympy.polys.orderings import lex
 from sympy.polys.rings import ring
 
 from ..derivation.base import closed_form_closure, constant_angles, evaluate_exact, rational_point
-from ..derivation.gravity import GravityModel, tau_from_potential
+from ..derivation.gravity import GravityModel, potential_gradient, tau_from_potential
 from ..derivation.numeric import needed_definitions
 from .check import Check
 
@@ -188,12 +190,20 @@ def identity_checks(model: GravityModel, *, method: str = "auto", seed: int = 0)
     Y, tau = sp.Matrix(model.Y), sp.Matrix(model.tau)
     pi = sp.Matrix(model.pi)
     out = [_identity(model, "Y pi == tau_g (two recursions)", list(Y * pi - tau), method, seed)]
-    tau_pe = tau_from_potential(model.description)
-    if any(j.dependent for j in model.description.joints):
+    if model.description.is_closed or any(j.dependent for j in model.description.joints):
+        tau_pe = tau_from_potential(model.description)
         # sin/cos of combined coordinates (closed chains, mimics) in those of each coordinate,
         # as the model's own definitions have them
         tau_pe = tau_pe.applyfunc(lambda e: sp.expand_trig(e))
-    out.append(_identity(model, "tau_g == dV/dq (potential energy)", list(tau_pe - tau), method, seed))
+        pe_model = model
+    else:
+        # over definitions: differentiating the potential as one tree takes minutes at 20 joints
+        pe_defs, tau_pe = potential_gradient(model.description)
+        to_symbols = {e: s for s, e in model.trig}
+        pe_defs = tuple((s, e.xreplace(to_symbols)) for s, e in pe_defs)
+        tau_pe = tau_pe.xreplace(to_symbols)
+        pe_model = replace(model, definitions=model.definitions + pe_defs)
+    out.append(_identity(pe_model, "tau_g == dV/dq (potential energy)", list(tau_pe - tau), method, seed))
     if model.base is not None and model.base.exact:
         K = sp.Matrix(model.base.K)
         Yb = sp.Matrix(model.Yb)
