@@ -57,15 +57,42 @@ static inline void fivebar_sincos_(double x, double *s, double *c)
 #else
 #define FIVEBAR_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; 25-30% less time per call
+   than two scalar calls (bench/codegen.py). Define FIVEBAR_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(FIVEBAR_NO_VECTOR_SINCOS) && !defined(FIVEBAR_LIBM_SINCOS)
+typedef double fivebar_v2d_ __attribute__((vector_size(16)));
+typedef long long fivebar_v2l_ __attribute__((vector_size(16)));
+static inline void fivebar_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { fivebar_sincos_(x0, s0, c0); fivebar_sincos_(x1, s1, c1); return; }
+    {
+        const fivebar_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const fivebar_v2d_ fn = (x * 0.63661977236758134308 + magic) - magic;
+        const fivebar_v2l_ n = __builtin_convertvector(fn, fivebar_v2l_);
+        const fivebar_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const fivebar_v2d_ z = r * r, w = z * z;
+        const fivebar_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const fivebar_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const fivebar_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const fivebar_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const fivebar_v2d_ odd = __builtin_convertvector(n & 1, fivebar_v2d_);
+        const fivebar_v2d_ s = (odd * cr + (1.0 - odd) * sr) * __builtin_convertvector(1 - (n & 2), fivebar_v2d_);
+        const fivebar_v2d_ c = (odd * sr + (1.0 - odd) * cr) * __builtin_convertvector(1 - ((n + 1) & 2), fivebar_v2d_);
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define FIVEBAR_SINCOS2(x0, x1, s0, c0, s1, c1) fivebar_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define FIVEBAR_SINCOS2(x0, x1, s0, c0, s1, c1) (FIVEBAR_SINCOS((x0), (s0), (c0)), FIVEBAR_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void fivebar_gravity(const fivebar_real q[FIVEBAR_N], fivebar_real tau[FIVEBAR_N])
 {
     (void)q;
-    fivebar_real s1, c1;
-    FIVEBAR_SINCOS(q[0], &s1, &c1);
-    fivebar_real s2, c2;
-    FIVEBAR_SINCOS(q[1], &s2, &c2);
+    fivebar_real s1, c1, s2, c2;
+    FIVEBAR_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     const fivebar_real t0 = cos(q[0]);
     const fivebar_real t1 = sin(q[0]);
     const fivebar_real t2 = 0.34641016151377546*t0 + (0.2)*t1;
@@ -172,10 +199,8 @@ static inline void fivebar_gravity_beta(const fivebar_real q[FIVEBAR_N], const f
 {
     (void)q;
     (void)beta;
-    fivebar_real s1, c1;
-    FIVEBAR_SINCOS(q[0], &s1, &c1);
-    fivebar_real s2, c2;
-    FIVEBAR_SINCOS(q[1], &s2, &c2);
+    fivebar_real s1, c1, s2, c2;
+    FIVEBAR_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     const fivebar_real t0 = cos(q[0]);
     const fivebar_real t1 = sin(q[0]);
     const fivebar_real t2 = 0.34641016151377546*t0 + (0.2)*t1;
@@ -254,10 +279,8 @@ static inline void fivebar_gravity_beta(const fivebar_real q[FIVEBAR_N], const f
 static inline void fivebar_base_regressor(const fivebar_real q[FIVEBAR_N], fivebar_real Y[FIVEBAR_N * FIVEBAR_B])
 {
     (void)q;
-    fivebar_real s1, c1;
-    FIVEBAR_SINCOS(q[0], &s1, &c1);
-    fivebar_real s2, c2;
-    FIVEBAR_SINCOS(q[1], &s2, &c2);
+    fivebar_real s1, c1, s2, c2;
+    FIVEBAR_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     const fivebar_real t0 = cos(q[0]);
     const fivebar_real t1 = sin(q[0]);
     const fivebar_real t2 = 0.34641016151377546*t0 + (0.2)*t1;

@@ -70,23 +70,46 @@ static inline void panda_sincos_(double x, double *s, double *c)
 #else
 #define PANDA_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; 25-30% less time per call
+   than two scalar calls (bench/codegen.py). Define PANDA_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(PANDA_NO_VECTOR_SINCOS) && !defined(PANDA_LIBM_SINCOS)
+typedef double panda_v2d_ __attribute__((vector_size(16)));
+typedef long long panda_v2l_ __attribute__((vector_size(16)));
+static inline void panda_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { panda_sincos_(x0, s0, c0); panda_sincos_(x1, s1, c1); return; }
+    {
+        const panda_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const panda_v2d_ fn = (x * 0.63661977236758134308 + magic) - magic;
+        const panda_v2l_ n = __builtin_convertvector(fn, panda_v2l_);
+        const panda_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const panda_v2d_ z = r * r, w = z * z;
+        const panda_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const panda_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const panda_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const panda_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const panda_v2d_ odd = __builtin_convertvector(n & 1, panda_v2d_);
+        const panda_v2d_ s = (odd * cr + (1.0 - odd) * sr) * __builtin_convertvector(1 - (n & 2), panda_v2d_);
+        const panda_v2d_ c = (odd * sr + (1.0 - odd) * cr) * __builtin_convertvector(1 - ((n + 1) & 2), panda_v2d_);
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define PANDA_SINCOS2(x0, x1, s0, c0, s1, c1) panda_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define PANDA_SINCOS2(x0, x1, s0, c0, s1, c1) (PANDA_SINCOS((x0), (s0), (c0)), PANDA_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void panda_gravity(const panda_real q[PANDA_N], panda_real tau[PANDA_N])
 {
     (void)q;
-    panda_real s2, c2;
-    PANDA_SINCOS(q[1], &s2, &c2);
-    panda_real s3, c3;
-    PANDA_SINCOS(q[2], &s3, &c3);
-    panda_real s4, c4;
-    PANDA_SINCOS(q[3], &s4, &c4);
-    panda_real s5, c5;
-    PANDA_SINCOS(q[4], &s5, &c5);
-    panda_real s6, c6;
-    PANDA_SINCOS(q[5], &s6, &c6);
-    panda_real s7, c7;
-    PANDA_SINCOS(q[6], &s7, &c7);
+    panda_real s2, c2, s3, c3;
+    PANDA_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    panda_real s4, c4, s5, c5;
+    PANDA_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
+    panda_real s6, c6, s7, c7;
+    PANDA_SINCOS2(q[5], q[6], &s6, &c6, &s7, &c7);
     const panda_real t0 = (9.81)*s2;
     const panda_real t1 = c3*t0;
     const panda_real t2 = s3*t0;
@@ -120,18 +143,12 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
 {
     (void)q;
     (void)beta;
-    panda_real s2, c2;
-    PANDA_SINCOS(q[1], &s2, &c2);
-    panda_real s3, c3;
-    PANDA_SINCOS(q[2], &s3, &c3);
-    panda_real s4, c4;
-    PANDA_SINCOS(q[3], &s4, &c4);
-    panda_real s5, c5;
-    PANDA_SINCOS(q[4], &s5, &c5);
-    panda_real s6, c6;
-    PANDA_SINCOS(q[5], &s6, &c6);
-    panda_real s7, c7;
-    PANDA_SINCOS(q[6], &s7, &c7);
+    panda_real s2, c2, s3, c3;
+    PANDA_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    panda_real s4, c4, s5, c5;
+    PANDA_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
+    panda_real s6, c6, s7, c7;
+    PANDA_SINCOS2(q[5], q[6], &s6, &c6, &s7, &c7);
     const panda_real t0 = 0.7071067811865476*q[7];
     const panda_real t1 = (9.81)*s2;
     const panda_real t2 = c3*t1;
@@ -189,18 +206,12 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
 static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real Y[PANDA_N * PANDA_B])
 {
     (void)q;
-    panda_real s2, c2;
-    PANDA_SINCOS(q[1], &s2, &c2);
-    panda_real s3, c3;
-    PANDA_SINCOS(q[2], &s3, &c3);
-    panda_real s4, c4;
-    PANDA_SINCOS(q[3], &s4, &c4);
-    panda_real s5, c5;
-    PANDA_SINCOS(q[4], &s5, &c5);
-    panda_real s6, c6;
-    PANDA_SINCOS(q[5], &s6, &c6);
-    panda_real s7, c7;
-    PANDA_SINCOS(q[6], &s7, &c7);
+    panda_real s2, c2, s3, c3;
+    PANDA_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    panda_real s4, c4, s5, c5;
+    PANDA_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
+    panda_real s6, c6, s7, c7;
+    PANDA_SINCOS2(q[5], q[6], &s6, &c6, &s7, &c7);
     const panda_real t0 = 0.7071067811865476*q[7];
     const panda_real t1 = (9.81)*s2;
     const panda_real t2 = c3*t1;

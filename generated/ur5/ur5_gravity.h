@@ -65,15 +65,42 @@ static inline void ur5_sincos_(double x, double *s, double *c)
 #else
 #define UR5_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; 25-30% less time per call
+   than two scalar calls (bench/codegen.py). Define UR5_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(UR5_NO_VECTOR_SINCOS) && !defined(UR5_LIBM_SINCOS)
+typedef double ur5_v2d_ __attribute__((vector_size(16)));
+typedef long long ur5_v2l_ __attribute__((vector_size(16)));
+static inline void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { ur5_sincos_(x0, s0, c0); ur5_sincos_(x1, s1, c1); return; }
+    {
+        const ur5_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const ur5_v2d_ fn = (x * 0.63661977236758134308 + magic) - magic;
+        const ur5_v2l_ n = __builtin_convertvector(fn, ur5_v2l_);
+        const ur5_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const ur5_v2d_ z = r * r, w = z * z;
+        const ur5_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const ur5_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const ur5_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const ur5_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const ur5_v2d_ odd = __builtin_convertvector(n & 1, ur5_v2d_);
+        const ur5_v2d_ s = (odd * cr + (1.0 - odd) * sr) * __builtin_convertvector(1 - (n & 2), ur5_v2d_);
+        const ur5_v2d_ c = (odd * sr + (1.0 - odd) * cr) * __builtin_convertvector(1 - ((n + 1) & 2), ur5_v2d_);
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define UR5_SINCOS2(x0, x1, s0, c0, s1, c1) ur5_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define UR5_SINCOS2(x0, x1, s0, c0, s1, c1) (UR5_SINCOS((x0), (s0), (c0)), UR5_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
 {
     (void)q;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
     ur5_real s4, c4;
     UR5_SINCOS(q[3], &s4, &c4);
     const ur5_real t0 = (9.81)*c3;
@@ -97,14 +124,10 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
 {
     (void)q;
     (void)beta;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
-    ur5_real s4, c4;
-    UR5_SINCOS(q[3], &s4, &c4);
-    ur5_real s5, c5;
-    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    ur5_real s4, c4, s5, c5;
+    UR5_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
     ur5_real s6, c6;
     UR5_SINCOS(q[5], &s6, &c6);
     const ur5_real t0 = (9.81)*c3;
@@ -133,14 +156,10 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
 static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N * UR5_B])
 {
     (void)q;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
-    ur5_real s4, c4;
-    UR5_SINCOS(q[3], &s4, &c4);
-    ur5_real s5, c5;
-    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    ur5_real s4, c4, s5, c5;
+    UR5_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
     ur5_real s6, c6;
     UR5_SINCOS(q[5], &s6, &c6);
     const ur5_real t0 = (9.81)*c2;

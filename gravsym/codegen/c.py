@@ -85,7 +85,16 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     by_arg: dict = {}
     for s, e in r.trig:
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
+    both = [(qi, fs) for qi, fs in by_arg.items() if len(fs) == 2]
+    # double: two angles per call, reduced and evaluated together in the lanes of a vector
+    paired = [] if printer._float else [both[i:i + 2] for i in range(0, len(both) - 1, 2)]
+    for (q0, f0), (q1, f1) in paired:
+        lines.append(f"    {rtype} {f0['sin']}, {f0['cos']}, {f1['sin']}, {f1['cos']};")
+        lines.append(f"    {P}_SINCOS2({names[q0]}, {names[q1]}, &{f0['sin']}, &{f0['cos']}, &{f1['sin']}, &{f1['cos']});")
+    done = {qi for pr_ in paired for qi, _ in pr_}
     for qi, fs in by_arg.items():
+        if qi in done:
+            continue
         if len(fs) == 2:  # both: one sincos call where the compiler has it
             lines.append(f"    {rtype} {fs['sin']}, {fs['cos']};")
             lines.append(f"    {P}_SINCOS({names[qi]}, &{fs['sin']}, &{fs['cos']});")
@@ -212,6 +221,39 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
             f"#define {P}_SINCOS(x, s, c) {prefix}_sincos_((x), (s), (c))",
             "#else",
             f"#define {P}_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))",
+            "#endif",
+            "/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):",
+            "   the same operations in the same order, so the same results; 25-30% less time per call",
+            f"   than two scalar calls (bench/codegen.py). Define {P}_NO_VECTOR_SINCOS for two scalar calls. */",
+            f"#if defined(__GNUC__) && !defined({P}_NO_VECTOR_SINCOS) && !defined({P}_LIBM_SINCOS)",
+            f"typedef double {prefix}_v2d_ __attribute__((vector_size(16)));",
+            f"typedef long long {prefix}_v2l_ __attribute__((vector_size(16)));",
+            f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
+            "{",
+            f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos_(x0, s0, c0); {prefix}_sincos_(x1, s1, c1); return; }}",
+            "    {",
+            f"        const {prefix}_v2d_ x = {{x0, x1}}, magic = {{6755399441055744.0, 6755399441055744.0}};",
+            f"        const {prefix}_v2d_ fn = (x * 0.63661977236758134308 + magic) - magic;",
+            f"        const {prefix}_v2l_ n = __builtin_convertvector(fn, {prefix}_v2l_);",
+            f"        const {prefix}_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;",
+            f"        const {prefix}_v2d_ z = r * r, w = z * z;",
+            f"        const {prefix}_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03"
+            " + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)"
+            " + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));",
+            f"        const {prefix}_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))"
+            " + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));",
+            f"        const {prefix}_v2d_ hz = 0.5 * z, v = 1.0 - hz;",
+            f"        const {prefix}_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);",
+            # the quadrant select as exact products by 0 and 1 (vectors have no ?: in C)
+            f"        const {prefix}_v2d_ odd = __builtin_convertvector(n & 1, {prefix}_v2d_);",
+            f"        const {prefix}_v2d_ s = (odd * cr + (1.0 - odd) * sr) * __builtin_convertvector(1 - (n & 2), {prefix}_v2d_);",
+            f"        const {prefix}_v2d_ c = (odd * sr + (1.0 - odd) * cr) * __builtin_convertvector(1 - ((n + 1) & 2), {prefix}_v2d_);",
+            "        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];",
+            "    }",
+            "}",
+            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) {prefix}_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))",
+            "#else",
+            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) ({P}_SINCOS((x0), (s0), (c0)), {P}_SINCOS((x1), (s1), (c1)))",
             "#endif",
         ]
     else:
