@@ -17,6 +17,7 @@ from sympy.codegen.rewriting import create_expand_pow_optimization
 
 from ..derivation.gravity import GravityModel
 from ..derivation.numeric import needed_definitions
+from ..progress import progress
 
 _expand_pow = create_expand_pow_optimization(4)
 
@@ -239,12 +240,14 @@ def _routines(model: GravityModel) -> dict[str, Routine]:
     N, B = model.dof, model.base.count
     Yb = sp.Matrix(model.Yb)
     out = {}
-    numeric = all(sp.sympify(v).is_number for v in model.base.beta)
-    if numeric:
-        out["gravity"] = _routine(model, "gravity", [("q", q)], "tau", list(model.tau), (N,))
-    tau_beta = [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)]
-    out["gravity_beta"] = _routine(model, "gravity_beta", [("q", q), ("beta", beta)], "tau", tau_beta, (N,))
-    out["base_regressor"] = _routine(model, "base_regressor", [("q", q)], "Y", list(Yb), (N, B))
+    todo = []
+    if all(sp.sympify(v).is_number for v in model.base.beta):
+        todo.append(("gravity", [("q", q)], "tau", lambda: list(model.tau), (N,)))
+    todo.append(("gravity_beta", [("q", q), ("beta", beta)], "tau",
+                 lambda: [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)], (N,)))
+    todo.append(("base_regressor", [("q", q)], "Y", lambda: list(Yb), (N, B)))
+    for name, inputs, output, exprs, shape in progress(todo, desc=f"code generation for {model.description.name} (CSE per routine)"):
+        out[name] = _routine(model, name, inputs, output, exprs(), shape)
     return out
 
 

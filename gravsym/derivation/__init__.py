@@ -49,7 +49,11 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
     .. math:: \\tau_g(q) = \\frac{\\partial V}{\\partial q} = Y(q)\\,\\pi, \\qquad
               V = -g^T \\sum_k \\left(m_k\\, p_{0k} + R_{0k}\\, mc_k\\right)
     """
+    from ..progress import step
+
+    step("derive %s: kinematics and the gravity recursion", description.name)
     model = derive_tree(description)
     if base:
+        step("derive %s: base parameters (%d parameters)", description.name, len(model.pi))
         model = replace(model, base=base_parameters(model, seed=seed))
     return model

@@ -13,6 +13,7 @@ gives one :class:`~.check.Check` per comparison, with its error against the tole
 from __future__ import annotations
 
 from ..derivation.gravity import GravityModel
+from ..progress import step
 from .check import Check, Report
 from .identities import identity_checks
 from .pinocchio import DEFAULT_TOL, compare_pinocchio
@@ -43,6 +44,7 @@ def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: floa
     Report
         ``report.passed`` is true only if every check passed; ``str(report)`` is the table.
     """
+    step("verify %s: against Pinocchio at %d configurations", model.description.name, samples)
     checks = compare_pinocchio(model, samples=samples, seed=seed, tol=tol)
     if identities != "none":
         checks += identity_checks(model, method=identities, seed=seed)

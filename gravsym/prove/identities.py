@@ -29,6 +29,7 @@ from sympy.polys.rings import ring
 from ..derivation.base import closed_form_closure, constant_angles, evaluate_exact, rational_point
 from ..derivation.gravity import GravityModel, potential_gradient, tau_from_potential
 from ..derivation.numeric import needed_definitions
+from ..progress import step
 from .check import Check
 
 PROOF_MAX_DOF = 6
@@ -162,6 +163,7 @@ def _zero_at_50_digits(model: GravityModel, exprs, *, seed: int, points: int = 2
 
 
 def _identity(model, name, exprs, method, seed) -> Check:
+    step("verify %s: identity %s", model.description.name, name)
     total = len(exprs)
     exprs = [e for e in exprs if e != 0]  # zero by construction (SymPy's own simplification)
     trivial = f"{total - len(exprs)} of {total} zero by construction; "
