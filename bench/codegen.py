@@ -115,9 +115,9 @@ def pin_harness(with_float: bool, inline: bool, rebuild: bool) -> Path:
     return build(name, "g++", HARNESS / "pin_gravity.cpp", flags, rebuild=rebuild)
 
 
-def gen_harness(header: Path, prefix: str, real: str, rebuild: bool) -> Path:
+def gen_harness(header: Path, prefix: str, real: str, rebuild: bool, real_type: str | None = None) -> Path:
     flags = ["-O2", "-std=c99", "-Wall", f'-DGEN_HEADER="{header}"', f"-DGEN_PREFIX={prefix}",
-             f"-DGEN_UPPER={prefix.upper()}", f"-DGEN_REAL={real}", "-lm"]
+             f"-DGEN_UPPER={prefix.upper()}", f"-DGEN_REAL={real_type or real}", "-lm"]
     return build(f"gen_gravity_{prefix}_{real}", "gcc", HARNESS / "gen_gravity.c", flags, [header], rebuild=rebuild)
 
 
@@ -246,7 +246,33 @@ def native(robot: Robot, work: Path, args) -> dict:
         res[f"gen_{real}"] = out["ns_per_call"]
         res[f"gen_{real}_diff"] = out.get("max_abs_diff")
         res[f"gen_{real}_rel"] = out.get("max_rel_diff")
+        if real == "double":
+            fdir = BUILD / "headers" / "floor"
+            fdir.mkdir(parents=True, exist_ok=True)
+            fh = fdir / f"{robot.prefix}_gravity.h"
+            fh.write_text(floor_header(header.read_text(), robot.prefix))
+            try:
+                res["floor_double"] = run(gen_harness(fh, robot.prefix, "double_floor", args.rebuild, real_type="double"),
+                                          q_bin, "-", per_rep)["ns_per_call"]
+            except Skip as e:
+                res["notes"].append(f"sincos floor skipped: {e}")
     return res
+
+
+def floor_header(text: str, prefix: str) -> str:
+    """The header with ``<prefix>_gravity`` cut down to its sine and cosine calls (their sum
+    goes to tau[0], so that none is optimised away): the floor of the routine's time."""
+    start = text.index(f"static inline void {prefix}_gravity(")
+    end = text.index("\n}\n", start)
+    body = text[start:end].split("\n")
+    keep = [ln for ln in body[:2]] + [ln for ln in body[2:] if "SINCOS" in ln or ln.strip().startswith(f"{prefix}_real s")
+                                      or "(void)" in ln or (" = sin" in ln or " = cos" in ln)]
+    names = [v.strip(" &);") for ln in keep if "SINCOS" in ln for v in ln.split(",") if v.strip().startswith("&")]
+    names += [ln.split("=")[0].split()[-1] for ln in keep if " = sin" in ln or " = cos" in ln]
+    n = text[text.index(f"#define {prefix.upper()}_N "):].split()[2]
+    keep.append(f"    tau[0] = {' + '.join(names) or '0.0'};")
+    keep += [f"    tau[{i}] = 0.0;" for i in range(1, int(n))]
+    return text[:start] + "\n".join(keep) + text[end:]
 
 
 def numpy_part(robot: Robot, work: Path, args) -> dict:
@@ -355,6 +381,14 @@ def main(argv=None) -> int:
     print("  |diff|: max abs difference to Pinocchio double (N m), rel: divided by max |tau|; "
           "pin flt vs pin dbl max |diff|: "
           + ", ".join(f"{n} {_f(nat.get('pin_float_diff'), '.1e', 0)}" for n, r, nat, _, _ in rows if r is not None))
+
+    print("\nfloor (double): the gravity routine's sincos calls alone, same harness and run")
+    print(f"{'robot':<6} {'gen dbl':>{w}} {'floor':>{w}} {'gen/floor':>10} {'pin/gen':>8}")
+    for name, robot, nat, _, _ in rows:
+        if robot is None:
+            continue
+        print(f"{name:<6} {_f(nat.get('gen_double'), '.1f', w)} {_f(nat.get('floor_double'), '.1f', w)} "
+              f"{_ratio(nat.get('gen_double'), nat.get('floor_double'), 10)} {_ratio(nat.get('pin_double'), nat.get('gen_double'), 8)}")
 
     print("\noperation counts of the generated gravity routine")
     print(f"{'robot':<6} {'mul':>6} {'add':>6} {'trig':>6}")

@@ -57,8 +57,8 @@ static inline void elbow3_sincos_(double x, double *s, double *c)
 #define ELBOW3_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
 /* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
-   the same operations in the same order, so the same results; 25-30% less time per call
-   than two scalar calls (bench/codegen.py). Define ELBOW3_NO_VECTOR_SINCOS for two scalar calls. */
+   the same operations in the same order, so the same results (panda's gravity: 51 ns against
+   59 ns with scalar calls here). Define ELBOW3_NO_VECTOR_SINCOS for two scalar calls. */
 #if defined(__GNUC__) && !defined(ELBOW3_NO_VECTOR_SINCOS) && !defined(ELBOW3_LIBM_SINCOS)
 typedef double elbow3_v2d_ __attribute__((vector_size(16)));
 typedef long long elbow3_v2l_ __attribute__((vector_size(16)));

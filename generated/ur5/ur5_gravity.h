@@ -66,8 +66,8 @@ static inline void ur5_sincos_(double x, double *s, double *c)
 #define UR5_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
 /* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
-   the same operations in the same order, so the same results; 25-30% less time per call
-   than two scalar calls (bench/codegen.py). Define UR5_NO_VECTOR_SINCOS for two scalar calls. */
+   the same operations in the same order, so the same results (panda's gravity: 51 ns against
+   59 ns with scalar calls here). Define UR5_NO_VECTOR_SINCOS for two scalar calls. */
 #if defined(__GNUC__) && !defined(UR5_NO_VECTOR_SINCOS) && !defined(UR5_LIBM_SINCOS)
 typedef double ur5_v2d_ __attribute__((vector_size(16)));
 typedef long long ur5_v2l_ __attribute__((vector_size(16)));
