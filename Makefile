@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.gravsym-installed
 
-.PHONY: run test bench golden clean
+.PHONY: run test bench golden embedded clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,18 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'
 	$(PY) bench/derive.py
 	$(PY) bench/codegen.py
+
+# The C headers on embedded targets: Cortex-M4F code size and stack, ARMv7 under QEMU against NumPy.
+# Installs the cross toolchain from Debian's packages when it is missing (needs root and apt-get).
+EMBEDDED_TOOLS := arm-none-eabi-gcc arm-linux-gnueabihf-gcc qemu-arm
+EMBEDDED_PKGS  := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-arm-linux-gnueabihf libc6-dev-armhf-cross qemu-user
+embedded: $(STAMP)
+	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null || missing="$$missing $$t"; done; \
+	if [ -n "$$missing" ] || [ ! -f /usr/lib/arm-none-eabi/include/math.h ]; then \
+	  echo "installing the cross toolchain ($(EMBEDDED_PKGS))"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PKGS); \
+	fi
+	$(PY) bench/embedded.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

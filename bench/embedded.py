@@ -1,0 +1,181 @@
+"""The C header on embedded targets: compiled for a Cortex-M4F (arm-none-eabi-gcc) and for
+32-bit ARM Linux (arm-linux-gnueabihf-gcc), run under QEMU, compared with the host's NumPy.
+
+For each robot and each real type (float, double):
+
+1. Cortex-M4F (``-mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -O2``), strict
+   flags with warnings as errors: ``.text`` bytes and stack bytes (``-fstack-usage``) of each
+   generated function (an out-of-line wrapper per function, so each is emitted once);
+2. ARMv7 Linux, static, run under ``qemu-arm`` on 1000 seeded configurations inside the joint
+   limits: the largest difference to the generated NumPy module on the host, relative to the
+   largest |tau| (double within 1e-12, float within 1e-4).
+
+    make embedded                           # installs the toolchain (Debian packages), then this
+    .venv/bin/python bench/embedded.py      # ur5, panda, homerehab_numeric, moubarak_exo_numeric
+    .venv/bin/python bench/embedded.py --robots ur5 --configs 200
+
+Exits 1 if a comparison fails, 2 if a tool is missing (the message names it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gravsym  # noqa: E402
+from gravsym.codegen.c import c_header  # noqa: E402
+from gravsym.codegen.numpy import numpy_module  # noqa: E402
+from gravsym.derivation.base import random_configurations  # noqa: E402
+
+ROBOTS = ["ur5", "panda", "homerehab_numeric", "moubarak_exo_numeric"]
+M4 = ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
+LINUX = ["arm-linux-gnueabihf-gcc", "-march=armv7-a", "-mfpu=neon", "-mfloat-abi=hard"]
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+TOLS = {"double": 1e-12, "float": 1e-4}
+FUNCS = ["gravity", "gravity_beta", "base_regressor"]
+
+MAIN = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "HEADER"
+int main(void) {
+    int m, n, i;
+    if (scanf("%d %d", &m, &n) != 2 || n != P_N) return 2;
+    for (i = 0; i < m; ++i) {
+        P_real q[P_N], tau[P_N];
+        double v;
+        int j;
+        for (j = 0; j < P_N; ++j) { if (scanf("%lf", &v) != 1) return 2; q[j] = (P_real)v; }
+        FN(q, tau);
+        for (j = 0; j < P_N; ++j) printf("%.17g%c", (double)tau[j], j + 1 < P_N ? ' ' : '\n');
+    }
+    return 0;
+}
+"""
+
+
+class Missing(Exception):
+    pass
+
+
+def need(tool: str) -> str:
+    path = shutil.which(tool)
+    if path is None:
+        raise Missing(f"{tool} not found: run 'make embedded' (Debian: gcc-arm-none-eabi, gcc-arm-linux-gnueabihf, qemu-user)")
+    return path
+
+
+def _run(cmd, **kw):
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))}\n{res.stderr}")
+    return res.stdout
+
+
+def m4_size_and_stack(d: Path, prefix: str, real: str) -> dict[str, tuple[int, int]]:
+    """``{function: (.text bytes, stack bytes)}`` of the Cortex-M4F build."""
+    shim = d / f"m4_{real}.c"
+    P = prefix
+    shim.write_text(f'#include "{P}_gravity.h"\n'
+                    f"void w_gravity({P}_real *q, {P}_real *t);\nvoid w_gravity_beta({P}_real *q, {P}_real *b, {P}_real *t);\n"
+                    f"void w_base_regressor({P}_real *q, {P}_real *y);\n"
+                    f"void w_gravity({P}_real *q, {P}_real *t) {{ {P}_gravity(q, t); }}\n"
+                    f"void w_gravity_beta({P}_real *q, {P}_real *b, {P}_real *t) {{ {P}_gravity_beta(q, b, t); }}\n"
+                    f"void w_base_regressor({P}_real *q, {P}_real *y) {{ {P}_base_regressor(q, y); }}\n")
+    obj = d / f"m4_{real}.o"
+    _run([*M4, *STRICT, "-fstack-usage", "-ffunction-sections", "-c", str(shim), "-o", str(obj)], cwd=d)
+    sizes = {}
+    for line in _run(["arm-none-eabi-nm", "-S", "--size-sort", str(obj)]).splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "tT":
+            sizes[parts[3]] = int(parts[1], 16)
+    stack = {}
+    for line in (d / f"m4_{real}.su").read_text().splitlines():
+        where, n, _ = line.split("\t")
+        stack[where.rsplit(":", 1)[-1]] = int(n)
+    # a function GCC kept out of line is called by its wrapper; the sincos helpers are shared:
+    # text counts the wrapper and the function, stack the deepest chain (wrapper, function, helper)
+    helpers = [h for h in (f"{P}_sincos_", f"{P}_sincos2_") if h in sizes]
+    deep = max((stack.get(h, 0) for h in helpers), default=0)
+    out = {f: (sizes.get(f"w_{f}", 0) + sizes.get(f"{P}_{f}", 0),
+               stack.get(f"w_{f}", 0) + stack.get(f"{P}_{f}", 0) + deep) for f in FUNCS}
+    out["sincos helpers"] = (sum(sizes[h] for h in helpers), deep)
+    return out
+
+
+def qemu_error(d: Path, prefix: str, real: str, Q: np.ndarray, ref: np.ndarray) -> float:
+    """Max |tau_arm - tau_numpy| / max |tau_numpy| of ``<prefix>_gravity`` under qemu-arm."""
+    src = d / f"main_{real}.c"
+    src.write_text(MAIN.replace("HEADER", f"{prefix}_gravity.h"))
+    exe = d / f"main_{real}"
+    _run([*LINUX, *STRICT, "-static", f"-DP_N={prefix.upper()}_N", f"-DP_real={prefix}_real", f"-DFN={prefix}_gravity",
+          str(src), "-o", str(exe), "-lm"], cwd=d)
+    text = f"{len(Q)} {Q.shape[1]}\n" + "\n".join(" ".join(repr(float(v)) for v in row) for row in Q) + "\n"
+    out = _run(["qemu-arm", str(exe)], input=text)
+    arm = np.array([[float(v) for v in line.split()] for line in out.splitlines()])
+    return float(np.abs(arm - ref).max() / max(np.abs(ref).max(), 1e-300))
+
+
+def robot_rows(name: str, configs: int, seed: int):
+    model = gravsym.derive(gravsym.load(name))
+    prefix = name
+    Q = random_configurations(model, configs, np.random.default_rng(seed), within_limits=True)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gravsym-embedded-") as tmp:
+        d = Path(tmp)
+        (fname, text), = numpy_module(model, prefix=prefix).items()
+        (d / fname).write_text(text)
+        spec = importlib.util.spec_from_file_location(f"_emb_{prefix}", d / fname)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        ref = mod.gravity(Q)
+        for real in ("float", "double"):
+            (hname, htext), = c_header(model, real=real, prefix=prefix).items()
+            (d / hname).write_text(htext)
+            sizes = m4_size_and_stack(d, prefix, real)
+            err = qemu_error(d, prefix, real, Q, ref)
+            rows.append((name, real, sizes, err))
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=ROBOTS)
+    ap.add_argument("--configs", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        for tool in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-linux-gnueabihf-gcc", "qemu-arm"):
+            need(tool)
+    except Missing as e:
+        print(f"embedded: {e}", file=sys.stderr)
+        return 2
+    print(f"Cortex-M4F (arm-none-eabi-gcc -O2, hard float): .text and stack bytes per function (with out-of-line parts; "
+          f"stack of the deepest call chain); "
+          f"qemu-arm (ARMv7, gnueabihf): max relative difference of <prefix>_gravity to NumPy on {args.configs} configurations")
+    cols = FUNCS + ["sincos helpers"]
+    head = f"{'robot':22} {'real':6} | " + " | ".join(f"{f + ' text/stack':>26}" for f in cols) + f" | {'max rel err':>11}  verdict"
+    print(head)
+    print("-" * len(head))
+    ok = True
+    for name in args.robots:
+        for robot, real, sizes, err in robot_rows(name, args.configs, args.seed):
+            good = err <= TOLS[real]
+            ok &= good
+            cells = " | ".join(f"{sizes[f][0]:>19d} / {sizes[f][1]:>4d}" for f in cols)
+            print(f"{robot:22} {real:6} | {cells} | {err:11.2e}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})", flush=True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
