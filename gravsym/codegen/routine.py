@@ -1,8 +1,9 @@
 """One language-free routine per generated function: CSE done once, printers only render.
 
 A :class:`Routine` holds, for one function, the assignments to emit in order (the sine and
-cosine of each joint first, each computed once; then the common subexpressions found by
-SymPy's ``cse``) and the output expressions. Small integer powers are rewritten as
+cosine of each joint first, each computed once; then the common subexpressions: the
+recursion's own definitions, kept as the DAG they are, plus what SymPy's ``cse`` finds
+among them, see :func:`_dag_cse`) and the output expressions. Small integer powers are rewritten as
 products (SymPy's ``create_expand_pow_optimization``), so printers never emit ``pow``.
 """
 
