@@ -57,27 +57,28 @@ static inline void elbow3_sincos_(double x, double *s, double *c)
 #define ELBOW3_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
 /* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
-   the same operations in the same order, so the same results (panda's gravity: 51 ns against
-   59 ns with scalar calls here). Define ELBOW3_NO_VECTOR_SINCOS for two scalar calls. */
+   the same operations in the same order, so the same results; the quadrant from the bits of
+   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with
+   scalar calls, bench/codegen.py). Define ELBOW3_NO_VECTOR_SINCOS for two scalar calls. */
 #if defined(__GNUC__) && !defined(ELBOW3_NO_VECTOR_SINCOS) && !defined(ELBOW3_LIBM_SINCOS)
 typedef double elbow3_v2d_ __attribute__((vector_size(16)));
-typedef long long elbow3_v2l_ __attribute__((vector_size(16)));
+typedef unsigned long long elbow3_v2l_ __attribute__((vector_size(16)));
 static inline void elbow3_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { elbow3_sincos_(x0, s0, c0); elbow3_sincos_(x1, s1, c1); return; }
     {
         const elbow3_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
-        const elbow3_v2d_ fn = (x * 0.63661977236758134308 + magic) - magic;
-        const elbow3_v2l_ n = __builtin_convertvector(fn, elbow3_v2l_);
+        const elbow3_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;
+        const elbow3_v2l_ n = (elbow3_v2l_)y;
         const elbow3_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
         const elbow3_v2d_ z = r * r, w = z * z;
         const elbow3_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
         const elbow3_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
         const elbow3_v2d_ hz = 0.5 * z, v = 1.0 - hz;
         const elbow3_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
-        const elbow3_v2d_ odd = __builtin_convertvector(n & 1, elbow3_v2d_);
-        const elbow3_v2d_ s = (odd * cr + (1.0 - odd) * sr) * __builtin_convertvector(1 - (n & 2), elbow3_v2d_);
-        const elbow3_v2d_ c = (odd * sr + (1.0 - odd) * cr) * __builtin_convertvector(1 - ((n + 1) & 2), elbow3_v2d_);
+        const elbow3_v2l_ odd = -(n & 1), bs = (elbow3_v2l_)sr, bc = (elbow3_v2l_)cr;
+        const elbow3_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);
+        const elbow3_v2d_ s = (elbow3_v2d_)(a ^ ((n & 2) << 62)), c = (elbow3_v2d_)(b ^ (((n + 1) & 2) << 62));
         *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
     }
 }
