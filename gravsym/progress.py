@@ -1,13 +1,16 @@
-"""Progress on stderr, only when stderr is a terminal (tqdm); silent in pipes, logs and tests."""
+"""Progress on long work: which step is running (logged, ``gravsym -v`` shows it) and, when
+stderr is a terminal, a tqdm bar over the step's parts. Nothing is printed otherwise: the
+library logs, never prints, and pipes and files stay clean; ``gravsym -q`` switches the bars
+off (:func:`set_enabled`)."""
 
 from __future__ import annotations
 
+import logging
 import sys
-from typing import Iterable, Iterator, TypeVar
 
-__all__ = ["progress", "set_enabled"]
+__all__ = ["step", "progress", "set_enabled"]
 
-T = TypeVar("T")
+log = logging.getLogger("gravsym")
 _enabled = True
 
 
@@ -17,12 +20,23 @@ def set_enabled(on: bool) -> None:
     _enabled = bool(on)
 
 
-def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "") -> Iterator[T]:
-    """``iterable`` itself, wrapped in a tqdm bar on stderr when stderr is a terminal."""
-    if _enabled and getattr(sys.stderr, "isatty", lambda: False)():
-        try:
-            from tqdm import tqdm
-        except ImportError:  # pragma: no cover - tqdm is a dependency
-            return iter(iterable)
-        return iter(tqdm(iterable, total=total, desc=desc, leave=False, file=sys.stderr))
-    return iter(iterable)
+def step(what: str, *args) -> None:
+    """Log the step starting now (``gravsym -v``: ``gravsym: <what>``)."""
+    log.info(what, *args)
+
+
+def progress(iterable, *, desc: str = "", total: int | None = None):
+    """``iterable``, with a tqdm bar on stderr when it is a terminal (and bars are enabled)."""
+    if desc:
+        step("%s", desc)
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):  # a closed or replaced stream
+        tty = False
+    if not (tty and _enabled):
+        return iterable
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return iterable
+    return tqdm(iterable, desc=f"gravsym: {desc}" if desc else None, total=total, file=sys.stderr, leave=False)

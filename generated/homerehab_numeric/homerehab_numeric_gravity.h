@@ -57,34 +57,65 @@ static inline void homerehab_numeric_sincos_(double x, double *s, double *c)
 #else
 #define HOMEREHAB_NUMERIC_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; the quadrant from the bits of
+   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with
+   scalar calls, bench/codegen.py). Define HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS) && !defined(HOMEREHAB_NUMERIC_LIBM_SINCOS)
+typedef double homerehab_numeric_v2d_ __attribute__((vector_size(16)));
+typedef unsigned long long homerehab_numeric_v2l_ __attribute__((vector_size(16)));
+static inline void homerehab_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { homerehab_numeric_sincos_(x0, s0, c0); homerehab_numeric_sincos_(x1, s1, c1); return; }
+    {
+        const homerehab_numeric_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const homerehab_numeric_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;
+        const homerehab_numeric_v2l_ n = (homerehab_numeric_v2l_)y;
+        const homerehab_numeric_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const homerehab_numeric_v2d_ z = r * r, w = z * z;
+        const homerehab_numeric_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const homerehab_numeric_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const homerehab_numeric_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const homerehab_numeric_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const homerehab_numeric_v2l_ odd = -(n & 1), bs = (homerehab_numeric_v2l_)sr, bc = (homerehab_numeric_v2l_)cr;
+        const homerehab_numeric_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);
+        const homerehab_numeric_v2d_ s = (homerehab_numeric_v2d_)(a ^ ((n & 2) << 62)), c = (homerehab_numeric_v2d_)(b ^ (((n + 1) & 2) << 62));
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define HOMEREHAB_NUMERIC_SINCOS2(x0, x1, s0, c0, s1, c1) homerehab_numeric_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define HOMEREHAB_NUMERIC_SINCOS2(x0, x1, s0, c0, s1, c1) (HOMEREHAB_NUMERIC_SINCOS((x0), (s0), (c0)), HOMEREHAB_NUMERIC_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void homerehab_numeric_gravity(const homerehab_numeric_real q[HOMEREHAB_NUMERIC_N], homerehab_numeric_real tau[HOMEREHAB_NUMERIC_N])
 {
     (void)q;
-    homerehab_numeric_real s1, c1;
-    HOMEREHAB_NUMERIC_SINCOS(q[0], &s1, &c1);
-    homerehab_numeric_real s2, c2;
-    HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
+    homerehab_numeric_real s1, c1, s2, c2;
+    HOMEREHAB_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = c2*c3;
-    const homerehab_numeric_real t1 = s2*s3;
-    const homerehab_numeric_real t2 = t0 - t1;
-    const homerehab_numeric_real t3 = c2*s3;
-    const homerehab_numeric_real t4 = c3*s2;
-    const homerehab_numeric_real t5 = (0.075)*t3 + (0.075)*t4 - 0.03429153924566768;
-    const homerehab_numeric_real t6 = (0.07849133537206932)*t0 - 0.07849133537206932*t1 + (0.44)*t3 + (0.44)*t4 + 0.32968909276248726;
-    const homerehab_numeric_real t7 = (0.44)*c2*c3 - 0.44*t1 - 0.07849133537206932*t3 - 0.07849133537206932*t4;
-    const homerehab_numeric_real t8 = (9.81)*s1;
-    const homerehab_numeric_real t9 = (0.73575)*s1;
-    const homerehab_numeric_real t10 = t3 + t4;
-    const homerehab_numeric_real t11 = (0.77)*s1;
-    const homerehab_numeric_real t12 = (4.3164)*s1;
-    const homerehab_numeric_real t13 = -c2*t10*t11 + c2*t12*t2 - c3*t10*t9 + s2*t10*t12 + s2*t11*t2;
-    tau[0] = (9.81)*c1*(c2*t6 + (0.075)*c3*t2 - s2*t7 + s3*t5 - 0.2089704383282365) - 3.33*s1;
-    tau[1] = -c2*t7*t8 - s2*t6*t8 + s3*t2*t9 + t13;
-    tau[2] = c3*t5*t8 + t13;
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = c2*t2;
+    const homerehab_numeric_real t4 = s2*t2;
+    const homerehab_numeric_real t5 = s3*t2;
+    const homerehab_numeric_real t6 = c3*t2;
+    const homerehab_numeric_real t7 = t1*t5;
+    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
+    const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
+    const homerehab_numeric_real t11 = (0.44)*t0;
+    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t13 = (0.44)*t1;
+    const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
+    const homerehab_numeric_real t15 = t13 - t14;
+    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
+    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365) - 3.33*s1;
+    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
+    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -92,52 +123,50 @@ static inline void homerehab_numeric_gravity_beta(const homerehab_numeric_real q
 {
     (void)q;
     (void)beta;
-    homerehab_numeric_real s1, c1;
-    HOMEREHAB_NUMERIC_SINCOS(q[0], &s1, &c1);
-    homerehab_numeric_real s2, c2;
-    HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
+    homerehab_numeric_real s1, c1, s2, c2;
+    HOMEREHAB_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = (9.81)*c1;
-    const homerehab_numeric_real t1 = (9.81)*s1;
-    const homerehab_numeric_real t2 = c2*t0;
-    const homerehab_numeric_real t3 = c2*s3 + c3*s2;
-    const homerehab_numeric_real t4 = c2*c3 - s2*s3;
-    tau[0] = beta[0]*t0 - beta[1]*t1 + beta[2]*t2 + beta[3]*s3*t0 - beta[4]*(-s2*t0*t3 - t2*t4);
-    tau[1] = -beta[2]*s2*t1;
-    tau[2] = beta[3]*c3*t1 + beta[4]*(-c2*t1*t3 + (9.81)*s1*s2*t4);
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = s2*t2;
+    const homerehab_numeric_real t4 = (9.81)*c1;
+    const homerehab_numeric_real t5 = c2*t4;
+    tau[0] = beta[0]*t4 - beta[1]*t2 + beta[2]*t5 + beta[3]*s3*t4 + beta[4]*(s2*t0*t4 + t1*t5);
+    tau[1] = -beta[2]*t3;
+    tau[2] = beta[3]*c3*t2 + beta[4]*(-c2*t0*t2 + t1*t3);
 }
 
 /* the base regressor Y_b(q), row-major. */
 static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real q[HOMEREHAB_NUMERIC_N], homerehab_numeric_real Y[HOMEREHAB_NUMERIC_N * HOMEREHAB_NUMERIC_B])
 {
     (void)q;
-    homerehab_numeric_real s1, c1;
-    HOMEREHAB_NUMERIC_SINCOS(q[0], &s1, &c1);
-    homerehab_numeric_real s2, c2;
-    HOMEREHAB_NUMERIC_SINCOS(q[1], &s2, &c2);
+    homerehab_numeric_real s1, c1, s2, c2;
+    HOMEREHAB_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     homerehab_numeric_real s3, c3;
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
-    const homerehab_numeric_real t0 = (9.81)*c1;
-    const homerehab_numeric_real t1 = (9.81)*s1;
-    const homerehab_numeric_real t2 = c2*t0;
-    const homerehab_numeric_real t3 = c2*s3 + c3*s2;
-    const homerehab_numeric_real t4 = c2*c3 - s2*s3;
-    Y[0] = t0;
-    Y[1] = -t1;
-    Y[2] = t2;
-    Y[3] = s3*t0;
-    Y[4] = s2*t0*t3 + t2*t4;
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = s2*t2;
+    const homerehab_numeric_real t4 = (9.81)*c1;
+    const homerehab_numeric_real t5 = c2*t4;
+    Y[0] = t4;
+    Y[1] = -t2;
+    Y[2] = t5;
+    Y[3] = s3*t4;
+    Y[4] = s2*t0*t4 + t1*t5;
     Y[5] = 0.0;
     Y[6] = 0.0;
-    Y[7] = -s2*t1;
+    Y[7] = -t3;
     Y[8] = 0.0;
     Y[9] = 0.0;
     Y[10] = 0.0;
     Y[11] = 0.0;
     Y[12] = 0.0;
-    Y[13] = c3*t1;
-    Y[14] = -c2*t1*t3 + (9.81)*s1*s2*t4;
+    Y[13] = c3*t2;
+    Y[14] = -c2*t0*t2 + t1*t3;
 }
 
 #endif /* HOMEREHAB_NUMERIC_GRAVITY_H */

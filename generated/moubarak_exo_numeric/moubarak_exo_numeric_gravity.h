@@ -61,33 +61,60 @@ static inline void moubarak_exo_numeric_sincos_(double x, double *s, double *c)
 #else
 #define MOUBARAK_EXO_NUMERIC_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; the quadrant from the bits of
+   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with
+   scalar calls, bench/codegen.py). Define MOUBARAK_EXO_NUMERIC_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(MOUBARAK_EXO_NUMERIC_NO_VECTOR_SINCOS) && !defined(MOUBARAK_EXO_NUMERIC_LIBM_SINCOS)
+typedef double moubarak_exo_numeric_v2d_ __attribute__((vector_size(16)));
+typedef unsigned long long moubarak_exo_numeric_v2l_ __attribute__((vector_size(16)));
+static inline void moubarak_exo_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { moubarak_exo_numeric_sincos_(x0, s0, c0); moubarak_exo_numeric_sincos_(x1, s1, c1); return; }
+    {
+        const moubarak_exo_numeric_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const moubarak_exo_numeric_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;
+        const moubarak_exo_numeric_v2l_ n = (moubarak_exo_numeric_v2l_)y;
+        const moubarak_exo_numeric_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const moubarak_exo_numeric_v2d_ z = r * r, w = z * z;
+        const moubarak_exo_numeric_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const moubarak_exo_numeric_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const moubarak_exo_numeric_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const moubarak_exo_numeric_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const moubarak_exo_numeric_v2l_ odd = -(n & 1), bs = (moubarak_exo_numeric_v2l_)sr, bc = (moubarak_exo_numeric_v2l_)cr;
+        const moubarak_exo_numeric_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);
+        const moubarak_exo_numeric_v2d_ s = (moubarak_exo_numeric_v2d_)(a ^ ((n & 2) << 62)), c = (moubarak_exo_numeric_v2d_)(b ^ (((n + 1) & 2) << 62));
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define MOUBARAK_EXO_NUMERIC_SINCOS2(x0, x1, s0, c0, s1, c1) moubarak_exo_numeric_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define MOUBARAK_EXO_NUMERIC_SINCOS2(x0, x1, s0, c0, s1, c1) (MOUBARAK_EXO_NUMERIC_SINCOS((x0), (s0), (c0)), MOUBARAK_EXO_NUMERIC_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void moubarak_exo_numeric_gravity(const moubarak_exo_numeric_real q[MOUBARAK_EXO_NUMERIC_N], moubarak_exo_numeric_real tau[MOUBARAK_EXO_NUMERIC_N])
 {
     (void)q;
-    moubarak_exo_numeric_real s1, c1;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[0], &s1, &c1);
-    moubarak_exo_numeric_real s2, c2;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[1], &s2, &c2);
-    moubarak_exo_numeric_real s3, c3;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[2], &s3, &c3);
-    moubarak_exo_numeric_real s4, c4;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[3], &s4, &c4);
-    const moubarak_exo_numeric_real t0 = -0.234*c4 - 0.036*s4 + 0.05;
-    const moubarak_exo_numeric_real t1 = (9.81)*c1;
-    const moubarak_exo_numeric_real t2 = (0.036)*c4;
-    const moubarak_exo_numeric_real t3 = (0.234)*s4;
-    const moubarak_exo_numeric_real t4 = t2 - t3 + 0.895;
-    const moubarak_exo_numeric_real t5 = c3*t0 - 0.057*s3 + 0.03;
-    const moubarak_exo_numeric_real t6 = (9.81)*s1;
-    const moubarak_exo_numeric_real t7 = c2*t1;
-    const moubarak_exo_numeric_real t8 = c1*s2;
-    const moubarak_exo_numeric_real t9 = -c3*t7 + (9.81)*s1*s3;
-    tau[0] = -t1*((0.057)*c3 + s3*t0 + 0.022) - t6*(c2*t5 - s2*t4 + 0.048);
-    tau[1] = -s2*t1*t5 - t4*t7;
-    tau[2] = -0.55917*c1*c2*c3 + (0.55917)*s1*s3 - t0*(c3*t6 + s3*t7);
-    tau[3] = (2.29554)*c4*t8 + (0.35316)*s4*t8 + t2*t9 - t3*t9;
+    moubarak_exo_numeric_real s1, c1, s2, c2;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    moubarak_exo_numeric_real s3, c3, s4, c4;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const moubarak_exo_numeric_real t0 = (9.81)*c1;
+    const moubarak_exo_numeric_real t1 = c2*t0;
+    const moubarak_exo_numeric_real t2 = s2*t0;
+    const moubarak_exo_numeric_real t3 = (9.81)*s1;
+    const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
+    const moubarak_exo_numeric_real t5 = (0.234)*c4;
+    const moubarak_exo_numeric_real t6 = (0.036)*s4;
+    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
+    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t9 = (0.036)*c4;
+    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
+    tau[0] = t0*(-0.057*c3 + s3*t7 - 0.022) - t3*(-c2*t8 + s2*t10 + 0.048);
+    tau[1] = t1*t10 + t2*t8;
+    tau[2] = -0.057*t4 + t7*(c3*t3 + s3*t1);
+    tau[3] = (0.234)*s4*t4 + t2*t5 + t2*t6 - t4*t9;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -95,88 +122,76 @@ static inline void moubarak_exo_numeric_gravity_beta(const moubarak_exo_numeric_
 {
     (void)q;
     (void)beta;
-    moubarak_exo_numeric_real s1, c1;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[0], &s1, &c1);
-    moubarak_exo_numeric_real s2, c2;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[1], &s2, &c2);
-    moubarak_exo_numeric_real s3, c3;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[2], &s3, &c3);
-    moubarak_exo_numeric_real s4, c4;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[3], &s4, &c4);
-    const moubarak_exo_numeric_real t0 = (9.81)*s1;
-    const moubarak_exo_numeric_real t1 = (9.81)*c1;
-    const moubarak_exo_numeric_real t2 = s3*t1;
-    const moubarak_exo_numeric_real t3 = c3*t0;
-    const moubarak_exo_numeric_real t4 = c2*t3 + t2;
-    const moubarak_exo_numeric_real t5 = c3*t1;
-    const moubarak_exo_numeric_real t6 = s2*t0;
-    const moubarak_exo_numeric_real t7 = s2*t1;
-    const moubarak_exo_numeric_real t8 = c2*t1;
-    const moubarak_exo_numeric_real t9 = s2*t5;
-    const moubarak_exo_numeric_real t10 = c2*t2 + t3;
-    const moubarak_exo_numeric_real t11 = -c2*t5 + (9.81)*s1*s3;
-    tau[0] = -beta[0]*t0 - beta[1]*t1 - beta[2]*c2*t0 + (9.81)*beta[3]*s1*s2 - beta[4]*t4 - beta[5]*(-c2*s3*t0 + t5) - beta[6]*(c4*t4 - s4*t6) - beta[7]*(-c4*t6 - s4*t4);
-    tau[1] = -beta[2]*t7 - beta[3]*t8 - beta[4]*t9 + (9.81)*beta[5]*c1*s2*s3 - beta[6]*(c4*t9 + s4*t8) - beta[7]*(c4*t8 - s4*t9);
-    tau[2] = -beta[4]*t10 + beta[5]*t11 - beta[6]*c4*t10 + beta[7]*s4*t10;
-    tau[3] = -beta[6]*(c4*t7 - s4*t11) + beta[7]*(c4*t11 + s4*t7);
+    moubarak_exo_numeric_real s1, c1, s2, c2;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    moubarak_exo_numeric_real s3, c3, s4, c4;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const moubarak_exo_numeric_real t0 = (9.81)*c1;
+    const moubarak_exo_numeric_real t1 = c2*t0;
+    const moubarak_exo_numeric_real t2 = s2*t0;
+    const moubarak_exo_numeric_real t3 = (9.81)*s1;
+    const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
+    const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
+    const moubarak_exo_numeric_real t6 = c2*t3;
+    const moubarak_exo_numeric_real t7 = s2*t3;
+    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
+    const moubarak_exo_numeric_real t9 = c3*t2;
+    tau[0] = -beta[0]*t3 - beta[1]*t0 - beta[2]*t6 + beta[3]*t7 - beta[4]*t8 - beta[5]*(c3*t0 - s3*t6) - beta[6]*(c4*t8 - s4*t7) + beta[7]*(c4*t7 + s4*t8);
+    tau[1] = -beta[2]*t2 - beta[3]*t1 - beta[4]*t9 + beta[5]*s3*t2 - beta[6]*(c4*t9 + s4*t1) - beta[7]*(c4*t1 - s4*t9);
+    tau[2] = -beta[4]*t5 - beta[5]*t4 - beta[6]*c4*t5 + beta[7]*s4*t5;
+    tau[3] = -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2);
 }
 
 /* the base regressor Y_b(q), row-major. */
 static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeric_real q[MOUBARAK_EXO_NUMERIC_N], moubarak_exo_numeric_real Y[MOUBARAK_EXO_NUMERIC_N * MOUBARAK_EXO_NUMERIC_B])
 {
     (void)q;
-    moubarak_exo_numeric_real s1, c1;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[0], &s1, &c1);
-    moubarak_exo_numeric_real s2, c2;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[1], &s2, &c2);
-    moubarak_exo_numeric_real s3, c3;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[2], &s3, &c3);
-    moubarak_exo_numeric_real s4, c4;
-    MOUBARAK_EXO_NUMERIC_SINCOS(q[3], &s4, &c4);
-    const moubarak_exo_numeric_real t0 = (9.81)*s1;
-    const moubarak_exo_numeric_real t1 = (9.81)*c1;
-    const moubarak_exo_numeric_real t2 = c2*t0;
-    const moubarak_exo_numeric_real t3 = s2*t0;
-    const moubarak_exo_numeric_real t4 = s3*t1;
-    const moubarak_exo_numeric_real t5 = c3*t2 + t4;
-    const moubarak_exo_numeric_real t6 = c3*t1;
-    const moubarak_exo_numeric_real t7 = s2*t1;
-    const moubarak_exo_numeric_real t8 = c2*t1;
-    const moubarak_exo_numeric_real t9 = s2*t6;
-    const moubarak_exo_numeric_real t10 = c2*t4 + c3*t0;
-    const moubarak_exo_numeric_real t11 = -c2*t6 + (9.81)*s1*s3;
-    Y[0] = -t0;
-    Y[1] = -t1;
-    Y[2] = -t2;
-    Y[3] = t3;
-    Y[4] = -t5;
-    Y[5] = (9.81)*c2*s1*s3 - t6;
-    Y[6] = -c4*t5 + (9.81)*s1*s2*s4;
-    Y[7] = c4*t3 + s4*t5;
+    moubarak_exo_numeric_real s1, c1, s2, c2;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    moubarak_exo_numeric_real s3, c3, s4, c4;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const moubarak_exo_numeric_real t0 = (9.81)*c1;
+    const moubarak_exo_numeric_real t1 = c2*t0;
+    const moubarak_exo_numeric_real t2 = s2*t0;
+    const moubarak_exo_numeric_real t3 = (9.81)*s1;
+    const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
+    const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
+    const moubarak_exo_numeric_real t6 = c2*t3;
+    const moubarak_exo_numeric_real t7 = s2*t3;
+    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
+    const moubarak_exo_numeric_real t9 = c3*t2;
+    Y[0] = -t3;
+    Y[1] = -t0;
+    Y[2] = -t6;
+    Y[3] = t7;
+    Y[4] = -t8;
+    Y[5] = -c3*t0 + s3*t6;
+    Y[6] = -c4*t8 + s4*t7;
+    Y[7] = c4*t7 + s4*t8;
     Y[8] = 0.0;
     Y[9] = 0.0;
-    Y[10] = -t7;
-    Y[11] = -t8;
+    Y[10] = -t2;
+    Y[11] = -t1;
     Y[12] = -t9;
-    Y[13] = s2*t4;
-    Y[14] = -c4*t9 - s4*t8;
-    Y[15] = (9.81)*c1*c3*s2*s4 - c4*t8;
+    Y[13] = s3*t2;
+    Y[14] = -c4*t9 - s4*t1;
+    Y[15] = -c4*t1 + s4*t9;
     Y[16] = 0.0;
     Y[17] = 0.0;
     Y[18] = 0.0;
     Y[19] = 0.0;
-    Y[20] = -t10;
-    Y[21] = t11;
-    Y[22] = -c4*t10;
-    Y[23] = s4*t10;
+    Y[20] = -t5;
+    Y[21] = -t4;
+    Y[22] = -c4*t5;
+    Y[23] = s4*t5;
     Y[24] = 0.0;
     Y[25] = 0.0;
     Y[26] = 0.0;
     Y[27] = 0.0;
     Y[28] = 0.0;
     Y[29] = 0.0;
-    Y[30] = -c4*t7 + s4*t11;
-    Y[31] = c4*t11 + s4*t7;
+    Y[30] = -c4*t2 - s4*t4;
+    Y[31] = -c4*t4 + s4*t2;
 }
 
 #endif /* MOUBARAK_EXO_NUMERIC_GRAVITY_H */

@@ -65,28 +65,57 @@ static inline void ur5_sincos_(double x, double *s, double *c)
 #else
 #define UR5_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #endif
+/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
+   the same operations in the same order, so the same results; the quadrant from the bits of
+   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with
+   scalar calls, bench/codegen.py). Define UR5_NO_VECTOR_SINCOS for two scalar calls. */
+#if defined(__GNUC__) && !defined(UR5_NO_VECTOR_SINCOS) && !defined(UR5_LIBM_SINCOS)
+typedef double ur5_v2d_ __attribute__((vector_size(16)));
+typedef unsigned long long ur5_v2l_ __attribute__((vector_size(16)));
+static inline void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+{
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { ur5_sincos_(x0, s0, c0); ur5_sincos_(x1, s1, c1); return; }
+    {
+        const ur5_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
+        const ur5_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;
+        const ur5_v2l_ n = (ur5_v2l_)y;
+        const ur5_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const ur5_v2d_ z = r * r, w = z * z;
+        const ur5_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const ur5_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const ur5_v2d_ hz = 0.5 * z, v = 1.0 - hz;
+        const ur5_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
+        const ur5_v2l_ odd = -(n & 1), bs = (ur5_v2l_)sr, bc = (ur5_v2l_)cr;
+        const ur5_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);
+        const ur5_v2d_ s = (ur5_v2d_)(a ^ ((n & 2) << 62)), c = (ur5_v2d_)(b ^ (((n + 1) & 2) << 62));
+        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
+    }
+}
+#define UR5_SINCOS2(x0, x1, s0, c0, s1, c1) ur5_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#else
+#define UR5_SINCOS2(x0, x1, s0, c0, s1, c1) (UR5_SINCOS((x0), (s0), (c0)), UR5_SINCOS((x1), (s1), (c1)))
+#endif
 
 /* tau_g(q) with the description's parameters built in. */
 static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
 {
     (void)q;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
     ur5_real s4, c4;
     UR5_SINCOS(q[3], &s4, &c4);
-    const ur5_real t0 = (0.017784735)*c4;
-    const ur5_real t1 = (0.017784735)*s4;
-    const ur5_real t2 = 1.598759275 - t1;
-    const ur5_real t3 = (9.81)*c2;
-    const ur5_real t4 = (9.81)*s2;
-    const ur5_real t5 = t0*(c3*t4 + s3*t3);
-    const ur5_real t6 = c3*t3 - s3*t4;
+    const ur5_real t0 = (9.81)*c3;
+    const ur5_real t1 = (9.81)*s3;
+    const ur5_real t2 = c2*t0 - s2*t1;
+    const ur5_real t3 = c2*t1 + s2*t0;
+    const ur5_real t4 = (0.017784735)*s4;
+    const ur5_real t5 = t4 - 1.598759275;
+    const ur5_real t6 = (0.017784735)*c4;
+    const ur5_real t7 = t3*t6;
     tau[0] = 0.0;
-    tau[1] = (9.81)*s2*(c3*t0 + s3*t2) - t3*(c3*t2 - s3*t0 + 4.4329225);
-    tau[2] = -t2*t6 + t5;
-    tau[3] = t1*t6 + t5;
+    tau[1] = (9.81)*c2*(c3*t5 + s3*t6 - 4.4329225) + (9.81)*s2*(c3*t6 - s3*t5);
+    tau[2] = t2*t5 + t7;
+    tau[3] = t2*t4 + t7;
     tau[4] = 0.0;
     tau[5] = 0.0;
 }
@@ -96,78 +125,58 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
 {
     (void)q;
     (void)beta;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
-    ur5_real s4, c4;
-    UR5_SINCOS(q[3], &s4, &c4);
-    ur5_real s5, c5;
-    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    ur5_real s4, c4, s5, c5;
+    UR5_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
     ur5_real s6, c6;
     UR5_SINCOS(q[5], &s6, &c6);
-    const ur5_real t0 = (9.81)*s3;
-    const ur5_real t1 = (9.81)*c3;
-    const ur5_real t2 = c2*t0 + s2*t1;
-    const ur5_real t3 = -t2;
-    const ur5_real t4 = c2*t1 - s2*t0;
-    const ur5_real t5 = beta[3]*t4;
-    const ur5_real t6 = s4*t4;
-    const ur5_real t7 = c4*t3 - t6;
-    const ur5_real t8 = c4*t4;
-    const ur5_real t9 = -s4*t3 - t8;
-    const ur5_real t10 = c5*t9;
-    const ur5_real t11 = -s4*t2 + t8;
-    const ur5_real t12 = -t11;
-    const ur5_real t13 = -c4*t2 - t6;
-    const ur5_real t14 = beta[5]*t13;
-    const ur5_real t15 = c5*t12;
-    const ur5_real t16 = c6*t13;
-    const ur5_real t17 = s6*t13;
-    const ur5_real t18 = s6*t11;
-    const ur5_real t19 = c6*t11;
+    const ur5_real t0 = (9.81)*c3;
+    const ur5_real t1 = (9.81)*s3;
+    const ur5_real t2 = c2*t0 - s2*t1;
+    const ur5_real t3 = c2*t1 + s2*t0;
+    const ur5_real t4 = c4*t3 + s4*t2;
+    const ur5_real t5 = c4*t2 - s4*t3;
+    const ur5_real t6 = c5*t4;
+    const ur5_real t7 = s5*t4;
+    const ur5_real t8 = c5*t5;
+    const ur5_real t9 = s5*t5;
+    const ur5_real t10 = c6*t8 - s6*t4;
+    const ur5_real t11 = c6*t4 + s6*t8;
+    const ur5_real t12 = beta[4]*t5 + beta[5]*t4 + beta[6]*t8 - beta[7]*t9 + beta[8]*t10 + beta[9]*t11;
+    const ur5_real t13 = beta[2]*t3 - beta[3]*t2 + t12;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 - beta[2]*t3 - beta[4]*t9 - beta[5]*t7 - beta[6]*t10 + beta[7]*s5*t9 - beta[8]*(c6*t10 - s6*t7) - beta[9]*(c6*t7 + s6*t10) - t5;
-    tau[2] = beta[2]*t2 - beta[4]*t12 - beta[6]*t15 + beta[7]*s5*t12 - beta[8]*(c6*t15 - t17) - beta[9]*(s6*t15 + t16) - t14 - t5;
-    tau[3] = beta[4]*t11 + beta[6]*c5*t11 - beta[7]*s5*t11 - beta[8]*(-c5*t19 - t17) - beta[9]*(-c5*t18 + c6*t13) - t14;
-    tau[4] = beta[6]*s5*t13 + beta[7]*c5*t13 + beta[8]*s5*t16 + beta[9]*s5*t17;
-    tau[5] = beta[8]*(c5*t17 + t19) - beta[9]*(c5*t16 - t18);
+    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t13;
+    tau[2] = t13;
+    tau[3] = t12;
+    tau[4] = -beta[6]*t7 - beta[7]*t6 - beta[8]*c6*t7 - beta[9]*s6*t7;
+    tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5);
 }
 
 /* the base regressor Y_b(q), row-major. */
 static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N * UR5_B])
 {
     (void)q;
-    ur5_real s2, c2;
-    UR5_SINCOS(q[1], &s2, &c2);
-    ur5_real s3, c3;
-    UR5_SINCOS(q[2], &s3, &c3);
-    ur5_real s4, c4;
-    UR5_SINCOS(q[3], &s4, &c4);
-    ur5_real s5, c5;
-    UR5_SINCOS(q[4], &s5, &c5);
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    ur5_real s4, c4, s5, c5;
+    UR5_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
     ur5_real s6, c6;
     UR5_SINCOS(q[5], &s6, &c6);
-    const ur5_real t0 = (9.81)*s2;
-    const ur5_real t1 = (9.81)*c2;
-    const ur5_real t2 = c3*t0 + s3*t1;
-    const ur5_real t3 = c3*t1 - 9.81*s2*s3;
-    const ur5_real t4 = -t3;
-    const ur5_real t5 = c4*t3;
-    const ur5_real t6 = -t2;
-    const ur5_real t7 = s4*t6 + t5;
-    const ur5_real t8 = s4*t3;
-    const ur5_real t9 = c4*t6 - t8;
-    const ur5_real t10 = -t7;
-    const ur5_real t11 = c5*t10;
-    const ur5_real t12 = -s4*t2 + t5;
-    const ur5_real t13 = c4*t2 + t8;
-    const ur5_real t14 = -t12;
-    const ur5_real t15 = c5*t14;
-    const ur5_real t16 = -t13;
-    const ur5_real t17 = c6*t16;
-    const ur5_real t18 = c5*t12;
-    const ur5_real t19 = s6*t16;
+    const ur5_real t0 = (9.81)*c2;
+    const ur5_real t1 = (9.81)*s2;
+    const ur5_real t2 = c3*t0 - s3*t1;
+    const ur5_real t3 = c3*t1 + s3*t0;
+    const ur5_real t4 = c4*t3 + s4*t2;
+    const ur5_real t5 = c4*t2 - s4*t3;
+    const ur5_real t6 = c5*t4;
+    const ur5_real t7 = s5*t4;
+    const ur5_real t8 = c5*t5;
+    const ur5_real t9 = s5*t5;
+    const ur5_real t10 = c6*t8 - s6*t4;
+    const ur5_real t11 = c6*t4 + s6*t8;
+    const ur5_real t12 = -t2;
+    const ur5_real t13 = -t9;
     Y[0] = 0.0;
     Y[1] = 0.0;
     Y[2] = 0.0;
@@ -178,46 +187,46 @@ static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N 
     Y[7] = 0.0;
     Y[8] = 0.0;
     Y[9] = 0.0;
-    Y[10] = t0;
-    Y[11] = -t1;
-    Y[12] = t2;
-    Y[13] = t4;
-    Y[14] = t7;
-    Y[15] = -t9;
-    Y[16] = -t11;
-    Y[17] = s5*t10;
-    Y[18] = -c6*t11 + s6*t9;
-    Y[19] = -c6*t9 - s6*t11;
+    Y[10] = t1;
+    Y[11] = -t0;
+    Y[12] = t3;
+    Y[13] = t12;
+    Y[14] = t5;
+    Y[15] = t4;
+    Y[16] = t8;
+    Y[17] = t13;
+    Y[18] = t10;
+    Y[19] = t11;
     Y[20] = 0.0;
     Y[21] = 0.0;
-    Y[22] = t2;
-    Y[23] = t4;
-    Y[24] = t12;
-    Y[25] = t13;
-    Y[26] = -t15;
-    Y[27] = s5*t14;
-    Y[28] = -c6*t15 + s6*t16;
-    Y[29] = -s6*t15 - t17;
+    Y[22] = t3;
+    Y[23] = t12;
+    Y[24] = t5;
+    Y[25] = t4;
+    Y[26] = t8;
+    Y[27] = t13;
+    Y[28] = t10;
+    Y[29] = t11;
     Y[30] = 0.0;
     Y[31] = 0.0;
     Y[32] = 0.0;
     Y[33] = 0.0;
-    Y[34] = t12;
-    Y[35] = t13;
-    Y[36] = t18;
-    Y[37] = -s5*t12;
-    Y[38] = c6*t18 + t19;
-    Y[39] = s6*t18 - t17;
+    Y[34] = t5;
+    Y[35] = t4;
+    Y[36] = t8;
+    Y[37] = t13;
+    Y[38] = t10;
+    Y[39] = t11;
     Y[40] = 0.0;
     Y[41] = 0.0;
     Y[42] = 0.0;
     Y[43] = 0.0;
     Y[44] = 0.0;
     Y[45] = 0.0;
-    Y[46] = s5*t16;
-    Y[47] = c5*t16;
-    Y[48] = s5*t17;
-    Y[49] = s5*t19;
+    Y[46] = -t7;
+    Y[47] = -t6;
+    Y[48] = -c6*t7;
+    Y[49] = -s6*t7;
     Y[50] = 0.0;
     Y[51] = 0.0;
     Y[52] = 0.0;
@@ -226,8 +235,8 @@ static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N 
     Y[55] = 0.0;
     Y[56] = 0.0;
     Y[57] = 0.0;
-    Y[58] = c5*t19 + c6*t12;
-    Y[59] = -c5*t17 + s6*t12;
+    Y[58] = c6*t5 - s6*t6;
+    Y[59] = c6*t6 + s6*t5;
 }
 
 #endif /* UR5_GRAVITY_H */

@@ -126,7 +126,16 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     by_arg: dict = {}
     for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
+    both = [(arg, fs) for arg, fs in by_arg.items() if len(fs) == 2]
+    # double: two angles per call, reduced and evaluated together in the lanes of a vector
+    paired = [] if printer._float else [both[i:i + 2] for i in range(0, len(both) - 1, 2)]
+    for (a0, f0), (a1, f1) in paired:
+        lines.append(f"    {rtype} {f0['sin']}, {f0['cos']}, {f1['sin']}, {f1['cos']};")
+        lines.append(f"    {P}_SINCOS2({pr(a0)}, {pr(a1)}, &{f0['sin']}, &{f0['cos']}, &{f1['sin']}, &{f1['cos']});")
+    done = {a for pair in paired for a, _ in pair}
     for arg, fs in by_arg.items():
+        if arg in done:
+            continue
         if len(fs) == 2:  # both: one sincos call where the compiler has it
             lines.append(f"    {rtype} {fs['sin']}, {fs['cos']};")
             lines.append(f"    {P}_SINCOS({pr(arg)}, &{fs['sin']}, &{fs['cos']});")
@@ -264,6 +273,42 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
             f"#define {P}_SINCOS(x, s, c) {prefix}_sincos_((x), (s), (c))",
             "#else",
             f"#define {P}_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))",
+            "#endif",
+            "/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):",
+            "   the same operations in the same order, so the same results; the quadrant from the bits of",
+            "   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with",
+            f"   scalar calls, bench/codegen.py). Define {P}_NO_VECTOR_SINCOS for two scalar calls. */",
+            f"#if defined(__GNUC__) && !defined({P}_NO_VECTOR_SINCOS) && !defined({P}_LIBM_SINCOS)",
+            f"typedef double {prefix}_v2d_ __attribute__((vector_size(16)));",
+            f"typedef unsigned long long {prefix}_v2l_ __attribute__((vector_size(16)));",
+            f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
+            "{",
+            f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos_(x0, s0, c0); {prefix}_sincos_(x1, s1, c1); return; }}",
+            "    {",
+            f"        const {prefix}_v2d_ x = {{x0, x1}}, magic = {{6755399441055744.0, 6755399441055744.0}};",
+            # x*2/pi + 1.5*2^52 holds round(x*2/pi) in the low bits of its mantissa: the quadrant
+            # comes from those bits (integer lanes, SSE2), with no conversion between int and double
+            f"        const {prefix}_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;",
+            f"        const {prefix}_v2l_ n = ({prefix}_v2l_)y;",
+            f"        const {prefix}_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;",
+            f"        const {prefix}_v2d_ z = r * r, w = z * z;",
+            f"        const {prefix}_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03"
+            " + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)"
+            " + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));",
+            f"        const {prefix}_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))"
+            " + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));",
+            f"        const {prefix}_v2d_ hz = 0.5 * z, v = 1.0 - hz;",
+            f"        const {prefix}_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);",
+            # the quadrant: swap by a bit mask, signs by flipping the sign bit (exact)
+            f"        const {prefix}_v2l_ odd = -(n & 1), bs = ({prefix}_v2l_)sr, bc = ({prefix}_v2l_)cr;",
+            f"        const {prefix}_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);",
+            f"        const {prefix}_v2d_ s = ({prefix}_v2d_)(a ^ ((n & 2) << 62)), c = ({prefix}_v2d_)(b ^ (((n + 1) & 2) << 62));",
+            "        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];",
+            "    }",
+            "}",
+            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) {prefix}_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))",
+            "#else",
+            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) ({P}_SINCOS((x0), (s0), (c0)), {P}_SINCOS((x1), (s1), (c1)))",
             "#endif",
         ]
     else:
