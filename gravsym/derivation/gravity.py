@@ -416,7 +416,7 @@ def potential_energy(description: RobotDescription) -> sp.Expr:
 
 
 def potential_gradient(description: RobotDescription) -> tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], sp.Matrix]:
-    """``tau_g = dV/dq`` by the potential-energy route, written over definitions.
+    r"""``tau_g = dV/dq`` by the potential-energy route, written over definitions.
 
     The same route as :func:`tau_from_potential` (world transforms, potential energy,
     differentiation), kept as a DAG so that it scales with the chain length: every entry of
