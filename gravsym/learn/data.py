@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from types import SimpleNamespace
 
-from ..measure.identify import DataError, Measurements, read_csv, read_measurements
+from ..measure.identify import DataError, Measurements, cell_value, read_csv, read_measurements
 
 __all__ = ["read_data", "read_configurations", "check_rows", "MIN_ROWS", "fit_learner"]
 
@@ -45,8 +45,6 @@ def read_configurations(path, *, joint_names, model=None) -> Measurements:
     """The configurations of a CSV that may have no torque columns (``gravsym predict``):
     ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``.
     With torque columns this is :func:`read_data`; ``tau`` is then empty (M, 0) otherwise."""
-    import math
-
     import numpy as np
 
     where = str(path)
@@ -62,19 +60,7 @@ def read_configurations(path, *, joint_names, model=None) -> Measurements:
                                f"found {', '.join(header)}")
     if cart and model is None:
         raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
-    data = []
-    for r, row in enumerate(rows, start=2):
-        vals = []
-        for c in cols:
-            text = row[c].strip() if c < len(row) else ""
-            try:
-                v = float(text)
-            except ValueError:
-                raise DataError(where, f"line {r}: column '{header[c]}': not a number: {text!r}") from None
-            if not math.isfinite(v):
-                raise DataError(where, f"line {r}: column '{header[c]}': non-finite value {text!r}")
-            vals.append(v)
-        data.append(vals)
+    data = [[cell_value(where, r, header, row, c) for c in cols] for r, row in enumerate(rows, start=2)]
     if not data:
         raise DataError(where, "no data rows after the header")
     A = np.array(data)

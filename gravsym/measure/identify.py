@@ -177,6 +177,22 @@ def _decode(b: bytes, where, line) -> str:
         raise DataError(where, f"cannot read (not UTF-8 text after line {line}: {exc.reason})") from None
 
 
+
+def cell_value(where: str, line: int, header, row, c: int) -> float:
+    """The finite number in column ``c`` of a CSV row (line ``line`` of ``where``), or a
+    :class:`DataError` naming the line and the column."""
+    text = row[c].strip() if c < len(row) else ""
+    if not text:
+        raise DataError(where, f"line {line}: missing value in column '{header[c]}'")
+    try:
+        v = float(text)
+    except ValueError:
+        raise DataError(where, f"line {line}: column '{header[c]}': not a number: {text[:40]!r}") from None
+    if not math.isfinite(v):
+        raise DataError(where, f"line {line}: column '{header[c]}': non-finite value {text[:40]!r}")
+    return v
+
+
 def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str], where: str) -> np.ndarray:
     """The numbers in columns ``idx`` of CSV ``lines`` (line numbers from ``first``); a fast
     path (NumPy's C parser) and, when it fails, the exact Python one for the message."""
@@ -198,18 +214,7 @@ def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str],
             n = first + reader.line_num - 1
             if _skipped(row):
                 continue
-            vals = []
-            for c in idx:
-                if c >= len(row) or not row[c].strip():
-                    raise DataError(where, f"line {n}: missing value in column '{header[c]}'")
-                try:
-                    v = float(row[c])
-                except ValueError:
-                    raise DataError(where, f"line {n}: column '{header[c]}': not a number: {row[c].strip()[:40]!r}") from None
-                if not math.isfinite(v):
-                    raise DataError(where, f"line {n}: column '{header[c]}': non-finite value {row[c].strip()!r}")
-                vals.append(v)
-            out.append(vals)
+            out.append([cell_value(where, n, header, row, c) for c in idx])
     except csv.Error as exc:
         raise DataError(where, f"line {first + reader.line_num - 1}: {exc}") from None
     return np.array(out, dtype=float).reshape(-1, len(idx))
