@@ -8,9 +8,9 @@
  *   [2] elbow: q in rad, tau in N m
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_link2R = 2*m_link3/5 + mx_link2 = 1
- *   beta[1] my_link2 = my_link2 = 0.029999999999999999
- *   beta[2] mx_link3 = mx_link3 = 0.22500000000000001
- *   beta[3] my_link3 = my_link3 = 0.014999999999999999
+ *   beta[1] my_link2 = 0.029999999999999999
+ *   beta[2] mx_link3 = 0.22500000000000001
+ *   beta[3] my_link3 = 0.014999999999999999
  * elbow3_base_regressor writes Y row-major: Y[i*ELBOW3_B + k] = d tau[i] / d beta[k].
  * No allocation, no I/O, no mutable state: every function is reentrant.
  */

@@ -7,11 +7,11 @@
  *   [1] theta2: q in rad, tau in N m
  *   [2] theta3: q in rad, tau in N m
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
- *   beta[0] mx_frame_F = mx_frame_F = -0.2089704383282365
+ *   beta[0] mx_frame_F = -0.2089704383282365
  *   beta[1] my_frame_FR = my_frame_F - mz_link_B - mz_link_C - mz_link_D + mz_link_E = 0.33944954128440369
  *   beta[2] mx_link_ER = 3*m_link_B/10 + mx_link_C + mx_link_E = 0.40468909276248727
  *   beta[3] mx_link_DR = m_link_C/5 + mx_link_B + mx_link_D = 0.40570846075433231
- *   beta[4] my_link_B = my_link_B = 0.078491335372069315
+ *   beta[4] my_link_B = 0.078491335372069315
  * homerehab_numeric_base_regressor writes Y row-major: Y[i*HOMEREHAB_NUMERIC_B + k] = d tau[i] / d beta[k].
  * No allocation, no I/O, no mutable state: every function is reentrant.
  */

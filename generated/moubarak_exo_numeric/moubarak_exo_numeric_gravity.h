@@ -8,14 +8,14 @@
  *   [2] q3_rotation: q in rad, tau in N m
  *   [3] q4_elbow: q in rad, tau in N m
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
- *   beta[0] mx_link1 = mx_link1 = 0.048000000000000001
+ *   beta[0] mx_link1 = 0.048000000000000001
  *   beta[1] my_link1R = my_link1 - mz_link2 = 0.021999999999999999
- *   beta[2] mx_link2 = mx_link2 = 0.029999999999999999
+ *   beta[2] mx_link2 = 0.029999999999999999
  *   beta[3] my_link2R = 3*m_forearm/10 + 3*m_upper_arm/10 + my_link2 + mz_upper_arm = 0.89500000000000002
- *   beta[4] mx_upper_arm = mx_upper_arm = 0.050000000000000003
+ *   beta[4] mx_upper_arm = 0.050000000000000003
  *   beta[5] my_upper_armR = my_upper_arm - mz_forearm = 0.057000000000000002
- *   beta[6] mx_forearm = mx_forearm = -0.23400000000000001
- *   beta[7] my_forearm = my_forearm = 0.035999999999999997
+ *   beta[6] mx_forearm = -0.23400000000000001
+ *   beta[7] my_forearm = 0.035999999999999997
  * moubarak_exo_numeric_base_regressor writes Y row-major: Y[i*MOUBARAK_EXO_NUMERIC_B + k] = d tau[i] / d beta[k].
  * No allocation, no I/O, no mutable state: every function is reentrant.
  */

@@ -12,13 +12,13 @@
  *   [6] panda_joint7: q in rad, tau in N m
  *   [7] panda_finger_joint1: q in m, tau in N
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
- *   beta[0] mx_panda_link2 = mx_panda_link2 = -0.002031994566
+ *   beta[0] mx_panda_link2 = -0.002031994566
  *   beta[1] my_panda_link2R = -79*m_panda_link3/250 - 79*m_panda_link4/250 - 79*m_panda_link5/250 - 79*m_panda_link6/250 - 79*m_panda_link7/250 - 79*m_panda_rightfinger/125 + my_panda_link2 - mz_panda_link3 = -3.3445000435119998
  *   beta[2] mx_panda_link3R = 33*m_panda_link4/400 + 33*m_panda_link5/400 + 33*m_panda_link6/400 + 33*m_panda_link7/400 + 33*m_panda_rightfinger/200 + mx_panda_link3 = 0.74685795987199999
  *   beta[3] my_panda_link3R = my_panda_link3 - mz_panda_link4 = 0.028227094878
  *   beta[4] mx_panda_link4R = -33*m_panda_link5/400 - 33*m_panda_link6/400 - 33*m_panda_link7/400 - 33*m_panda_rightfinger/200 + mx_panda_link4 = -0.55278027465000001
  *   beta[5] my_panda_link4R = 48*m_panda_link5/125 + 48*m_panda_link6/125 + 48*m_panda_link7/125 + 96*m_panda_rightfinger/125 + my_panda_link4 + mz_panda_link5 = 2.0125235536030002
- *   beta[6] mx_panda_link5 = mx_panda_link5 = -0.014653732538
+ *   beta[6] mx_panda_link5 = -0.014653732538
  *   beta[7] my_panda_link5R = my_panda_link5 - mz_panda_link6 = 0.067870631424999994
  *   beta[8] mx_panda_link6R = 11*m_panda_link7/125 + 22*m_panda_rightfinger/125 + mx_panda_link6 = 0.23184755269499999
  *   beta[9] my_panda_link6R = -827*m_panda_rightfinger/2500 + my_panda_link6 - mz_panda_leftfinger - mz_panda_link7 - mz_panda_rightfinger = -0.17380470556899999

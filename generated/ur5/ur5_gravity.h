@@ -10,16 +10,16 @@
  *   [4] wrist_2_joint: q in rad, tau in N m
  *   [5] wrist_3_joint: q in rad, tau in N m
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
- *   beta[0] mx_upper_arm_link = mx_upper_arm_link = 0
+ *   beta[0] mx_upper_arm_link = 0
  *   beta[1] mz_upper_arm_linkR = 17*m_forearm_link/40 + 17*m_wrist_1_link/40 + 17*m_wrist_2_link/40 + 17*m_wrist_3_link/40 + mz_upper_arm_link = 4.4329225000000001
- *   beta[2] mx_forearm_link = mx_forearm_link = 0
+ *   beta[2] mx_forearm_link = 0
  *   beta[3] mz_forearm_linkR = 1569*m_wrist_1_link/4000 + 1569*m_wrist_2_link/4000 + 1569*m_wrist_3_link/4000 + mz_forearm_link = 1.5987592749999999
- *   beta[4] mx_wrist_1_link = mx_wrist_1_link = 0
+ *   beta[4] mx_wrist_1_link = 0
  *   beta[5] mz_wrist_1_linkR = 1893*m_wrist_3_link/20000 + mz_wrist_1_link + mz_wrist_2_link = 0.017784734999999999
- *   beta[6] mx_wrist_2_link = mx_wrist_2_link = 0
+ *   beta[6] mx_wrist_2_link = 0
  *   beta[7] my_wrist_2_linkR = my_wrist_2_link + my_wrist_3_link = 0
- *   beta[8] mx_wrist_3_link = mx_wrist_3_link = 0
- *   beta[9] mz_wrist_3_link = mz_wrist_3_link = 0
+ *   beta[8] mx_wrist_3_link = 0
+ *   beta[9] mz_wrist_3_link = 0
  * ur5_base_regressor writes Y row-major: Y[i*UR5_B + k] = d tau[i] / d beta[k].
  * No allocation, no I/O, no mutable state: every function is reentrant.
  */

@@ -210,11 +210,12 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
     if parameters_note:
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
-    out.append(" * Base parameters beta[k] and their exact grouping (parameters in the body frames):")
+    groups = [sp.sstr(grouping(model, k)) for k in range(model.base.count)]
+    regrouped = [g != n for g, n in zip(groups, model.base.names)]  # a learned model's coefficients never are
+    out.append(" * Base parameters beta[k]" + (" and their exact grouping (parameters in the body frames):" if any(regrouped) else ":"))
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
-        grp = grouping(model, k)
         val = f" = {float(beta):.17g}" if sp.sympify(beta).is_number else ""
-        out.append(f" *   beta[{k}] {c_comment(name)} = {c_comment(sp.sstr(grp))}{val}")
+        out.append(f" *   beta[{k}] {c_comment(name)}" + (f" = {c_comment(groups[k])}" if regrouped[k] else "") + val)
     out += [
         f" * {prefix}_base_regressor writes Y row-major: Y[i*{P}_B + k] = d tau[i] / d beta[k].",
         " * No allocation, no I/O, no mutable state: every function is reentrant.",
