@@ -602,6 +602,7 @@ def cmd_learn(args) -> int:
 
     from .learn.data import fit_learner, read_data
     from .learn.persist import LearnedModel, metrics, save_model
+    from .learn.structured import joint_kinds
 
     model = d = None
     if args.robot:
@@ -609,7 +610,7 @@ def cmd_learn(args) -> int:
     meas = read_data(args.data, model=model)
     inputs = args.inputs or ("xyz" if meas.points is not None else "joints")
     base = model if (args.model == "structured" and not args.energy) else None
-    kinds = None if d is None else "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+    kinds = None if d is None else joint_kinds(d)
     est = fit_learner(args.model, meas, inputs=inputs, model=base, kinds=None if base is not None else kinds,
                       residual=args.residual, n_estimators=args.n_estimators)
     joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
@@ -626,21 +627,18 @@ def cmd_learn(args) -> int:
 def _learned(args):
     from pathlib import Path
 
-    from .io.files import read_json
     from .learn.data import read_data
-    from .learn.persist import MAX_FILE_BYTES, ModelFileError, load_model
+    from .learn.persist import ModelFileError, load_model, read_model_document
 
-    try:  # the recorded robot, before the file is loaded in full (a base-mode model needs it)
-        robot = read_json(args.model, max_bytes=MAX_FILE_BYTES).get("robot")
-    except (OSError, ValueError, AttributeError):
-        robot = None  # load_model below names what is wrong with the file
+    doc = read_model_document(args.model)
+    robot = doc.get("robot") if isinstance(doc, dict) else None  # a base-mode model needs its robot derived first
     model = None
     path = args.robot or (robot.get("source") if isinstance(robot, dict) else None)
     if path:
         if not args.robot and not Path(path).exists():
             raise ModelFileError(args.model, f"the recorded robot {path} is not found: give it with --robot")
         model, _ = _learn_robot(path)
-    lm = load_model(args.model, model=model)
+    lm = load_model(args.model, model=model, document=doc)
     if args.command == "predict":
         from .learn.data import read_configurations
 
@@ -689,7 +687,7 @@ def cmd_compare(args) -> int:
     from .io.files import write_file
     from .learn.compare import csv_text, markdown, region_holdout, table2, table3, table3_estimator
     from .learn.data import check_rows, read_data
-    from .learn.structured import StructuredGravity
+    from .learn.structured import StructuredGravity, joint_kinds
 
     model = d = None
     if args.robot:
@@ -699,7 +697,7 @@ def cmd_compare(args) -> int:
     X = meas.points if meas.points is not None else meas.Q
     structured = regions = None
     if model is not None:
-        kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+        kinds = joint_kinds(d)
         makers = {"structured": lambda: StructuredGravity(model=model), "structured_energy": lambda: StructuredGravity(kinds=kinds)}
         structured = (meas.Q, makers)
     t2 = table2(X, meas.tau, n_estimators=args.n_estimators)

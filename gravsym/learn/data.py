@@ -95,7 +95,3 @@ def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds
     if X is None:
         raise DataError(meas.source, "--inputs xyz needs x, y, z columns; the data has joint columns")
     return table3_estimator(name, n_estimators=n_estimators).fit(X, meas.tau)
-
-
-def kinds_of(description) -> str:
-    return "".join("R" if j.kind.is_revolute else "P" for j in description.independent_joints)

@@ -16,7 +16,7 @@ from ..version import __version__
 from .compare import split
 from .data import check_rows, read_data
 from .persist import metrics
-from .structured import StructuredGravity
+from .structured import StructuredGravity, joint_kinds
 
 __all__ = ["learn_fallback"]
 
@@ -29,7 +29,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
     d = description
     meas = read_data(data, description=d)
     check_rows(meas, "structured")
-    kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+    kinds = joint_kinds(d)
     make = lambda: StructuredGravity(kinds=kinds, joint_names=tuple(d.joint_names))  # noqa: E731
     tr, te = split(len(meas.Q), 0.8)
     rmse, r2, all_rmse, all_r2 = metrics(meas.tau[te], make().fit(meas.Q[tr], meas.tau[tr]).predict(meas.Q[te]))

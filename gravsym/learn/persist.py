@@ -123,9 +123,28 @@ def save_model(lm: LearnedModel, path) -> Path:
     return write_file(path, model_json(lm))
 
 
-def load_model(path, *, model=None) -> LearnedModel:
+def read_model_document(path) -> dict:
+    """The JSON document of a model file, read strictly and within :data:`MAX_FILE_BYTES`
+    (not yet checked as a model: :func:`load_model` does that).
+
+    Raises
+    ------
+    ModelFileError
+        No such file, not UTF-8, not JSON or over a bound.
+    """
+    try:
+        return read_json(path, max_bytes=MAX_FILE_BYTES)
+    except FileNotFoundError:
+        raise ModelFileError(str(path), "no such file") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ModelFileError(str(path), f"not a gravsym model file ({type(exc).__name__}: {str(exc)[:200]})") from None
+
+
+def load_model(path, *, model=None, document: dict | None = None) -> LearnedModel:
     """Read a model file. ``model`` (a :class:`~gravsym.derivation.GravityModel`) is needed
     for a base-mode structured model; its description must be the recorded robot.
+    ``document``: the file's JSON if the caller has read it already
+    (:func:`read_model_document`), so that the file is read once.
 
     Raises
     ------
@@ -137,13 +156,7 @@ def load_model(path, *, model=None) -> LearnedModel:
     from .structured import StructuredGravity
 
     where = str(path)
-    p = Path(path)
-    try:
-        doc = read_json(p, max_bytes=MAX_FILE_BYTES)
-    except FileNotFoundError:
-        raise ModelFileError(where, "no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ModelFileError(where, f"not a gravsym model file ({type(exc).__name__}: {str(exc)[:200]})") from None
+    doc = read_model_document(path) if document is None else document
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ModelFileError(where, f"not a gravsym model file (no \"format\": \"{FORMAT}\")")
     v = doc.get("version")

@@ -145,6 +145,11 @@ def _select(W, y, orders, threshold):
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def joint_kinds(description) -> str:
+    """``"R"``/``"P"`` per independent joint of ``description`` (the energy library's kinds)."""
+    return "".join("R" if j.kind.is_revolute else "P" for j in description.independent_joints)
+
+
 class StructuredGravity(RegressorMixin, BaseEstimator):
     """Gravity torques ``tau_g(q) = dV/dq`` learned in gravity's own form (see the module notes).
 
@@ -194,7 +199,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     # -- checks -------------------------------------------------------------------------
     def _kinds(self, N):
         if self.model is not None:
-            return "".join("R" if j.kind.is_revolute else "P" for j in self.model.description.independent_joints)
+            return joint_kinds(self.model.description)
         kinds = self.kinds if self.kinds is not None else "R" * N
         if len(kinds) != N or set(kinds) - {"R", "P"}:
             raise ValueError(f"kinds must be {N} letters R or P, got {kinds!r}")

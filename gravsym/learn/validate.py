@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .compare import LABELS, TABLE3, table3_estimator
-from .structured import StructuredGravity
+from .structured import StructuredGravity, joint_kinds
 from .virtual import FRICTION, NOISE, holds, validation_points
 
 __all__ = ["Validation", "run_validation", "counts_table", "figure6", "figure7"]
@@ -55,7 +55,7 @@ def run_validation(model, *, unmodelled=None, seed: int = 0, names=TABLE3, n_est
     pred["analytical"] = regressor_stack(model, Qv) @ ident.beta
     for n in names:
         pred[n] = table3_estimator(n, n_estimators=n_estimators).fit(sim.points, sim.tau).predict(P)
-    kinds = "".join("R" if j.kind.is_revolute else "P" for j in d.independent_joints)
+    kinds = joint_kinds(d)
     pred["structured"] = StructuredGravity(kinds=kinds).fit(sim.Q, sim.tau).predict(Qv)  # energy model: no description used
     pred["structured+residual"] = StructuredGravity(kinds=kinds, residual="trees").fit(sim.Q, sim.tau).predict(Qv)
     return Validation(P, out, tau_true, pred, FRICTION, unmodelled is not None)
