@@ -189,8 +189,6 @@ def model_dict(model: GravityModel) -> dict:
             out["Y_b"] = [[_fmt(Yb[i, k]) for k in range(Yb.cols)] for i in range(Yb.rows)]
             out["tau_g"] = [_fmt(sp.expand(sum((Yb[i, k] * bs[k] for k in range(Yb.cols)), sp.Integer(0)))) for i in range(Yb.rows)]
         else:
-            from .derivation.numeric import needed_definitions
-
             Ybm = sp.Matrix(model.Yb)
             defs = needed_definitions(model.definitions, list(Ybm))
             out["form"] = "definitions"
