@@ -45,8 +45,8 @@ fuzz: $(STAMP)
 
 # The C headers on embedded targets: Cortex-M4F code size and stack, ARMv7 under QEMU against NumPy.
 # Installs the cross toolchain from Debian's packages when it is missing (needs root and apt-get).
-EMBEDDED_TOOLS := arm-none-eabi-gcc arm-linux-gnueabihf-gcc qemu-arm
-EMBEDDED_PKGS  := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-arm-linux-gnueabihf libc6-dev-armhf-cross qemu-user
+EMBEDDED_TOOLS := arm-none-eabi-gcc arm-linux-gnueabihf-gcc aarch64-linux-gnu-gcc qemu-arm qemu-aarch64
+EMBEDDED_PKGS  := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-arm-linux-gnueabihf libc6-dev-armhf-cross gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user
 embedded: $(STAMP)
 	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null || missing="$$missing $$t"; done; \
 	if [ -n "$$missing" ] || [ ! -f /usr/lib/arm-none-eabi/include/math.h ]; then \

@@ -1,5 +1,6 @@
-"""The C header on embedded targets: compiled for a Cortex-M4F (arm-none-eabi-gcc) and for
-32-bit ARM Linux (arm-linux-gnueabihf-gcc), run under QEMU, compared with the host's NumPy.
+"""The C header on embedded targets: compiled for a Cortex-M4F (arm-none-eabi-gcc), for 32-bit
+ARM Linux (arm-linux-gnueabihf-gcc) and for 64-bit ARM Linux (aarch64-linux-gnu-gcc), run under
+QEMU, compared with the host's NumPy.
 
 For each robot and each real type (float, double):
 
@@ -8,7 +9,10 @@ For each robot and each real type (float, double):
    generated function (an out-of-line wrapper per function, so each is emitted once);
 2. ARMv7 Linux, static, run under ``qemu-arm`` on 1000 seeded configurations inside the joint
    limits: the largest difference to the generated NumPy module on the host, relative to the
-   largest |tau| (double within 1e-12, float within 1e-4).
+   largest |tau| (double within 1e-12, float within 1e-4);
+3. the same on AArch64 under ``qemu-aarch64``, where the double header takes its vector sincos
+   (two double lanes in NEON; ARMv7 and the M4F take the scalar kernel). Optional: the column
+   says ``-`` when ``aarch64-linux-gnu-gcc`` or ``qemu-aarch64`` is missing.
 
     make embedded                           # installs the toolchain (Debian packages), then this
     .venv/bin/python bench/embedded.py      # ur5, panda, homerehab_numeric, moubarak_exo_numeric
@@ -40,6 +44,8 @@ from gravsym.derivation.base import random_configurations  # noqa: E402
 ROBOTS = ["ur5", "panda", "homerehab_numeric", "moubarak_exo_numeric"]
 M4 = ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
 LINUX = ["arm-linux-gnueabihf-gcc", "-march=armv7-a", "-mfpu=neon", "-mfloat-abi=hard"]
+AARCH64 = ["aarch64-linux-gnu-gcc"]
+TARGETS = {"armv7": (LINUX, "qemu-arm"), "aarch64": (AARCH64, "qemu-aarch64")}
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 TOLS = {"double": 1e-12, "float": 1e-4}
 FUNCS = ["gravity", "gravity_beta", "base_regressor"]
@@ -105,7 +111,7 @@ def m4_size_and_stack(d: Path, prefix: str, real: str) -> dict[str, tuple[int, i
         stack[where.rsplit(":", 1)[-1]] = int(n)
     # a function GCC kept out of line is called by its wrapper; the sincos helpers are shared:
     # text counts the wrapper and the function, stack the deepest chain (wrapper, function, helper)
-    helpers = [h for h in (f"{P}_sincos_", f"{P}_sincos2_") if h in sizes]
+    helpers = [h for h in (f"{P}_sincos_", f"{P}_sincos1_", f"{P}_sincos2_") if h in sizes]
     deep = max((stack.get(h, 0) for h in helpers), default=0)
     out = {f: (sizes.get(f"w_{f}", 0) + sizes.get(f"{P}_{f}", 0),
                stack.get(f"w_{f}", 0) + stack.get(f"{P}_{f}", 0) + deep) for f in FUNCS}
@@ -113,20 +119,28 @@ def m4_size_and_stack(d: Path, prefix: str, real: str) -> dict[str, tuple[int, i
     return out
 
 
-def qemu_error(d: Path, prefix: str, real: str, Q: np.ndarray, ref: np.ndarray) -> float:
-    """Max |tau_arm - tau_numpy| / max |tau_numpy| of ``<prefix>_gravity`` under qemu-arm."""
+def aarch64_available() -> bool:
+    return all(shutil.which(t) for t in (AARCH64[0], TARGETS["aarch64"][1]))
+
+
+def qemu_error(d: Path, prefix: str, real: str, Q: np.ndarray, ref: np.ndarray, target: str = "armv7") -> float:
+    """Max |tau_arm - tau_numpy| / max |tau_numpy| of ``<prefix>_gravity`` under QEMU (``target``:
+    armv7 or aarch64)."""
+    cc, qemu = TARGETS[target]
     src = d / f"main_{real}.c"
     src.write_text(MAIN.replace("HEADER", f"{prefix}_gravity.h"))
-    exe = d / f"main_{real}"
-    _run([*LINUX, *STRICT, "-static", f"-DP_N={prefix.upper()}_N", f"-DP_real={prefix}_real", f"-DFN={prefix}_gravity",
+    exe = d / f"main_{target}_{real}"
+    _run([*cc, *STRICT, "-static", f"-DP_N={prefix.upper()}_N", f"-DP_real={prefix}_real", f"-DFN={prefix}_gravity",
           str(src), "-o", str(exe), "-lm"], cwd=d)
     text = f"{len(Q)} {Q.shape[1]}\n" + "\n".join(" ".join(repr(float(v)) for v in row) for row in Q) + "\n"
-    out = _run(["qemu-arm", str(exe)], input=text)
+    out = _run([qemu, str(exe)], input=text)
     arm = np.array([[float(v) for v in line.split()] for line in out.splitlines()])
     return float(np.abs(arm - ref).max() / max(np.abs(ref).max(), 1e-300))
 
 
-def robot_rows(name: str, configs: int, seed: int):
+def robot_rows(name: str, configs: int, seed: int, aarch64: bool | None = None):
+    """``[(robot, real, sizes, armv7 error, aarch64 error or None)]`` for float and double."""
+    aarch64 = aarch64_available() if aarch64 is None else aarch64
     model = gravsym.derive(gravsym.load(name))
     prefix = name
     Q = random_configurations(model, configs, np.random.default_rng(seed), within_limits=True)
@@ -144,7 +158,8 @@ def robot_rows(name: str, configs: int, seed: int):
             (d / hname).write_text(htext)
             sizes = m4_size_and_stack(d, prefix, real)
             err = qemu_error(d, prefix, real, Q, ref)
-            rows.append((name, real, sizes, err))
+            err64 = qemu_error(d, prefix, real, Q, ref, "aarch64") if aarch64 else None
+            rows.append((name, real, sizes, err, err64))
     return rows
 
 
@@ -162,18 +177,25 @@ def main(argv=None) -> int:
         return 2
     print(f"Cortex-M4F (arm-none-eabi-gcc -O2, hard float): .text and stack bytes per function (with out-of-line parts; "
           f"stack of the deepest call chain); "
-          f"qemu-arm (ARMv7, gnueabihf): max relative difference of <prefix>_gravity to NumPy on {args.configs} configurations")
+          f"qemu-arm (ARMv7, gnueabihf) and qemu-aarch64: max relative difference of <prefix>_gravity to NumPy on "
+          f"{args.configs} configurations")
+    aarch64 = aarch64_available()
     cols = FUNCS + ["sincos helpers"]
-    head = f"{'robot':22} {'real':6} | " + " | ".join(f"{f + ' text/stack':>26}" for f in cols) + f" | {'max rel err':>11}  verdict"
+    head = f"{'robot':22} {'real':6} | " + " | ".join(f"{f + ' text/stack':>26}" for f in cols) + f" | {'armv7 err':>10} {'aarch64 err':>11}  verdict"
     print(head)
     print("-" * len(head))
     ok = True
     for name in args.robots:
-        for robot, real, sizes, err in robot_rows(name, args.configs, args.seed):
-            good = err <= TOLS[real]
+        for robot, real, sizes, err, err64 in robot_rows(name, args.configs, args.seed, aarch64):
+            good = err <= TOLS[real] and (err64 is None or err64 <= TOLS[real])
             ok &= good
             cells = " | ".join(f"{sizes[f][0]:>19d} / {sizes[f][1]:>4d}" for f in cols)
-            print(f"{robot:22} {real:6} | {cells} | {err:11.2e}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})", flush=True)
+            e64 = f"{err64:11.2e}" if err64 is not None else f"{'-':>11}"
+            print(f"{robot:22} {real:6} | {cells} | {err:10.2e} {e64}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})",
+                  flush=True)
+    if not aarch64:
+        print("aarch64: skipped (aarch64-linux-gnu-gcc or qemu-aarch64 missing; Debian: gcc-aarch64-linux-gnu, "
+              "libc6-dev-arm64-cross)")
     return 0 if ok else 1
 
 

@@ -30,7 +30,7 @@
 typedef double elbow3_real;
 
 /* sin and cos of one angle in one call. */
-/* Double: range reduction to [-pi/4, pi/4] by k*pi/2 (two-part pi/2) and fdlibm's
+/* Double: range reduction to [-pi/4, pi/4] by n*pi/2 (two-part pi/2) and fdlibm's
    minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm
    outside |x| < 1e5 and for NaN. Define ELBOW3_LIBM_SINCOS to use libm's sin and cos always. */
 static inline void elbow3_sincos_(double x, double *s, double *c)
@@ -40,50 +40,73 @@ static inline void elbow3_sincos_(double x, double *s, double *c)
         const double fn = (x * 0.63661977236758134308 + 6755399441055744.0) - 6755399441055744.0;
         const int n = (int)fn;  /* |fn| < 63662 */
         const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
-        const double z = r * r, w = z * z;
-        const double sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-        const double cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-        const double hz = 0.5 * z, v = 1.0 - hz;
-        const double cr = v + (((1.0 - v) - hz) + z * cr0);
+        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;
+        const double sr = r + (z * r) * ((-1.66666666666666324348e-01 + z * 8.33333333332248946124e-03) + w * ((-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+        const double cr = v + (((1.0 - v) - hz) + w * ((4.16666666666666019037e-02 + z * -1.38888888888741095749e-03) + w * ((2.48015872894767294178e-05 + z * -2.75573143513906633035e-07) + w * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))));
         const int odd = n & 1;
         const double a = odd ? cr : sr, b = odd ? sr : cr;
         *s = a * (double)(1 - (n & 2));
         *c = b * (double)(1 - ((n + 1) & 2));
     }
 }
-#if !defined(ELBOW3_LIBM_SINCOS)
-#define ELBOW3_SINCOS(x, s, c) elbow3_sincos_((x), (s), (c))
-#else
-#define ELBOW3_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
-#endif
-/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):
-   the same operations in the same order, so the same results; the quadrant from the bits of
-   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with
-   scalar calls, bench/codegen.py). Define ELBOW3_NO_VECTOR_SINCOS for two scalar calls. */
-#if defined(__GNUC__) && !defined(ELBOW3_NO_VECTOR_SINCOS) && !defined(ELBOW3_LIBM_SINCOS)
+/* GCC/Clang vectors where the CPU has two double lanes (x86-64 SSE2, AArch64 NEON; elsewhere
+   the scalar kernel): the same kernel in the lanes of a vector. One angle has its
+   sine and cosine polynomials in the two lanes; two angles are reduced and evaluated side by
+   side. The quadrant comes from the bits of the rounded angle (a mask swap and a sign-bit
+   flip, no branch, no int/double conversion). Constants are read through an opaque pointer:
+   GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
+   ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
+   ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Define ELBOW3_NO_VECTOR_SINCOS for the scalar kernel. */
+#if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(ELBOW3_NO_VECTOR_SINCOS) \
+    && !defined(ELBOW3_LIBM_SINCOS)
 typedef double elbow3_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long elbow3_v2l_ __attribute__((vector_size(16)));
+static const elbow3_v2d_ elbow3_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
+static inline void elbow3_sincos1_(double x, double *s, double *c)
+{
+    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
+    {
+        const elbow3_v2d_ *k = elbow3_sincos1_k_;
+        __asm__("" : "+r"(k));  /* opaque: the constants stay memory operands */
+        const double y = x * 0.63661977236758134308 + 6755399441055744.0, fn = y - 6755399441055744.0;
+        const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;
+        const elbow3_v2d_ Z = {z, z}, W = {w, w}, U = {z * r, w}, A = {r, (1.0 - v) - hz}, B = {-0.0, v}, Y = {y, y};
+        const elbow3_v2d_ p = (k[0] + Z * k[1]) + W * ((k[2] + Z * k[3]) + W * (k[4] + Z * k[5]));
+        const elbow3_v2l_ R = (elbow3_v2l_)(B + (A + U * p)), n = (elbow3_v2l_)Y, sw = {R[1], R[0]};
+        const elbow3_v2l_ cos_lane = {0, 0x8000000000000000ULL};
+        const elbow3_v2l_ d = (R ^ sw) & -(n & 1);
+        const elbow3_v2d_ sc = (elbow3_v2d_)(R ^ d ^ ((n & 2) << 62) ^ ((n << 63) & cos_lane));
+        *s = sc[0]; *c = sc[1];
+    }
+}
+static const elbow3_v2d_ elbow3_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
 static inline void elbow3_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
-    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { elbow3_sincos_(x0, s0, c0); elbow3_sincos_(x1, s1, c1); return; }
+    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { elbow3_sincos1_(x0, s0, c0); elbow3_sincos1_(x1, s1, c1); return; }
     {
-        const elbow3_v2d_ x = {x0, x1}, magic = {6755399441055744.0, 6755399441055744.0};
-        const elbow3_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;
+        const elbow3_v2d_ *k = elbow3_sincos2_k_;
+        __asm__("" : "+r"(k));
+        const elbow3_v2d_ x = {x0, x1};
+        const elbow3_v2d_ y = x * k[1] + k[0], fn = y - k[0];
+        const elbow3_v2d_ r = (x - fn * k[2]) - fn * k[3];
+        const elbow3_v2d_ z = r * r, w = z * z, hz = k[16] * z, v = k[17] - hz;
         const elbow3_v2l_ n = (elbow3_v2l_)y;
-        const elbow3_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
-        const elbow3_v2d_ z = r * r, w = z * z;
-        const elbow3_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
-        const elbow3_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-        const elbow3_v2d_ hz = 0.5 * z, v = 1.0 - hz;
-        const elbow3_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);
-        const elbow3_v2l_ odd = -(n & 1), bs = (elbow3_v2l_)sr, bc = (elbow3_v2l_)cr;
-        const elbow3_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);
-        const elbow3_v2d_ s = (elbow3_v2d_)(a ^ ((n & 2) << 62)), c = (elbow3_v2d_)(b ^ (((n + 1) & 2) << 62));
+        const elbow3_v2l_ bs = (elbow3_v2l_)(r + (z * r) * ((k[4] + z * k[5]) + w * ((k[6] + z * k[7]) + w * (k[8] + z * k[9]))));
+        const elbow3_v2l_ bc = (elbow3_v2l_)(v + (((k[17] - v) - hz) + w * ((k[10] + z * k[11]) + w * ((k[12] + z * k[13]) + w * (k[14] + z * k[15])))));
+        const elbow3_v2l_ d = (bs ^ bc) & -(n & 1), ss = (n & 2) << 62;
+        const elbow3_v2d_ s = (elbow3_v2d_)(bs ^ d ^ ss), c = (elbow3_v2d_)(bc ^ d ^ ss ^ (n << 63));
         *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];
     }
 }
+#define ELBOW3_SINCOS(x, s, c) elbow3_sincos1_((x), (s), (c))
 #define ELBOW3_SINCOS2(x0, x1, s0, c0, s1, c1) elbow3_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))
+#elif !defined(ELBOW3_LIBM_SINCOS)
+#define ELBOW3_SINCOS(x, s, c) elbow3_sincos_((x), (s), (c))
+#define ELBOW3_SINCOS2(x0, x1, s0, c0, s1, c1) (elbow3_sincos_((x0), (s0), (c0)), elbow3_sincos_((x1), (s1), (c1)))
 #else
+#define ELBOW3_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))
 #define ELBOW3_SINCOS2(x0, x1, s0, c0, s1, c1) (ELBOW3_SINCOS((x0), (s0), (c0)), ELBOW3_SINCOS((x1), (s1), (c1)))
 #endif
 

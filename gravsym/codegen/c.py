@@ -150,6 +150,113 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     return [f"    (void){arg};" for arg, _ in r.inputs] + lines
 
 
+# fdlibm's minimax kernels for sin and cos on [-pi/4, pi/4] (k_sin.c S1..S6, k_cos.c C1..C6)
+_SIN = ("-1.66666666666666324348e-01", "8.33333333332248946124e-03", "-1.98412698298579493134e-04",
+        "2.75573137070700676789e-06", "-2.50507602534068634195e-08", "1.58969099521155010221e-10")
+_COS = ("4.16666666666666019037e-02", "-1.38888888888741095749e-03", "2.48015872894767294178e-05",
+        "-2.75573143513906633035e-07", "2.08757232129817482790e-09", "-1.13596475577881948265e-11")
+# x * 2/pi + 1.5 * 2^52 rounds x * 2/pi to the integer n held in the low mantissa bits; pi/2 in two parts
+_REDUCE = ("6755399441055744.0", "0.63661977236758134308", "1.57079632673412561417", "6.07710050650619224932e-11")
+
+
+def _estrin(k, z: str, w: str) -> str:
+    """k[0] + k[1] z + ... + k[5] z^5 as (k0 + z k1) + w ((k2 + z k3) + w (k4 + z k5)), w = z^2:
+    the same operations in the same order in every kernel, so that they agree bit for bit."""
+    return f"({k[0]} + {z} * {k[1]}) + {w} * (({k[2]} + {z} * {k[3]}) + {w} * ({k[4]} + {z} * {k[5]}))"
+
+
+def _double_sincos(prefix: str, P: str) -> list[str]:
+    """The double header's sincos: a portable scalar kernel and, for GCC/Clang, one angle with
+    its sine and cosine in the two lanes of a vector and two angles in the lanes of vectors.
+    The three do the same IEEE operations per angle, so they give the same bits."""
+    v, l = f"{prefix}_v2d_", f"{prefix}_v2l_"
+    M, INV, P1, P2 = _REDUCE
+    K = [f"k[{i}]" for i in range(18)]  # the two-angle kernel's constants, both lanes alike
+    return [
+        "/* Double: range reduction to [-pi/4, pi/4] by n*pi/2 (two-part pi/2) and fdlibm's",
+        "   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
+        f"   outside |x| < 1e5 and for NaN. Define {P}_LIBM_SINCOS to use libm's sin and cos always. */",
+        f"static inline void {prefix}_sincos_(double x, double *s, double *c)",
+        "{",
+        "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
+        "    {",
+        f"        const double fn = (x * {INV} + {M}) - {M};",
+        "        const int n = (int)fn;  /* |fn| < 63662 */",
+        f"        const double r = (x - fn * {P1}) - fn * {P2};",
+        "        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;",
+        f"        const double sr = r + (z * r) * ({_estrin(_SIN, 'z', 'w')});",
+        f"        const double cr = v + (((1.0 - v) - hz) + w * ({_estrin(_COS, 'z', 'w')}));",
+        # quadrant: the signs are exact multiplications by +-1
+        "        const int odd = n & 1;",
+        "        const double a = odd ? cr : sr, b = odd ? sr : cr;",
+        "        *s = a * (double)(1 - (n & 2));",
+        "        *c = b * (double)(1 - ((n + 1) & 2));",
+        "    }",
+        "}",
+        "/* GCC/Clang vectors where the CPU has two double lanes (x86-64 SSE2, AArch64 NEON; elsewhere",
+        "   the scalar kernel): the same kernel in the lanes of a vector. One angle has its",
+        "   sine and cosine polynomials in the two lanes; two angles are reduced and evaluated side by",
+        "   side. The quadrant comes from the bits of the rounded angle (a mask swap and a sign-bit",
+        "   flip, no branch, no int/double conversion). Constants are read through an opaque pointer:",
+        "   GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector",
+        "   ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:",
+        "   ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).",
+        f"   Define {P}_NO_VECTOR_SINCOS for the scalar kernel. */",
+        f"#if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined({P}_NO_VECTOR_SINCOS) \\",
+        f"    && !defined({P}_LIBM_SINCOS)",
+        f"typedef double {v} __attribute__((vector_size(16)));",
+        f"typedef unsigned long long {l} __attribute__((vector_size(16)));",
+        f"static const {v} {prefix}_sincos1_k_[6] = {{" + ", ".join(f"{{{a}, {b}}}" for a, b in zip(_SIN, _COS)) + "};",
+        f"static inline void {prefix}_sincos1_(double x, double *s, double *c)",
+        "{",
+        "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
+        "    {",
+        f"        const {v} *k = {prefix}_sincos1_k_;",
+        "        __asm__(\"\" : \"+r\"(k));  /* opaque: the constants stay memory operands */",
+        f"        const double y = x * {INV} + {M}, fn = y - {M};",
+        f"        const double r = (x - fn * {P1}) - fn * {P2};",
+        "        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;",
+        f"        const {v} Z = {{z, z}}, W = {{w, w}}, U = {{z * r, w}}, A = {{r, (1.0 - v) - hz}}, B = {{-0.0, v}}, Y = {{y, y}};",
+        f"        const {v} p = {_estrin(K[:6], 'Z', 'W')};",
+        f"        const {l} R = ({l})(B + (A + U * p)), n = ({l})Y, sw = {{R[1], R[0]}};",
+        f"        const {l} cos_lane = {{0, 0x8000000000000000ULL}};",
+        f"        const {l} d = (R ^ sw) & -(n & 1);",
+        f"        const {v} sc = ({v})(R ^ d ^ ((n & 2) << 62) ^ ((n << 63) & cos_lane));",
+        "        *s = sc[0]; *c = sc[1];",
+        "    }",
+        "}",
+        f"static const {v} {prefix}_sincos2_k_[18] = {{"
+        + ", ".join(f"{{{a}, {a}}}" for a in (*_REDUCE, *_SIN, *_COS, "0.5", "1.0")) + "};",
+        f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
+        "{",
+        f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos1_(x0, s0, c0); {prefix}_sincos1_(x1, s1, c1); return; }}",
+        "    {",
+        f"        const {v} *k = {prefix}_sincos2_k_;",
+        "        __asm__(\"\" : \"+r\"(k));",
+        f"        const {v} x = {{x0, x1}};",
+        f"        const {v} y = x * k[1] + k[0], fn = y - k[0];",
+        f"        const {v} r = (x - fn * k[2]) - fn * k[3];",
+        f"        const {v} z = r * r, w = z * z, hz = k[16] * z, v = k[17] - hz;",
+        f"        const {l} n = ({l})y;",
+        f"        const {l} bs = ({l})(r + (z * r) * ({_estrin(K[4:10], 'z', 'w')}));",
+        f"        const {l} bc = ({l})(v + (((k[17] - v) - hz) + w * ({_estrin(K[10:16], 'z', 'w')})));",
+        f"        const {l} d = (bs ^ bc) & -(n & 1), ss = (n & 2) << 62;",
+        f"        const {v} s = ({v})(bs ^ d ^ ss), c = ({v})(bc ^ d ^ ss ^ (n << 63));",
+        "        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];",
+        "    }",
+        "}",
+        f"#define {P}_SINCOS(x, s, c) {prefix}_sincos1_((x), (s), (c))",
+        f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) {prefix}_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))",
+        f"#elif !defined({P}_LIBM_SINCOS)",
+        f"#define {P}_SINCOS(x, s, c) {prefix}_sincos_((x), (s), (c))",
+        f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) ({prefix}_sincos_((x0), (s0), (c0)), {prefix}_sincos_((x1), (s1), (c1)))",
+        "#else",
+        f"#define {P}_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))",
+        f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) ({P}_SINCOS((x0), (s0), (c0)), {P}_SINCOS((x1), (s1), (c1)))",
+        "#endif",
+    ]
+
+
 def _c_string(s: str) -> str:
     """A C string literal of ``s``'s UTF-8 bytes: printable ASCII as itself (``?`` as ``\\?``, so
     that no trigraph forms), every other byte as a three-digit octal escape."""
@@ -242,76 +349,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         "/* sin and cos of one angle in one call. */",
     ]
     if real == "double":
-        out += [
-            "/* Double: range reduction to [-pi/4, pi/4] by k*pi/2 (two-part pi/2) and fdlibm's",
-            "   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
-            f"   outside |x| < 1e5 and for NaN. Define {P}_LIBM_SINCOS to use libm's sin and cos always. */",
-            f"static inline void {prefix}_sincos_(double x, double *s, double *c)",
-            "{",
-            "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
-            "    {",
-            "        const double fn = (x * 0.63661977236758134308 + 6755399441055744.0) - 6755399441055744.0;",
-            "        const int n = (int)fn;  /* |fn| < 63662 */",
-            "        const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;",
-            "        const double z = r * r, w = z * z;",
-            "        const double sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03"
-            " + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)"
-            " + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));",
-            "        const double cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))"
-            " + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));",
-            "        const double hz = 0.5 * z, v = 1.0 - hz;",
-            "        const double cr = v + (((1.0 - v) - hz) + z * cr0);",
-            # quadrant without a branch: a switch on n & 3 is mispredicted for random angles and
-            # cost 83 ns against 58 ns per panda call (bench/codegen.py); the selects become
-            # conditional moves and the signs are exact multiplications by +-1
-            "        const int odd = n & 1;",
-            "        const double a = odd ? cr : sr, b = odd ? sr : cr;",
-            "        *s = a * (double)(1 - (n & 2));",
-            "        *c = b * (double)(1 - ((n + 1) & 2));",
-            "    }",
-            "}",
-            f"#if !defined({P}_LIBM_SINCOS)",
-            f"#define {P}_SINCOS(x, s, c) {prefix}_sincos_((x), (s), (c))",
-            "#else",
-            f"#define {P}_SINCOS(x, s, c) (*(s) = sin(x), *(c) = cos(x))",
-            "#endif",
-            "/* Two angles at once, the same kernel in the two lanes of a GCC/Clang vector (SSE2, NEON):",
-            "   the same operations in the same order, so the same results; the quadrant from the bits of",
-            "   the rounded angle, without int/double conversions (panda's gravity: 41 ns against 59 ns with",
-            f"   scalar calls, bench/codegen.py). Define {P}_NO_VECTOR_SINCOS for two scalar calls. */",
-            f"#if defined(__GNUC__) && !defined({P}_NO_VECTOR_SINCOS) && !defined({P}_LIBM_SINCOS)",
-            f"typedef double {prefix}_v2d_ __attribute__((vector_size(16)));",
-            f"typedef unsigned long long {prefix}_v2l_ __attribute__((vector_size(16)));",
-            f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
-            "{",
-            f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos_(x0, s0, c0); {prefix}_sincos_(x1, s1, c1); return; }}",
-            "    {",
-            f"        const {prefix}_v2d_ x = {{x0, x1}}, magic = {{6755399441055744.0, 6755399441055744.0}};",
-            # x*2/pi + 1.5*2^52 holds round(x*2/pi) in the low bits of its mantissa: the quadrant
-            # comes from those bits (integer lanes, SSE2), with no conversion between int and double
-            f"        const {prefix}_v2d_ y = x * 0.63661977236758134308 + magic, fn = y - magic;",
-            f"        const {prefix}_v2l_ n = ({prefix}_v2l_)y;",
-            f"        const {prefix}_v2d_ r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;",
-            f"        const {prefix}_v2d_ z = r * r, w = z * z;",
-            f"        const {prefix}_v2d_ sr = r + z * r * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03"
-            " + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)"
-            " + z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));",
-            f"        const {prefix}_v2d_ cr0 = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))"
-            " + w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));",
-            f"        const {prefix}_v2d_ hz = 0.5 * z, v = 1.0 - hz;",
-            f"        const {prefix}_v2d_ cr = v + (((1.0 - v) - hz) + z * cr0);",
-            # the quadrant: swap by a bit mask, signs by flipping the sign bit (exact)
-            f"        const {prefix}_v2l_ odd = -(n & 1), bs = ({prefix}_v2l_)sr, bc = ({prefix}_v2l_)cr;",
-            f"        const {prefix}_v2l_ a = (bc & odd) | (bs & ~odd), b = (bs & odd) | (bc & ~odd);",
-            f"        const {prefix}_v2d_ s = ({prefix}_v2d_)(a ^ ((n & 2) << 62)), c = ({prefix}_v2d_)(b ^ (((n + 1) & 2) << 62));",
-            "        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];",
-            "    }",
-            "}",
-            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) {prefix}_sincos2_((x0), (x1), (s0), (c0), (s1), (c1))",
-            "#else",
-            f"#define {P}_SINCOS2(x0, x1, s0, c0, s1, c1) ({P}_SINCOS((x0), (s0), (c0)), {P}_SINCOS((x1), (s1), (c1)))",
-            "#endif",
-        ]
+        out += _double_sincos(prefix, P)
     else:
         out += [
             f"/* Float: GCC/Clang's sincos builtin, else sinf and cosf. Define {P}_NO_SINCOS for the latter. */",

@@ -1,5 +1,6 @@
 """The generated headers cross-compiled for a Cortex-M4F (strict flags) and run under QEMU on
-ARMv7 against the host's NumPy module (bench/embedded.py, which `make embedded` runs)."""
+ARMv7 (and AArch64, where its toolchain is) against the host's NumPy module (bench/embedded.py,
+which `make embedded` runs)."""
 
 from __future__ import annotations
 
@@ -22,8 +23,11 @@ def test_headers_build_for_cortex_m4_and_match_numpy_under_qemu(robot):
     spec.loader.exec_module(emb)
     rows = emb.robot_rows(robot, 200, 1)
     assert [r[1] for r in rows] == ["float", "double"]
-    for _, real, sizes, err in rows:
+    for _, real, sizes, err, err64 in rows:
         assert err <= emb.TOLS[real], (real, err)
+        # AArch64 runs the vector sincos (two double lanes); checked where its toolchain is
+        assert (err64 is None) == (not emb.aarch64_available())
+        assert err64 is None or err64 <= emb.TOLS[real], (real, err64)
         for f in emb.FUNCS:
             text, stack = sizes[f]
             assert text > 0 and 0 < stack < 4096, (real, f, sizes[f])

@@ -1,6 +1,7 @@
-"""The header's two-lane double sincos (two joint angles per call in a GCC/Clang vector)
-against NumPy's sin/cos at the existing accuracy bound, and against the header's scalar
-sincos bit for bit (the same operations in the same order)."""
+"""The header's vector double sincos (two joint angles per call in a GCC/Clang vector, and one
+angle with its sine and cosine in the two lanes) against NumPy's sin/cos at the existing
+accuracy bound, and against the header's scalar sincos bit for bit (the same operations in the
+same order)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ GCC = shutil.which("gcc")
 
 @pytest.mark.skipif(GCC is None, reason="no C compiler")
 @pytest.mark.parametrize("flags", [["-O2"], ["-O3", "-march=native"], ["-O0"]])
-def test_two_lane_sincos_matches_libm_and_the_scalar_kernel(tmp_path, flags):
+def test_vector_sincos_matches_libm_and_the_scalar_kernel(tmp_path, flags):
     model = gravsym.derive(gravsym.load("elbow3"))
     (tmp_path / "e_gravity.h").write_text(c_header(model, prefix="e")["e_gravity.h"])
     shim = tmp_path / "s.c"
@@ -27,7 +28,9 @@ def test_two_lane_sincos_matches_libm_and_the_scalar_kernel(tmp_path, flags):
                     "void w2(const double *x, double *s, double *c, long n)"
                     " { for (long i = 0; i + 1 < n; i += 2) e_sincos2_(x[i], x[i + 1], &s[i], &c[i], &s[i + 1], &c[i + 1]); }\n"
                     "void w1(const double *x, double *s, double *c, long n)"
-                    " { for (long i = 0; i < n; i++) e_sincos_(x[i], &s[i], &c[i]); }\n")
+                    " { for (long i = 0; i < n; i++) e_sincos_(x[i], &s[i], &c[i]); }\n"
+                    "void v1(const double *x, double *s, double *c, long n)"
+                    " { for (long i = 0; i < n; i++) e_sincos1_(x[i], &s[i], &c[i]); }\n")
     lib = tmp_path / "s.so"
     subprocess.run([GCC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-fPIC", "-shared", str(shim),
                     "-o", str(lib), "-lm"], check=True)
@@ -39,7 +42,7 @@ def test_two_lane_sincos_matches_libm_and_the_scalar_kernel(tmp_path, flags):
     x = np.concatenate([x, np.zeros(len(x) % 2)])
     P = ctypes.POINTER(ctypes.c_double)
     out = {}
-    for name in ("w2", "w1"):
+    for name in ("w2", "w1", "v1"):
         s, c = np.empty_like(x), np.empty_like(x)
         getattr(so, name)(x.ctypes.data_as(P), s.ctypes.data_as(P), c.ctypes.data_as(P), ctypes.c_long(len(x)))
         out[name] = (s, c)
@@ -48,4 +51,7 @@ def test_two_lane_sincos_matches_libm_and_the_scalar_kernel(tmp_path, flags):
     assert np.abs(s[fin] - np.sin(x[fin])).max() <= 4e-16
     assert np.abs(c[fin] - np.cos(x[fin])).max() <= 4e-16
     assert np.isnan(s[~fin]).all() and np.isnan(c[~fin]).all()
-    assert np.array_equal(s[fin], out["w1"][0][fin]) and np.array_equal(c[fin], out["w1"][1][fin])
+    for name in ("w1", "v1"):  # bit for bit, signed zeros included
+        assert np.array_equal(s[fin].view(np.uint64), out[name][0][fin].view(np.uint64)), name
+        assert np.array_equal(c[fin].view(np.uint64), out[name][1][fin].view(np.uint64)), name
+    assert np.abs(out["v1"][0][fin] - np.sin(x[fin])).max() <= 4e-16
