@@ -116,9 +116,10 @@ static inline void elbow3_gravity(const elbow3_real q[ELBOW3_N], elbow3_real tau
     (void)q;
     elbow3_real s2, c2, s3, c3;
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    const elbow3_real t0 = -2.20725*c2*c3 + (0.14715)*c2*s3 + (0.14715)*c3*s2 + (2.20725)*s2*s3;
     tau[0] = 0.0;
-    tau[1] = (9.81)*c2*((0.225)*c3 - 0.015*s3 + 1.0) - 9.81*s2*((0.015)*c3 + (0.225)*s3 + 0.03);
-    tau[2] = (2.20725)*c2*c3 - 0.14715*c2*s3 - 0.14715*c3*s2 - 2.20725*s2*s3;
+    tau[1] = (9.81)*c2 - 0.2943*s2 - t0;
+    tau[2] = -t0;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */

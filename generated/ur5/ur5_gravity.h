@@ -130,15 +130,13 @@ static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
     const ur5_real t0 = (9.81)*c3;
     const ur5_real t1 = (9.81)*s3;
     const ur5_real t2 = c2*t0 - s2*t1;
-    const ur5_real t3 = c2*t1 + s2*t0;
-    const ur5_real t4 = (0.017784735)*s4;
-    const ur5_real t5 = t4 - 1.598759275;
-    const ur5_real t6 = (0.017784735)*c4;
-    const ur5_real t7 = t3*t6;
+    const ur5_real t3 = c4*(c2*t1 + s2*t0) + s4*t2;
+    const ur5_real t4 = (0.017784735)*t3;
+    const ur5_real t5 = (1.598759275)*t2 - t4;
     tau[0] = 0.0;
-    tau[1] = (9.81)*c2*(c3*t5 + s3*t6 - 4.4329225) + (9.81)*s2*(c3*t6 - s3*t5);
-    tau[2] = t2*t5 + t7;
-    tau[3] = t2*t4 + t7;
+    tau[1] = -43.486969725*c2 - t5;
+    tau[2] = -t5;
+    tau[3] = t4;
     tau[4] = 0.0;
     tau[5] = 0.0;
 }

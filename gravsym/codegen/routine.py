@@ -169,8 +169,19 @@ def _dag_cse(model: GravityModel, exprs, symbols):
             stack.extend((y, False) for y in sorted(e.free_symbols, key=lambda y: y.name, reverse=True)
                          if (y in temps or y in value) and y not in done)
 
+    # only what the outputs reach: substitutions can cancel a definition's every use (a mimic
+    # joint's projection subtracting a torque that its parent's torque adds)
+    reach: set = set()
+    stack = [y for e in outs for y in e.free_symbols if y in temps or y in value]
+    while stack:
+        x = stack.pop()
+        if x not in reach:
+            reach.add(x)
+            e = temps[x] if x in temps else value[x]
+            stack.extend(y for y in e.free_symbols if (y in temps or y in value) and y not in reach)
     for s, _ in shared:
-        emit(s)
+        if s in reach:
+            emit(s)
     for e in outs:
         for y in sorted(e.free_symbols, key=lambda y: y.name):
             if y in temps or y in value:

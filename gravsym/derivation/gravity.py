@@ -338,12 +338,24 @@ def derive_tree(description: RobotDescription) -> GravityModel:
             hk = hk + M[c] * p[c] + R[c] * H[c]
         M[k] = d(mk)
         H[k] = d.vector(hk)
-    tau_tree = []
-    for k, j in enumerate(desc.joints):
+    # A revolute child about a parallel axis (R_c^T a_k = a_c, as along a UR arm's shoulder,
+    # elbow and wrist 1): its subtree's part of tau_k is -a_k . (R_c H_c x g_k)
+    # = -(R_c^T a_k) . (H_c x g_c) = tau_c, one addition instead of a second cross product.
+    tau_tree: list = [None] * n
+    for k in reversed(range(n)):
+        j = desc.joints[k]
         if j.kind is JointKind.PRISMATIC:
-            tau_tree.append(d(-M[k] * g[k].dot(axes[k])))
-        else:
-            tau_tree.append(d(-axes[k].dot(H[k].cross(g[k]))))
+            tau_tree[k] = d(-M[k] * g[k].dot(axes[k]))
+            continue
+        par = [c for c in children[k] if desc.joints[c].kind is not JointKind.PRISMATIC
+               and all(sp.expand(e) == 0 for e in R[c].T * axes[k] - axes[c])]
+        if not par:
+            tau_tree[k] = d(-axes[k].dot(H[k].cross(g[k])))
+            continue
+        u = sp.Matrix(bodies[k].inertial.first_moment)
+        for c in children[k]:
+            u = u + M[c] * p[c] + (sp.zeros(3, 1) if c in par else R[c] * H[c])
+        tau_tree[k] = d(-axes[k].dot(d.vector(u).cross(g[k])) + sp.Add(*(tau_tree[c] for c in par)))
 
     # Regressor: w and s carried down each joint's subtree.
     P = 10 * n
