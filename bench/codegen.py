@@ -15,6 +15,7 @@ For each robot, in one run on this machine:
     .venv/bin/python bench/codegen.py                      # panda and ur5
     .venv/bin/python bench/codegen.py --robots ur5
     .venv/bin/python bench/codegen.py --seconds 2 --rebuild
+    .venv/bin/python bench/codegen.py --runs 10                # min / median / max over 10 runs
 
 Binaries are cached in bench/.build/ (keyed by source, flags and compiler); the Pinocchio
 harness takes a minute or two to compile the first time. It needs the cmeel-eigen and
@@ -340,7 +341,12 @@ def main(argv=None) -> int:
     ap.add_argument("--pin-inline", action="store_true",
                     help="compile Pinocchio's double algorithms into the harness at -O2 instead of using libpinocchio_default")
     ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="repeat the C/C++ timing K times, robots in turn (each run best of 5 as always), and print "
+                         "min, median and max over the runs (default 1)")
     args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error("--runs must be at least 1")
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="gravsym-bench-") as tmp:
@@ -354,6 +360,7 @@ def main(argv=None) -> int:
                 rows.append((name, None, {"notes": [str(e)]}, {"notes": []}, None))
                 continue
             nat = native(robot, work, args)
+            nat["runs"] = [nat]
             try:
                 from gravsym.codegen.c import operation_counts
 
@@ -362,6 +369,11 @@ def main(argv=None) -> int:
                 ops = None
             npy = numpy_part(robot, work, args)
             rows.append((name, robot, nat, npy, ops))
+        for k in range(1, args.runs):  # robots in turn, so that a slow spell of the machine hits all of them
+            for name, robot, nat, _, _ in rows:
+                if robot is not None:
+                    print(f"{name}: run {k + 1} of {args.runs} ...", file=sys.stderr)
+                    nat["runs"].append(native(robot, Path(tmp) / name, args))
 
     print(f"\nns per gravity call, best of 5, M = {args.configs} configurations inside the joint limits "
           f"(gcc/g++ -O2; Pinocchio {_pin_version()}, double "
@@ -389,6 +401,28 @@ def main(argv=None) -> int:
             continue
         print(f"{name:<6} {_f(nat.get('gen_double'), '.1f', w)} {_f(nat.get('floor_double'), '.1f', w)} "
               f"{_ratio(nat.get('gen_double'), nat.get('floor_double'), 10)} {_ratio(nat.get('pin_double'), nat.get('gen_double'), 8)}")
+
+    if args.runs > 1:
+        print(f"\nover {args.runs} runs (each best of 5): min / median / max (double)")
+        print(f"{'robot':<6} {'gen dbl ns':>20} {'pin dbl ns':>22} {'pin/gen':>20} {'floor ns':>20} {'gen/floor':>17}")
+        for name, robot, nat, _, _ in rows:
+            if robot is None:
+                continue
+            runs = nat["runs"]
+
+            def mmm(vals, fmt):
+                vals = [v for v in vals if v is not None]
+                if not vals:
+                    return "-"
+                return " / ".join(f"{v:{fmt}}" for v in (min(vals), float(np.median(vals)), max(vals)))
+
+            gen = [r.get("gen_double") for r in runs]
+            pin = [r.get("pin_double") for r in runs]
+            flo = [r.get("floor_double") for r in runs]
+            ratio = [p / g if p and g else None for p, g in zip(pin, gen)]
+            gf = [g / f if g and f else None for g, f in zip(gen, flo)]
+            print(f"{name:<6} {mmm(gen, '.1f'):>20} {mmm(pin, '.0f'):>22} {mmm(ratio, '.1f'):>20} {mmm(flo, '.1f'):>20} "
+                  f"{mmm(gf, '.2f'):>17}")
 
     print("\noperation counts of the generated gravity routine")
     print(f"{'robot':<6} {'mul':>6} {'add':>6} {'trig':>6}")

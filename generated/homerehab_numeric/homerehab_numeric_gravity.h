@@ -124,18 +124,21 @@ static inline void homerehab_numeric_gravity(const homerehab_numeric_real q[HOME
     const homerehab_numeric_real t2 = (9.81)*s1;
     const homerehab_numeric_real t3 = c2*t2;
     const homerehab_numeric_real t4 = s2*t2;
-    const homerehab_numeric_real t5 = c3*t2;
-    const homerehab_numeric_real t6 = s3*t1*t2 - t0*t5;
-    const homerehab_numeric_real t7 = (0.07849133537206932)*t1;
-    const homerehab_numeric_real t8 = (0.44)*t0;
-    const homerehab_numeric_real t9 = t7 + t8 + 0.32968909276248726;
-    const homerehab_numeric_real t10 = (0.44)*t1;
-    const homerehab_numeric_real t11 = (0.07849133537206932)*t0;
-    const homerehab_numeric_real t12 = t10 - t11;
-    const homerehab_numeric_real t13 = t10*t3 - t11*t3 + t4*t7 + t4*t8;
-    tau[0] = (9.81)*c1*(c2*t9 + (0.075)*c3*t1 - s2*t12 + s3*((0.075)*t0 - 0.03429153924566768) - 0.2089704383282365) - 3.33*s1;
-    tau[1] = -t12*t3 + t13 - t4*t9 + (0.075)*t6;
-    tau[2] = t13 - 0.03429153924566768*t5;
+    const homerehab_numeric_real t5 = s3*t2;
+    const homerehab_numeric_real t6 = c3*t2;
+    const homerehab_numeric_real t7 = t1*t5;
+    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
+    const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
+    const homerehab_numeric_real t11 = (0.44)*t0;
+    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t13 = (0.44)*t1;
+    const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
+    const homerehab_numeric_real t15 = t13 - t14;
+    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
+    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365) - 3.33*s1;
+    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
+    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
