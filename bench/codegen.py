@@ -404,7 +404,8 @@ def main(argv=None) -> int:
 
     if args.runs > 1:
         print(f"\nover {args.runs} runs (each best of 5): min / median / max (double)")
-        print(f"{'robot':<6} {'gen dbl ns':>20} {'pin dbl ns':>22} {'pin/gen':>20} {'floor ns':>20} {'gen/floor':>17}")
+        print(f"{'robot':<6} {'gen dbl ns':>20} {'pin dbl ns':>22} {'pin/gen':>20} {'floor ns':>20} {'gen/floor':>17} "
+              f"{'best/best':>10}")
         for name, robot, nat, _, _ in rows:
             if robot is None:
                 continue
@@ -421,8 +422,13 @@ def main(argv=None) -> int:
             flo = [r.get("floor_double") for r in runs]
             ratio = [p / g if p and g else None for p, g in zip(pin, gen)]
             gf = [g / f if g and f else None for g, f in zip(gen, flo)]
+            gv, pv = [v for v in gen if v], [v for v in pin if v]
+            best = f"{min(pv) / min(gv):9.1f}x" if gv and pv else f"{'-':>10}"
             print(f"{name:<6} {mmm(gen, '.1f'):>20} {mmm(pin, '.0f'):>22} {mmm(ratio, '.1f'):>20} {mmm(flo, '.1f'):>20} "
-                  f"{mmm(gf, '.2f'):>17}")
+                  f"{mmm(gf, '.2f'):>17} {best}")
+        print("  pin/gen and gen/floor are per run; best/best: Pinocchio's fastest run over the generated code's fastest. "
+              "A busy spell of the\n  machine slows whichever binary runs in it, so the spread is the machine's; "
+              "the fastest runs are the code's.")
 
     print("\noperation counts of the generated gravity routine")
     print(f"{'robot':<6} {'mul':>6} {'add':>6} {'trig':>6}")
