@@ -338,27 +338,25 @@ def derive_tree(description: RobotDescription) -> GravityModel:
             hk = hk + M[c] * p[c] + R[c] * H[c]
         M[k] = d(mk)
         H[k] = d.vector(hk)
-    tau_tree: list = []
-    for k, j in enumerate(desc.joints):
-        if j.kind is JointKind.PRISMATIC:
-            tau_tree.append(d(-M[k] * g[k].dot(axes[k])))
-        else:
-            tau_tree.append(d(-axes[k].dot(H[k].cross(g[k]))))
-    # A revolute child c about a parallel axis (R_c^T a_k = a_c, as along a UR arm's shoulder,
-    # elbow and wrist 1) contributes -a_k . (R_c H_c x g_k) = -(R_c^T a_k) . (H_c x g_c) = tau_c,
-    # so tau_k = -a_k . (u_k x g_k) + sum of those tau_c, u_k being H_k without their R_c H_c:
-    # an addition instead of rotating their first moments. Taken where nothing else needs H_k
+    # tau_k = -a_k . (H_k x g_k) (revolute), -M_k g_k . a_k (prismatic). A revolute child c about
+    # a parallel axis (R_c^T a_k = a_c, as along a UR arm's shoulder, elbow and wrist 1)
+    # contributes -a_k . (R_c H_c x g_k) = -(R_c^T a_k) . (H_c x g_c) = tau_c, so
+    # tau_k = -a_k . (u_k x g_k) + sum of those tau_c, u_k being H_k without their R_c H_c: an
+    # addition instead of rotating their first moments. Taken where nothing else needs H_k
     # (parents come first, so each joint knows whether its parent's vector takes H_k).
+    direct = [-M[k] * g[k].dot(axes[k]) if j.kind is JointKind.PRISMATIC else -axes[k].dot(H[k].cross(g[k]))
+              for k, j in enumerate(desc.joints)]
     par = {k: [c for c in children[k] if desc.joints[c].kind is not JointKind.PRISMATIC
                and all(sp.expand(e) == 0 for e in R[c].T * axes[k] - axes[c])]
            for k, j in enumerate(desc.joints) if j.kind is not JointKind.PRISMATIC}
     short, need_h = [False] * n, [False] * n  # need_h[k]: an ancestor's vector contains H_k
     for k in range(n):
-        q = parents[k]
-        if q >= 0:
-            uses_h = q in par and tau_tree[q] != 0 and (not short[q] or k not in par[q])
-            need_h[k] = need_h[q] or uses_h
-        short[k] = bool(par.get(k)) and not need_h[k] and tau_tree[k] != 0
+        up = parents[k]
+        if up >= 0:
+            uses_h = up in par and direct[up] != 0 and (not short[up] or k not in par[up])
+            need_h[k] = need_h[up] or uses_h
+        short[k] = bool(par.get(k)) and not need_h[k] and direct[k] != 0
+    tau_tree: list = [None if short[k] else d(direct[k]) for k in range(n)]
     for k in reversed(range(n)):
         if short[k]:
             u = sp.Matrix(bodies[k].inertial.first_moment)
