@@ -324,6 +324,13 @@ def _f(v, fmt: str, width: int) -> str:
     return f"{'-':>{width}}" if v is None else f"{v:{width}{fmt}}"
 
 
+def _spread(vals, fmt: str) -> str:
+    """``min / median / max`` of ``vals``, or ``-`` for none."""
+    if not vals:
+        return "-"
+    return " / ".join(f"{v:{fmt}}" for v in (min(vals), float(np.median(vals)), max(vals)))
+
+
 def _ratio(a, b, width: int) -> str:
     return f"{'-':>{width}}" if a is None or b is None else f"{a / b:{width - 1}.1f}x"
 
@@ -410,22 +417,14 @@ def main(argv=None) -> int:
             if robot is None:
                 continue
             runs = nat["runs"]
-
-            def mmm(vals, fmt):
-                vals = [v for v in vals if v is not None]
-                if not vals:
-                    return "-"
-                return " / ".join(f"{v:{fmt}}" for v in (min(vals), float(np.median(vals)), max(vals)))
-
-            gen = [r.get("gen_double") for r in runs]
-            pin = [r.get("pin_double") for r in runs]
-            flo = [r.get("floor_double") for r in runs]
-            ratio = [p / g if p and g else None for p, g in zip(pin, gen)]
-            gf = [g / f if g and f else None for g, f in zip(gen, flo)]
-            gv, pv = [v for v in gen if v], [v for v in pin if v]
-            best = f"{min(pv) / min(gv):9.1f}x" if gv and pv else f"{'-':>10}"
-            print(f"{name:<6} {mmm(gen, '.1f'):>20} {mmm(pin, '.0f'):>22} {mmm(ratio, '.1f'):>20} {mmm(flo, '.1f'):>20} "
-                  f"{mmm(gf, '.2f'):>17} {best}")
+            gen = [r["gen_double"] for r in runs if r.get("gen_double")]
+            pin = [r["pin_double"] for r in runs if r.get("pin_double")]
+            flo = [r["floor_double"] for r in runs if r.get("floor_double")]
+            ratio = [r["pin_double"] / r["gen_double"] for r in runs if r.get("pin_double") and r.get("gen_double")]
+            gf = [r["gen_double"] / r["floor_double"] for r in runs if r.get("gen_double") and r.get("floor_double")]
+            best = f"{min(pin) / min(gen):9.1f}x" if gen and pin else f"{'-':>10}"
+            print(f"{name:<6} {_spread(gen, '.1f'):>20} {_spread(pin, '.0f'):>22} {_spread(ratio, '.1f'):>20} "
+                  f"{_spread(flo, '.1f'):>20} {_spread(gf, '.2f'):>17} {best}")
         print("  pin/gen and gen/floor are per run; best/best: Pinocchio's fastest run over the generated code's fastest. "
               "A busy spell of the\n  machine slows whichever binary runs in it, so the spread is the machine's; "
               "the fastest runs are the code's.")
