@@ -15,3 +15,20 @@ def erd():
     if d is None:
         pytest.skip("example-robot-data wheel not installed")
     return d
+
+
+def _pinocchio_loads(path) -> bool:
+    import pinocchio as pin
+
+    try:
+        pin.buildModelFromUrdf(str(path))
+    except Exception:  # noqa: BLE001
+        return False
+    return True
+
+
+@pytest.fixture(scope="session")
+def pinocchio_loads():
+    """``pinocchio_loads(path) -> bool``: whether Pinocchio's URDF parser takes the file (the
+    independent reference for what a URDF reader should accept)."""
+    return _pinocchio_loads

@@ -117,19 +117,9 @@ number_text = st.one_of(
 )
 
 
-def _pinocchio_loads(path) -> bool:
-    import pinocchio as pin
-
-    try:
-        pin.buildModelFromUrdf(str(path))
-    except Exception:  # noqa: BLE001
-        return False
-    return True
-
-
 @settings(max_examples=100 * (20 if LONG else 1), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(spot=st.sampled_from(range(len(_SPOTS))), value=number_text, repeat=st.sampled_from([1, 3]))
-def test_mutated_numbers_refused_cleanly_or_read_as_pinocchio_reads(tmp_path_factory, spot, value, repeat):
+def test_mutated_numbers_refused_cleanly_or_read_as_pinocchio_reads(tmp_path_factory, pinocchio_loads, spot, value, repeat):
     m = _SPOTS[spot]
     count = len(m.group(2).split())
     text = value if count == 1 or repeat == 1 else " ".join([value] * count)
@@ -141,7 +131,7 @@ def test_mutated_numbers_refused_cleanly_or_read_as_pinocchio_reads(tmp_path_fac
     except GravsymError as exc:
         assert "\n" not in str(exc)
         return
-    assert _pinocchio_loads(path), f"gravsym read {m.group(1)}={text!r}, Pinocchio does not"
+    assert pinocchio_loads(path), f"gravsym read {m.group(1)}={text!r}, Pinocchio does not"
 
 
 @settings(max_examples=25 * (20 if LONG else 1), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

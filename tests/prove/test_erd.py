@@ -29,20 +29,10 @@ REFUSED = {
 NUMERIC_GROUPING = {"tiago_pro_description/robots/tiago_pro.urdf", "romeo_description/urdf/romeo.urdf"}
 
 
-def _pinocchio_loads(path) -> bool:
-    import pinocchio as pin
-
-    try:
-        pin.buildModelFromUrdf(str(path))
-    except Exception:  # noqa: BLE001
-        return False
-    return True
-
-
 @pytest.mark.parametrize("rel", URDFS)
-def test_every_erd_urdf(rel):
+def test_every_erd_urdf(rel, pinocchio_loads):
     path = ERD / rel
-    if not _pinocchio_loads(path):
+    if not pinocchio_loads(path):
         pytest.skip("Pinocchio cannot load it")
     if rel in REFUSED:
         with pytest.raises(gravsym.GravsymError) as err:
