@@ -171,7 +171,9 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
     The three do the same IEEE operations per angle, so they give the same bits."""
     v, l = f"{prefix}_v2d_", f"{prefix}_v2l_"
     M, INV, P1, P2 = _REDUCE
-    K = [f"k[{i}]" for i in range(18)]  # the two-angle kernel's constants, both lanes alike
+    k1 = [f"k[{i}]" for i in range(len(_SIN))]  # the one-angle kernel's constants: {S_i, C_i}
+    table2 = (*_REDUCE, *_SIN, *_COS, "0.5", "1.0")  # the two-angle kernel's, both lanes alike
+    k2 = {c: f"k[{i}]" for i, c in enumerate(table2)}
     return [
         "/* Double: range reduction to [-pi/4, pi/4] by n*pi/2 (two-part pi/2) and fdlibm's",
         "   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
@@ -206,7 +208,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"    && !defined({P}_LIBM_SINCOS)",
         f"typedef double {v} __attribute__((vector_size(16)));",
         f"typedef unsigned long long {l} __attribute__((vector_size(16)));",
-        f"static const {v} {prefix}_sincos1_k_[6] = {{" + ", ".join(f"{{{a}, {b}}}" for a, b in zip(_SIN, _COS)) + "};",
+        f"static const {v} {prefix}_sincos1_k_[{len(k1)}] = {{" + ", ".join(f"{{{a}, {b}}}" for a, b in zip(_SIN, _COS)) + "};",
         f"static inline void {prefix}_sincos1_(double x, double *s, double *c)",
         "{",
         "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
@@ -217,7 +219,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"        const double r = (x - fn * {P1}) - fn * {P2};",
         "        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;",
         f"        const {v} Z = {{z, z}}, W = {{w, w}}, U = {{z * r, w}}, A = {{r, (1.0 - v) - hz}}, B = {{-0.0, v}}, Y = {{y, y}};",
-        f"        const {v} p = {_estrin(K[:6], 'Z', 'W')};",
+        f"        const {v} p = {_estrin(k1, 'Z', 'W')};",
         f"        const {l} R = ({l})(B + (A + U * p)), n = ({l})Y, sw = {{R[1], R[0]}};",
         f"        const {l} cos_lane = {{0, 0x8000000000000000ULL}};",
         f"        const {l} d = (R ^ sw) & -(n & 1);",
@@ -225,8 +227,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "        *s = sc[0]; *c = sc[1];",
         "    }",
         "}",
-        f"static const {v} {prefix}_sincos2_k_[18] = {{"
-        + ", ".join(f"{{{a}, {a}}}" for a in (*_REDUCE, *_SIN, *_COS, "0.5", "1.0")) + "};",
+        f"static const {v} {prefix}_sincos2_k_[{len(table2)}] = {{" + ", ".join(f"{{{a}, {a}}}" for a in table2) + "};",
         f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
         "{",
         f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos1_(x0, s0, c0); {prefix}_sincos1_(x1, s1, c1); return; }}",
@@ -234,12 +235,12 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"        const {v} *k = {prefix}_sincos2_k_;",
         "        __asm__(\"\" : \"+r\"(k));",
         f"        const {v} x = {{x0, x1}};",
-        f"        const {v} y = x * k[1] + k[0], fn = y - k[0];",
-        f"        const {v} r = (x - fn * k[2]) - fn * k[3];",
-        f"        const {v} z = r * r, w = z * z, hz = k[16] * z, v = k[17] - hz;",
+        f"        const {v} y = x * {k2[INV]} + {k2[M]}, fn = y - {k2[M]};",
+        f"        const {v} r = (x - fn * {k2[P1]}) - fn * {k2[P2]};",
+        f"        const {v} z = r * r, w = z * z, hz = {k2['0.5']} * z, v = {k2['1.0']} - hz;",
         f"        const {l} n = ({l})y;",
-        f"        const {l} bs = ({l})(r + (z * r) * ({_estrin(K[4:10], 'z', 'w')}));",
-        f"        const {l} bc = ({l})(v + (((k[17] - v) - hz) + w * ({_estrin(K[10:16], 'z', 'w')})));",
+        f"        const {l} bs = ({l})(r + (z * r) * ({_estrin([k2[c] for c in _SIN], 'z', 'w')}));",
+        f"        const {l} bc = ({l})(v + ((({k2['1.0']} - v) - hz) + w * ({_estrin([k2[c] for c in _COS], 'z', 'w')})));",
         f"        const {l} d = (bs ^ bc) & -(n & 1), ss = (n & 2) << 62;",
         f"        const {v} s = ({v})(bs ^ d ^ ss), c = ({v})(bc ^ d ^ ss ^ (n << 63));",
         "        *s0 = s[0]; *c0 = c[0]; *s1 = s[1]; *c1 = c[1];",
