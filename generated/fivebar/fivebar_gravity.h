@@ -6,12 +6,12 @@
  *   [0] motor1: q in rad, tau in N m
  *   [1] motor2: q in rad, tau in N m
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
- *   beta[0] mx_proximal1R = m_distal1/5 + 0.49999999999999989*mx_distal2 + mx_proximal1 - 3.7118562984123185e-16*my_distal2 = 0.22999999999999998
- *   beta[1] my_proximal1R = -2.0816681711721685e-16*mx_distal2 + 0.5*my_distal2 + my_proximal1 = -0.0020000000000000165
- *   beta[2] mx_proximal2R = m_distal2/5 - 0.49999999999999983*mx_distal2 + mx_proximal2 - 1.7763568394002505e-15*my_distal2 = 0.090000000000000024
- *   beta[3] my_proximal2R = 5.4145252484233968e-17*mx_distal2 - 0.50000000000000155*my_distal2 + my_proximal2 = 0.0045000000000000109
- *   beta[4] mx_distal1R = mx_distal1 + 0.99999999999999978*mx_distal2 + 7.628289623369673e-16*my_distal2 = 0.27999999999999997
- *   beta[5] my_distal1R = -4.8645331410050761e-16*mx_distal2 + my_distal1 + 1.0000000000000007*my_distal2 = -0.0040000000000000417
+ *   beta[0] mx_proximal1R = m_distal1/5 + 0.5*mx_distal2 + mx_proximal1 = 0.23000000000000001
+ *   beta[1] my_proximal1R = 0.5*my_distal2 + my_proximal1 = -0.002
+ *   beta[2] mx_proximal2R = m_distal2/5 - 0.5*mx_distal2 + mx_proximal2 = 0.089999999999999997
+ *   beta[3] my_proximal2R = -0.5*my_distal2 + my_proximal2 = 0.0044999999999999997
+ *   beta[4] mx_distal1R = mx_distal1 + 1.0*mx_distal2 = 0.28000000000000003
+ *   beta[5] my_distal1R = my_distal1 + 1.0*my_distal2 = -0.0040000000000000001
  * fivebar_base_regressor writes Y row-major: Y[i*FIVEBAR_B + k] = d tau[i] / d beta[k].
  * No allocation, no I/O, no mutable state: every function is reentrant.
  */
@@ -26,7 +26,7 @@
 #define FIVEBAR_SOURCE_SHA256 "c4439a83a14cb1352bc0819d235cf459004df0cfbc1a8fed801115bafceac139"
 #define FIVEBAR_JOINT_NAMES {"motor1", "motor2"}
 #define FIVEBAR_BETA_NAMES {"mx_proximal1R", "my_proximal1R", "mx_proximal2R", "my_proximal2R", "mx_distal1R", "my_distal1R"}
-#define FIVEBAR_BETA_DEFAULT {0.22999999999999998, -0.0020000000000000165, 0.09000000000000002, 0.004500000000000011, 0.27999999999999997, -0.004000000000000042}
+#define FIVEBAR_BETA_DEFAULT {0.23, -0.002, 0.09, 0.0045, 0.28, -0.004}
 
 typedef double fivebar_real;
 

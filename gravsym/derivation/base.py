@@ -389,6 +389,22 @@ def _solve_exact(model: GravityModel, sub, dep, rep: dict, symbolic: bool, seed:
     return sp.Matrix(X.to_Matrix())
 
 
+NUMERIC_DIGITS = 12
+"""Significant digits kept of a numeric grouping coefficient. Least squares in floating point
+differs in the last bits between BLAS kernels (CPUs) and libm or NumPy SIMD builds; rounded to
+12 digits (and noise below 1e-12 of a column's largest coefficient dropped) the coefficients,
+and so the generated files, are the same on every machine, while ``Y_b beta`` stays within
+about 1e-12 (relative) of ``tau_g`` (verify's tolerance is 1e-9)."""
+
+
+def _stable(X) -> sp.Matrix:
+    """Numeric grouping coefficients, rounded to :data:`NUMERIC_DIGITS` digits (see there)."""
+    X = np.array(X, dtype=float)
+    scale = np.max(np.abs(X), axis=0, initial=0.0)
+    X[np.abs(X) <= 10.0 ** -NUMERIC_DIGITS * np.maximum(scale, 1e-300)] = 0.0
+    return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(float(f"{v:.{NUMERIC_DIGITS}g}"), 17) for v in X.ravel()])
+
+
 def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: bool = False):
     """Least-squares ``C`` at random configurations. With ``trial``, geometric symbols get random
     values (only to find which base columns take part); otherwise they are refused."""
@@ -400,7 +416,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
         gv = rng.uniform(0.3, 1.2, len(geo))
         W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), gv).reshape(count * model.dof, -1)
         X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
-        return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
+        return _stable(X)
     if geo:
         from ..errors import UnsupportedError
 
@@ -413,7 +429,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
     count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
     W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model))).reshape(count * model.dof, -1)
     X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]
-    return sp.Matrix(X.shape[0], X.shape[1], [sp.Float(v, 17) for v in X.ravel()])
+    return _stable(X)
 
 
 __all__ = ["base_parameters", "numeric_rank_split", "random_configurations", "evaluate_exact", "rational_point"]
