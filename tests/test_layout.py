@@ -115,7 +115,8 @@ def test_import_graph_has_no_cycle():
 def test_the_graph_sees_lazy_imports():
     # the check is not vacuous: cli imports the stages inside its command functions
     graph = _graph()
-    assert {"gravsym.derivation", "gravsym.measure.identify", "gravsym.codegen.c"} <= graph["gravsym.cli"]
+    cli = set().union(*(ts for m, ts in graph.items() if m == "gravsym.cli" or m.startswith("gravsym.cli.")))
+    assert {"gravsym.derivation", "gravsym.measure.identify", "gravsym.codegen.c"} <= cli
     assert "gravsym.derivation.closed_chain" in graph["gravsym.derivation.gravity"]
 
 

@@ -1,0 +1,90 @@
+"""The ``gravsym`` command. It only wires library steps together.
+
+Every error is one line on stderr, ``gravsym: error: <file>: <what and where>``, exit code 2,
+and nothing is written partially. ``verify`` exits 0 only if every check passes (1 otherwise).
+
+One module per stage, each with its ``add_parsers(add)`` and ``COMMANDS``: :mod:`.model`
+(info, generate, export-c, export-numpy, verify), :mod:`.measure` (plan, calibrate, simulate,
+identify), :mod:`.learn` (learn, predict, evaluate, compare, validate); :mod:`.common` holds
+what they share.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from ..version import __version__
+from ..errors import GravsymError
+from . import learn, measure, model
+
+__all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, like every other error
+        self.exit(2, f"gravsym: error: {message} (see 'gravsym {self.prog.split()[-1]} --help')\n" if " " in self.prog else f"gravsym: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="gravsym", description="Exact symbolic gravity compensation: tau_g(q), regressor, base parameters, proof against Pinocchio.")
+    p.add_argument("--version", action="version", version=f"gravsym {__version__}")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (the exit code still tells)")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    common = argparse.ArgumentParser(add_help=False)  # -q after the subcommand too
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="print nothing but errors")
+
+    def add(name, **kw):
+        return sub.add_parser(name, parents=[common], **kw)
+
+    for stage in (model, measure, learn):
+        stage.add_parsers(add)
+    return p
+
+
+class _LevelFormatter(logging.Formatter):
+    """``gravsym: warning: <message>`` for warnings, ``gravsym: <message>`` for information."""
+
+    def format(self, record):
+        tag = "" if record.levelno < logging.WARNING else f"{record.levelname.lower()}: "
+        return f"gravsym: {tag}{record.getMessage()}"
+
+
+def main(argv=None) -> int:
+    import contextlib
+    import os
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.ERROR if args.quiet else logging.INFO if args.verbose else logging.WARNING
+    handler = logging.StreamHandler()
+    handler.setFormatter(_LevelFormatter())
+    logging.basicConfig(level=level, handlers=[handler])
+    from ..progress import set_enabled
+
+    set_enabled(not args.quiet)
+    commands = {**model.COMMANDS, **measure.COMMANDS, **learn.COMMANDS}
+    try:
+        with open(os.devnull, "w") if args.quiet else contextlib.nullcontext() as null, \
+                contextlib.redirect_stdout(null) if args.quiet else contextlib.nullcontext():
+            code = commands[args.command](args)
+        sys.stdout.flush()
+        return code
+    except GravsymError as exc:
+        print(f"gravsym: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        # the reader closed the pipe (gravsym info ur5 | head -3): its choice, not an error.
+        # Python would flush stdout again at exit and fail; point it at /dev/null instead.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 0
+    except KeyboardInterrupt:  # pragma: no cover
+        return 130
+    finally:
+        set_enabled(True)
+
+

@@ -1,0 +1,97 @@
+"""What every subcommand shares: argument types, the robot arguments, loading, printing."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["robot_args", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
+           "value", "num", "print_json"]
+
+
+def robot_args(p):
+    p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
+    p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
+    p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
+    p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
+
+
+def positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return v
+
+
+def nonnegative_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}")
+    return v
+
+
+def nonnegative_float(s: str) -> float:
+    import math
+
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {s!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {s!r}")
+    return v
+
+
+def fraction(s: str) -> float:
+    v = nonnegative_float(s)
+    if v >= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1), got {s!r}")
+    return v
+
+
+def positive_float(s: str) -> float:
+    import math
+
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}")
+    return v
+
+
+def load(args):
+    from ..io import load
+
+    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic)
+
+
+def value(v):
+    """A number of a description for JSON: a float when numeric, its text when symbolic, ``None`` if absent."""
+    if v is None:
+        return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    return float(v) if v.is_number else str(v)
+
+
+def print_json(doc) -> None:
+    """One strict JSON document on stdout (non-finite numbers as ``null``)."""
+    import json
+
+    from ..measure.identify import finite_json
+
+    print(json.dumps(finite_json(doc), indent=1, allow_nan=False))
+
+
+def num(v) -> str:
+    if v is None:
+        return "-"
+    return f"{float(v):.6g}" if v.is_number else str(v)
+

@@ -1,0 +1,212 @@
+"""The learned-model subcommands (``gravsym.learn``): ``learn``, ``predict``, ``evaluate``,
+``compare``, ``validate``, and ``generate --data``'s fallback."""
+
+from __future__ import annotations
+
+import sys
+
+from .common import positive_int, print_json
+
+
+def add_parsers(add) -> None:
+    from ..learn.compare import MODEL_NAMES
+
+    robot_help = "the robot (description): x, y, z columns through its inverse kinematics; the structured learner on its base regressor"
+    s = add("learn", help="learn a gravity model from measured static torques (CSV) and save it (JSON, safe to load)")
+    s.add_argument("data", help="CSV: q1..qN (or joint names, or x,y,z with --robot) and tau1..tauN")
+    s.add_argument("--robot", help=robot_help)
+    s.add_argument("--model", choices=MODEL_NAMES, default="structured", help="the learner (default structured: gravsym's)")
+    s.add_argument("--inputs", choices=["xyz", "joints"], help="features of a scikit-learn model (default xyz when the data has them)")
+    s.add_argument("--energy", action="store_true", help="structured learner: the energy model even with a robot (no base regressor)")
+    s.add_argument("--residual", action="store_true", help="structured learner: add the bounded residual (Extra Trees)")
+    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's / scikit-learn's)")
+    s.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
+
+    for name, what in (("predict", "write tau1..tauN predicted by a learned model for the rows of a CSV"),
+                       ("evaluate", "RMSE and R2 of a learned model per joint and overall against a CSV's torques")):
+        s = add(name, help=what)
+        s.add_argument("model", help="model file written by 'gravsym learn'")
+        s.add_argument("data", help="CSV with the model's configuration columns" + (" and tau1..tauN" if name == "evaluate" else ""))
+        s.add_argument("--robot", help="the robot (default: the one recorded in the model file)")
+        if name == "predict":
+            s.add_argument("-o", "--output", metavar="OUT", help="CSV to write (default: standard output)")
+        else:
+            s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+
+    s = add("compare", help="the HomeRehab paper's Tables II and III (and region hold-outs) on a measurement CSV")
+    s.add_argument("data", help="CSV: x, y, z (or joints) and tau1..tauN")
+    s.add_argument("--robot", help="adds gravsym's structured learner (on q) and the region hold-out table")
+    s.add_argument("-o", "--output", help="CSV of the tables (default <data>_compare.csv)")
+    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
+    s.add_argument("--no-memory", action="store_true", help="skip the peak-memory runs (a second fit per model)")
+
+    s = add("validate", help="the HomeRehab hold-still experiment (120 points, Figs. 6-7) on the virtual device")
+    s.add_argument("robot", help="homerehab (its numeric variant robots/homerehab_numeric.toml) or a path to it")
+    s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
+    s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
+    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
+
+
+def _learn_robot(path):
+    """``(GravityModel, description)`` of a robot for learning, its numeric variant if symbolic."""
+    from ..derivation import derive
+    from ..io import load
+    from ..measure.identify import numeric_variant
+
+    d = numeric_variant(load(path))
+    return derive(d), d
+
+
+def _robot_record(d) -> dict:
+    return {"name": d.name, "source": d.source.replace("\\", "/"), "sha256": d.source_hash}
+
+
+def cmd_learn(args) -> int:
+    from pathlib import Path
+
+    from ..learn.data import fit_learner, read_data
+    from ..learn.persist import LearnedModel, metrics, save_model
+    from ..learn.structured import joint_kinds
+
+    model = d = None
+    if args.robot:
+        model, d = _learn_robot(args.robot)
+    meas = read_data(args.data, model=model)
+    inputs = args.inputs or ("xyz" if meas.points is not None else "joints")
+    base = model if (args.model == "structured" and not args.energy) else None
+    kinds = None if d is None else joint_kinds(d)
+    est = fit_learner(args.model, meas, inputs=inputs, model=base, kinds=None if base is not None else kinds,
+                      residual=args.residual, n_estimators=args.n_estimators)
+    joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
+    lm = LearnedModel(args.model, est, inputs, joints, None if d is None else _robot_record(d), Path(args.data).name, len(meas.Q))
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs); "
+          f"training RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}")
+    if args.model == "structured":
+        print("structured part: " + ", ".join(f"{n} {c:.6g}" for n, c in zip(est.names_, est.coef_)))
+    print(f"wrote {save_model(lm, args.output)}")
+    return 0
+
+
+def _learned(args):
+    from pathlib import Path
+
+    from ..learn.data import read_data
+    from ..learn.persist import ModelFileError, load_model, read_model_document
+
+    doc = read_model_document(args.model)
+    robot = doc.get("robot") if isinstance(doc, dict) else None  # a base-mode model needs its robot derived first
+    model = None
+    path = args.robot or (robot.get("source") if isinstance(robot, dict) else None)
+    if path:
+        if not args.robot and not Path(path).exists():
+            raise ModelFileError(args.model, f"the recorded robot {path} is not found: give it with --robot")
+        model, _ = _learn_robot(path)
+    lm = load_model(args.model, model=model, document=doc)
+    if args.command == "predict":
+        from ..learn.data import read_configurations
+
+        meas = read_configurations(args.data, joint_names=lm.joint_names, model=model)
+    else:
+        meas = read_data(args.data, model=model)
+    if meas.Q.shape[1] != len(lm.joint_names):
+        raise ModelFileError(args.data, f"{meas.Q.shape[1]} joints in the data, the model has {len(lm.joint_names)}")
+    return lm, meas
+
+
+def cmd_predict(args) -> int:
+    from ..io.files import write_file
+
+    lm, meas = _learned(args)
+    tau = lm.predict(meas.Q, meas.points)
+    text = ",".join(f"tau{i + 1}" for i in range(tau.shape[1])) + "\n" + "".join(",".join(f"{v:.10g}" for v in row) + "\n" for row in tau)
+    if args.output:
+        print(f"wrote {write_file(args.output, text)}: {len(tau)} rows")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from ..learn.persist import metrics
+
+    lm, meas = _learned(args)
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    if args.json:
+        print_json({"model": lm.name, "data": str(args.data), "rows": len(meas.Q),
+                     "joints": [{"name": n, "rmse": float(a), "r2": float(b)} for n, a, b in zip(lm.joint_names, rmse, r2)],
+                     "overall": {"rmse": float(all_rmse), "r2": float(all_r2)}})
+        return 0
+    print(f"model '{lm.name}' on {len(meas.Q)} rows of {args.data}")
+    print(f"{'joint':<12} {'RMSE (N m)':>11} {'R2':>9}")
+    for n, a, b in zip(lm.joint_names, rmse, r2):
+        print(f"{n:<12} {a:>11.4g} {b:>9.4f}")
+    print(f"{'overall':<12} {all_rmse:>11.4g} {all_r2:>9.4f}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from pathlib import Path
+
+    from ..io.files import write_file
+    from ..learn.compare import csv_text, markdown, region_holdout, table2, table3, table3_estimator
+    from ..learn.data import check_rows, read_data
+    from ..learn.structured import StructuredGravity, joint_kinds
+
+    model = d = None
+    if args.robot:
+        model, d = _learn_robot(args.robot)
+    meas = read_data(args.data, model=model)
+    check_rows(meas, "compare", minimum=40)
+    X = meas.points if meas.points is not None else meas.Q
+    structured = regions = None
+    if model is not None:
+        kinds = joint_kinds(d)
+        makers = {"structured": lambda: StructuredGravity(model=model), "structured_energy": lambda: StructuredGravity(kinds=kinds)}
+        structured = (meas.Q, makers)
+    t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
+    t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
+    if model is not None and meas.points is not None:
+        regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
+            **{n: (f, True) for n, f in makers.items()},
+            "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
+    print(markdown(t2, t3, regions), end="")
+    out = args.output or str(Path(args.data).with_suffix("")) + "_compare.csv"
+    print(f"wrote {write_file(out, csv_text(t2, t3, regions))}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from ..io.files import write
+    from ..learn.validate import counts_table, figure6, figure7, run_validation
+    from ..learn.virtual import HOMEREHAB_UNMODELLED
+
+    model, d = _learn_robot(args.robot)
+    if d.workspace is None or d.dof != 3:
+        from ..errors import UnsupportedError
+
+        raise UnsupportedError(d.source, "the hold-still validation is the HomeRehab experiment: a 3-joint robot with a [robot] workspace")
+    v = run_validation(model, unmodelled=HOMEREHAB_UNMODELLED if args.unmodelled else None, n_estimators=args.n_estimators)
+    print(counts_table(v), end="")
+    if args.output:
+        tag = "_unmodelled" if args.unmodelled else ""
+        rows = ["model,held_inside,held_outside"] + [f"{n},{int(v.held(n)[~v.outside].sum())},{int(v.held(n)[v.outside].sum())}" for n in v.predicted]
+        files = {f"validation{tag}.csv": "\n".join(rows) + "\n", f"fig6{tag}.png": figure6(v), f"fig7{tag}.png": figure7(v)}
+        for p in write(args.output, files):
+            print(f"wrote {p}")
+    return 0
+
+
+def generate_learned(args, d, exc) -> int:
+    from ..io.files import write
+    from ..learn.fallback import learn_fallback
+
+    print(f"derivation infeasible: {exc.what}")
+    files, acc = learn_fallback(d, args.data, why=exc.what, real=args.real, prefix=args.prefix)
+    for path in write(args.output or f"generated/{d.name}", files):
+        print(f"wrote {path}")
+    print(f"LEARNED model from {args.data}: {acc}")
+    return 0
+
+
+COMMANDS = {"learn": cmd_learn, "predict": cmd_predict, "evaluate": cmd_evaluate, "compare": cmd_compare, "validate": cmd_validate}

@@ -1,0 +1,174 @@
+"""The measurement subcommands: ``plan``, ``calibrate``, ``simulate``, ``identify``."""
+
+from __future__ import annotations
+
+from ..version import __version__
+from .common import fraction, load, nonnegative_float, nonnegative_int, positive_float, positive_int, print_json, robot_args
+
+
+def add_parsers(add) -> None:
+    s = add("plan", help="choose the static torque measurements (posture, joint) that fix the gravity model")
+    robot_args(s)
+    s.add_argument("--extra", type=nonnegative_int, default=0, help="measurements beyond the minimum (least squares; default 0)")
+    s.add_argument("--limits", action="store_true", help="keep the postures inside the joint limits")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
+    s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
+    s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
+
+    s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
+    robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques)")
+    s.add_argument("--plan", metavar="PLAN", help="the plan the measurements must follow (postures and joints)")
+    s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the base parameters (JSON) for 'gravsym export-c --beta'")
+
+    s = add("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
+    robot_args(s)
+    s.add_argument("-o", "--output", help="CSV file (default <name>_measurements.csv)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--friction", type=nonnegative_float, default=0.05, help="static (Coulomb) friction level per joint, N m (default 0.05)")
+    s.add_argument("--noise", type=nonnegative_float, default=0.02, help="torque sensor noise, standard deviation, N m (default 0.02)")
+    s.add_argument("--outliers", type=fraction, default=0.0, help="fraction of points with a gross error (default 0)")
+    s.add_argument("--count", type=positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
+    s.add_argument("--spring", action="append", default=[], metavar="J:K:Q0", help="unmodelled torsion spring on joint J (from 1): k (q - q0), N m/rad, rad (repeatable)")
+    s.add_argument("--cable", action="append", default=[], metavar="J:TR:QC:W", help="unmodelled cable on joint J: TR tanh((q - QC)/W), N m, rad (repeatable)")
+
+    s = add("identify", help="fit the base parameters to measured static torques (CSV or Parquet, streamed)")
+    robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    s.add_argument("data", help="CSV or Parquet (.parquet): q1..qN (or joint names, or x,y,z for a robot with a tool frame) and tau1..tauN")
+    s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the estimates (JSON) for 'gravsym export-c --beta'")
+    s.add_argument("--loss", choices=["linear", "huber", "soft_l1", "cauchy"], default="linear", help="least-squares loss (default linear; the others are robust to outliers)")
+    s.add_argument("--f-scale", type=positive_float, help="residual scale of a robust loss, N m (default 1.4826 MAD of the linear fit)")
+    s.add_argument("--plot", metavar="PNG", help="plot measured against model torques (needs matplotlib)")
+    s.add_argument("--plot-start", type=nonnegative_int, default=0, help="first plotted point (default 0)")
+    s.add_argument("--plot-count", type=positive_int, default=2000, help="plotted consecutive points (default 2000)")
+
+
+def cmd_plan(args) -> int:
+    from ..io.files import write_file
+    from ..derivation import derive
+    from ..measure.plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
+
+    m = derive(load(args))
+    if args.check:
+        plan, _ = read_plan(args.check, m)
+        rank, cond = check_plan(m, plan)
+        print(f"the plan fixes all {rank} base parameters")
+    else:
+        plan = optimise_plan(m, extra=args.extra, limits=args.limits, seed=args.seed)
+    print(plan_table(m, plan))
+    if args.output:
+        print(f"wrote {write_file(args.output, plan_csv(m, plan))}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from ..derivation import derive
+    from ..measure.identify import DataError, Identification, numeric_variant, write_estimates
+    from ..measure.plan import calibrate, condition, read_plan
+
+    d = numeric_variant(load(args))
+    m = derive(d)
+    plan, taus = read_plan(args.measurements, m)
+    if taus is None:
+        raise DataError(args.measurements, "header: no 'tau' column (the measured torques)")
+    if args.plan:
+        want, _ = read_plan(args.plan, m)
+        if len(want) != len(plan):
+            raise DataError(args.measurements, f"{len(plan)} measurements, the plan {args.plan} has {len(want)}")
+        for k, (a, b) in enumerate(zip(plan, want), start=1):
+            if a.joint != b.joint or any(abs(float(x) - float(y)) > 1e-6 for x, y in zip(a.posture, b.posture)):
+                raise DataError(args.measurements, f"measurement {k} (joint {m.joint_names[a.joint]} at {[round(float(x), 6) for x in a.posture]}) "
+                                                   f"is not the plan's (joint {m.joint_names[b.joint]} at {[round(float(x), 6) for x in b.posture]})")
+    beta, Ap, res = calibrate(m, plan, taus)
+    over = len(plan) > m.base.count
+    rms = float(np.sqrt(np.mean(res ** 2))) if over else None
+    wrote = []
+    if args.output:
+        ident = Identification(tuple(m.base.names), beta, np.full(len(beta), np.nan), np.zeros(m.dof), np.full(m.dof, np.nan),
+                               condition(Ap), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)  # cond(A^+) = cond(A)
+        wrote.append(str(write_estimates(ident, m, args.output, data=args.measurements)))
+    if args.json:
+        print_json({"robot": d.name, "measurements": len(plan), "base_parameters": [{"name": n, "value": float(b)} for n, b in zip(m.base.names, beta)],
+                     "condition_number": condition(Ap), "residual_rms": rms, "wrote": wrote})
+        return 0
+    print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
+    for n, b in zip(m.base.names, beta):
+        print(f"  {n:<20} {b: .8g}")
+    if over:
+        print(f"least squares: residual rms {rms:.4g} N m over {len(plan)} measurements")
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from ..io.files import write_file
+    from ..derivation import derive
+    from ..measure.identify import numeric_variant
+    from ..measure.simulate import simulate, to_csv
+
+    d0 = load(args)
+    d = numeric_variant(d0)
+    if d is not d0:
+        print(f"using the numeric variant {d.source}")
+    m = derive(d)
+    unmodelled = None
+    if args.spring or args.cable:
+        from ..learn.virtual import Unmodelled, parse_cable, parse_spring
+
+        unmodelled = Unmodelled(tuple(parse_spring(t, m.dof) for t in args.spring), tuple(parse_cable(t, m.dof) for t in args.cable))
+    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers, count=args.count,
+                   unmodelled=unmodelled)
+    note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
+            f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
+            f"{sim.outliers} outliers, seed {args.seed}")
+    if unmodelled is not None:
+        note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
+    p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))
+    t1 = sim.tau_true[:, 0]
+    print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
+    print(f"tau1 over the points (model, without friction and noise): mean {t1.mean():.3f} N m, max |tau1| {np.abs(t1).max():.3f} N m")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    from ..derivation import derive
+    from ..measure.identify import estimates_document, identify_file, numeric_variant, plot_fit, predicted_window, write_estimates
+
+    d0 = load(args)
+    d = numeric_variant(d0)
+    m = derive(d)
+    res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
+    known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
+    model_beta = m.base.beta if known else None
+    wrote = []
+    if args.output:
+        wrote.append(str(write_estimates(res, m, args.output, data=args.data)))
+    if args.plot:
+        tau, pred = predicted_window(m, args.data, res.beta, start=args.plot_start, count=args.plot_count)
+        wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
+                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")))
+    if args.json:
+        doc = estimates_document(res, m, data=args.data, model_beta=model_beta)
+        doc["wrote"] = wrote
+        print_json(doc)
+        return 0
+    print(res.table(model_beta))
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def sp_is_number(v) -> bool:
+    import sympy as sp
+
+    return sp.sympify(v).is_number
+
+
+COMMANDS = {"plan": cmd_plan, "calibrate": cmd_calibrate, "simulate": cmd_simulate, "identify": cmd_identify}

@@ -1,0 +1,221 @@
+"""The model subcommands: ``info``, ``generate``, ``export-c``, ``export-numpy``, ``verify``."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from .common import load, num, positive_float, positive_int, print_json, robot_args, value
+
+log = logging.getLogger("gravsym")
+
+
+def add_parsers(add) -> None:
+    s = add("info", help="joints, bodies, parameters and the base-parameter count")
+    robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+
+    s = add("generate", help="write the model summary (JSON and Markdown with LaTeX)")
+    robot_args(s)
+    s.add_argument("-o", "--output", help="output folder (default generated/<name>)")
+    s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
+    s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
+    s.add_argument("--data", help="measured static torques (CSV): if the description cannot be derived, learn the model from them")
+
+    s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
+    robot_args(s)
+    s.add_argument("-o", "--output", required=True, help="output folder")
+    s.add_argument("--real", choices=["double", "float"], default="double", help="real type (default double)")
+    s.add_argument("--prefix", help="C identifier prefixing functions and macros (default: the robot's name)")
+    s.add_argument("--beta", metavar="ESTIMATES", help="build in identified base parameters (the JSON of 'gravsym identify -o')")
+    s.add_argument("--plan", metavar="PLAN", help="also write <prefix>_gravity_measured(q, c, tau): the model in measurement form, "
+                                                   "the plan's measured torques c given at run time")
+
+    s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
+    robot_args(s)
+    s.add_argument("-o", "--output", required=True, help="output folder")
+    s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
+    s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
+
+    s = add("verify", help="prove the model against Pinocchio and exact identities")
+    robot_args(s)
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    s.add_argument("--samples", type=positive_int, default=1000, help="random configurations inside the joint limits (default 1000)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the configurations (default 0)")
+    s.add_argument("--tol", type=positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
+    s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
+    s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
+
+
+def cmd_info(args) -> int:
+    from ..derivation import derive
+    from ..model import is_closed_form
+
+    d = load(args)
+    m = derive(d)
+    joints = [{"coordinate": str(q), "name": j.name, "kind": j.kind.value, "lower": value(j.lower), "upper": value(j.upper)}
+              for q, j in zip(m.q, d.independent_joints)]
+    dependent = []
+    for j in m.description.joints:
+        if j.mimic is not None:
+            dependent.append({"name": j.name, "mimic": {"joint": j.mimic.joint, "multiplier": str(j.mimic.multiplier), "offset": str(j.mimic.offset)}})
+        elif j.passive:
+            c = j.coordinate
+            dependent.append({"name": j.name, "passive": "closed form (atan2, sqrt)" if is_closed_form(c) else str(c)})
+    if args.json:
+        print_json({"robot": d.name, "source": str(d.source), "gravity": [value(g) for g in d.gravity], "bodies": len(d.bodies),
+                     "root": d.root, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
+                     "independent_joints": joints, "dependent_joints": dependent,
+                     "loops": [{"name": c.name, "body_a": c.body_a, "body_b": c.body_b} for c in m.description.closures],
+                     "parameters": len(m.pi), "symbolic": bool(args.symbolic), "base_parameters": m.base.count,
+                     "base_grouping_exact": bool(m.base.exact)})
+        return 0
+    print(f"robot: {d.name}  ({d.source})")
+    print(f"gravity: ({', '.join(str(g) for g in d.gravity)}) m/s^2 in the base frame")
+    print(f"bodies: {len(d.bodies)} (root '{d.root}' + {len(d.moving_bodies)} moving, fixed links merged)")
+    print(f"joints: {len(d.joints)} moving, {d.dof} independent coordinates")
+    for q, j in zip(m.q, d.independent_joints):
+        lim = "" if j.lower is None and j.upper is None else f"  [{num(j.lower)}, {num(j.upper)}]"
+        print(f"  {str(q):>4}  {j.name:<28} {j.kind.value}{lim}")
+    for e in dependent:
+        if "mimic" in e:
+            mi = e["mimic"]
+            print(f"     -  {e['name']:<28} mimic: {mi['multiplier']}*{mi['joint']} + {mi['offset']}")
+        else:
+            print(f"     -  {e['name']:<28} passive: {e['passive']}")
+    for c in m.description.closures:
+        print(f"loop '{c.name}': cut between {c.body_a} and {c.body_b}")
+    geo = sorted(s.name for s in d.geometry_symbols())
+    other = sorted(s.name for s in d.symbols() - d.geometry_symbols())
+    print("free symbols: " + ("none" if not geo + other else "; ".join(
+        f"{', '.join(names)} ({kind})" for names, kind in ((geo, "geometry"), (other, "inertial")) if names)))
+    print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")
+    print(f"base parameters: {m.base.count}{'' if m.base.exact else ' (grouping numeric, not exact)'}")
+    return 0
+
+
+EQUATIONS_MAX_DOF = 4
+"""``generate`` prints the equations for models up to this size (papers' devices); all models
+have them in ``<name>_model.md``."""
+
+
+def cmd_generate(args) -> int:
+    from ..codegen import write
+    from ..derivation import derive
+    from ..report import equations_text, model_json, model_markdown
+
+    from ..codegen.c import c_header, check_prefix, default_prefix
+    from ..codegen.numpy import numpy_module
+
+    if args.prefix is not None:
+        check_prefix(args.prefix)  # before any derivation work
+    d = load(args)
+    t = time.perf_counter()
+    from ..errors import UnsupportedError
+
+    try:
+        m = derive(d)
+    except UnsupportedError as exc:
+        if not args.data:
+            raise
+        from .learn import generate_learned
+
+        return generate_learned(args, d, exc)
+    if args.data:
+        print(f"derived {d.name}: --data {args.data} not used (the fallback learns only when derivation is infeasible)")
+    log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
+    prefix = args.prefix  # None: each builder takes the robot's name
+    stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
+    out = args.output or f"generated/{stem}"
+    files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
+    from ..codegen.routine import check_numeric_geometry
+
+    try:
+        check_numeric_geometry(m)
+        skipped = None
+    except UnsupportedError as exc:
+        skipped = str(exc)
+    if skipped is None:
+        files.update(c_header(m, real=args.real, prefix=prefix))
+        files.update(numpy_module(m, prefix=prefix))
+    for path in write(out, files):
+        print(f"wrote {path}")
+    if skipped is not None:
+        print(f"no C or NumPy code: {skipped}")
+    eq = equations_text(m) if m.dof <= EQUATIONS_MAX_DOF else None
+    if eq is not None:
+        print(eq)
+    return 0
+
+
+def cmd_export_c(args) -> int:
+    from ..codegen import write
+    from ..codegen.c import c_header, check_prefix
+    from ..derivation import derive
+
+    if args.prefix is not None:
+        check_prefix(args.prefix)  # before any derivation work
+    m = derive(load(args))
+    note = None
+    if args.beta:
+        from ..measure.identify import read_estimates, with_base_values
+
+        m = with_base_values(m, read_estimates(args.beta, m))
+        note = f"base parameters identified ({args.beta.replace(chr(92), '/').split('/')[-1]})"
+    plan = None
+    if args.plan:
+        from ..measure.plan import read_plan
+
+        plan, _ = read_plan(args.plan, m)
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan)):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_export_numpy(args) -> int:
+    from ..codegen import write
+    from ..codegen.c import check_prefix
+    from ..codegen.numpy import numpy_module
+    from ..derivation import derive
+
+    if args.prefix is not None:
+        check_prefix(args.prefix)
+    m = derive(load(args))
+    plan = None
+    if args.plan:
+        from ..measure.plan import read_plan
+
+        plan, _ = read_plan(args.plan, m)
+    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan)):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from ..derivation import derive
+    from ..prove import verify
+
+    d = load(args)
+    m = derive(d)
+    import numpy as np
+
+    # Values near the double range (a length of 1e308) overflow in both implementations: the
+    # checks then FAIL on their non-finite errors, which the table says; no RuntimeWarnings.
+    with np.errstate(over="ignore", invalid="ignore"):
+        report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
+    if args.generated:
+        from dataclasses import replace
+
+        from ..prove.generated import check_generated
+
+        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
+    if args.json:
+        print_json({"robot": report.robot, "checks": [{"name": c.name, "passed": bool(c.passed), "max_abs_err": c.max_abs, "max_rel_err": c.max_rel,
+                                                        "tolerance": c.tol, "detail": c.detail} for c in report.checks],
+                     "passed": report.passed, "passed_checks": sum(c.passed for c in report.checks), "total_checks": len(report.checks)})
+    else:
+        print(report.table())
+    return 0 if report.passed else 1
+
+
+COMMANDS = {"info": cmd_info, "generate": cmd_generate, "export-c": cmd_export_c, "export-numpy": cmd_export_numpy, "verify": cmd_verify}
