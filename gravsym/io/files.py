@@ -75,7 +75,9 @@ def write(directory, files: dict[str, str | bytes]) -> list[Path]:
 
 
 MAX_JSON_BYTES = 64 * 2 ** 20
-"""Largest JSON file gravsym reads (estimates, learned models)."""
+"""Largest JSON file gravsym reads by default (estimates; learned models have their own bound)."""
+MAX_JSON_VALUES = 1 << 20
+"""Most JSON values (numbers, strings, lists, objects, keys) a document may hold by default."""
 _MAX_INT_DIGITS = 18
 
 
@@ -96,13 +98,16 @@ def _bounded_int(text: str) -> int:
     return int(text)
 
 
-def read_json(path, *, max_bytes: int = MAX_JSON_BYTES):
+def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JSON_VALUES):
     """Read a JSON file that gravsym wrote (or a stranger edited), strictly and within bounds.
 
     Only finite numbers (no ``NaN``/``Infinity`` tokens, no literal beyond the double range,
-    integers of at most 18 digits), at most ``max_bytes`` bytes, nesting within Python's
-    recursion limit. Callers wrap the errors in their own :class:`~gravsym.errors.GravsymError`
-    naming the file.
+    integers of at most 18 digits), at most ``max_bytes`` bytes (read from the open file, so a
+    device, a FIFO or a pipe is bounded too, whatever ``stat`` says), at most ``max_values``
+    values (counted from the ``, : [ {`` bytes before parsing: each parsed value costs at most
+    ~250 bytes of memory, so a document takes at most about ``2 max_bytes + 250 max_values``
+    bytes while it is read), nesting within Python's recursion limit. Callers wrap the errors
+    in their own :class:`~gravsym.errors.GravsymError` naming the file.
 
     Raises
     ------
@@ -112,10 +117,18 @@ def read_json(path, *, max_bytes: int = MAX_JSON_BYTES):
         Not JSON, or over a bound (the message says which).
     """
     p = Path(path)
-    size = p.stat().st_size
-    if size > max_bytes:
-        raise ValueError(f"larger than {max_bytes // 2 ** 20} MB")
-    text = p.read_text(encoding="utf-8")
+    with open(p, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        if st.st_size > max_bytes:  # a regular file: refused without reading it
+            raise ValueError(f"larger than {max_bytes / 2 ** 20:g} MB")
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ValueError(f"larger than {max_bytes / 2 ** 20:g} MB")
+    values = data.count(b",") + data.count(b":") + data.count(b"[") + data.count(b"{") + 1
+    if values > max_values:
+        raise ValueError(f"more than {max_values} values")
+    text = data.decode("utf-8")
+    del data
     try:
         return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float, parse_int=_bounded_int)
     except RecursionError:

@@ -6,7 +6,9 @@ derived or to compare with the HomeRehab paper's learned models.
 - :mod:`.compare`: the paper's eight estimators, Tables II and III, region hold-outs;
 - :mod:`.virtual`: the virtual HomeRehab (friction band, noise, springs and cables);
 - :mod:`.validate`: the 120-point hold-still experiment, Figs. 6 and 7;
-- :mod:`.persist`: model files safe to load (JSON; scikit-learn through skops, trusted types);
+- :mod:`.persist`: model files safe to load (JSON of plain numbers, no pickle, no archive);
+- :mod:`.schema`: the model file's schema and bounds, checked whole at load;
+- :mod:`.arrays`: fitted trees as node arrays and gravsym's NumPy evaluator of them;
 - :mod:`.data`: measurement files for learning.
 """
 

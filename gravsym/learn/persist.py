@@ -1,25 +1,34 @@
-"""Learned models in files that are safe to load (no pickle of untrusted data).
+"""Learned models in files that are safe to load: JSON, plain numbers, no code.
 
-A model file is JSON:
+A model file is JSON (schema: :mod:`gravsym.learn.schema`, checked whole at load and before
+writing):
 
 ``format`` (``"gravsym-learned-model"``), ``version`` (:data:`FORMAT_VERSION`; a newer one is
 refused), ``model`` (a name of :data:`gravsym.learn.compare.MODEL_NAMES`), ``inputs``
 (``"xyz"``: the tool point, through the robot's inverse kinematics, or ``"joints"``),
 ``robot`` (``name``, ``source``, ``sha256`` of its description, or null), ``joint_names``,
-the training ``data`` file name and ``rows``, and ``estimator``:
+the training ``data`` file name and ``rows``, and ``estimator``, by ``kind``:
 
-* the structured learner in plain JSON (``mode`` ``"energy"``: joint ``kinds``, ``terms`` as
+* ``structured``: the structured learner (``mode`` ``"energy"``: joint ``kinds``, ``terms`` as
   factor codes, ``coef``; ``mode`` ``"base"``: the base parameters' ``names`` and ``coef``, the
-  regressor is re-derived from the robot, whose hash must match), its residual trees if any
-  as below;
-* the linear models (:data:`LINEAR`) as their coefficients and intercepts;
-* any other scikit-learn estimator as ``skops`` bytes (base64). Loading lists its types first and
-  refuses any type outside scikit-learn's own (``sklearn.*``) and skops' default safe set.
+  regressor is re-derived from the robot, whose hash must match), its residual trees (a
+  ``forest``) or null;
+* ``linear`` (:data:`LINEAR`): coefficients and intercepts;
+* ``forest`` (``decision_tree``, ``random_forest``, ``extra_trees``): the trees' node arrays
+  (:mod:`gravsym.learn.arrays`), evaluated by gravsym's own NumPy code;
+* ``boosting`` (``gradient_boosting``): per joint the initial value, the learning rate and
+  the trees;
+* ``neighbors`` (``knn``): the settings and the training rows, from which a
+  ``KNeighborsRegressor`` is fitted again (fitting stores the rows: the same predictions).
+
+Why not scikit-learn's own objects (pickle, skops): loading them means building the types
+the file names, and a file can name a callable that is not an estimator (version 1 of this
+format took skops archives, and a type spelled ``sklearn.`` that resolved to
+``subprocess.check_output`` ran a shell command). Arrays of numbers name nothing.
 """
 
 from __future__ import annotations
 
-import base64
 import json
 import math
 from dataclasses import dataclass
@@ -28,20 +37,21 @@ from pathlib import Path
 import numpy as np
 
 from ..io.files import read_json
-from ..version import __version__
 from ..measure.identify import DataError
+from ..version import __version__
+from .schema import FORMAT, FORMAT_VERSION, KIND, ModelFileError, encode_array, validate
 
-__all__ = ["LearnedModel", "save_model", "model_json", "load_model", "FORMAT", "FORMAT_VERSION", "ModelFileError"]
+__all__ = ["LearnedModel", "save_model", "model_json", "load_model", "read_model_document", "FORMAT", "FORMAT_VERSION",
+           "ModelFileError", "MAX_FILE_BYTES", "forest_document", "forest_from_document"]
 
-FORMAT = "gravsym-learned-model"
-FORMAT_VERSION = 1
-MAX_FILE_BYTES = 512 * 1024 * 1024
+MAX_FILE_BYTES = 128 * 2 ** 20
+"""Largest model file read (128 MB: Extra Trees of 50 trees on 4,920 rows take ~28 MB)."""
+MAX_FILE_VALUES = 1 << 20
+"""Most JSON values in a model file (the arrays are strings: a real file has a few thousand)."""
+PREDICT_CHUNK = 40_000_000
+"""Rows are predicted in chunks of at most this many rows x joints x terms values (320 MB)."""
 LINEAR = ("linear", "ridge", "lasso")
 """Table III models stored in plain JSON (coefficients and intercepts)."""
-
-
-class ModelFileError(DataError):
-    """A model file that cannot be loaded (format, version, robot, types)."""
 
 
 @dataclass(frozen=True)
@@ -69,51 +79,86 @@ class LearnedModel:
         return points
 
     def predict(self, Q, points=None) -> np.ndarray:
-        p = np.asarray(self.estimator.predict(self.features(Q, points)), dtype=float)
-        return p.reshape(len(p), -1)
+        X = np.asarray(self.features(Q, points), dtype=float)
+        terms = len(self.estimator.coef_) if self.name == "structured" else 1
+        step = max(1, PREDICT_CHUNK // (len(self.joint_names) * max(1, terms)))  # the design is rows x joints x terms
+        parts = [np.asarray(self.estimator.predict(X[i:i + step]), dtype=float) for i in range(0, len(X), step)] or \
+            [np.zeros((0, len(self.joint_names)))]
+        return np.concatenate([p.reshape(len(p), -1) for p in parts])
 
 
-def _skops_dump(est) -> str:
-    import skops.io as sio
+def forest_document(est) -> dict:
+    """The ``forest`` object of a fitted decision tree, random forest, Extra Trees or
+    :class:`~gravsym.learn.arrays.TreeEnsemble` (the structured learner's residual too)."""
+    from .arrays import forest_trees
 
-    return base64.b64encode(sio.dumps(est)).decode("ascii")
+    return {"kind": "forest", "trees": [_tree_document(t) for t in forest_trees(est)]}
 
 
-def _skops_load(text: str, where: str):
-    import skops.io as sio
+def _tree_document(t) -> dict:
+    return {"nodes": len(t["feature"]), "feature": encode_array(t["feature"], "<i4"), "threshold": encode_array(t["threshold"], "<f8"),
+            "children_left": encode_array(t["children_left"], "<i4"), "children_right": encode_array(t["children_right"], "<i4"),
+            "value": encode_array(t["value"], "<f8")}
 
-    try:
-        data = base64.b64decode(text.encode("ascii"), validate=True)
-        untrusted = sio.get_untrusted_types(data=data)
-    except Exception as exc:  # skops raises many kinds on a corrupt archive
-        raise ModelFileError(where, f"estimator: not a skops archive ({type(exc).__name__})") from None
-    bad = [t for t in untrusted if not t.startswith("sklearn.")]
-    if bad:
-        raise ModelFileError(where, f"estimator: refusing to load types outside scikit-learn: {', '.join(bad[:5])}")
-    try:
-        return sio.loads(data, trusted=untrusted)
-    except Exception as exc:
-        raise ModelFileError(where, f"estimator: cannot load ({type(exc).__name__}: {exc})") from None
+
+def forest_from_document(f: dict, *, n_features: int, n_outputs: int):
+    """The :class:`~gravsym.learn.arrays.TreeEnsemble` of a validated ``forest`` object."""
+    from .arrays import TreeEnsemble
+
+    return TreeEnsemble(f["trees"], n_features=n_features, n_outputs=n_outputs)
+
+
+def _estimator_document(lm: LearnedModel) -> dict:
+    from sklearn.neighbors import KNeighborsRegressor
+
+    from .arrays import BoostedTrees
+    from .structured import StructuredGravity
+
+    est, kind = lm.estimator, KIND.get(lm.name)
+    if kind == "structured":
+        if not isinstance(est, StructuredGravity):
+            raise TypeError(f"model 'structured' is a {type(est).__name__}")
+        return {"kind": "structured", "mode": "base" if est.model is not None else "energy", "kinds": est.kinds_,
+                "names": list(est.names_), "coef": [float(c) for c in est.coef_], "terms": [list(t) for t in est.terms_],
+                "params": {k: v for k, v in est.get_params().items() if k not in ("model",)},
+                "residual": None if est.residual_ is None else forest_document(est.residual_)}
+    if kind == "linear":
+        return {"kind": "linear", "coef": np.asarray(est.coef_, float).reshape(len(lm.joint_names), -1).tolist(),
+                "intercept": np.atleast_1d(est.intercept_).astype(float).tolist()}
+    if kind == "forest":
+        return forest_document(est)
+    if kind == "boosting":
+        b = BoostedTrees.from_fitted(est)
+        return {"kind": "boosting", "outputs": [{"init": o["init"], "learning_rate": o["learning_rate"],
+                                                 "trees": [_tree_document(t) for t in o["trees"]]} for o in b.outputs]}
+    if kind == "neighbors":
+        if type(est) is not KNeighborsRegressor or est.metric != "minkowski" or est.metric_params is not None:
+            raise TypeError("knn is stored as a KNeighborsRegressor with the Minkowski metric")
+        X = np.asarray(est._fit_X, dtype=float)
+        y = np.asarray(est._y, dtype=float).reshape(len(X), -1)
+        return {"kind": "neighbors", "n_neighbors": int(est.n_neighbors), "weights": est.weights, "algorithm": est.algorithm,
+                "leaf_size": int(est.leaf_size), "p": int(est.p), "rows": len(X), "X": encode_array(X, "<f8"), "y": encode_array(y, "<f8")}
+    raise TypeError(f"unknown model {lm.name!r}")
 
 
 def model_json(lm: LearnedModel) -> str:
-    """The model file's text (see the module notes)."""
-    from .structured import StructuredGravity
+    """The model file's text (see the module notes), checked against the schema: gravsym never
+    writes a file it would refuse to read.
 
-    est = lm.estimator
-    if isinstance(est, StructuredGravity):
-        e = {"kind": "structured", "mode": "base" if est.model is not None else "energy", "kinds": est.kinds_,
-             "names": list(est.names_), "coef": [float(c) for c in est.coef_], "terms": [list(t) for t in est.terms_],
-             "params": {k: v for k, v in est.get_params().items() if k not in ("model",)},
-             "residual": None if est.residual_ is None else _skops_dump(est.residual_)}
-    elif lm.name in LINEAR:
-        e = {"kind": "linear", "coef": np.asarray(est.coef_, float).tolist(), "intercept": np.atleast_1d(est.intercept_).astype(float).tolist()}
-    else:
-        e = {"kind": "sklearn", "skops": _skops_dump(est)}
+    Raises
+    ------
+    DataError
+        The fitted model is beyond the file's bounds (:data:`gravsym.learn.schema.LIMITS`)
+        or has numbers that are not finite.
+    """
     doc = {"format": FORMAT, "version": FORMAT_VERSION, "generated_by": f"gravsym {__version__}", "model": lm.name,
            "inputs": lm.inputs, "robot": lm.robot, "joint_names": list(lm.joint_names), "data": lm.data, "rows": lm.rows,
-           "estimator": e}
-    return json.dumps(doc, indent=1) + "\n"
+           "estimator": _estimator_document(lm)}
+    try:
+        validate(doc, "model")
+    except ModelFileError as exc:
+        raise DataError(lm.data or "model", f"the learned model cannot be saved: {exc.what}") from None
+    return json.dumps(doc, indent=1, allow_nan=False) + "\n"
 
 
 def save_model(lm: LearnedModel, path) -> Path:
@@ -124,20 +169,30 @@ def save_model(lm: LearnedModel, path) -> Path:
 
 
 def read_model_document(path) -> dict:
-    """The JSON document of a model file, read strictly and within :data:`MAX_FILE_BYTES`
-    (not yet checked as a model: :func:`load_model` does that).
+    """The JSON document of a model file, read strictly and within :data:`MAX_FILE_BYTES` and
+    :data:`MAX_FILE_VALUES`, and checked whole against the schema (:func:`load_model` builds
+    the model from it).
 
     Raises
     ------
     ModelFileError
-        No such file, not UTF-8, not JSON or over a bound.
+        No such file, not UTF-8, not JSON, over a bound, or not a valid model document.
     """
     try:
-        return read_json(path, max_bytes=MAX_FILE_BYTES)
+        doc = read_json(path, max_bytes=MAX_FILE_BYTES, max_values=MAX_FILE_VALUES)
     except FileNotFoundError:
         raise ModelFileError(str(path), "no such file") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ModelFileError(str(path), f"not a gravsym model file ({type(exc).__name__}: {str(exc)[:200]})") from None
+    return _Checked(doc, validate(doc, str(path)))
+
+
+class _Checked(dict):
+    """A model document with its validated form (so that it is checked and decoded once)."""
+
+    def __init__(self, doc, checked):
+        super().__init__(doc)
+        self.checked = checked
 
 
 def load_model(path, *, model=None, document: dict | None = None) -> LearnedModel:
@@ -149,99 +204,64 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
     Raises
     ------
     ModelFileError
-        Not a model file, a newer format, malformed fields, a robot that is not the recorded
-        one, or estimator types outside scikit-learn.
+        Not a model file, a newer format or a version-1 skops archive, a document that does
+        not match the schema (the message gives its JSON path), or a robot that is not the
+        recorded one.
     """
-    from .compare import MODEL_NAMES
+    from .arrays import BoostedTrees
+    from .compare import table3_estimator
     from .structured import StructuredGravity
 
     where = str(path)
-    doc = read_model_document(path) if document is None else document
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ModelFileError(where, f"not a gravsym model file (no \"format\": \"{FORMAT}\")")
-    v = doc.get("version")
-    if not isinstance(v, int) or v < 1:
-        raise ModelFileError(where, f"bad format version {v!r}")
-    if v > FORMAT_VERSION:
-        raise ModelFileError(where, f"format version {v} is newer than this gravsym reads ({FORMAT_VERSION}): upgrade gravsym")
-    try:
-        name = doc["model"]
-        inputs = doc["inputs"]
-        joints = tuple(str(n) for n in doc["joint_names"])
-        robot = doc["robot"]
-        e = doc["estimator"]
-        if name not in MODEL_NAMES or inputs not in ("xyz", "joints") or not joints or (robot is not None and not isinstance(robot, dict)):
-            raise ValueError("model, inputs, joint_names or robot")
-        if model is not None and robot is not None:
-            d = model.description
-            if robot.get("sha256") != d.source_hash:
-                raise ModelFileError(where, f"the model was learned for robot '{robot.get('name')}' (sha256 {str(robot.get('sha256'))[:12]}...), "
-                                            f"not {d.name} ({d.source}, sha256 {d.source_hash[:12]}...)")
-        if e["kind"] == "sklearn":
-            est = _skops_load(e["skops"], where)
-            if name == "structured":
-                raise ValueError("structured model stored as sklearn")
-        elif e["kind"] == "linear":
-            from .compare import table3_estimator
+    raw = read_model_document(path) if document is None else document
+    doc = raw.checked if isinstance(raw, _Checked) else validate(raw, where)
+    name, inputs, joints, robot, e = doc["model"], doc["inputs"], doc["joint_names"], doc["robot"], doc["estimator"]
+    N = len(joints)
+    n_in = N if (name == "structured" or inputs == "joints") else 3
+    if model is not None and robot is not None:
+        d = model.description
+        if robot["sha256"] != d.source_hash:
+            raise ModelFileError(where, f"the model was learned for robot '{robot['name']}' (sha256 {robot['sha256'][:12]}...), "
+                                        f"not {d.name} ({d.source}, sha256 {d.source_hash[:12]}...)")
+    kind = e["kind"]
+    if kind == "linear":
+        est = table3_estimator(name)
+        est.coef_, est.intercept_, est.n_features_in_ = e["coef"], e["intercept"], n_in
+    elif kind == "forest":
+        est = forest_from_document(e, n_features=n_in, n_outputs=N)
+    elif kind == "boosting":
+        est = BoostedTrees(e["outputs"], n_features=n_in)
+    elif kind == "neighbors":
+        from sklearn.neighbors import KNeighborsRegressor
 
-            if name not in LINEAR:
-                raise ValueError(f"model {name!r} stored as linear")
-            coef = np.array(e["coef"], dtype=float)
-            intercept = np.array(e["intercept"], dtype=float)
-            if coef.ndim != 2 or intercept.shape != (coef.shape[0],) or not (np.all(np.isfinite(coef)) and np.all(np.isfinite(intercept))):
-                raise ValueError("linear coefficients")
-            est = table3_estimator(name)
-            est.coef_, est.intercept_, est.n_features_in_ = coef, intercept, coef.shape[1]
-        elif e["kind"] == "structured":
-            params = {k: e["params"][k] for k in ("max_order", "threshold", "residual", "residual_estimators", "residual_min_leaf", "random_state")}
-            pk, pj = e["params"].get("kinds"), e["params"].get("joint_names")
-            if not (pk is None or isinstance(pk, str)) or not (pj is None or (isinstance(pj, list) and all(isinstance(n, str) for n in pj))):
-                raise ValueError("params kinds or joint_names")
-            params["joint_names"] = None if pj is None else tuple(pj)
-            coef = np.array([float(c) for c in e["coef"]])
-            if not np.all(np.isfinite(coef)):
-                raise ValueError("non-finite coefficient")
-            names = tuple(str(n) for n in e["names"])
-            kinds = str(e["kinds"])
-            if e["mode"] == "base":
-                if model is None:
-                    raise ModelFileError(where, "a structured model on a robot's base regressor: give the robot (--robot)")
-                if robot is None:
-                    raise ValueError("base mode without robot")
-                if names != tuple(model.base.names):
-                    raise ModelFileError(where, f"base parameters {list(names)} do not match the robot's {list(model.base.names)}")
-                from .structured import compile_regressor
+        est = KNeighborsRegressor(n_neighbors=e["n_neighbors"], weights=e["weights"], algorithm=e["algorithm"],
+                                  leaf_size=e["leaf_size"], p=e["p"]).fit(e["X"], e["y"])
+    else:
+        params = dict(e["params"])
+        params["joint_names"] = None if params["joint_names"] is None else tuple(params["joint_names"])
+        if e["mode"] == "base":
+            if model is None:
+                raise ModelFileError(where, "a structured model on a robot's base regressor: give the robot (--robot)")
+            if robot is None:
+                raise ModelFileError(where, "estimator.mode: a base-mode model without its robot (robot is null)")
+            if model.dof != N:
+                raise ModelFileError(where, f"joint_names: {N} joints, the robot {model.description.name} has {model.dof}")
+            if e["names"] != tuple(model.base.names):
+                raise ModelFileError(where, f"estimator.names: base parameters {list(e['names'])} do not match the robot's {list(model.base.names)}")
+            from .structured import compile_regressor
 
-                est = StructuredGravity(model=model, **params)
-                est.terms_ = []
-                est.regressor_ = compile_regressor(model)
-            elif e["mode"] == "energy":
-                terms = [tuple(int(c) for c in t) for t in e["terms"]]
-                if len(kinds) != len(joints) or set(kinds) - {"R", "P"}:
-                    raise ValueError("kinds")
-                for t in terms:
-                    if len(t) != len(kinds) or any(not (0 <= c <= (2 if k == "R" else 1)) for c, k in zip(t, kinds)):
-                        raise ValueError(f"term {t}")
-                if len(terms) != len(coef):
-                    raise ValueError("terms and coef lengths")
-                est = StructuredGravity(kinds=pk, **params)
-                est.terms_ = terms
-            else:
-                raise ValueError(f"mode {e['mode']!r}")
-            if len(names) != len(coef):
-                raise ValueError("names and coef lengths")
-            est.coef_ = coef
-            est.names_ = names
-            est.kinds_ = kinds
-            est.n_joints_ = est.n_features_in_ = len(joints)
-            est.residual_ = None if e["residual"] is None else _skops_load(e["residual"], where)
+            est = StructuredGravity(model=model, **params)
+            est.terms_ = []
+            est.regressor_ = compile_regressor(model)
         else:
-            raise ValueError(f"estimator kind {e['kind']!r}")
-    except ModelFileError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
-        raise ModelFileError(where, f"malformed model file ({type(exc).__name__}: {exc})") from None
-    return LearnedModel(name, est, inputs, joints, robot, str(doc.get("data", "")), int(doc.get("rows", 0)))
+            est = StructuredGravity(**params)
+            est.terms_ = list(e["terms"])
+        est.coef_ = e["coef"]
+        est.names_ = e["names"]
+        est.kinds_ = e["kinds"]
+        est.n_joints_ = est.n_features_in_ = N
+        est.residual_ = None if e["residual"] is None else forest_from_document(e["residual"], n_features=N, n_outputs=N)
+    return LearnedModel(name, est, inputs, joints, robot, doc["data"], doc["rows"])
 
 
 def metrics(tau, predicted) -> tuple[np.ndarray, np.ndarray, float, float]:

@@ -5,7 +5,6 @@ its bad inputs. Small estimators and subsets keep it quick; the paper's settings
 
 from __future__ import annotations
 
-import base64
 import json
 import shutil
 from dataclasses import replace
@@ -238,23 +237,12 @@ def test_file_round_trips(model, sim, tmp_path):
         p = save_model(lm, tmp_path / f"m{k}.json")
         back = load_model(p, model=model)
         assert back.name == lm.name and back.inputs == lm.inputs and back.joint_names == lm.joint_names
-        assert np.array_equal(back.predict(Q, X), lm.predict(Q, X))
-        # saving what was loaded gives the same file (skops archives name arrays by object id: compare them loaded)
-        a, b = json.loads(model_json(back)), json.loads(p.read_text())
-        for doc in (a, b):
-            doc["estimator"].pop("skops", None)
-            doc["estimator"].pop("residual", None)
-        assert a == b
-        plain = lm.name in ("ridge", "lasso") or (lm.name == "structured" and lm.estimator.residual is None)
-        if plain:
-            assert model_json(back) == p.read_text()  # plain JSON: byte for byte
-            assert "skops" not in p.read_text()
+        assert np.array_equal(back.predict(Q, X), lm.predict(Q, X))  # gravsym's evaluator against the fitted scikit-learn one
+        assert model_json(back) == p.read_text()  # plain JSON, no archive: byte for byte
+        assert "skops" not in p.read_text()
 
 
 def test_files_that_are_refused(model, sim, tmp_path):
-    import skops.io as sio
-    from sklearn.preprocessing import FunctionTransformer
-
     lm = LearnedModel("structured", StructuredGravity().fit(sim.Q, sim.tau), "joints", model.joint_names,
                       {"name": "other", "source": "x.toml", "sha256": "0" * 64})
     p = save_model(lm, tmp_path / "other.json")
@@ -265,14 +253,6 @@ def test_files_that_are_refused(model, sim, tmp_path):
     (tmp_path / "newer.json").write_text(json.dumps(doc))
     with pytest.raises(ModelFileError, match="newer"):
         load_model(tmp_path / "newer.json")
-    import os
-
-    evil = FunctionTransformer(func=os.system).fit(np.zeros((3, 3)))
-    doc = {"format": "gravsym-learned-model", "version": 1, "model": "knn", "inputs": "joints", "robot": None,
-           "joint_names": ["q1", "q2", "q3"], "estimator": {"kind": "sklearn", "skops": base64.b64encode(sio.dumps(evil)).decode()}}
-    (tmp_path / "evil.json").write_text(json.dumps(doc))
-    with pytest.raises(ModelFileError, match="refusing to load types outside scikit-learn: .*system"):
-        load_model(tmp_path / "evil.json")
     (tmp_path / "junk.json").write_text("[1, 2")
     with pytest.raises(ModelFileError, match="not a gravsym model file"):
         load_model(tmp_path / "junk.json")
