@@ -23,10 +23,18 @@ them in a fresh temporary folder with a time limit. Each run is classified:
 ``stray``      a file created outside the output folder
 ``executed``   a code-execution payload ran (its sentinel file exists)
 
+Learned-model files (one per stored kind, written by ``gravsym learn``) are also mutated as
+JSON documents (``json_value``: a value replaced by a hostile one or a payload, ``json_delete``:
+a key deleted or an unknown one added, ``json_shape``: a list or base64 array cut, extended or
+emptied, ``json_huge``: an integer, list or string made huge) and run through ``predict`` and
+``evaluate``; the simulated data through ``learn`` (structured, trees, KNN, residual),
+``predict``, ``evaluate`` and ``compare``.
+
 Usage::
 
     python bench/fuzz.py --runs 300 --seed 1            # in-process (fast), long profile
     python bench/fuzz.py --runs 100 --subprocess        # each run as ``python -m gravsym``
+    python bench/fuzz.py --runs 300 --learned           # only the learned-model files and data
 
 The exit status is 1 when any run is a traceback, hang, bad-output, stray, executed, messy or
 noisy.
@@ -185,8 +193,107 @@ def m_empty_value(data: bytes, rng: random.Random, ctx) -> bytes:
     return m_number(data, rng, ctx)
 
 
+# -- structure-aware mutations of JSON documents (model files, estimates) ---------------------
+
+HOSTILE_JSON = ["x", "", 0, -1, 1.5, 10 ** 18, -10 ** 18, 1e308, -1e-308, None, True, [], {}, [0, 0, 0], [[]], "A" * 100000,
+                {"__class__": "os.system", "__module__": "sklearn.utils._testing"}, "sklearn.utils._testing.check_output",
+                "../../../etc/passwd", "/dev/zero", "\x00", "\u202e", "\x1b[2J", "q1", "trees", "forest", "linear", "RRR"]
+
+
+def _slots(doc, path=()):
+    """Every ``(container, key)`` of a JSON document, depth first."""
+    out = []
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list) else ()
+    for k, v in items:
+        out.append((doc, k))
+        if len(out) < 20000:
+            out += _slots(v, path + (k,))
+    return out
+
+
+def _json_mutation(data: bytes, rng: random.Random, ctx, change) -> bytes:
+    import json
+
+    if ctx.kind != "json":
+        return m_number(data, rng, ctx)
+    try:
+        doc = json.loads(data)
+    except ValueError:
+        return m_byte_flip(data, rng, ctx)
+    slots = _slots(doc)
+    if not slots:
+        return data
+    change(doc, slots, rng, ctx)
+    return json.dumps(doc).encode()
+
+
+def m_json_value(data: bytes, rng: random.Random, ctx) -> bytes:
+    """A value anywhere in the document replaced by a hostile one (wrong types, extremes, payloads)."""
+    def change(doc, slots, rng, ctx):
+        c, k = rng.choice(slots)
+        v = rng.choice(HOSTILE_JSON + [str(ctx.sentinel), f"__import__('os').system('touch {ctx.sentinel}')"])
+        c[k] = v
+    return _json_mutation(data, rng, ctx, change)
+
+
+def m_json_delete(data: bytes, rng: random.Random, ctx) -> bytes:
+    """A key deleted, or a key added (unknown ones must be refused)."""
+    def change(doc, slots, rng, ctx):
+        objs = [(c, k) for c, k in slots if isinstance(c, dict)]
+        if not objs:
+            return
+        c, k = rng.choice(objs)
+        if rng.random() < 0.7:
+            del c[k]
+        else:
+            c[rng.choice(["__class__", "__reduce__", "skops", "type", k + "_"])] = rng.choice(HOSTILE_JSON)
+    return _json_mutation(data, rng, ctx, change)
+
+
+def m_json_shape(data: bytes, rng: random.Random, ctx) -> bytes:
+    """A list or a base64 array made shorter, longer, empty or of other entries."""
+    def change(doc, slots, rng, ctx):
+        lists = [(c, k) for c, k in slots if isinstance(c[k], (list, str)) and len(c[k]) > 0]
+        if not lists:
+            return
+        c, k = rng.choice(lists)
+        v = c[k]
+        op = rng.choice(["truncate", "extend", "empty", "one", "swap"])
+        if op == "truncate":
+            c[k] = v[:rng.randrange(len(v))]
+        elif op == "extend":
+            c[k] = v + v[:rng.randrange(1, len(v) + 1)]
+        elif op == "empty":
+            c[k] = v[:0]
+        elif op == "one":
+            c[k] = v[:1] if isinstance(v, list) else v[:4]
+        else:
+            i = rng.randrange(len(v))
+            c[k] = (v[:i] + [rng.choice(HOSTILE_JSON)] + v[i + 1:]) if isinstance(v, list) else v[:i] + rng.choice("A/+=-!") + v[i + 1:]
+    return _json_mutation(data, rng, ctx, change)
+
+
+def m_json_huge(data: bytes, rng: random.Random, ctx) -> bytes:
+    """A size made huge: an integer (nodes, rows, n_neighbors, max_order), a list repeated, a long string."""
+    def change(doc, slots, rng, ctx):
+        ints = [(c, k) for c, k in slots if type(c[k]) is int]
+        lists = [(c, k) for c, k in slots if isinstance(c[k], list) and c[k]]
+        strs = [(c, k) for c, k in slots if isinstance(c[k], str)]
+        pick = rng.choice([p for p in (ints, lists, strs) if p] or [slots])
+        c, k = rng.choice(pick)
+        v = c[k]
+        if type(v) is int:
+            c[k] = rng.choice([2 ** 31 - 1, 2 ** 31, 10 ** 9, 2 ** 53, 10 ** 18, -2 ** 31])
+        elif isinstance(v, list):
+            c[k] = v * rng.choice([100, 5000, 200000 // max(1, len(v))])
+        elif isinstance(v, str):
+            c[k] = v * rng.choice([2, 10, max(1, 3_000_000 // max(1, len(v)))])
+    return _json_mutation(data, rng, ctx, change)
+
+
 MUTATORS = {f.__name__[2:]: f for f in (m_byte_flip, m_number, m_code, m_delete_line, m_duplicate_line, m_truncate,
-                                        m_unicode, m_deep, m_duplicate_element, m_delete_attribute, m_empty_value)}
+                                        m_unicode, m_deep, m_duplicate_element, m_delete_attribute, m_empty_value,
+                                        m_json_value, m_json_delete, m_json_shape, m_json_huge)}
 
 # -- inputs and commands ----------------------------------------------------------------------------
 
@@ -198,19 +305,32 @@ DESCRIPTION_COMMANDS = [
     ["plan", "{in}", "-o", "{out}/plan.csv"], ["simulate", "{in}", "-o", "{out}/sim.csv", "--count", "30"],
     ["validate", "{in}", "--n-estimators", "2"],
 ]
+LEARNED = {"": ["--robot", "elbow3"], "_linear": ["--model", "linear"], "_energy": [],
+           "_residual": ["--residual", "--n-estimators", "2"], "_trees": ["--model", "extra_trees", "--n-estimators", "3"],
+           "_tree": ["--model", "decision_tree"], "_boosting": ["--model", "gradient_boosting", "--n-estimators", "2"],
+           "_knn": ["--model", "knn"]}
+"""The model files the fuzzer starts from: ``learned<key>.json`` = ``gravsym learn sim.csv <options>``."""
 DATA_COMMANDS = {
     "sim.csv": [["identify", "{robot}", "{in}", "-o", "{out}/est.json"],
                 ["learn", "{in}", "--robot", "{robot}", "-o", "{out}/learned.json"],
                 ["learn", "{in}", "--model", "linear", "-o", "{out}/learned.json"],
                 ["evaluate", "{seed}/learned.json", "{in}"],
-                ["compare", "{in}", "-o", "{out}/compare.csv", "--n-estimators", "2", "--no-memory"]],
-    # a learned model file (gravsym learn of the simulated data): the file itself is mutated
-    "learned.json": [["predict", "{in}", "{seed}/sim.csv", "-o", "{out}/pred.csv"], ["evaluate", "{in}", "{seed}/sim.csv"]],
+                ["compare", "{in}", "-o", "{out}/compare.csv", "--n-estimators", "2", "--no-memory"],
+                ["learn", "{in}", "--model", "extra_trees", "--n-estimators", "2", "-o", "{out}/learned.json"],
+                ["learn", "{in}", "--model", "knn", "-o", "{out}/learned.json"],
+                ["learn", "{in}", "--residual", "--n-estimators", "2", "-o", "{out}/learned.json"],
+                ["predict", "{seed}/learned_trees.json", "{in}", "-o", "{out}/pred.csv"],
+                ["evaluate", "{seed}/learned_boosting.json", "{in}"]],
+    # learned model files (gravsym learn of the simulated data, one per stored kind): the file itself is mutated
+    **{f"learned{k}.json": [["predict", "{in}", "{seed}/sim.csv", "-o", "{out}/pred.csv"], ["evaluate", "{in}", "{seed}/sim.csv"]]
+       for k in LEARNED},
     "plan.csv": [["plan", "{robot}", "--check", "{in}"], ["export-c", "{robot}", "--plan", "{in}", "-o", "{out}"]],
     "meas.csv": [["calibrate", "{robot}", "{in}", "-o", "{out}/est.json"]],
     "est.json": [["export-c", "{robot}", "--beta", "{in}", "-o", "{out}"], ["export-numpy", "{robot}", "--beta", "{in}", "-o", "{out}"]],
 }
 DATA_ROBOT = "elbow3"
+LEARNED_SOURCES = [f"learned{k}.json" for k in LEARNED] + ["sim.csv"]
+"""The learned-model surfaces: every stored model kind, and the data of learn/predict/evaluate/compare."""
 
 
 @dataclass
@@ -248,7 +368,7 @@ def seeds_inputs(work: Path, *, erd: bool) -> dict[str, tuple[str, bytes]]:
     for argv in (["simulate", DATA_ROBOT, "-o", str(gen / "sim.csv"), "--count", "40"],
                  ["plan", DATA_ROBOT, "-o", str(gen / "plan.csv")],
                  ["identify", DATA_ROBOT, str(gen / "sim.csv"), "-o", str(gen / "est.json")],
-                 ["learn", str(gen / "sim.csv"), "--robot", DATA_ROBOT, "-o", str(gen / "learned.json")]):
+                 *[["learn", str(gen / "sim.csv"), *opts, "-o", str(gen / f"learned{k}.json")] for k, opts in LEARNED.items()]):
         code, _, err, exc = _inprocess(argv, gen, 120)
         if code != 0:
             raise RuntimeError(f"seed command {argv} failed: {err or exc}")
@@ -435,9 +555,11 @@ def main(argv=None) -> int:
     p.add_argument("--subprocess", action="store_true", help="run each command as python -m gravsym")
     p.add_argument("--erd", action="store_true", help="also mutate example-robot-data's UR5 and Panda URDFs")
     p.add_argument("--mutators", nargs="*", choices=sorted(MUTATORS))
+    p.add_argument("--learned", action="store_true", help="only the learned-model files and data (LEARNED_SOURCES)")
     a = p.parse_args(argv)
     sys.path.insert(0, str(REPO))
-    results = run(a.runs, a.seed, limit=a.limit, use_subprocess=a.subprocess, erd=a.erd, mutators=a.mutators)
+    results = run(a.runs, a.seed, limit=a.limit, use_subprocess=a.subprocess, erd=a.erd, mutators=a.mutators,
+                  sources=LEARNED_SOURCES if a.learned else None)
     counts = Counter(r.outcome for r in results)
     print(f"{len(results)} runs (seed {a.seed}): " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     by = Counter((r.outcome, r.source, r.mutator) for r in results if r.outcome in FAILURES)

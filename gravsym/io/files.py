@@ -105,8 +105,10 @@ def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JS
     integers of at most 18 digits), at most ``max_bytes`` bytes (read from the open file, so a
     device, a FIFO or a pipe is bounded too, whatever ``stat`` says), at most ``max_values``
     values (counted from the ``, : [ {`` bytes before parsing: each parsed value costs at most
-    ~250 bytes of memory, so a document takes at most about ``2 max_bytes + 250 max_values``
-    bytes while it is read), nesting within Python's recursion limit. Callers wrap the errors
+    ~80 bytes of memory), at most ``max_bytes / 4`` bytes if any is beyond ASCII (a character
+    may then take 4 bytes; gravsym writes ASCII). A document therefore takes at most about
+    ``2 max_bytes + 80 max_values`` bytes of memory while it is read. Nesting is bounded by
+    Python's recursion limit. Callers wrap the errors
     in their own :class:`~gravsym.errors.GravsymError` naming the file.
 
     Raises
@@ -121,9 +123,16 @@ def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JS
         st = os.fstat(fh.fileno())
         if st.st_size > max_bytes:  # a regular file: refused without reading it
             raise ValueError(f"larger than {max_bytes / 2 ** 20:g} MB")
-        data = fh.read(max_bytes + 1)
+        data = bytearray()
+        while len(data) <= max_bytes:  # in pieces: read(n) would reserve n bytes whatever the file holds
+            piece = fh.read(min(1 << 20, max_bytes + 1 - len(data)))
+            if not piece:
+                break
+            data += piece
     if len(data) > max_bytes:
         raise ValueError(f"larger than {max_bytes / 2 ** 20:g} MB")
+    if len(data) > max_bytes // 4 and not data.isascii():  # its text may take 4 bytes a character (gravsym writes ASCII)
+        raise ValueError(f"larger than {max_bytes / 2 ** 22:g} MB with characters beyond ASCII")
     values = data.count(b",") + data.count(b":") + data.count(b"[") + data.count(b"{") + 1
     if values > max_values:
         raise ValueError(f"more than {max_values} values")

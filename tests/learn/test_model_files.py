@@ -372,3 +372,19 @@ def test_model_file_error_is_a_gravsym_error():
     from gravsym.errors import GravsymError
 
     assert issubclass(ModelFileError, GravsymError)
+
+
+def test_read_json_counts_values_and_bounds_text_beyond_ascii(tmp_path):
+    from gravsym.io.files import read_json
+
+    p = tmp_path / "x.json"
+    p.write_text("[" + ",".join(["1"] * 20) + "]")
+    assert read_json(p, max_values=21) == [1] * 20
+    with pytest.raises(ValueError, match="more than 10 values"):
+        read_json(p, max_values=10)
+    p.write_text(json.dumps(["\u00e9" * 40], ensure_ascii=False))  # 84 bytes
+    with pytest.raises(ValueError, match="beyond ASCII"):
+        read_json(p, max_bytes=300)
+    assert read_json(p, max_bytes=400) == ["\u00e9" * 40]
+    p.write_text(json.dumps(["\u00e9" * 40]))  # the same text, escaped (as gravsym writes): ASCII
+    assert read_json(p, max_bytes=300) == ["\u00e9" * 40]
