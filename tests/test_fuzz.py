@@ -71,3 +71,22 @@ def test_every_subcommand_on_generated_bad_inputs():
     assert ran == set(sub.choices), set(sub.choices) - ran
     bad = [r for r in results if r.outcome not in ("success", "refusal", "verdict")]
     assert not bad, [(r.outcome, r.command[0], r.source, r.detail) for r in bad]
+
+
+MODEL_FILES = [s for s in fuzz.LEARNED_SOURCES if s.endswith(".json")]
+
+
+def test_learned_model_files_profile():
+    """Model files of every stored kind (written by ``gravsym learn``), mutated as bytes and
+    as JSON documents (values, types, deletions, shapes, huge sizes), through ``predict`` and
+    ``evaluate``: success or one error line, nothing executed."""
+    results = fuzz.run(48, 23, limit=300, sources=MODEL_FILES)
+    failures = [r for r in results if r.outcome in fuzz.FAILURES]
+    assert not failures, "\n".join(f"{r.outcome}: {' '.join(r.command)} on {r.source} ({r.mutator}): {r.detail}" for r in failures)
+    assert {r.outcome for r in results} >= {"refusal", "success"}
+    assert len({r.source for r in results}) >= 6 and {r.mutator for r in results} & {"json_value", "json_shape", "json_huge"}
+
+
+def test_learned_model_files_as_processes():
+    results = fuzz.run(4, 31, limit=600, use_subprocess=True, sources=MODEL_FILES, mutators=["json_value", "json_shape"])
+    assert all(r.outcome in ("refusal", "success") for r in results), [(r.outcome, r.source, r.detail) for r in results]

@@ -70,6 +70,8 @@ class LearnedModel:
     robot: dict | None = None
     data: str = ""
     rows: int = 0
+    path: str = ""
+    """The model file it was loaded from (named in errors)."""
 
     def features(self, Q, points):
         if self.name == "structured" or self.inputs == "joints":
@@ -82,9 +84,14 @@ class LearnedModel:
         X = np.asarray(self.features(Q, points), dtype=float)
         terms = len(self.estimator.coef_) if self.name == "structured" else 1
         step = max(1, PREDICT_CHUNK // (len(self.joint_names) * max(1, terms)))  # the design is rows x joints x terms
-        parts = [np.asarray(self.estimator.predict(X[i:i + step]), dtype=float) for i in range(0, len(X), step)] or \
-            [np.zeros((0, len(self.joint_names)))]
-        return np.concatenate([p.reshape(len(p), -1) for p in parts])
+        with np.errstate(over="ignore", invalid="ignore"):  # a file's coefficients may be large: refused below, not warned
+            parts = [np.asarray(self.estimator.predict(X[i:i + step]), dtype=float) for i in range(0, len(X), step)] or \
+                [np.zeros((0, len(self.joint_names)))]
+        out = np.concatenate([p.reshape(len(p), -1) for p in parts])
+        if not np.all(np.isfinite(out)):
+            k = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
+            raise DataError(self.path or self.data or "model", f"the model predicts a torque that is not a finite number (row {k + 1} of the data)")
+        return out
 
 
 def forest_document(est) -> dict:
@@ -261,15 +268,36 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
         est.kinds_ = e["kinds"]
         est.n_joints_ = est.n_features_in_ = N
         est.residual_ = None if e["residual"] is None else forest_from_document(e["residual"], n_features=N, n_outputs=N)
-    return LearnedModel(name, est, inputs, joints, robot, doc["data"], doc["rows"])
+    return LearnedModel(name, est, inputs, joints, robot, doc["data"], doc["rows"], where)
 
 
-def metrics(tau, predicted) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints)."""
+def _rms(a, axis=None):
+    """Root mean square as ``m sqrt(mean((a/m)**2))``, ``m = max|a|``: finite for any finite ``a``."""
+    if a.size == 0:
+        return np.zeros(a.shape[1]) if axis == 0 else 0.0
+    m = np.max(np.abs(a), axis=axis, keepdims=True)
+    m = np.where(m > 0, m, 1.0)
+    return np.squeeze(m, axis=axis) * np.sqrt(np.mean((a / m) ** 2, axis=axis))
+
+
+def metrics(tau, predicted, *, where: str = "data") -> tuple[np.ndarray, np.ndarray, float, float]:
+    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints).
+
+    Raises
+    ------
+    DataError
+        A prediction that is not a finite number, or errors beyond the double range.
+    """
     tau = np.asarray(tau, float)
     predicted = np.asarray(predicted, float)
-    res = tau - predicted
-    rmse = np.sqrt(np.mean(res ** 2, axis=0))
-    sst = np.sum((tau - tau.mean(axis=0)) ** 2, axis=0)
-    r2 = np.array([1.0 - float(np.sum(res[:, i] ** 2)) / float(sst[i]) if sst[i] > 0 else math.nan for i in range(tau.shape[1])])
-    return rmse, r2, float(np.sqrt(np.mean(res ** 2))), float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
+    if not np.all(np.isfinite(predicted)):
+        raise DataError(where, "the model predicts torques that are not finite numbers")
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = tau - predicted
+        rmse = _rms(res, axis=0)
+        dev = _rms(tau - tau.mean(axis=0), axis=0)
+        r2 = np.where(dev > 0, 1.0 - (rmse / np.where(dev > 0, dev, 1.0)) ** 2, math.nan)
+        all_rmse = float(_rms(res))
+    if not (np.all(np.isfinite(rmse)) and np.isfinite(all_rmse) and not np.any(np.isinf(r2))):
+        raise DataError(where, "the model's errors against the data are beyond the double range")
+    return rmse, r2, all_rmse, float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan

@@ -235,6 +235,7 @@ HOSTILE = [
     ("linear", lambda d: d["estimator"]["coef"][1].append(0.5), "estimator.coef[1]: 4 entries, expected 3"),
     ("linear", lambda d: d["estimator"].update(intercept=[0.0] * 7), "estimator.intercept: 7 entries, expected 3"),
     ("linear", lambda d: d["estimator"]["coef"][0].__setitem__(0, "1"), "estimator.coef[0][0]: expected a number, got a string"),
+    ("linear", lambda d: d["estimator"].update(coef=[[1e308] * 3] * 3), "predicts a torque that is not a finite number"),
     ("extra_trees", _seven_outputs, "estimator.trees[0].value: "),
     ("extra_trees", _short_threshold, "estimator.trees[2].threshold: "),
     ("extra_trees", _deep, f"deeper than {MAX_DEPTH} levels"),
@@ -388,3 +389,23 @@ def test_read_json_counts_values_and_bounds_text_beyond_ascii(tmp_path):
     assert read_json(p, max_bytes=400) == ["\u00e9" * 40]
     p.write_text(json.dumps(["\u00e9" * 40]))  # the same text, escaped (as gravsym writes): ASCII
     assert read_json(p, max_bytes=300) == ["\u00e9" * 40]
+
+
+def test_metrics_equal_scikit_learn_and_do_not_overflow():
+    from sklearn.metrics import mean_squared_error, r2_score
+
+    from gravsym.learn.persist import metrics
+    from gravsym.measure.identify import DataError
+
+    rng = np.random.default_rng(6)
+    tau = rng.normal(size=(60, 3))
+    pred = tau + 0.1 * rng.normal(size=tau.shape)
+    rmse, r2, all_rmse, all_r2 = metrics(tau, pred)
+    assert np.allclose(rmse, np.sqrt(mean_squared_error(tau, pred, multioutput="raw_values")), rtol=1e-14)
+    assert np.allclose(r2, r2_score(tau, pred, multioutput="raw_values"), rtol=1e-14) and abs(all_r2 - r2_score(tau, pred)) < 1e-14
+    big = metrics(1e200 * tau, 1e200 * pred)  # squares of 1e200 overflow; the scaled sums do not
+    assert np.allclose(big[0], 1e200 * rmse, rtol=1e-14) and np.allclose(big[1], r2, rtol=1e-12)
+    with pytest.raises(DataError, match="beyond the double range"):
+        metrics(tau, 1e300 * pred)
+    with pytest.raises(DataError, match="not finite"):
+        metrics(tau, np.full_like(tau, np.inf))
