@@ -42,6 +42,7 @@ bench: $(STAMP)
 fuzz: $(STAMP)
 	$(PY) bench/fuzz.py --runs 2000 --seed 1 --erd
 	$(PY) bench/fuzz.py --runs 300 --seed 2 --subprocess
+	$(PY) bench/fuzz.py --runs 500 --seed 3 --learned
 
 # The C headers on embedded targets: Cortex-M4F code size and stack, ARMv7 under QEMU against NumPy.
 # Installs the cross toolchain from Debian's packages when it is missing (needs root and apt-get).
