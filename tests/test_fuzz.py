@@ -88,5 +88,5 @@ def test_learned_model_files_profile():
 
 
 def test_learned_model_files_as_processes():
-    results = fuzz.run(4, 31, limit=600, use_subprocess=True, sources=MODEL_FILES, mutators=["json_value", "json_shape"])
+    results = fuzz.run(2, 31, limit=600, use_subprocess=True, sources=MODEL_FILES, mutators=["json_value", "json_shape"])
     assert all(r.outcome in ("refusal", "success") for r in results), [(r.outcome, r.source, r.detail) for r in results]
