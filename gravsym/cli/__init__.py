@@ -1,7 +1,8 @@
 """The ``gravsym`` command. It only wires library steps together.
 
 Every error is one line on stderr, ``gravsym: error: <file>: <what and where>``, exit code 2,
-and nothing is written partially. ``verify`` exits 0 only if every check passes (1 otherwise).
+and nothing is written partially: each subcommand runs inside
+:func:`gravsym.io.files.all_or_none`, so it writes all its files or none. ``verify`` exits 0 only if every check passes (1 otherwise).
 
 One module per stage, each with its ``add_parsers(add)`` and ``COMMANDS``: :mod:`.model`
 (info, generate, export-c, export-numpy, verify), :mod:`.measure` (plan, calibrate, simulate,
@@ -44,6 +45,42 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _PipeSafe:
+    """Standard output that a closed pipe does not interrupt (``gravsym generate x | head``):
+    the rest goes to ``/dev/null`` and the command finishes, so its files are still written
+    (all of a command's outputs are committed only at its end, see :func:`gravsym.io.files.all_or_none`)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _closed(self):
+        import os
+
+        try:
+            fd = self._stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._closed()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 class _LevelFormatter(logging.Formatter):
     """``gravsym: warning: <message>`` for warnings, ``gravsym: <message>`` for information."""
 
@@ -66,10 +103,12 @@ def main(argv=None) -> int:
 
     set_enabled(not args.quiet)
     commands = {**model.COMMANDS, **measure.COMMANDS, **learn.COMMANDS}
+    from ..io.files import all_or_none
+
     try:
         with open(os.devnull, "w") if args.quiet else contextlib.nullcontext() as null, \
-                contextlib.redirect_stdout(null) if args.quiet else contextlib.nullcontext():
-            code = commands[args.command](args)
+                contextlib.redirect_stdout(null if args.quiet else _PipeSafe(sys.stdout)), all_or_none():
+            code = commands[args.command](args)  # every file it writes, or none (an error discards them)
         sys.stdout.flush()
         return code
     except GravsymError as exc:
