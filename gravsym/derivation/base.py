@@ -78,15 +78,22 @@ the columns before it."""
 
 
 def random_configurations(model: GravityModel, count: int, rng: np.random.Generator, *, within_limits: bool = False) -> np.ndarray:
-    """``count x N`` configurations: revolute in [-pi, pi], prismatic in [-1, 1] m (or the limits)."""
+    """``count x N`` configurations: revolute in [-pi, pi], prismatic in [-1, 1] m, or with
+    ``within_limits`` that window clipped to the joint limits. Limits that miss the window (a
+    revolute joint limited to [4, 20] rad) get a window of the same width inside them next to
+    their nearer end, so every sample is within the limits however wide they are (a revolute
+    window is one period: every angle is sampled)."""
     out = np.empty((count, model.dof))
     for i, j in enumerate(model.description.independent_joints):
-        lo, hi = (-np.pi, np.pi) if j.kind.is_revolute else (-1.0, 1.0)
+        wlo, whi = (-np.pi, np.pi) if j.kind.is_revolute else (-1.0, 1.0)
+        lo, hi = wlo, whi
         if within_limits:
-            if j.lower is not None:
-                lo = max(lo, float(j.lower))
-            if j.upper is not None:
-                hi = min(hi, float(j.upper))
+            L = -np.inf if j.lower is None else float(j.lower)
+            U = np.inf if j.upper is None else float(j.upper)
+            lo, hi = max(wlo, L), min(whi, U)
+            if not lo < hi:  # the window misses the limits (or touches them at a point)
+                width = whi - wlo
+                lo, hi = (max(L, U - width), U) if U <= wlo else (L, min(U, L + width))
         out[:, i] = rng.uniform(lo, hi, count)
     return out
 

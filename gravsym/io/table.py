@@ -71,7 +71,7 @@ from ..model import KHALIL_NAMES, Body, Inertial, Joint, JointKind, LoopClosure,
 from .exact import _ALLOWED_FUNCS, exact_angle, exact_number, hrot_x, hrot_z, trans
 from .expression import check_size
 
-__all__ = ["load_table"]
+__all__ = ["load_table", "check_name"]
 
 ROOT = "base"
 """Name of the root body of every table robot."""
@@ -104,6 +104,61 @@ vanishes numerically while staying nonzero exactly."""
 _DEGREES = (30, 45, 60, 90, 120, 135, 150, 180, 270, 360)
 
 log = logging.getLogger(__name__)
+
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+MAX_MAGNITUDE = 1e6
+"""Largest magnitude of a number a table entry may come to (after [constants]): lengths m,
+angles rad, masses kg, inertias kg m^2, gravity m/s^2, the workspace, the same bound as the
+URDF reader's (:data:`gravsym.io.urdf.MAX_MAGNITUDE`). Beyond it a value is a typo or a
+stand-in for infinity (``1e308``) and is refused naming the entry; a joint limit beyond it is
+read as no limit on that side. Inside it no product the gravity model forms overflows."""
+MAX_GRID_POINTS = 1_000_000
+"""Most points a ``[robot] workspace`` grid may have (counted from its ranges and step before
+anything is allocated; the HomeRehab grid has 4,920)."""
+MAX_NAME_CHARS = 256
+"""Longest name of a robot, body, joint, frame or loop (characters)."""
+
+
+def grid_points(workspace) -> tuple[int, int, int]:
+    """The number of points along x, y, z of a workspace ``((x, y, z ranges), step)``, counted
+    in closed form; a ``ValueError`` if the grid has more than :data:`MAX_GRID_POINTS`."""
+    ranges, step = workspace
+    spans = [(hi - lo) / step for lo, hi in ranges]
+    if not (math.isfinite(step) and step > 0 and all(math.isfinite(x) and x >= 0 for x in spans)):
+        raise ValueError("ranges and step must be finite, the step positive")
+    total = math.prod(x + 1 for x in spans)  # a float: no overflow of an int count to fear
+    if total > MAX_GRID_POINTS + 1:
+        raise ValueError(f"a grid of about {total:.3g} points (at most {MAX_GRID_POINTS:,}): raise the step")
+    counts = tuple(int(round(x)) + 1 for x in spans)
+    if math.prod(counts) > MAX_GRID_POINTS:
+        raise ValueError(f"a grid of {math.prod(counts):,} points (at most {MAX_GRID_POINTS:,}): raise the step")
+    return counts
+
+
+def _beyond_magnitude(e: sp.Expr):
+    """The first number of ``e`` (``e`` itself if it is a number) beyond :data:`MAX_MAGNITUDE`, or ``None``."""
+    for x in ([e] if e.is_number else sorted(e.atoms(sp.Number), key=str)):
+        v = x.evalf(17)
+        if v.is_comparable and abs(v) > MAX_MAGNITUDE:
+            return f"{float(v):.6g}" if math.isfinite(float(v)) else str(sp.Float(v, 6))
+    return None
+
+
+def check_name(name: str, where: str, what: str) -> str:
+    """``name`` if a URDF can hold it, else a :class:`DescriptionError` naming ``what``.
+
+    Names go to Pinocchio as a URDF and into generated files (escaped there), so a name may
+    not hold what XML 1.0 cannot carry: NUL, the C0 control characters other than tab, line
+    feed and carriage return, surrogates, U+FFFE and U+FFFF (a TOML string can hold them all,
+    ``"\\u0000"``). Tabs, newlines and other Unicode are fine (``tests/codegen/test_hostile_names.py``).
+    """
+    m = _NOT_XML.search(name)
+    if m:
+        raise DescriptionError(where, f"{what}: name {name[:60]!r} holds the control character U+{ord(m.group()):04X} at "
+                                      f"position {m.start() + 1} (a robot description, and so a URDF, cannot hold it)")
+    if len(name) > MAX_NAME_CHARS:
+        raise DescriptionError(where, f"{what}: name of {len(name)} characters (at most {MAX_NAME_CHARS})")
+    return name
 
 
 def load_table(path, *, symbolic: bool = False) -> RobotDescription:
@@ -193,6 +248,7 @@ class _Builder:
         name = robot.get("name", self.default_name)
         if not isinstance(name, str) or not name.strip():
             self.fail(f"[robot]: name must be a non-empty string, got {name!r}")
+        check_name(name, self.where, "[robot]: name")
         if "convention" not in robot:
             self.fail("[robot]: missing key 'convention' (\"mdh\" or \"dh\")")
         convention = robot["convention"]
@@ -220,6 +276,8 @@ class _Builder:
         tool = robot.get("tool")
         if tool is not None and (not isinstance(tool, str) or not tool.strip()):
             self.fail(f"[robot]: tool must be a frame name, got {tool!r}")
+        if tool is not None:
+            check_name(tool, self.where, "[robot]: tool")
 
         rows = doc.get("link")
         if not isinstance(rows, list) or not rows:
@@ -258,6 +316,10 @@ class _Builder:
         step = float(self.value(v["step"], f"{what}: step"))
         if not step > 0:
             self.fail(f"{what}: step must be positive, got {step}")
+        try:
+            grid_points((tuple(out), step))
+        except ValueError as exc:
+            self.fail(f"{what}: {exc}")
         return (tuple(out), step)
 
     def read_symbols(self, v) -> set[str]:
@@ -316,8 +378,10 @@ class _Builder:
         return resolved
 
     # -- values ------------------------------------------------------------------------------
-    def value(self, v, what: str, *, angle: bool = False, substitute: bool = True) -> sp.Expr:
-        """An exact entry with the constants substituted (angles snapped to pi/12 after)."""
+    def value(self, v, what: str, *, angle: bool = False, substitute: bool = True, limit: bool = False) -> sp.Expr | None:
+        """An exact entry with the constants substituted (angles snapped to pi/12 after), at
+        most :data:`MAX_MAGNITUDE` in magnitude (every number of a symbolic entry too); a
+        ``limit`` beyond it is ``None`` (no limit on that side)."""
         try:
             e = exact_number(_scalar(v, self.where, what), self.where, what)
         except ZeroDivisionError:  # sp.Rational("1/0") inside exact.parse_expression
@@ -326,6 +390,11 @@ class _Builder:
             self.check_names(e, what, self.symbols | {c.name for c in self.constants})
             if self.constants and e.free_symbols:
                 e = exact_number(check_size(e.subs(self.constants), self.where, what), self.where, what)
+        big = _beyond_magnitude(e)
+        if big is not None:
+            if limit:
+                return None
+            self.fail(f"{what}: {big} is beyond {MAX_MAGNITUDE:g} in magnitude (a typo, or a stand-in for infinity?)")
         if angle:
             e = exact_angle(e, self.where, what)
             self.check_angle(e, what)
@@ -403,7 +472,7 @@ class _Builder:
         v = row.get(key, default)
         if not isinstance(v, str) or not v.strip() or v != v.strip():
             self.fail(f"{label}: column '{key}' must be a non-empty string without surrounding spaces, got {v!r}")
-        return v
+        return check_name(v, self.where, f"{label}: column '{key}'")
 
     def limits(self, v, sigma: int, label: str):
         if v is None:
@@ -411,11 +480,11 @@ class _Builder:
         what = f"{label}: column 'limits'"
         if not isinstance(v, list) or len(v) != 2:
             self.fail(f"{what}: expected [lower, upper], got {v!r}")
-        lo, up = (self.value(x, f"{what}[{i}]", angle=sigma == 0) for i, x in enumerate(v))
+        lo, up = (self.value(x, f"{what}[{i}]", angle=sigma == 0, limit=True) for i, x in enumerate(v))
         for i, x in enumerate((lo, up)):
-            if not x.is_number:
+            if x is not None and not x.is_number:
                 self.fail(f"{what}[{i}]: a limit must be a number (after [constants]), got {x}")
-        if lo.is_number and up.is_number and not bool(lo <= up):
+        if lo is not None and up is not None and not bool(lo <= up):
             self.fail(f"{what}: lower {lo} > upper {up}")
         return lo, up
 
@@ -594,6 +663,7 @@ class _Builder:
         name = lp.get("name", f"loop{k}")
         if not isinstance(name, str) or not name.strip():
             self.fail(f"{label}: name must be a non-empty string")
+        check_name(name, self.where, f"{label}: name")
         fr = lp.get("frames")
         if not isinstance(fr, list) or len(fr) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) for x in fr):
             self.fail(f"{label} ('{name}'): frames must be two row indices [j_a, j_b], got {fr!r}")

@@ -20,6 +20,7 @@ import sympy as sp
 from ..errors import DescriptionError, UnsupportedError
 from ..model import (Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source, negative_principal_moment,
                      topological_order)
+from .table import check_name
 from .exact import exact_angle, exact_number, homogeneous, rpy_matrix, unit_axis
 
 log = logging.getLogger(__name__)
@@ -98,6 +99,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         raise DescriptionError(where, "no <link> elements: nothing to compensate")
     if root.get("name") is None:
         raise DescriptionError(where, "<robot> has no name")
+    check_name(root.get("name"), where, "<robot>")
     _check_elements(root, where)
     try:
         with np.errstate(all="ignore"):  # non-finite values are reported below, by element
@@ -227,6 +229,7 @@ def _check_elements(root, where: str) -> None:
                 raise DescriptionError(where, f"<{tag}> on line {e.sourceline} has no name")
             if not name.strip():
                 raise DescriptionError(where, f"<{tag}> on line {e.sourceline} has an empty name")
+            check_name(name, where, f"<{tag}> on line {e.sourceline}")  # XML holds no NUL; the length bound
             if name in seen:
                 raise DescriptionError(where, f"two {tag}s named {name!r} (lines {seen[name]} and {e.sourceline}): names must be unique")
             seen[name] = e.sourceline

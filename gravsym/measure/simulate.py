@@ -24,8 +24,13 @@ import numpy as np
 from ..derivation.base import random_configurations
 from ..derivation.gravity import GravityModel
 from ..derivation.numeric import compile_matrix
+from ..errors import GravsymError
 
-__all__ = ["Simulation", "workspace_grid", "simulate", "to_csv"]
+__all__ = ["Simulation", "SimulationError", "workspace_grid", "simulate", "to_csv"]
+
+
+class SimulationError(GravsymError):
+    """Simulated measurements that cannot be written: a torque beyond the double range."""
 
 
 @dataclass(frozen=True)
@@ -41,8 +46,15 @@ class Simulation:
 
 def workspace_grid(description) -> np.ndarray:
     """The tool positions of ``[robot] workspace``, x slowest, z fastest, ``(M, 3)``."""
+    from ..errors import DescriptionError
+    from ..io.table import grid_points
+
     (xr, yr, zr), step = description.workspace
-    axes = [lo + step * np.arange(int(round((hi - lo) / step)) + 1) for lo, hi in (xr, yr, zr)]
+    try:
+        counts = grid_points(description.workspace)  # before any allocation
+    except ValueError as exc:
+        raise DescriptionError(description.source, f"[robot] workspace: {exc}") from None
+    axes = [lo + step * np.arange(n) for (lo, hi), n in zip((xr, yr, zr), counts)]
     X, Y, Z = np.meshgrid(*axes, indexing="ij")
     return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
 
@@ -66,16 +78,31 @@ def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float =
         points = None
         Q = random_configurations(model, count, rng, within_limits=True)
     f = compile_matrix(model.definitions, model.tau, model.q)
-    tau_true = np.asarray(f(Q), dtype=float).reshape(len(Q), model.dof)
-    if unmodelled is not None:
-        tau_true = tau_true + np.asarray(unmodelled(Q), dtype=float).reshape(tau_true.shape)
-    tau = tau_true + rng.uniform(-friction, friction, tau_true.shape) + rng.normal(0.0, noise, tau_true.shape)
-    n_out = int(round(outlier_fraction * len(Q)))
-    if n_out:
-        idx = rng.choice(len(Q), n_out, replace=False)
-        j = rng.integers(0, model.dof, n_out)
-        tau[idx, j] += rng.choice([-1.0, 1.0], n_out) * outlier_size * np.abs(tau_true).max()
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond the double range: refused below, by point
+        tau_true = np.asarray(f(Q), dtype=float).reshape(len(Q), model.dof)
+        _check_finite(tau_true, d, "the model torque")
+        if unmodelled is not None:
+            u = np.asarray(unmodelled(Q), dtype=float).reshape(tau_true.shape)
+            _check_finite(u, d, "the unmodelled torque (--spring, --cable)")
+            tau_true = tau_true + u
+            _check_finite(tau_true, d, "the model plus unmodelled torque")
+        tau = tau_true + rng.uniform(-friction, friction, tau_true.shape) + rng.normal(0.0, noise, tau_true.shape)
+        n_out = int(round(outlier_fraction * len(Q)))
+        if n_out:
+            idx = rng.choice(len(Q), n_out, replace=False)
+            j = rng.integers(0, model.dof, n_out)
+            tau[idx, j] += rng.choice([-1.0, 1.0], n_out) * outlier_size * np.abs(tau_true).max()
+        _check_finite(tau, d, "the measured torque (with friction, noise and outliers)")
     return Simulation(Q, points, tau_true, tau, friction, noise, n_out)
+
+
+def _check_finite(a: np.ndarray, description, what: str) -> None:
+    """Refuse a simulated array with a value beyond the double range (``inf``/``nan`` cells)."""
+    bad = ~np.isfinite(a)
+    if bad.any():
+        k, j = (int(x) for x in np.argwhere(bad)[0])
+        raise SimulationError(description.source, f"{what} of joint {j + 1} at point {k + 1} is {a[k, j]} (beyond the double range): "
+                                                  "no measurements written")
 
 
 def to_csv(sim: Simulation, model: GravityModel, *, header_note: str = "") -> str:
