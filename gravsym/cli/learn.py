@@ -64,7 +64,7 @@ def _robot_record(d) -> dict:
 def cmd_learn(args) -> int:
     from pathlib import Path
 
-    from ..learn.data import fit_learner, read_data
+    from ..learn.data import check_finite, fit_learner, read_data
     from ..learn.persist import LearnedModel, metrics, save_model
     from ..learn.structured import joint_kinds
 
@@ -79,9 +79,11 @@ def cmd_learn(args) -> int:
                       residual=args.residual, n_estimators=args.n_estimators)
     joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
     lm = LearnedModel(args.model, est, inputs, joints, None if d is None else _robot_record(d), Path(args.data).name, len(meas.Q))
-    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    rmse, r2, all_rmse, all_r2 = _metrics(args.data, meas, lm, "the learned model's prediction of its training data")
+    if args.model == "structured":
+        check_finite(args.data, "the learned coefficient", est.coef_, names=est.names_)
     print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs); "
-          f"training RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}")
+          f"training RMSE {all_rmse:.4g} N m, R2 {_r2(all_r2, '.4f')}")
     if args.model == "structured":
         print("structured part: " + ", ".join(f"{n} {c:.6g}" for n, c in zip(est.names_, est.coef_)))
     print(f"wrote {save_model(lm, args.output)}")
@@ -117,8 +119,11 @@ def _learned(args):
 def cmd_predict(args) -> int:
     from ..io.files import write_file
 
+    from ..learn.data import check_finite
+
     lm, meas = _learned(args)
     tau = lm.predict(meas.Q, meas.points)
+    check_finite(args.data, "the predicted torque", tau, names=[f"tau{i + 1}" for i in range(tau.shape[1])])
     text = ",".join(f"tau{i + 1}" for i in range(tau.shape[1])) + "\n" + "".join(",".join(f"{v:.10g}" for v in row) + "\n" for row in tau)
     if args.output:
         print(f"wrote {write_file(args.output, text)}: {len(tau)} rows")
@@ -128,10 +133,8 @@ def cmd_predict(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..learn.persist import metrics
-
     lm, meas = _learned(args)
-    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
+    rmse, r2, all_rmse, all_r2 = _metrics(args.data, meas, lm, "the predicted torque")
     if args.json:
         print_json({"model": lm.name, "data": str(args.data), "rows": len(meas.Q),
                      "joints": [{"name": n, "rmse": float(a), "r2": float(b)} for n, a, b in zip(lm.joint_names, rmse, r2)],
@@ -140,9 +143,32 @@ def cmd_evaluate(args) -> int:
     print(f"model '{lm.name}' on {len(meas.Q)} rows of {args.data}")
     print(f"{'joint':<12} {'RMSE (N m)':>11} {'R2':>9}")
     for n, a, b in zip(lm.joint_names, rmse, r2):
-        print(f"{n:<12} {a:>11.4g} {b:>9.4f}")
-    print(f"{'overall':<12} {all_rmse:>11.4g} {all_r2:>9.4f}")
+        print(f"{n:<12} {a:>11.4g} {_r2(b, '>9.4f')}")
+    print(f"{'overall':<12} {all_rmse:>11.4g} {_r2(all_r2, '>9.4f')}")
     return 0
+
+
+def _metrics(where, meas, lm, what):
+    """:func:`gravsym.learn.persist.metrics` of ``lm`` on ``meas``; a prediction or an RMSE that
+    is not finite is refused (one line naming it), never printed or written."""
+    from ..learn.data import check_finite
+    from ..learn.persist import metrics
+
+    p = lm.predict(meas.Q, meas.points)
+    check_finite(where, what, p, names=[f"tau{i + 1}" for i in range(p.shape[1])])
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau, p)
+    check_finite(where, "the RMSE", rmse, names=[f"tau{i + 1}" for i in range(len(rmse))])
+    return rmse, r2, all_rmse, all_r2
+
+
+def _r2(v: float, spec: str) -> str:
+    """R2 formatted, or ``-`` where it is undefined (a torque that does not vary)."""
+    import math
+
+    if math.isfinite(v):
+        return format(v, spec)
+    width = "".join(ch for ch in spec.split(".")[0] if ch.isdigit())
+    return format("-", f">{width}" if width else "")
 
 
 def cmd_compare(args) -> int:
@@ -150,8 +176,9 @@ def cmd_compare(args) -> int:
 
     from ..io.files import write_file
     from ..learn.compare import csv_text, markdown, region_holdout, table2, table3, table3_estimator
-    from ..learn.data import check_rows, read_data
+    from ..learn.data import check_finite, check_learnable, check_rows, read_data
     from ..learn.structured import StructuredGravity, joint_kinds
+    from ..measure.identify import DataError
 
     model = d = None
     if args.robot:
@@ -163,6 +190,11 @@ def cmd_compare(args) -> int:
     if model is not None:
         kinds = joint_kinds(d)
         makers = {"structured": lambda: StructuredGravity(model=model), "structured_energy": lambda: StructuredGravity(kinds=kinds)}
+        try:
+            check_learnable(args.data, kinds, len(meas.Q))
+        except DataError as exc:  # the robot's own learner still runs
+            del makers["structured_energy"]
+            print(f"structured energy model left out: {exc.what}")
         structured = (meas.Q, makers)
     t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
     t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
@@ -170,6 +202,12 @@ def cmd_compare(args) -> int:
         regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
             **{n: (f, True) for n, f in makers.items()},
             "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
+    check_finite(args.data, "the Table II R2", [r for _, r in t2], names=[f"{s * 100:.0f}% training" for s, _ in t2])
+    check_finite(args.data, "the Table III MSE", [r.mse for r in t3], names=[r.name for r in t3])
+    check_finite(args.data, "the Table III R2", [r.r2 for r in t3], names=[r.name for r in t3])
+    used = [r for r in regions or () if not r.note]
+    check_finite(args.data, "the region hold-out RMSE", [v for r in used for v in (r.rmse_in, r.rmse_out)],
+                 names=[f"{r.model} [{r.split}]" for r in used for _ in (0, 1)])
     print(markdown(t2, t3, regions), end="")
     out = args.output or str(Path(args.data).with_suffix("")) + "_compare.csv"
     print(f"wrote {write_file(out, csv_text(t2, t3, regions))}")

@@ -148,12 +148,13 @@ def cmd_identify(args) -> int:
     known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
     model_beta = m.base.beta if known else None
     wrote = []
+    if args.plot:  # the window first: a --plot-start beyond the data is refused before anything is written
+        tau, pred = predicted_window(m, args.data, res.beta, start=args.plot_start, count=args.plot_count)
     if args.output:
         wrote.append(str(write_estimates(res, m, args.output, data=args.data)))
     if args.plot:
-        tau, pred = predicted_window(m, args.data, res.beta, start=args.plot_start, count=args.plot_count)
         wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
-                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")))
+                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + len(tau) - 1}")))
     if args.json:
         doc = estimates_document(res, m, data=args.data, model_beta=model_beta)
         doc["wrote"] = wrote

@@ -18,6 +18,7 @@ and ``random_state=0`` wherever there is one; gradient boosting through
 
 from __future__ import annotations
 
+import math
 import time
 import tracemalloc
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["TABLE3", "PAPER_TABLE2", "PAPER_TABLE3", "MODEL_NAMES", "table3_estimator", "split", "table2", "table3",
-           "region_holdout", "markdown", "csv_text", "Row"]
+           "region_holdout", "markdown", "csv_text", "Row", "RegionRow"]
 
 SEED = 12345
 QUERY_REPEATS = 200
@@ -158,10 +159,30 @@ def table3(X, y, *, names=TABLE3, n_estimators: int | None = None, memory: bool 
     return rows
 
 
-def region_holdout(X, Q, y, *, makers: dict) -> list[tuple[str, str, float, float]]:
+@dataclass(frozen=True)
+class RegionRow:
+    """One row of the region hold-out: ``model`` fitted on the training part of region ``split``;
+    ``rows`` = (training, test inside, test outside). ``note`` says why there is no number: a
+    region too small to fit or test (``model`` is then ``""``), or a learner that refused it."""
+
+    split: str
+    model: str
+    rmse_in: float
+    rmse_out: float
+    rows: tuple[int, int, int]
+    note: str = ""
+
+
+def region_holdout(X, Q, y, *, makers: dict, min_rows: int = 10) -> list[RegionRow]:
     """Region hold-out: train on one region, test inside (a random 20 % of it, held out) and
     outside. Regions: ``x < median`` (test the other side of x), all but the top level of
-    z (test that level), and ``z < median`` (test the upper half). ``makers``: ``name -> (make, uses_q)``. Returns ``[(split, name, rmse_in, rmse_out)]``."""
+    z (test that level), and ``z < median`` (test the upper half). ``makers``: ``name -> (make, uses_q)``.
+    A region whose training part has fewer than ``min_rows`` rows or whose inside or outside
+    test is empty (data on one x or one z level) gives one row that says so, with no model; a
+    learner that refuses a region's data (:class:`~gravsym.measure.identify.DataError`) gives a
+    row with its reason. Returns the :class:`RegionRow` list."""
+    from ..measure.identify import DataError
+
     out = []
     xs = X[:, 0]
     zs = X[:, 2]
@@ -173,12 +194,21 @@ def region_holdout(X, Q, y, *, makers: dict) -> list[tuple[str, str, float, floa
         tr_local, te_local = split(len(idx), 0.8)
         tr, te_in = idx[tr_local], idx[te_local]
         te_out = np.flatnonzero(~train_region)
+        rows = (len(tr), len(te_in), len(te_out))
+        if len(tr) < min_rows or not len(te_in) or not len(te_out):
+            out.append(RegionRow(label, "", math.nan, math.nan, rows,
+                                 f"region not usable: {rows[0]} training rows (needs {min_rows}), {rows[1]} test inside, {rows[2]} outside"))
+            continue
         for name, (make, uses_q) in makers.items():
             F = Q if uses_q else X
-            est = make().fit(F[tr], y[tr])
+            try:
+                est = make().fit(F[tr], y[tr])
+            except DataError as exc:
+                out.append(RegionRow(label, name, math.nan, math.nan, rows, f"cannot fit: {exc.what}"))
+                continue
             rin = float(np.sqrt(np.mean((est.predict(F[te_in]) - y[te_in]) ** 2)))
             rout = float(np.sqrt(np.mean((est.predict(F[te_out]) - y[te_out]) ** 2)))
-            out.append((label, name, rin, rout))
+            out.append(RegionRow(label, name, rin, rout, rows))
     return out
 
 
@@ -208,8 +238,12 @@ def markdown(t2, t3, regions=None) -> str:
                      f"{_t(r.predict_s)} | {pm[3]} | {mem} | {pm[4]} |")
     if regions:
         lines += ["", "Region hold-out (RMSE, N m)", "", "| split | model | inside | outside | outside / inside |", "| --- | --- | --- | --- | --- |"]
-        for label, name, a, b in regions:
-            lines.append(f"| {label} | {LABELS.get(name, name)} | {a:.4f} | {b:.4f} | {b / a:.2f} |")
+        for r in regions:
+            if r.note:
+                lines.append(f"| {r.split} | {LABELS.get(r.model, r.model) or '-'} | - | - | {r.note} |")
+            else:
+                ratio = f"{r.rmse_out / r.rmse_in:.2f}" if r.rmse_in > 0 else "-"
+                lines.append(f"| {r.split} | {LABELS.get(r.model, r.model)} | {r.rmse_in:.4f} | {r.rmse_out:.4f} | {ratio} |")
     return "\n".join(lines) + "\n"
 
 
@@ -222,8 +256,13 @@ def csv_text(t2, t3, regions=None) -> str:
     for r in t3:
         p = PAPER_TABLE3.get(r.name, (None,) * 5)
         for k, pv in zip(keys, p):
-            lines.append(f"III,{r.name},{k},{getattr(r, k):.6g},{'' if pv is None else pv}")
-    for label, name, a, b in regions or ():
-        lines.append(f"region,{name},rmse_in [{label}],{a:.6g},")
-        lines.append(f"region,{name},rmse_out [{label}],{b:.6g},")
+            v = getattr(r, k)  # nan: not measured (peak memory without the memory runs): an empty cell
+            lines.append(f"III,{r.name},{k},{'' if v != v else format(v, '.6g')},{'' if pv is None else pv}")
+    for r in regions or ():
+        if not r.model:  # a region too small: its row counts say why
+            for k, n in zip(("rows_train", "rows_test_in", "rows_test_out"), r.rows):
+                lines.append(f"region,,{k} [{r.split}],{n},")
+        elif not r.note:
+            lines.append(f"region,{r.model},rmse_in [{r.split}],{r.rmse_in:.6g},")
+            lines.append(f"region,{r.model},rmse_out [{r.split}],{r.rmse_out:.6g},")
     return "\n".join(lines) + "\n"

@@ -1,69 +1,157 @@
-"""Measurement files for learning: :func:`gravsym.measure.identify.read_measurements` with or
-without a derived model, and the checks a learner needs before it fits."""
+"""Measurement files for learning, and the checks a learner needs before it fits.
+
+Every reader here makes **one pass** over its file (so ``/dev/stdin`` and pipes work): the
+columns are chosen from the header (:func:`gravsym.measure.identify.iter_columns`), then the
+rows are parsed in chunks by the same cell grammar as ``identify`` (ASCII decimal numbers,
+:func:`gravsym.measure.identify.cell_value`; a UTF-8 byte-order mark before the header is
+dropped). A learned model holds its data in memory, so what is read is **bounded**, whatever
+the file is (a device such as ``/dev/zero`` or an endless pipe stops at the bound):
+
+* at most :data:`MAX_DATA_BYTES` bytes of text (64 MiB) and :data:`MAX_DATA_ROWS` data rows
+  (131,072: 26 times the paper's 4920-point grid);
+* at most :data:`MAX_JOINTS` joint columns (64);
+* the structured learner's energy model: a library of at most
+  :data:`gravsym.learn.structured.MAX_TERMS` terms, counted in closed form before any work
+  (:func:`check_learnable`; 15 revolute joints at the default order 3).
+"""
 
 from __future__ import annotations
 
+import math
 import re
 from types import SimpleNamespace
 
-from ..measure.identify import DataError, Measurements, cell_value, read_csv, read_measurements
+import numpy as np
 
-__all__ = ["read_data", "read_configurations", "check_rows", "MIN_ROWS", "fit_learner"]
+from ..measure.identify import DataError, Measurements, _measurement_columns, iter_columns
+
+__all__ = ["read_data", "read_configurations", "check_rows", "check_learnable", "check_finite", "energy_terms",
+           "MIN_ROWS", "MAX_DATA_BYTES", "MAX_DATA_ROWS", "MAX_JOINTS", "fit_learner"]
 
 MIN_ROWS = 10
 """Fewest measurement rows any learner accepts."""
+MAX_DATA_BYTES = 64 * 2 ** 20
+"""Most bytes of a data file the learned-model commands read."""
+MAX_DATA_ROWS = 1 << 17
+"""Most data rows the learned-model commands read (131,072)."""
+MAX_JOINTS = 64
+"""Most joint columns of learned-model data (the tree learners keep one value per joint in
+every leaf: memory grows with rows x joints)."""
 
 
-def read_data(path, *, model=None, description=None) -> Measurements:
-    """Read a measurement CSV: for ``model`` (a GravityModel: joint names, ``x, y, z``
-    through its inverse kinematics), for a ``description`` that could not be derived
-    (joint columns only), or, with neither, ``q1..qN`` and ``tau1..tauN``."""
-    if model is not None:
-        return read_measurements(path, model)
-    if description is not None:
-        shim = SimpleNamespace(description=description, dof=description.dof)
-        header, col, _ = read_csv(path)
-        if all(c in col for c in ("x", "y", "z")):
-            raise DataError(str(path), f"x, y, z columns need the robot's inverse kinematics, which needs its derivation; "
-                                       f"give joint columns ({', '.join(description.joint_names)} or q1..q{description.dof})")
-        return read_measurements(path, shim)
-    header, col, _ = read_csv(path)
+def _read(path, choose, *, max_bytes: int, max_rows: int):
+    """``(key, A)``: the columns ``choose`` picks, every row, read in one bounded pass."""
+    where = str(path)
+    parts, rows, key = [], 0, None
+    for key, A in iter_columns(path, choose, max_bytes=max_bytes):
+        rows += len(A)
+        if rows > max_rows:
+            raise DataError(where, f"more than {max_rows} data rows, the bound of the learned-model commands "
+                                   "(subsample the data, or identify the robot's parameters: 'gravsym identify' streams)")
+        parts.append(A)
+    if not parts:
+        raise DataError(where, "no data rows after the header")
+    return key, np.concatenate(parts)
+
+
+def _joints(where: str, n: int) -> None:
+    if n > MAX_JOINTS:
+        raise DataError(where, f"header: {n} joints, more than the {MAX_JOINTS} the learned models support")
+
+
+def _generic_columns(where: str, header: list[str], col: dict[str, int]) -> list[str]:
+    """``q1..qN, tau1..tauN`` of data without a robot."""
     N = len([h for h in header if re.fullmatch(r"tau\d+", h)])
     if N == 0:
-        raise DataError(str(path), f"header: no torque columns tau1..tauN; found {', '.join(header)}")
+        raise DataError(where, f"header: no torque columns tau1..tauN; found {', '.join(header)}")
     if all(c in col for c in ("x", "y", "z")):
-        raise DataError(str(path), "x, y, z columns need a robot (--robot) for its inverse kinematics")
+        raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
     nq = len([h for h in header if re.fullmatch(r"q\d+", h)])
     if nq != N:
-        raise DataError(str(path), f"header: {nq} joint columns q1..qN and {N} torque columns tau1..tauN; they must match")
-    names = tuple(f"q{i + 1}" for i in range(N))
-    shim = SimpleNamespace(description=SimpleNamespace(joint_names=names, source=str(path)), dof=N)
-    return read_measurements(path, shim)
+        raise DataError(where, f"header: {nq} joint columns q1..qN and {N} torque columns tau1..tauN; they must match")
+    _joints(where, N)
+    names = [f"q{i + 1}" for i in range(N)] + [f"tau{i + 1}" for i in range(N)]
+    missing = [n for n in names if n not in col]
+    if missing:
+        raise DataError(where, f"header: missing columns {', '.join(missing[:8])}; the joint and torque columns must be numbered 1..{N}")
+    return names
 
 
-def read_configurations(path, *, joint_names, model=None) -> Measurements:
-    """The configurations of a CSV that may have no torque columns (``gravsym predict``):
-    ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``.
-    With torque columns this is :func:`read_data`; ``tau`` is then empty (M, 0) otherwise."""
-    import numpy as np
+def _measurements(where: str, A: np.ndarray, cart: bool, N: int, model) -> Measurements:
+    if cart:
+        from ..measure.ik import inverse
 
+        points = A[:, :3]
+        return Measurements(Q=inverse(model.description, points, where=where), tau=A[:, 3:], points=points, source=where)
+    return Measurements(Q=A[:, :N], tau=A[:, N:], points=None, source=where)
+
+
+def read_data(path, *, model=None, description=None, max_bytes: int = MAX_DATA_BYTES,
+              max_rows: int = MAX_DATA_ROWS) -> Measurements:
+    """Read a measurement file (CSV, or Parquet: ``.parquet``, ``.pq``) in one bounded pass:
+    for ``model`` (a GravityModel: joint names, ``x, y, z`` through its inverse kinematics), for
+    a ``description`` that could not be derived (joint columns only), or, with neither,
+    ``q1..qN`` and ``tau1..tauN``.
+
+    Raises
+    ------
+    DataError
+        A header that does not fit, a value that is not an ASCII decimal number in the double
+        range (naming the line and column), more than ``max_bytes`` bytes or ``max_rows`` rows,
+        more than :data:`MAX_JOINTS` joints, no data rows.
+    """
     where = str(path)
-    header, col, rows = read_csv(path)
-    if any(re.fullmatch(r"tau\d+|tau_.+", h) for h in header):
-        return read_data(path, model=model)
+    if model is not None:
+        _joints(where, model.dof)
+        cart, A = _read(path, lambda h, c: _measurement_columns(h, c, model, where), max_bytes=max_bytes, max_rows=max_rows)
+        return _measurements(where, A, cart, model.dof, model)
+    if description is not None:
+        shim = SimpleNamespace(description=description, dof=description.dof)
+
+        def choose(header, col):
+            if all(c in col for c in ("x", "y", "z")):
+                raise DataError(where, f"x, y, z columns need the robot's inverse kinematics, which needs its derivation; "
+                                       f"give joint columns ({', '.join(description.joint_names)} or q1..q{description.dof})")
+            _joints(where, description.dof)
+            return _measurement_columns(header, col, shim, where)
+
+        _, A = _read(path, choose, max_bytes=max_bytes, max_rows=max_rows)
+        return _measurements(where, A, False, description.dof, None)
+    _, A = _read(path, lambda h, c: (False, _generic_columns(where, h, c)), max_bytes=max_bytes, max_rows=max_rows)
+    return _measurements(where, A, False, A.shape[1] // 2, None)
+
+
+def read_configurations(path, *, joint_names, model=None, max_bytes: int = MAX_DATA_BYTES,
+                        max_rows: int = MAX_DATA_ROWS) -> Measurements:
+    """The configurations of a file that may have no torque columns (``gravsym predict``):
+    ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``. With
+    torque columns this is :func:`read_data` (``model``'s columns, or ``q1..qN, tau1..tauN``);
+    ``tau`` is then empty (M, 0) otherwise. One bounded pass, as :func:`read_data`."""
+    where = str(path)
     N = len(joint_names)
-    cart = all(c in col for c in ("x", "y", "z"))
-    options = [["x", "y", "z"]] if cart else [[f"q{i + 1}" for i in range(N)], list(joint_names)]
-    cols = next(([col[c] for c in o] for o in options if all(c in col for c in o)), None)
-    if cols is None:
-        raise DataError(where, f"header: missing configuration columns, expected {' or '.join('(' + ', '.join(o) + ')' for o in options)}; "
-                               f"found {', '.join(header)}")
-    if cart and model is None:
-        raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
-    data = [[cell_value(where, r, header, row, c) for c in cols] for r, row in enumerate(rows, start=2)]
-    if not data:
-        raise DataError(where, "no data rows after the header")
-    A = np.array(data)
+
+    def choose(header, col):
+        if any(re.fullmatch(r"tau\d+|tau_.+", h) for h in header):
+            if model is not None:
+                cart, names = _measurement_columns(header, col, model, where)
+            else:
+                cart, names = False, _generic_columns(where, header, col)
+            return ("measurements", cart, len(names)), names
+        cart = all(c in col for c in ("x", "y", "z"))
+        options = [["x", "y", "z"]] if cart else [[f"q{i + 1}" for i in range(N)], list(joint_names)]
+        cols = next((o for o in options if all(c in col for c in o)), None)
+        if cols is None:
+            raise DataError(where, f"header: missing configuration columns, expected {' or '.join('(' + ', '.join(o) + ')' for o in options)}; "
+                                   f"found {', '.join(header)}")
+        if cart and model is None:
+            raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
+        _joints(where, N)
+        return ("configurations", cart, len(cols)), cols
+
+    (kind, cart, ncols), A = _read(path, choose, max_bytes=max_bytes, max_rows=max_rows)
+    if kind == "measurements":
+        n = model.dof if model is not None else ncols // 2
+        return _measurements(where, A, cart, n, model)
     if cart:
         from ..measure.ik import inverse
 
@@ -77,14 +165,68 @@ def check_rows(meas: Measurements, name: str, *, minimum: int = MIN_ROWS) -> Non
         raise DataError(meas.source, f"{len(meas.Q)} data rows: too few for model '{name}' (needs at least {minimum})")
 
 
+def energy_terms(kinds: str, max_order: int) -> int:
+    """The size of the structured learner's energy library
+    (:func:`gravsym.learn.structured.library`) in closed form, without enumerating it: the
+    coefficients of ``x^1 .. x^max_order`` in ``(1 + 2x)^r (1 + x)^p`` for ``r`` revolute
+    (``sin``, ``cos``) and ``p`` prismatic (``q``) joints."""
+    r, p = kinds.count("R"), kinds.count("P")
+    return sum(math.comb(r, a) * 2 ** a * math.comb(p, k - a) for k in range(1, max_order + 1) for a in range(0, k + 1))
+
+
+def _max_revolute(max_order: int, terms: int) -> int:
+    n = 0
+    while energy_terms("R" * (n + 1), max_order) <= terms:
+        n += 1
+    return n
+
+
+def check_learnable(where: str, kinds: str, rows: int, *, max_order: int | None = None) -> None:
+    """Refuse, before any work, data the structured learner's energy model cannot take:
+    a library beyond :data:`~gravsym.learn.structured.MAX_TERMS` terms (``kinds``: ``R``/``P``
+    per joint) or a design matrix beyond :data:`~gravsym.learn.structured.MAX_DESIGN` values
+    (``rows`` x joints x terms)."""
+    from .structured import MAX_DESIGN, MAX_TERMS, StructuredGravity
+
+    order = StructuredGravity().max_order if max_order is None else max_order
+    L = energy_terms(kinds, order)
+    if L > MAX_TERMS:
+        raise DataError(where, f"{len(kinds)} joints: the structured energy model would have {L} terms, more than {MAX_TERMS} "
+                               f"(it takes at most {_max_revolute(order, MAX_TERMS)} revolute joints at order {order}); "
+                               "give the robot's description (--robot) or choose a scikit-learn model (--model)")
+    if rows * len(kinds) * L > MAX_DESIGN:
+        raise DataError(where, f"{rows} rows x {len(kinds)} joints x {L} energy terms exceed {MAX_DESIGN} values "
+                               "of the structured energy model: subsample the rows")
+
+
+def check_finite(where: str, what: str, values, *, names=None) -> None:
+    """Refuse non-finite ``values`` (predictions, metrics, coefficients): one line naming the
+    first row and column (``names``: the column names) of ``what`` that overflowed."""
+    v = np.asarray(values, dtype=float)
+    bad = ~np.isfinite(v)
+    if not bad.any():
+        return
+    at = tuple(int(i) for i in np.argwhere(bad)[0])
+    if v.ndim == 2:  # rows of data: the row number counts data rows from 1
+        place = f" at data row {at[0] + 1}, {names[at[1]] if names is not None else f'column {at[1] + 1}'}"
+    elif v.ndim == 1:
+        place = f" of {names[at[0]]}" if names is not None else f" {at[0] + 1}"
+    else:
+        place = ""
+    raise DataError(where, f"{what}{place} is {v[at]} (beyond the double range): refused")
+
+
 def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds=None, joint_names=None,
                 residual: bool = False, n_estimators: int | None = None):
-    """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator."""
+    """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator.
+    The energy model's size is checked first (:func:`check_learnable`)."""
     from .compare import table3_estimator
     from .structured import StructuredGravity
 
     check_rows(meas, name)
     if name == "structured":
+        if model is None:
+            check_learnable(meas.source, kinds if kinds is not None else "R" * meas.Q.shape[1], len(meas.Q))
         est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, residual="trees" if residual else None,
                                 **({} if n_estimators is None else {"residual_estimators": n_estimators}))
         try:

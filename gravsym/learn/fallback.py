@@ -5,16 +5,21 @@ summary, the C header, the NumPy module), each marked as learned, with its accur
 
 Accuracy is measured on a hold-out: the model is fitted on a seeded 80 % of the rows and its
 RMSE and R2 are computed on the other 20 %; the written model is then fitted on all rows.
+The data are read as by ``gravsym learn`` (one bounded pass, :mod:`gravsym.learn.data`), the
+energy library's size is checked before any fit, and a prediction, RMSE or coefficient that
+is not finite is refused; an R2 that is undefined (a torque that does not vary) is ``null``
+in the JSON summary and ``-`` in the Markdown one.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from ..version import __version__
 from .compare import split
-from .data import check_rows, read_data
+from .data import check_finite, check_learnable, check_rows, read_data
 from .persist import metrics
 from .structured import StructuredGravity, joint_kinds
 
@@ -26,17 +31,26 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
     from ..codegen.c import c_header
     from ..codegen.numpy import numpy_module
 
+    from ..measure.identify import finite_json
+
     d = description
+    where = str(data)
     meas = read_data(data, description=d)
     check_rows(meas, "structured")
     kinds = joint_kinds(d)
+    check_learnable(where, kinds, len(meas.Q))
+    taus = [f"tau{i + 1}" for i in range(d.dof)]
     make = lambda: StructuredGravity(kinds=kinds, joint_names=tuple(d.joint_names))  # noqa: E731
     tr, te = split(len(meas.Q), 0.8)
-    rmse, r2, all_rmse, all_r2 = metrics(meas.tau[te], make().fit(meas.Q[tr], meas.tau[tr]).predict(meas.Q[te]))
-    est = make().fit(meas.Q, meas.tau)
+    pred = _fit(make(), meas, tr).predict(meas.Q[te])
+    check_finite(where, "the hold-out prediction", pred, names=taus)
+    rmse, r2, all_rmse, all_r2 = metrics(meas.tau[te], pred)
+    check_finite(where, "the hold-out RMSE", rmse, names=taus)
+    est = _fit(make(), meas, slice(None))
+    check_finite(where, "the learned coefficient", est.coef_, names=est.names_)
     gm = est.gravity_model(d)
     src = Path(str(data)).name
-    acc = f"hold-out (20% of {len(meas.Q)} rows) RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}"
+    acc = f"hold-out (20% of {len(meas.Q)} rows) RMSE {all_rmse:.4g} N m, R2 {_num(all_r2, '.4f')}"
     note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}), not derived: {why}"
     files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note))
     for name, text in numpy_module(gm, prefix=prefix).items():
@@ -49,13 +63,28 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
         "holdout": {"rmse_per_joint": [float(v) for v in rmse], "r2_per_joint": [float(v) for v in r2],
                     "rmse": all_rmse, "r2": all_r2},
     }
-    files[f"{d.name}_model.json"] = json.dumps(doc, indent=1) + "\n"
+    files[f"{d.name}_model.json"] = json.dumps(finite_json(doc), indent=1, allow_nan=False) + "\n"
     md = [f"# {d.name}: LEARNED gravity model", "",
           f"Not derived: {why}", "",
           f"Learned by gravsym {__version__} from `{src}` ({len(meas.Q)} rows): the structured energy model "
           "V(q) = sum_k c_k phi_k(q), tau_g = dV/dq, over products of sin q_j, cos q_j (q_j for prismatic joints).", "",
           f"Accuracy, {acc}.", "", "| joint | hold-out RMSE (N m) | R2 |", "| --- | --- | --- |"]
-    md += [f"| {n} | {a:.4g} | {b:.4f} |" for n, a, b in zip(d.joint_names, rmse, r2)]
+    md += [f"| {n} | {a:.4g} | {_num(b, '.4f')} |" for n, a, b in zip(d.joint_names, rmse, r2)]
     md += ["", "| term phi_k | c_k |", "| --- | --- |"] + [f"| {n} | {c:.8g} |" for n, c in zip(est.names_, est.coef_)]
     files[f"{d.name}_model.md"] = "\n".join(md) + "\n"
     return files, acc
+
+
+def _fit(est, meas, rows):
+    """``est`` fitted to ``rows`` of ``meas``; the learner's refusals name the data file."""
+    from ..measure.identify import DataError
+
+    try:
+        return est.fit(meas.Q[rows], meas.tau[rows])
+    except DataError as exc:
+        raise DataError(meas.source, exc.what) from None
+
+
+def _num(v: float, spec: str) -> str:
+    """``v`` formatted, ``-`` where it is undefined."""
+    return format(v, spec) if math.isfinite(v) else "-"

@@ -245,11 +245,16 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
 
 
 def metrics(tau, predicted) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints)."""
+    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints;
+    ``nan`` for a joint whose torque does not vary). Computed on the values scaled by a power of
+    two (exact), so the RMSE is finite whenever it is a double (torques of 1e300 too)."""
     tau = np.asarray(tau, float)
     predicted = np.asarray(predicted, float)
+    top = max(float(np.max(np.abs(tau), initial=0.0)), float(np.max(np.abs(predicted), initial=0.0)))
+    e = math.frexp(top)[1] if math.isfinite(top) else 0
+    tau, predicted = np.ldexp(tau, -e), np.ldexp(predicted, -e)
     res = tau - predicted
-    rmse = np.sqrt(np.mean(res ** 2, axis=0))
+    rmse = np.ldexp(np.sqrt(np.mean(res ** 2, axis=0)), e)
     sst = np.sum((tau - tau.mean(axis=0)) ** 2, axis=0)
     r2 = np.array([1.0 - float(np.sum(res[:, i] ** 2)) / float(sst[i]) if sst[i] > 0 else math.nan for i in range(tau.shape[1])])
-    return rmse, r2, float(np.sqrt(np.mean(res ** 2))), float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
+    return rmse, r2, float(np.ldexp(np.sqrt(np.mean(res ** 2)), e)), float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan

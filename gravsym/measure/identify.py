@@ -39,8 +39,10 @@ columns ``x, y, z`` (m, solved by :func:`gravsym.measure.ik.inverse`), and the t
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import re
 import tempfile
 import warnings
 from dataclasses import dataclass, replace
@@ -82,22 +84,34 @@ class Measurements:
     source: str
 
 
-def read_csv(path) -> tuple[list[str], dict[str, int], list[list[str]]]:
-    """``(header, column index, data rows)`` of a CSV with a header row; blank lines and lines
-    starting with ``#`` are skipped. Raises :class:`DataError` for a missing, unreadable or
-    empty file, a field longer than ``csv.field_size_limit()`` and duplicate column names."""
+READ_CSV_BYTES = 4 * 2 ** 20
+"""Largest CSV that :func:`read_csv` reads whole (plans and their measurements)."""
+BOM = b"\xef\xbb\xbf"
+"""The UTF-8 byte-order mark that spreadsheets write before the header; dropped."""
+
+
+def read_csv(path, *, max_bytes: int = READ_CSV_BYTES) -> tuple[list[str], dict[str, int], list[list[str]]]:
+    """``(header, column index, data rows)`` of a small CSV with a header row (a plan); blank
+    lines and lines starting with ``#`` are skipped, a leading UTF-8 byte-order mark is dropped.
+    At most ``max_bytes`` bytes are read, so a device or an endless pipe stops at the bound.
+    Raises :class:`DataError` for a missing, unreadable, oversized or empty file, a field longer
+    than ``csv.field_size_limit()`` and duplicate column names."""
     where = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.reader(f)
-            try:
-                rows = list(reader)
-            except csv.Error as exc:
-                raise DataError(where, f"line {reader.line_num}: {exc}") from None
+        with open(path, "rb") as f:
+            data = f.read(max_bytes + 1)
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise DataError(where, f"cannot read ({exc})") from None
+    if len(data) > max_bytes:
+        raise DataError(where, f"larger than {max_bytes} bytes, the bound of this reader")
+    text = _decode(data[len(BOM):] if data.startswith(BOM) else data, where, 1)
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        rows = list(reader)
+    except csv.Error as exc:
+        raise DataError(where, f"line {reader.line_num}: {exc}") from None
     rows = [r for r in rows if not _skipped(r)]
     if not rows:
         raise DataError(where, "empty file (expected a header and data rows)")
@@ -138,8 +152,10 @@ def _measurement_columns(header: list[str], col: dict[str, int], model: GravityM
 
 # -- reading: CSV and Parquet, in chunks ------------------------------------------------------------
 
-def _csv_line_blocks(path, where) -> Iterator[tuple[int, list[str]]]:
-    """``(number of the first line, lines)`` of a text file, read ``CHUNK_BYTES`` at a time."""
+def _csv_line_blocks(path, where, max_bytes: int | None = None) -> Iterator[tuple[int, list[str]]]:
+    """``(number of the first line, lines)`` of a text file, read ``CHUNK_BYTES`` at a time,
+    without a leading UTF-8 byte-order mark. More than ``max_bytes`` bytes (if given) is refused
+    when the bound is reached, whatever the file is (a device, a pipe)."""
     try:
         f = open(path, "rb")
     except FileNotFoundError:
@@ -147,12 +163,18 @@ def _csv_line_blocks(path, where) -> Iterator[tuple[int, list[str]]]:
     except OSError as exc:
         raise DataError(where, f"cannot read ({exc})") from None
     with f:
-        line, rest = 1, b""
+        line, rest, total = 1, b"", 0
         while True:
             try:
                 block = f.read(CHUNK_BYTES)
             except OSError as exc:
                 raise DataError(where, f"cannot read ({exc})") from None
+            if not total and block.startswith(BOM):
+                block = block[len(BOM):]
+                total = len(BOM)
+            total += len(block)
+            if max_bytes is not None and total > max_bytes:
+                raise DataError(where, f"more than {max_bytes} bytes ({max_bytes / 2 ** 20:g} MiB), the bound of this reader")
             data = rest + block
             if not block:
                 if data:
@@ -177,35 +199,54 @@ def _decode(b: bytes, where, line) -> str:
         raise DataError(where, f"cannot read (not UTF-8 text after line {line}: {exc.reason})") from None
 
 
+_CELL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""The one grammar of a number in a CSV cell: an optional sign, ASCII decimal digits with an
+optional point and exponent (no ``_``, no other scripts' digits, no hexadecimal, no words)."""
+_SPACE = " \t\r\n\f\v"
+_NONFINITE = {"nan", "inf", "infinity"}
+
 
 def cell_value(where: str, line: int, header, row, c: int) -> float:
     """The finite number in column ``c`` of a CSV row (line ``line`` of ``where``), or a
-    :class:`DataError` naming the line and the column."""
-    text = row[c].strip() if c < len(row) else ""
+    :class:`DataError` naming the line and the column. The number must match :data:`_CELL`
+    (ASCII decimal, as the table grammar; ASCII spaces around it are ignored) and lie in the
+    double range. Every CSV reader of gravsym reads its numbers through this function (or a
+    fast path that accepts only what it accepts)."""
+    text = row[c].strip(_SPACE) if c < len(row) else ""
     if not text:
         raise DataError(where, f"line {line}: missing value in column '{header[c]}'")
-    try:
-        v = float(text)
-    except ValueError:
-        raise DataError(where, f"line {line}: column '{header[c]}': not a number: {text[:40]!r}") from None
+    if _CELL.fullmatch(text) is None:
+        if text.lstrip("+-").lower() in _NONFINITE:
+            raise DataError(where, f"line {line}: column '{header[c]}': non-finite value {text[:40]!r}")
+        raise DataError(where, f"line {line}: column '{header[c]}': not a number: {text[:40]!r} "
+                               "(ASCII decimal numbers only, such as -1.5 or 2.5e-3)")
+    v = float(text)
     if not math.isfinite(v):
-        raise DataError(where, f"line {line}: column '{header[c]}': non-finite value {text[:40]!r}")
+        raise DataError(where, f"line {line}: column '{header[c]}': non-finite value {text[:40]!r} (beyond the double range)")
     return v
+
+
+_FAST = re.compile(r"[0-9eE+\-., \t\r\"]*")
+"""Text the fast path may parse: NumPy's ``loadtxt`` accepts on it exactly what :func:`cell_value`
+accepts (it would also take ``inf``, ``nan``, a mid-line ``#`` comment or non-ASCII spaces, which
+the slow path then refuses or names)."""
 
 
 def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str], where: str) -> np.ndarray:
     """The numbers in columns ``idx`` of CSV ``lines`` (line numbers from ``first``); a fast
-    path (NumPy's C parser) and, when it fails, the exact Python one for the message."""
+    path (NumPy's C parser, on text of :data:`_FAST` only) and, when it cannot be used or fails,
+    the exact Python one (:func:`cell_value`), which names the line and the column."""
     if not lines:
         return np.zeros((0, len(idx)))
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "input contained no data" for a block of comments
-            A = np.loadtxt(lines, delimiter=",", comments="#", usecols=idx, ndmin=2, dtype=float, quotechar='"')
-        if A.shape[1] == len(idx) and np.isfinite(A).all():
-            return A
-    except ValueError:
-        pass
+    if all(_FAST.fullmatch(ln) for ln in lines):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "input contained no data" for a block of blank lines
+                A = np.loadtxt(lines, delimiter=",", comments=None, usecols=idx, ndmin=2, dtype=float, quotechar='"')
+            if A.shape[1] == len(idx) and np.isfinite(A).all():
+                return A
+        except ValueError:
+            pass
     out = []
     reader = csv.reader(lines)
     n = first
@@ -220,9 +261,14 @@ def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str],
     return np.array(out, dtype=float).reshape(-1, len(idx))
 
 
-def _csv_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarray]]:
+Columns = Callable[[list[str], dict[str, int]], tuple[object, list[str]]]
+"""``choose(header, column index) -> (key, names)``: which columns of a file to read, decided
+from its header (and raising :class:`DataError` for a header it cannot use)."""
+
+
+def _csv_chunks(path, choose: Columns, where, chunk_rows, max_bytes=None) -> Iterator[tuple[object, np.ndarray]]:
     header = None
-    for first, lines in _csv_line_blocks(path, where):
+    for first, lines in _csv_line_blocks(path, where, max_bytes):
         start = 0
         if header is None:
             for i, ln in enumerate(lines):
@@ -232,7 +278,7 @@ def _csv_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarr
                     except csv.Error as exc:
                         raise DataError(where, f"line {first + i}: {exc}") from None
                     header, col = _header(cells, where)
-                    cart, names = _measurement_columns(header, col, model, where)
+                    key, names = choose(header, col)
                     idx = [col[c] for c in names]
                     start = i + 1
                     break
@@ -241,12 +287,12 @@ def _csv_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarr
         for a in range(start, len(lines), chunk_rows):
             A = _parse_rows(lines[a:a + chunk_rows], first + a, idx, header, where)
             if len(A):
-                yield cart, A
+                yield key, A
     if header is None:
         raise DataError(where, "empty file (expected a header and data rows)")
 
 
-def _parquet_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.ndarray]]:
+def _parquet_chunks(path, choose: Columns, where, chunk_rows, max_bytes=None) -> Iterator[tuple[object, np.ndarray]]:
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -260,7 +306,7 @@ def _parquet_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.n
     except (OSError, pa.ArrowException) as exc:
         raise DataError(where, f"not a readable Parquet file ({exc})") from None
     header, col = _header(schema.names, where)
-    cart, names = _measurement_columns(header, col, model, where)
+    key, names = choose(header, col)
     for n in names:
         t = schema.field(n).type
         if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_decimal(t)):
@@ -281,9 +327,21 @@ def _parquet_chunks(path, model, where, chunk_rows) -> Iterator[tuple[bool, np.n
                 raise DataError(where, f"row {row + r}: column '{names[k]}': non-finite value {A[r, k]!r}")
             row += len(A)
             if len(A):
-                yield cart, A
+                yield key, A
     except (OSError, pa.ArrowException) as exc:
         raise DataError(where, f"cannot read row {row} on ({exc})") from None
+
+
+def iter_columns(path, choose: Columns, *, chunk_rows: int = CHUNK_ROWS, max_bytes: int | None = None) -> Iterator[tuple[object, np.ndarray]]:
+    """The columns that ``choose(header, column index) -> (key, names)`` picks from a CSV or
+    Parquet file (``.parquet``, ``.pq``), in one pass, as ``(key, block)`` with blocks of at most
+    ``chunk_rows`` rows (memory O(chunk_rows)). ``choose`` is called once, with the header, before
+    any row is read. CSV: more than ``max_bytes`` bytes (if given) is refused at the bound.
+    Raises :class:`DataError` for a missing or empty file and a missing, non-numeric or
+    non-finite value (naming the line or row and the column)."""
+    where = str(path)
+    reader = _parquet_chunks if Path(path).suffix.lower() in PARQUET_SUFFIXES else _csv_chunks
+    yield from reader(path, choose, where, chunk_rows, max_bytes)
 
 
 def iter_measurements(path, model: GravityModel, *, chunk_rows: int = CHUNK_ROWS) -> Iterator[Measurements]:
@@ -293,11 +351,10 @@ def iter_measurements(path, model: GravityModel, *, chunk_rows: int = CHUNK_ROWS
     file, a missing column, a missing, non-numeric or non-finite value (naming the line or row and
     the column), and :class:`~gravsym.measure.ik.WorkspaceError` for an unreachable point."""
     where = str(path)
-    reader = _parquet_chunks if Path(path).suffix.lower() in PARQUET_SUFFIXES else _csv_chunks
     N = model.dof
     solve = None
     rows = 0
-    for cart, A in reader(path, model, where, chunk_rows):
+    for cart, A in iter_columns(path, lambda h, c: _measurement_columns(h, c, model, where), chunk_rows=chunk_rows):
         if cart:
             if solve is None:
                 from .ik import inverse_solver
@@ -583,7 +640,7 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
     # cancellation against ||y||^2, and the normal equations only give the small correction
     # b - b0 (error ~ cond^2 eps |b - b0|, checked against GRAM_CONDITION_MAX).
     Gj = np.zeros((N, B + 1, B + 1))
-    s = 1.0  # torque scale, a power of two: every y / s is at most 1 in magnitude
+    e = 0  # torque scale s = 2^e, kept as its exponent (2^1024 is no double): every y / s is at most 1 in magnitude
     b0 = None
     M = 0
     mean, M2 = np.zeros(N), np.zeros(N)  # per joint, of y / s (Chan's parallel update)
@@ -593,9 +650,9 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         if not len(Q):
             continue
         top = float(np.abs(tau).max())
-        if top > s:
-            s_new = 2.0 ** math.ceil(math.log2(top))
-            f = s / s_new
+        if top > math.ldexp(1.0, e):
+            e_new = math.frexp(top)[1]  # top < 2^e_new, for every finite top (2^1024 too)
+            f = math.ldexp(1.0, e - e_new)
             Gj[:, :B, B] *= f
             Gj[:, B, :B] *= f
             Gj[:, B, B] *= f * f
@@ -603,8 +660,8 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
             M2 *= f * f
             if b0 is not None:
                 b0 = b0 * f
-            s = s_new
-        ys = tau / s
+            e = e_new
+        ys = np.ldexp(tau, -e)
         W = Yf(Q)
         if b0 is None:
             b0 = np.linalg.lstsq(W.reshape(-1, B), ys.reshape(-1), rcond=None)[0]
@@ -640,7 +697,7 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         Rj = np.zeros((N, B + 1, B + 1))
         for Q, tau in progress(source(), desc=(desc or name) + ": QR pass"):
             W = Yf(Q)
-            ys = np.atleast_2d(np.asarray(tau, dtype=float)) / s
+            ys = np.ldexp(np.atleast_2d(np.asarray(tau, dtype=float)), -e)
             for i in range(N):
                 Rj[i] = _qr_update(Rj[i], np.column_stack([W[:, i, :], ys[:, i]]))
         R = _qr_update(np.zeros((B + 1, B + 1)), Rj.reshape(-1, B + 1))
@@ -662,21 +719,21 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
     n_values = M * N
 
     def residuals(b):
-        return lambda: ((np.atleast_2d(tau) / s - Yf(Q) @ b) for Q, tau in source())
+        return lambda: ((np.ldexp(np.atleast_2d(tau), -e) - Yf(Q) @ b) for Q, tau in source())
 
     sigma2 = float(rss_per_joint(beta).sum()) / max(n_values - B, 1)
     if loss != "linear":
         if f_scale is not None:
-            C = f_scale / s
+            C = math.ldexp(f_scale, -e)
         else:
-            C = max(_mad_scale(residuals(beta), n_values), 1e-12 / s)
+            C = max(_mad_scale(residuals(beta), n_values), math.ldexp(1e-12, -e))
         for it in range(500):
             # IRLS in correction form: beta += (W^T D W)^-1 W^T D r, r the residual at beta
             # (computed directly, so the fixed point is the exact stationary point)
             Gw, gw = np.zeros((B, B)), np.zeros(B)
             for Q, tau in progress(source(), desc=f"{desc or name}: {loss} pass {it + 1}"):
                 W = Yf(Q).reshape(-1, B)
-                r = (np.atleast_2d(tau) / s).reshape(-1) - W @ beta
+                r = np.ldexp(np.atleast_2d(tau), -e).reshape(-1) - W @ beta
                 Ww = W * _rho_prime(loss, (r / C) ** 2)[:, None]
                 Gw += Ww.T @ W
                 gw += Ww.T @ r
@@ -687,15 +744,20 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
         sigma2 = _mad_scale(residuals(beta), n_values) ** 2
     rss = rss_per_joint(beta)
     inv = Vt.T @ np.diag(1.0 / sv ** 2) @ Vt  # (Ws^T Ws)^-1
-    se = np.sqrt(np.diag(sigma2 * inv / np.outer(norms, norms))) * s
-    rms = np.sqrt(rss / M) * s
+    se = np.ldexp(np.sqrt(np.diag(sigma2 * inv / np.outer(norms, norms))), e)
+    rms = np.ldexp(np.sqrt(rss / M), e)
+    beta = np.ldexp(beta, e) + 0.0
+    if not (np.isfinite(beta).all() and np.isfinite(rms).all()):
+        what = "base parameters" if not np.isfinite(beta).all() else "residual RMS"
+        raise DataError(name, f"the identified {what} exceed the double range (torques up to 2^{e} N m): "
+                              "give the torques in a larger unit")
     with np.errstate(divide="ignore", invalid="ignore"):
         r2 = np.where(M2 > 0, 1.0 - rss / np.where(M2 > 0, M2, 1.0), np.nan)
     from ..derivation.gravity import gravity_scale
 
     G = gravity_scale(model)
     scale_g = float(G) if G is not None and sp.sympify(G).is_number else None
-    return Identification(tuple(names), beta * s + 0.0, se, rms, r2, cond, M, loss, np.zeros((0, N)), scale_g)
+    return Identification(tuple(names), beta, se, rms, r2, cond, M, loss, np.zeros((0, N)), scale_g)
 
 
 def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str = "linear", f_scale: float | None = None,
@@ -733,7 +795,11 @@ def identify_file(model: GravityModel, path, *, loss: str = "linear", f_scale: f
 
 def predicted_window(model: GravityModel, path, beta, *, start: int, count: int) -> tuple[np.ndarray, np.ndarray]:
     """``(tau, Y_b(q) beta)`` of rows ``start .. start + count - 1`` of a measurement file
-    (streamed: only the window is kept), for :func:`plot_fit`."""
+    (streamed: only the window is kept; fewer rows where the file ends first), for
+    :func:`plot_fit`. ``start`` counts from 0. Raises :class:`DataError` when the file has no
+    row ``start``."""
+    if start < 0 or count < 1:
+        raise ValueError(f"window start {start}, count {count}")
     Yf = _regressor_function(model)
     taus, preds, row = [], [], 0
     for m in iter_measurements(path, model):
@@ -744,8 +810,9 @@ def predicted_window(model: GravityModel, path, beta, *, start: int, count: int)
         row += len(m.Q)
         if row >= start + count:
             break
-    N = model.dof
-    return (np.concatenate(taus) if taus else np.zeros((0, N))), (np.concatenate(preds) if preds else np.zeros((0, N)))
+    if not taus:
+        raise DataError(str(path), f"plot window: no row {start} (the data has {row} rows, numbered 0..{row - 1})")
+    return np.concatenate(taus), np.concatenate(preds)
 
 
 def write_estimates(ident: Identification, model: GravityModel, path, *, data: str = "") -> Path:
@@ -812,6 +879,8 @@ def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, co
 
     sl = slice(max(start - first, 0), max(start - first, 0) + count)
     t, p = tau[sl], predicted[sl]
+    if not len(t):
+        raise DataError(str(path), f"plot window: no row {start} (the data has {first + len(tau)} rows)")
     n = t.shape[1]
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
     x = np.arange(start, start + len(t))
