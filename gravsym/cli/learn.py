@@ -119,11 +119,10 @@ def _learned(args):
 def cmd_predict(args) -> int:
     from ..io.files import write_file
 
-    from ..learn.data import check_finite
+    from ..learn.data import predict_finite
 
     lm, meas = _learned(args)
-    tau = lm.predict(meas.Q, meas.points)
-    check_finite(args.data, "the predicted torque", tau, names=[f"tau{i + 1}" for i in range(tau.shape[1])])
+    tau = predict_finite(lm, meas)
     text = ",".join(f"tau{i + 1}" for i in range(tau.shape[1])) + "\n" + "".join(",".join(f"{v:.10g}" for v in row) + "\n" for row in tau)
     if args.output:
         print(f"wrote {write_file(args.output, text)}: {len(tau)} rows")
@@ -151,11 +150,10 @@ def cmd_evaluate(args) -> int:
 def _metrics(where, meas, lm, what):
     """:func:`gravsym.learn.persist.metrics` of ``lm`` on ``meas``; a prediction or an RMSE that
     is not finite is refused (one line naming it), never printed or written."""
-    from ..learn.data import check_finite
+    from ..learn.data import check_finite, predict_finite
     from ..learn.persist import metrics
 
-    p = lm.predict(meas.Q, meas.points)
-    check_finite(where, what, p, names=[f"tau{i + 1}" for i in range(p.shape[1])])
+    p = predict_finite(lm, meas, what=what)
     rmse, r2, all_rmse, all_r2 = metrics(meas.tau, p)
     check_finite(where, "the RMSE", rmse, names=[f"tau{i + 1}" for i in range(len(rmse))])
     return rmse, r2, all_rmse, all_r2

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..measure.identify import DataError, Measurements, _measurement_columns, iter_columns
 
-__all__ = ["read_data", "read_configurations", "check_rows", "check_learnable", "check_finite", "energy_terms",
+__all__ = ["read_data", "read_configurations", "check_rows", "check_learnable", "check_finite", "predict_finite", "energy_terms",
            "MIN_ROWS", "MAX_DATA_BYTES", "MAX_DATA_ROWS", "MAX_JOINTS", "fit_learner"]
 
 MIN_ROWS = 10
@@ -39,9 +39,12 @@ MAX_JOINTS = 64
 every leaf: memory grows with rows x joints)."""
 
 
-def _read(path, choose, *, max_bytes: int, max_rows: int):
-    """``(key, A)``: the columns ``choose`` picks, every row, read in one bounded pass."""
+def _read(path, choose, *, max_bytes: int | None, max_rows: int | None):
+    """``(key, A)``: the columns ``choose`` picks, every row, read in one bounded pass (``None``:
+    :data:`MAX_DATA_BYTES`, :data:`MAX_DATA_ROWS`)."""
     where = str(path)
+    max_bytes = MAX_DATA_BYTES if max_bytes is None else max_bytes
+    max_rows = MAX_DATA_ROWS if max_rows is None else max_rows
     parts, rows, key = [], 0, None
     for key, A in iter_columns(path, choose, max_bytes=max_bytes):
         rows += len(A)
@@ -86,8 +89,8 @@ def _measurements(where: str, A: np.ndarray, cart: bool, N: int, model) -> Measu
     return Measurements(Q=A[:, :N], tau=A[:, N:], points=None, source=where)
 
 
-def read_data(path, *, model=None, description=None, max_bytes: int = MAX_DATA_BYTES,
-              max_rows: int = MAX_DATA_ROWS) -> Measurements:
+def read_data(path, *, model=None, description=None, max_bytes: int | None = None,
+              max_rows: int | None = None) -> Measurements:
     """Read a measurement file (CSV, or Parquet: ``.parquet``, ``.pq``) in one bounded pass:
     for ``model`` (a GravityModel: joint names, ``x, y, z`` through its inverse kinematics), for
     a ``description`` that could not be derived (joint columns only), or, with neither,
@@ -97,8 +100,9 @@ def read_data(path, *, model=None, description=None, max_bytes: int = MAX_DATA_B
     ------
     DataError
         A header that does not fit, a value that is not an ASCII decimal number in the double
-        range (naming the line and column), more than ``max_bytes`` bytes or ``max_rows`` rows,
-        more than :data:`MAX_JOINTS` joints, no data rows.
+        range (naming the line and column), more than ``max_bytes`` bytes or ``max_rows`` rows
+        (default :data:`MAX_DATA_BYTES`, :data:`MAX_DATA_ROWS`), more than :data:`MAX_JOINTS`
+        joints, no data rows.
     """
     where = str(path)
     if model is not None:
@@ -121,8 +125,8 @@ def read_data(path, *, model=None, description=None, max_bytes: int = MAX_DATA_B
     return _measurements(where, A, False, A.shape[1] // 2, None)
 
 
-def read_configurations(path, *, joint_names, model=None, max_bytes: int = MAX_DATA_BYTES,
-                        max_rows: int = MAX_DATA_ROWS) -> Measurements:
+def read_configurations(path, *, joint_names, model=None, max_bytes: int | None = None,
+                        max_rows: int | None = None) -> Measurements:
     """The configurations of a file that may have no torque columns (``gravsym predict``):
     ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``. With
     torque columns this is :func:`read_data` (``model``'s columns, or ``q1..qN, tau1..tauN``);
@@ -236,4 +240,21 @@ def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds
     X = meas.points if inputs == "xyz" else meas.Q
     if X is None:
         raise DataError(meas.source, "--inputs xyz needs x, y, z columns; the data has joint columns")
-    return table3_estimator(name, n_estimators=n_estimators).fit(X, meas.tau)
+    try:
+        with np.errstate(all="ignore"):
+            return table3_estimator(name, n_estimators=n_estimators).fit(X, meas.tau)
+    except ValueError as exc:  # scikit-learn's input checks: sums that overflow, values beyond float32 for trees
+        raise DataError(meas.source, f"model '{name}' cannot be fitted to these data: {' '.join(str(exc).split())[:200]}") from None
+
+
+def predict_finite(lm, meas, *, what: str = "the predicted torque"):
+    """``lm.predict`` on ``meas`` (a :class:`~gravsym.learn.persist.LearnedModel`), refusing
+    (:class:`DataError`, one line) a prediction that is not finite or that the estimator cannot
+    make (scikit-learn's input checks, e.g. values beyond float32 for trees)."""
+    try:
+        with np.errstate(all="ignore"):
+            p = lm.predict(meas.Q, meas.points)
+    except ValueError as exc:
+        raise DataError(meas.source, f"model '{lm.name}' cannot predict these data: {' '.join(str(exc).split())[:200]}") from None
+    check_finite(meas.source, what, p, names=[f"tau{i + 1}" for i in range(p.shape[1])])
+    return p

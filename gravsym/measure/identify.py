@@ -781,7 +781,11 @@ def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str =
             yield Q[a:a + CHUNK_ROWS], tau[a:a + CHUNK_ROWS]
 
     res = identify_chunks(model, chunks, loss=loss, f_scale=f_scale, where=where)
-    return replace(res, predicted=regressor_stack(model, Q) @ res.beta)
+    top = float(np.abs(res.beta).max(initial=0.0))
+    e = math.frexp(top)[1] if top > 0 else 0  # Y_b (beta / 2^e), then 2^e: no partial sum overflows
+    with np.errstate(over="ignore"):  # a torque beyond the double range is inf, for the caller to refuse
+        predicted = np.ldexp(regressor_stack(model, Q) @ np.ldexp(res.beta, -e), e)
+    return replace(res, predicted=predicted)
 
 
 def identify_file(model: GravityModel, path, *, loss: str = "linear", f_scale: float | None = None,

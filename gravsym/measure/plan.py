@@ -235,7 +235,7 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
     """A plan or measurement CSV: columns ``q1..qN`` (rad, or expressions like ``-pi/2``),
     ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
     and the torques (or ``None``)."""
-    from .identify import DataError, read_csv
+    from .identify import DataError, cell_value, read_csv
     from ..io.exact import parse_expression
 
     where = str(path)
@@ -270,14 +270,8 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
         else:
             raise DataError(where, f"line {ln}: column 'joint': {jcell!r} is not a joint name or an index 1..{N}")
         plan.append(Measurement(tuple(post), j))
-        if has_tau:
-            try:
-                t = float(r[col["tau"]])
-            except (ValueError, IndexError):
-                raise DataError(where, f"line {ln}: column 'tau': not a number") from None
-            if not np.isfinite(t):
-                raise DataError(where, f"line {ln}: column 'tau': non-finite value")
-            taus.append(t)
+        if has_tau:  # the one cell grammar of every CSV reader (ASCII decimal, finite)
+            taus.append(cell_value(where, ln, header, r, col["tau"]))
     if not plan:
         raise DataError(where, "no rows after the header")
     return tuple(plan), (np.array(taus) if has_tau else None)
