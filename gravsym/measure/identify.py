@@ -27,13 +27,15 @@ is solved by iteratively reweighted least squares in correction form, one pass o
 per iteration (weights :math:`\rho'(r^2 / C^2)`: the stationarity condition of
 ``least_squares``' cost, with the residual computed directly at every pass), and the medians of
 the MAD scales are exact order statistics found in a few histogram passes. Torques are scaled
-internally by a power of two, so that values up to the largest double (1e200 N m) neither
-overflow nor lose the fit.
+internally by a power of two ``2^e``, kept as its exponent ``e`` (``2^1024`` is no double), so
+that values up to the largest double (past ``2^1023`` N m) neither overflow nor lose the fit;
+estimates that themselves exceed the double range are refused (:class:`DataError`).
 
 Measurement files are CSV with a header (or Parquet, same columns): the configuration as joint
 columns (``q1 .. qN`` or the joint names) or, for a robot with a ``tool`` frame, Cartesian
 columns ``x, y, z`` (m, solved by :func:`gravsym.measure.ik.inverse`), and the torques as
-``tau1 .. tauN`` or ``tau_<joint>``.
+``tau1 .. tauN`` or ``tau_<joint>``. A UTF-8 byte-order mark before the header is dropped; every
+number is read by :func:`cell_value` (ASCII decimal numbers only).
 """
 
 from __future__ import annotations
