@@ -228,7 +228,7 @@ def cell_value(where: str, line: int, header, row, c: int) -> float:
     return v
 
 
-_FAST = re.compile(r"[0-9eE+\-., \t\r\"]*")
+_FAST = re.compile(r"[0-9eE+\-., \t\r\n\"]*")
 """Text the fast path may parse: NumPy's ``loadtxt`` accepts on it exactly what :func:`cell_value`
 accepts (it would also take ``inf``, ``nan``, a mid-line ``#`` comment or non-ASCII spaces, which
 the slow path then refuses or names)."""
@@ -240,7 +240,7 @@ def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str],
     the exact Python one (:func:`cell_value`), which names the line and the column."""
     if not lines:
         return np.zeros((0, len(idx)))
-    if all(_FAST.fullmatch(ln) for ln in lines):
+    if _FAST.fullmatch("\n".join(lines)):  # one scan of the block (about a tenth of loadtxt's time)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # "input contained no data" for a block of blank lines
