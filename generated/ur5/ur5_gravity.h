@@ -42,13 +42,30 @@ typedef double ur5_real;
 /* Double: range reduction to [-pi/4, pi/4] by n*pi/2 (two-part pi/2) and fdlibm's
    minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm
    outside |x| < 1e5 and for NaN. Define UR5_LIBM_SINCOS to use libm's sin and cos always. */
+/* UR5_BARRIER_(v): the compiler must take v as unknown here. It keeps the range reduction
+   exact under every optimisation flag: without it, reassociation (-ffast-math, -Ofast,
+   -fassociative-math, -funsafe-math-optimizations) folds (x*2/pi + 1.5*2^52) - 1.5*2^52 into
+   x*2/pi and the rounding to an integer is lost, or merges the two steps by the two-part
+   pi/2. No instruction on x86 SSE2, AArch64 and ARM VFP (an empty asm on the register);
+   elsewhere a volatile store and load. */
+#if defined(__GNUC__) && defined(__SSE2__)
+#define UR5_BARRIER_(v) __asm__("" : "+x"(v))
+#elif defined(__GNUC__) && (defined(__aarch64__) || (defined(__ARM_FP) && (__ARM_FP & 8)))
+#define UR5_BARRIER_(v) __asm__("" : "+w"(v))
+#else
+#define UR5_BARRIER_(v) do { volatile double ur5_barrier_ = (v); (v) = ur5_barrier_; } while (0)
+#endif
 static inline void ur5_sincos_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
-        const double fn = (x * 0.63661977236758134308 + 6755399441055744.0) - 6755399441055744.0;
+        double y = x * 0.63661977236758134308 + 6755399441055744.0, r;
+        UR5_BARRIER_(y);
+        const double fn = y - 6755399441055744.0;
         const int n = (int)fn;  /* |fn| < 63662 */
-        const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        r = x - fn * 1.57079632673412561417;
+        UR5_BARRIER_(r);
+        r = r - fn * 6.07710050650619224932e-11;
         const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;
         const double sr = r + (z * r) * ((-1.66666666666666324348e-01 + z * 8.33333333332248946124e-03) + w * ((-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) + w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
         const double cr = v + (((1.0 - v) - hz) + w * ((4.16666666666666019037e-02 + z * -1.38888888888741095749e-03) + w * ((2.48015872894767294178e-05 + z * -2.75573143513906633035e-07) + w * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))));
@@ -78,8 +95,12 @@ static inline void ur5_sincos1_(double x, double *s, double *c)
     {
         const ur5_v2d_ *k = ur5_sincos1_k_;
         __asm__("" : "+r"(k));  /* opaque: the constants stay memory operands */
-        const double y = x * 0.63661977236758134308 + 6755399441055744.0, fn = y - 6755399441055744.0;
-        const double r = (x - fn * 1.57079632673412561417) - fn * 6.07710050650619224932e-11;
+        double y = x * 0.63661977236758134308 + 6755399441055744.0, r;
+        UR5_BARRIER_(y);
+        const double fn = y - 6755399441055744.0;
+        r = x - fn * 1.57079632673412561417;
+        UR5_BARRIER_(r);
+        r = r - fn * 6.07710050650619224932e-11;
         const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;
         const ur5_v2d_ Z = {z, z}, W = {w, w}, U = {z * r, w}, A = {r, (1.0 - v) - hz}, B = {-0.0, v}, Y = {y, y};
         const ur5_v2d_ p = (k[0] + Z * k[1]) + W * ((k[2] + Z * k[3]) + W * (k[4] + Z * k[5]));
@@ -98,8 +119,12 @@ static inline void ur5_sincos2_(double x0, double x1, double *s0, double *c0, do
         const ur5_v2d_ *k = ur5_sincos2_k_;
         __asm__("" : "+r"(k));
         const ur5_v2d_ x = {x0, x1};
-        const ur5_v2d_ y = x * k[1] + k[0], fn = y - k[0];
-        const ur5_v2d_ r = (x - fn * k[2]) - fn * k[3];
+        ur5_v2d_ y = x * k[1] + k[0], r;
+        UR5_BARRIER_(y);
+        const ur5_v2d_ fn = y - k[0];
+        r = x - fn * k[2];
+        UR5_BARRIER_(r);
+        r = r - fn * k[3];
         const ur5_v2d_ z = r * r, w = z * z, hz = k[16] * z, v = k[17] - hz;
         const ur5_v2l_ n = (ur5_v2l_)y;
         const ur5_v2l_ bs = (ur5_v2l_)(r + (z * r) * ((k[4] + z * k[5]) + w * ((k[6] + z * k[7]) + w * (k[8] + z * k[9]))));

@@ -165,6 +165,34 @@ def _estrin(k, z: str, w: str) -> str:
     return f"({k[0]} + {z} * {k[1]}) + {w} * (({k[2]} + {z} * {k[3]}) + {w} * ({k[4]} + {z} * {k[5]}))"
 
 
+def _barrier(prefix: str, P: str) -> list[str]:
+    """``<P>_BARRIER_(v)``: the compiler must take the value of the variable ``v`` as unknown
+    where it stands. Without it, reassociation (``-ffast-math``, ``-Ofast``,
+    ``-fassociative-math``, ``-funsafe-math-optimizations``, GCC and Clang alike) folds
+    ``(x 2/pi + 1.5 2^52) - 1.5 2^52`` back into ``x 2/pi``, so the rounding to an integer is
+    lost and the torques are tens of N m off; and it may merge the two steps of the two-part
+    reduction into one product by pi/2. An empty ``__asm__`` with the variable in a floating-point
+    register (``x`` on x86 SSE2, ``w`` on AArch64 and ARM VFP with double registers) costs no
+    instruction and forces a double in a double register (no x87 excess precision); any other
+    compiler or target gets a volatile store and load, which standard C does not let it fold.
+    ``__FAST_MATH__`` cannot be tested instead: ``-fassociative-math`` alone does not define it."""
+    return [
+        f"/* {P}_BARRIER_(v): the compiler must take v as unknown here. It keeps the range reduction",
+        "   exact under every optimisation flag: without it, reassociation (-ffast-math, -Ofast,",
+        "   -fassociative-math, -funsafe-math-optimizations) folds (x*2/pi + 1.5*2^52) - 1.5*2^52 into",
+        "   x*2/pi and the rounding to an integer is lost, or merges the two steps by the two-part",
+        "   pi/2. No instruction on x86 SSE2, AArch64 and ARM VFP (an empty asm on the register);",
+        "   elsewhere a volatile store and load. */",
+        "#if defined(__GNUC__) && defined(__SSE2__)",
+        f"#define {P}_BARRIER_(v) __asm__(\"\" : \"+x\"(v))",
+        "#elif defined(__GNUC__) && (defined(__aarch64__) || (defined(__ARM_FP) && (__ARM_FP & 8)))",
+        f"#define {P}_BARRIER_(v) __asm__(\"\" : \"+w\"(v))",
+        "#else",
+        f"#define {P}_BARRIER_(v) do {{ volatile double {prefix}_barrier_ = (v); (v) = {prefix}_barrier_; }} while (0)",
+        "#endif",
+    ]
+
+
 def _double_sincos(prefix: str, P: str) -> list[str]:
     """The double header's sincos: a portable scalar kernel and, for GCC/Clang, one angle with
     its sine and cosine in the two lanes of a vector and two angles in the lanes of vectors.
@@ -178,13 +206,18 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "/* Double: range reduction to [-pi/4, pi/4] by n*pi/2 (two-part pi/2) and fdlibm's",
         "   minimax kernels (k_sin.c, k_cos.c; error below 1 ulp), about 40 flops for both; libm",
         f"   outside |x| < 1e5 and for NaN. Define {P}_LIBM_SINCOS to use libm's sin and cos always. */",
+        *_barrier(prefix, P),
         f"static inline void {prefix}_sincos_(double x, double *s, double *c)",
         "{",
         "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
         "    {",
-        f"        const double fn = (x * {INV} + {M}) - {M};",
+        f"        double y = x * {INV} + {M}, r;",
+        f"        {P}_BARRIER_(y);",
+        f"        const double fn = y - {M};",
         "        const int n = (int)fn;  /* |fn| < 63662 */",
-        f"        const double r = (x - fn * {P1}) - fn * {P2};",
+        f"        r = x - fn * {P1};",
+        f"        {P}_BARRIER_(r);",
+        f"        r = r - fn * {P2};",
         "        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;",
         f"        const double sr = r + (z * r) * ({_estrin(_SIN, 'z', 'w')});",
         f"        const double cr = v + (((1.0 - v) - hz) + w * ({_estrin(_COS, 'z', 'w')}));",
@@ -215,8 +248,12 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "    {",
         f"        const {v} *k = {prefix}_sincos1_k_;",
         "        __asm__(\"\" : \"+r\"(k));  /* opaque: the constants stay memory operands */",
-        f"        const double y = x * {INV} + {M}, fn = y - {M};",
-        f"        const double r = (x - fn * {P1}) - fn * {P2};",
+        f"        double y = x * {INV} + {M}, r;",
+        f"        {P}_BARRIER_(y);",
+        f"        const double fn = y - {M};",
+        f"        r = x - fn * {P1};",
+        f"        {P}_BARRIER_(r);",
+        f"        r = r - fn * {P2};",
         "        const double z = r * r, w = z * z, hz = 0.5 * z, v = 1.0 - hz;",
         f"        const {v} Z = {{z, z}}, W = {{w, w}}, U = {{z * r, w}}, A = {{r, (1.0 - v) - hz}}, B = {{-0.0, v}}, Y = {{y, y}};",
         f"        const {v} p = {_estrin(k1, 'Z', 'W')};",
@@ -235,8 +272,12 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"        const {v} *k = {prefix}_sincos2_k_;",
         "        __asm__(\"\" : \"+r\"(k));",
         f"        const {v} x = {{x0, x1}};",
-        f"        const {v} y = x * {k2[INV]} + {k2[M]}, fn = y - {k2[M]};",
-        f"        const {v} r = (x - fn * {k2[P1]}) - fn * {k2[P2]};",
+        f"        {v} y = x * {k2[INV]} + {k2[M]}, r;",
+        f"        {P}_BARRIER_(y);",
+        f"        const {v} fn = y - {k2[M]};",
+        f"        r = x - fn * {k2[P1]};",
+        f"        {P}_BARRIER_(r);",
+        f"        r = r - fn * {k2[P2]};",
         f"        const {v} z = r * r, w = z * z, hz = {k2['0.5']} * z, v = {k2['1.0']} - hz;",
         f"        const {l} n = ({l})y;",
         f"        const {l} bs = ({l})(r + (z * r) * ({_estrin([k2[c] for c in _SIN], 'z', 'w')}));",
@@ -353,8 +394,9 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         out += _double_sincos(prefix, P)
     else:
         out += [
-            f"/* Float: GCC/Clang's sincos builtin, else sinf and cosf. Define {P}_NO_SINCOS for the latter. */",
-            f"#if defined(__GNUC__) && !defined({P}_NO_SINCOS)",
+            f"/* Float: GCC's sincos builtin (libm's sincosf), else sinf and cosf (Clang, which has no",
+            f"   __builtin_sincosf, and other compilers). Define {P}_NO_SINCOS for the latter. */",
+            f"#if defined(__GNUC__) && !defined(__clang__) && !defined({P}_NO_SINCOS)",
             f"#define {P}_SINCOS(x, s, c) __builtin_sincosf((x), (s), (c))",
             "#else",
             f"#define {P}_SINCOS(x, s, c) (*(s) = sinf(x), *(c) = cosf(x))",
