@@ -12,7 +12,16 @@ For each robot and each real type (float, double):
    largest |tau| (double within 1e-12, float within 1e-4);
 3. the same on AArch64 under ``qemu-aarch64``, where the double header takes its vector sincos
    (two double lanes in NEON; ARMv7 and the M4F take the scalar kernel). Optional: the column
-   says ``-`` when ``aarch64-linux-gnu-gcc`` or ``qemu-aarch64`` is missing.
+   says ``-`` when ``aarch64-linux-gnu-gcc`` or ``qemu-aarch64`` is missing;
+4. the fast-math builds (``FAST``: ``-Ofast``, ``-O2 -ffast-math``, ``-O2
+   -funsafe-math-optimizations``, ``-O2 -fassociative-math -fno-signed-zeros
+   -fno-trapping-math``, and ``-Ofast -U__ARM_FP``, which on ARMv7 takes the barrier the M4F
+   takes, a double in core registers; each with the other strict flags): compiled for the M4F
+   (it must build; its ``.text`` of ``<prefix>_gravity`` under ``-Ofast`` is printed) and run
+   under both QEMUs on the same configurations plus as many with every angle uniform in
+   [-1e3, 1e3] rad, against NumPy (float: at the configurations rounded to float) at the same
+   tolerances. Reassociation folded the double sincos's rounding to an integer before the
+   header's barrier (ur5 was tens of N m off).
 
     make embedded                           # installs the toolchain (Debian packages), then this
     .venv/bin/python bench/embedded.py      # ur5, panda, homerehab_numeric, moubarak_exo_numeric
@@ -47,6 +56,10 @@ LINUX = ["arm-linux-gnueabihf-gcc", "-march=armv7-a", "-mfpu=neon", "-mfloat-abi
 AARCH64 = ["aarch64-linux-gnu-gcc"]
 TARGETS = {"armv7": (LINUX, "qemu-arm"), "aarch64": (AARCH64, "qemu-aarch64")}
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+FAST = {"Ofast": ["-Ofast"], "fast-math": ["-O2", "-ffast-math"], "unsafe-math": ["-O2", "-funsafe-math-optimizations"],
+        "assoc-math": ["-O2", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"],
+        # without __ARM_FP the header takes the M4F's barrier (a double in core registers), run here on ARMv7
+        "Ofast -U__ARM_FP": ["-Ofast", "-U__ARM_FP"]}
 TOLS = {"double": 1e-12, "float": 1e-4}
 FUNCS = ["gravity", "gravity_beta", "base_regressor"]
 
@@ -88,8 +101,14 @@ def _run(cmd, **kw):
     return res.stdout
 
 
-def m4_size_and_stack(d: Path, prefix: str, real: str) -> dict[str, tuple[int, int]]:
-    """``{function: (.text bytes, stack bytes)}`` of the Cortex-M4F build."""
+def _flags(opt: list[str] | None) -> list[str]:
+    """The strict flags with ``opt`` (a ``FAST`` entry) in place of ``-O2``."""
+    return STRICT if opt is None else [f for f in STRICT if f != "-O2"] + opt
+
+
+def m4_size_and_stack(d: Path, prefix: str, real: str, opt: list[str] | None = None) -> dict[str, tuple[int, int]]:
+    """``{function: (.text bytes, stack bytes)}`` of the Cortex-M4F build (``opt``: optimisation
+    flags instead of ``-O2``)."""
     shim = d / f"m4_{real}.c"
     P = prefix
     shim.write_text(f'#include "{P}_gravity.h"\n'
@@ -99,7 +118,7 @@ def m4_size_and_stack(d: Path, prefix: str, real: str) -> dict[str, tuple[int, i
                     f"void w_gravity_beta({P}_real *q, {P}_real *b, {P}_real *t) {{ {P}_gravity_beta(q, b, t); }}\n"
                     f"void w_base_regressor({P}_real *q, {P}_real *y) {{ {P}_base_regressor(q, y); }}\n")
     obj = d / f"m4_{real}.o"
-    _run([*M4, *STRICT, "-fstack-usage", "-ffunction-sections", "-c", str(shim), "-o", str(obj)], cwd=d)
+    _run([*M4, *_flags(opt), "-fstack-usage", "-ffunction-sections", "-c", str(shim), "-o", str(obj)], cwd=d)
     sizes = {}
     for line in _run(["arm-none-eabi-nm", "-S", "--size-sort", str(obj)]).splitlines():
         parts = line.split()
@@ -123,14 +142,15 @@ def aarch64_available() -> bool:
     return all(shutil.which(t) for t in (AARCH64[0], TARGETS["aarch64"][1]))
 
 
-def qemu_error(d: Path, prefix: str, real: str, Q: np.ndarray, ref: np.ndarray, target: str = "armv7") -> float:
+def qemu_error(d: Path, prefix: str, real: str, Q: np.ndarray, ref: np.ndarray, target: str = "armv7",
+               opt: list[str] | None = None) -> float:
     """Max |tau_arm - tau_numpy| / max |tau_numpy| of ``<prefix>_gravity`` under QEMU (``target``:
-    armv7 or aarch64)."""
+    armv7 or aarch64; ``opt``: optimisation flags instead of ``-O2``)."""
     cc, qemu = TARGETS[target]
     src = d / f"main_{real}.c"
     src.write_text(MAIN.replace("HEADER", f"{prefix}_gravity.h"))
     exe = d / f"main_{target}_{real}"
-    _run([*cc, *STRICT, "-static", f"-DP_N={prefix.upper()}_N", f"-DP_real={prefix}_real", f"-DFN={prefix}_gravity",
+    _run([*cc, *_flags(opt), "-static", f"-DP_N={prefix.upper()}_N", f"-DP_real={prefix}_real", f"-DFN={prefix}_gravity",
           str(src), "-o", str(exe), "-lm"], cwd=d)
     text = f"{len(Q)} {Q.shape[1]}\n" + "\n".join(" ".join(repr(float(v)) for v in row) for row in Q) + "\n"
     out = _run([qemu, str(exe)], input=text)
@@ -163,6 +183,39 @@ def robot_rows(name: str, configs: int, seed: int, aarch64: bool | None = None):
     return rows
 
 
+def fast_rows(name: str, configs: int, seed: int, aarch64: bool | None = None):
+    """``[(robot, real, M4F -Ofast gravity .text bytes, {flag set: (armv7 error, aarch64 error or
+    None)})]`` for float and double: the fast-math builds (``FAST``) on ``configs`` configurations
+    inside the limits and ``configs`` with every revolute angle uniform in [-1e3, 1e3] rad."""
+    aarch64 = aarch64_available() if aarch64 is None else aarch64
+    model = gravsym.derive(gravsym.load(name))
+    prefix = name
+    rng = np.random.default_rng(seed)
+    Q = random_configurations(model, 2 * configs, rng, within_limits=True)
+    rev = np.array([j.kind.is_revolute for j in model.description.independent_joints])
+    Q[configs:, rev] = rng.uniform(-1e3, 1e3, (configs, int(rev.sum())))
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gravsym-embedded-fast-") as tmp:
+        d = Path(tmp)
+        (fname, text), = numpy_module(model, prefix=prefix).items()
+        (d / fname).write_text(text)
+        spec = importlib.util.spec_from_file_location(f"_embf_{prefix}", d / fname)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        for real in ("float", "double"):
+            Qr = Q.astype(np.float32).astype(float) if real == "float" else Q  # what the float build reads
+            ref = mod.gravity(Qr)
+            (hname, htext), = c_header(model, real=real, prefix=prefix).items()
+            (d / hname).write_text(htext)
+            errs = {}
+            for key, opt in FAST.items():
+                text_bytes = m4_size_and_stack(d, prefix, real, opt)["gravity"][0] if key == "Ofast" else text_bytes
+                errs[key] = (qemu_error(d, prefix, real, Qr, ref, "armv7", opt),
+                             qemu_error(d, prefix, real, Qr, ref, "aarch64", opt) if aarch64 else None)
+            rows.append((name, real, text_bytes, errs))
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=ROBOTS)
@@ -192,6 +245,19 @@ def main(argv=None) -> int:
             cells = " | ".join(f"{sizes[f][0]:>19d} / {sizes[f][1]:>4d}" for f in cols)
             e64 = f"{err64:11.2e}" if err64 is not None else f"{'-':>11}"
             print(f"{robot:22} {real:6} | {cells} | {err:10.2e} {e64}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})",
+                  flush=True)
+    print(f"\nfast-math builds: M4F .text of <prefix>_gravity under -Ofast; armv7 / aarch64 max relative difference "
+          f"to NumPy on {args.configs} configurations inside the limits and {args.configs} with angles in [-1e3, 1e3] rad "
+          f"(strict flags with the optimisation flags replaced)")
+    head = f"{'robot':22} {'real':6} | {'M4F -Ofast':>10} | " + " | ".join(f"{k:>23}" for k in FAST) + "  verdict"
+    print(head)
+    print("-" * len(head))
+    for name in args.robots:
+        for robot, real, text_bytes, errs in fast_rows(name, args.configs, args.seed, aarch64):
+            good = all(a <= TOLS[real] and (b is None or b <= TOLS[real]) for a, b in errs.values())
+            ok &= good
+            cells = " | ".join(f"{a:10.2e} / " + (f"{b:10.2e}" if b is not None else f"{'-':>10}") for a, b in errs.values())
+            print(f"{robot:22} {real:6} | {text_bytes:>10d} | {cells}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})",
                   flush=True)
     if not aarch64:
         print("aarch64: skipped (aarch64-linux-gnu-gcc or qemu-aarch64 missing; Debian: gcc-aarch64-linux-gnu, "

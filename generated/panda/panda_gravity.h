@@ -51,12 +51,15 @@ typedef double panda_real;
    exact under every optimisation flag: without it, reassociation (-ffast-math, -Ofast,
    -fassociative-math, -funsafe-math-optimizations) folds (x*2/pi + 1.5*2^52) - 1.5*2^52 into
    x*2/pi and the rounding to an integer is lost, or merges the two steps by the two-part
-   pi/2. No instruction on x86 SSE2, AArch64 and ARM VFP (an empty asm on the register);
-   elsewhere a volatile store and load. */
+   pi/2. No instruction on x86 SSE2, AArch64 and ARM (an empty asm on the register: a VFP
+   register, or the core registers that hold a double without a double FPU, as on the
+   Cortex-M4F); elsewhere a volatile store and load. */
 #if defined(__GNUC__) && defined(__SSE2__)
 #define PANDA_BARRIER_(v) __asm__("" : "+x"(v))
 #elif defined(__GNUC__) && (defined(__aarch64__) || (defined(__ARM_FP) && (__ARM_FP & 8)))
 #define PANDA_BARRIER_(v) __asm__("" : "+w"(v))
+#elif defined(__GNUC__) && defined(__arm__)
+#define PANDA_BARRIER_(v) __asm__("" : "+r"(v))
 #else
 #define PANDA_BARRIER_(v) do { volatile double panda_barrier_ = (v); (v) = panda_barrier_; } while (0)
 #endif

@@ -172,8 +172,8 @@ def _barrier(prefix: str, P: str) -> list[str]:
     ``(x 2/pi + 1.5 2^52) - 1.5 2^52`` back into ``x 2/pi``, so the rounding to an integer is
     lost and the torques are tens of N m off; and it may merge the two steps of the two-part
     reduction into one product by pi/2. An empty ``__asm__`` with the variable in a floating-point
-    register (``x`` on x86 SSE2, ``w`` on AArch64 and ARM VFP with double registers) costs no
-    instruction and forces a double in a double register (no x87 excess precision); any other
+    register (``x`` on x86 SSE2, ``w`` on AArch64 and ARM VFP with double registers, ``r`` on ARM
+    without them, where a double is a pair of core registers) costs no instruction; any other
     compiler or target gets a volatile store and load, which standard C does not let it fold.
     ``__FAST_MATH__`` cannot be tested instead: ``-fassociative-math`` alone does not define it."""
     return [
@@ -181,12 +181,15 @@ def _barrier(prefix: str, P: str) -> list[str]:
         "   exact under every optimisation flag: without it, reassociation (-ffast-math, -Ofast,",
         "   -fassociative-math, -funsafe-math-optimizations) folds (x*2/pi + 1.5*2^52) - 1.5*2^52 into",
         "   x*2/pi and the rounding to an integer is lost, or merges the two steps by the two-part",
-        "   pi/2. No instruction on x86 SSE2, AArch64 and ARM VFP (an empty asm on the register);",
-        "   elsewhere a volatile store and load. */",
+        "   pi/2. No instruction on x86 SSE2, AArch64 and ARM (an empty asm on the register: a VFP",
+        "   register, or the core registers that hold a double without a double FPU, as on the",
+        "   Cortex-M4F); elsewhere a volatile store and load. */",
         "#if defined(__GNUC__) && defined(__SSE2__)",
         f"#define {P}_BARRIER_(v) __asm__(\"\" : \"+x\"(v))",
         "#elif defined(__GNUC__) && (defined(__aarch64__) || (defined(__ARM_FP) && (__ARM_FP & 8)))",
         f"#define {P}_BARRIER_(v) __asm__(\"\" : \"+w\"(v))",
+        "#elif defined(__GNUC__) && defined(__arm__)",
+        f"#define {P}_BARRIER_(v) __asm__(\"\" : \"+r\"(v))",
         "#else",
         f"#define {P}_BARRIER_(v) do {{ volatile double {prefix}_barrier_ = (v); (v) = {prefix}_barrier_; }} while (0)",
         "#endif",

@@ -228,3 +228,26 @@ def test_double_sincos_accurate_under_fast_math(tmp_path, compiler):
             getattr(so, fn)(x.ctypes.data_as(P), s.ctypes.data_as(P), c.ctypes.data_as(P), ctypes.c_long(len(x)))
             es, ec = np.abs(s - np.sin(x)).max(), np.abs(c - np.cos(x)).max()
             assert max(es, ec) <= 1e-15, (compiler, flags, fn, es, ec)
+
+
+CROSS = ["arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-linux-gnueabihf-gcc", "qemu-arm"]
+
+
+@pytest.mark.skipif(any(shutil.which(t) is None for t in CROSS), reason="cross toolchain not installed: make embedded installs it")
+def test_fast_math_builds_on_embedded_targets():
+    """bench/embedded.py's fast-math builds (what `make embedded` prints): the M4F builds, and
+    ARMv7 (and AArch64 where installed) under QEMU match NumPy, angles up to 1e3 rad included."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_embedded", Path(__file__).resolve().parents[2] / "bench" / "embedded.py")
+    emb = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(emb)
+    rows = emb.fast_rows("ur5", 100, 2)
+    assert [r[1] for r in rows] == ["float", "double"]
+    for _, real, text_bytes, errs in rows:
+        assert text_bytes > 0
+        assert set(errs) == set(emb.FAST)
+        for key, (armv7, aarch64) in errs.items():
+            assert armv7 <= emb.TOLS[real], (real, key, armv7)
+            assert (aarch64 is None) == (not emb.aarch64_available())
+            assert aarch64 is None or aarch64 <= emb.TOLS[real], (real, key, aarch64)
