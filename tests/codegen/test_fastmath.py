@@ -3,7 +3,7 @@
 The double header's sincos rounds x 2/pi to an integer with (x 2/pi + 1.5 2^52) - 1.5 2^52;
 reassociation (``-ffast-math``, ``-Ofast``, ``-funsafe-math-optimizations``,
 ``-fassociative-math`` with the flags that let it act) folds that back into x 2/pi, and the
-torques were tens of N m off (ur5 45.7 N m, panda 75 N m). Each header of ur5, panda, elbow3
+torques were tens of N m off (-Ofast: ur5 45.7 N m, panda 43.6 N m). Each header of ur5, panda, elbow3
 and HomeRehab (double and float) is compiled with GCC and Clang (where installed) under each
 flag set below, and called at configurations inside the limits, with angles up to 1e3 rad,
 and at multiples of pi/2 and pi/4 and their neighbours (the quadrant boundaries of the range
