@@ -171,9 +171,9 @@ def _barrier(prefix: str, P: str) -> list[str]:
     ``-fassociative-math``, ``-funsafe-math-optimizations``, GCC and Clang alike) folds
     ``(x 2/pi + 1.5 2^52) - 1.5 2^52`` back into ``x 2/pi``, so the rounding to an integer is
     lost and the torques are tens of N m off; and it may merge the two steps of the two-part
-    reduction into one product by pi/2. An empty ``__asm__`` with the variable in a floating-point
-    register (``x`` on x86 SSE2, ``w`` on AArch64 and ARM VFP with double registers, ``r`` on ARM
-    without them, where a double is a pair of core registers) costs no instruction; any other
+    reduction into one product by pi/2. An empty ``__asm__`` with the variable in the register
+    that holds it (``x`` on x86 SSE2, ``w`` on AArch64 and ARM VFP with double registers, ``r`` on
+    ARM without them, where a double is a pair of core registers) costs no instruction; any other
     compiler or target gets a volatile store and load, which standard C does not let it fold.
     ``__FAST_MATH__`` cannot be tested instead: ``-fassociative-math`` alone does not define it."""
     return [
