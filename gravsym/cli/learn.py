@@ -172,6 +172,8 @@ def _r2(v: float, spec: str) -> str:
 def cmd_compare(args) -> int:
     from pathlib import Path
 
+    import numpy as np
+
     from ..io.files import write_file
     from ..learn.compare import csv_text, markdown, region_holdout, table2, table3, table3_estimator
     from ..learn.data import check_finite, check_learnable, check_rows, read_data
@@ -194,12 +196,16 @@ def cmd_compare(args) -> int:
             del makers["structured_energy"]
             print(f"structured energy model left out: {exc.what}")
         structured = (meas.Q, makers)
-    t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
-    t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
-    if model is not None and meas.points is not None:
-        regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
-            **{n: (f, True) for n, f in makers.items()},
-            "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
+    try:
+        with np.errstate(all="ignore"):  # an overflow is refused below, by name, not warned about
+            t2 = table2(X, meas.tau, n_estimators=args.n_estimators)
+            t3 = table3(X, meas.tau, n_estimators=args.n_estimators, memory=not args.no_memory, structured=structured)
+            if model is not None and meas.points is not None:
+                regions = region_holdout(meas.points, meas.Q, meas.tau, makers={
+                    **{n: (f, True) for n, f in makers.items()},
+                    "extra_trees": (lambda: table3_estimator("extra_trees", n_estimators=args.n_estimators), False)})
+    except ValueError as exc:  # scikit-learn's input checks (sums that overflow, values beyond float32 for trees)
+        raise DataError(args.data, f"cannot compare the models on these data: {' '.join(str(exc).split())[:200]}") from None
     check_finite(args.data, "the Table II R2", [r for _, r in t2], names=[f"{s * 100:.0f}% training" for s, _ in t2])
     check_finite(args.data, "the Table III MSE", [r.mse for r in t3], names=[r.name for r in t3])
     check_finite(args.data, "the Table III R2", [r.r2 for r in t3], names=[r.name for r in t3])

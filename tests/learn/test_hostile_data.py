@@ -340,3 +340,14 @@ def test_plot_start_beyond_the_data_is_refused_before_anything_is_written(files,
     assert "plot window: no row 600 (the data has 600 rows, numbered 0..599)" in err
     assert main(["identify", str(NUMERIC), str(files / "q.csv"), "--plot", str(png), "--plot-start", "599"]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_compare_on_torques_that_overflow_is_one_line(files, tmp_path, capsys):
+    lines = (files / "q.csv").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("q1"))
+    huge = tmp_path / "huge.csv"  # sums of squares of these torques overflow inside the learners
+    huge.write_text("\n".join(lines[:k + 1] + [",".join(ln.split(",")[:3] + [repr(float(v) * 4e307) for v in ln.split(",")[3:]])
+                                              for ln in lines[k + 1:]]) + "\n")
+    out = tmp_path / "cmp.csv"
+    err = _fails(capsys, "compare", huge, "--n-estimators", "2", "--no-memory", "-o", out, written=[out])
+    assert "cannot compare the models on these data" in err or "beyond the double range" in err
