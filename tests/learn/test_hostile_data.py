@@ -272,7 +272,9 @@ def test_non_finite_predictions_are_refused_not_written(tmp_path, capsys):
     far.write_text("q1,tau1\n0.5,5\n1e308,1\n")
     out = tmp_path / "p.csv"
     err = _fails(capsys, "predict", tmp_path / "lin.json", far, "-o", out, written=[out])
-    assert "the predicted torque at data row 2, tau1 is inf" in err
+    # refused where the model file is used (persist.LearnedModel.predict) or where the
+    # command checks its outputs (learn.data.predict_finite): either names the row
+    assert "row 2" in err and ("tau1 is inf" in err or "not a finite number" in err)
     assert "the predicted torque at data row 2, tau1 is inf" in _fails(capsys, "evaluate", tmp_path / "lin.json", far, "--json")
     assert main(["predict", str(tmp_path / "lin.json"), str(train)]) == 0 and "inf" not in capsys.readouterr().out
 
