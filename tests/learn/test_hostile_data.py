@@ -275,7 +275,8 @@ def test_non_finite_predictions_are_refused_not_written(tmp_path, capsys):
     # refused where the model file is used (persist.LearnedModel.predict) or where the
     # command checks its outputs (learn.data.predict_finite): either names the row
     assert "row 2" in err and ("tau1 is inf" in err or "not a finite number" in err)
-    assert "the predicted torque at data row 2, tau1 is inf" in _fails(capsys, "evaluate", tmp_path / "lin.json", far, "--json")
+    err = _fails(capsys, "evaluate", tmp_path / "lin.json", far, "--json")
+    assert "row 2" in err and ("tau1 is inf" in err or "not a finite number" in err)
     assert main(["predict", str(tmp_path / "lin.json"), str(train)]) == 0 and "inf" not in capsys.readouterr().out
 
 
