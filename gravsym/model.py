@@ -159,10 +159,17 @@ def _inertia_tuple(io: sp.Matrix):
 
 @dataclass(frozen=True)
 class Body:
-    """A rigid body. ``inertial`` is in the body frame (the frame of its parent joint)."""
+    """A rigid body. ``inertial`` is in the body frame (the frame of its parent joint).
+
+    ``extent``, when the description gives geometry (URDF collision or visual shapes), is the
+    body's axis-aligned bounding box in the body frame, ``((x_lo, y_lo, z_lo), (x_hi, y_hi,
+    z_hi))`` in m (floats): the region its centre of mass must lie in
+    (:mod:`gravsym.measure.physical`). It takes no part in the gravity model.
+    """
 
     name: str
     inertial: Inertial
+    extent: tuple | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)

@@ -157,6 +157,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     owner = {root_link: (root_link, sp.eye(4))}
     inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where, check_psd=False)}
     lumped_from_inertial = {root_link: links[root_link].inertial is not None}
+    extents = {root_link: _extent(links[root_link], where, sp.eye(4))}  # collision/visual boxes, for gravsym.measure.physical
     joints: list[Joint] = []
     for edge in order:
         j = edge.joint
@@ -169,8 +170,10 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
             owner[j.child] = (parent_owner, t)
             inertials[parent_owner] = inertials[parent_owner] + li.transformed(t)
             lumped_from_inertial[parent_owner] |= links[j.child].inertial is not None
+            extents[parent_owner] = _union_extent(extents[parent_owner], _extent(links[j.child], where, t))
             continue
         owner[j.child] = (j.child, sp.eye(4))
+        extents[j.child] = _extent(links[j.child], where, sp.eye(4))
         inertials[j.child] = li
         lumped_from_inertial[j.child] = links[j.child].inertial is not None
         joints.append(_joint(j, kinds[j.name], parent_owner, t, where))
@@ -193,7 +196,8 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     if not joints:
         raise DescriptionError(where, "no moving joints: nothing to compensate")
 
-    bodies = [Body(root_link, inertials[root_link])] + [Body(j.child, inertials[j.child]) for j in joints]
+    bodies = [Body(root_link, inertials[root_link], _final_extent(extents[root_link]))] + [
+        Body(j.child, inertials[j.child], _final_extent(extents[j.child])) for j in joints]
     g = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100)) if gravity is None else tuple(
         exact_number(v, where, "gravity") for v in gravity
     )
@@ -206,6 +210,29 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         source=where,
         source_hash=hash_source(data),
     )
+
+
+_NO_BOX = "none"  # a merged link without a box: the body's box would leave part of it out
+
+
+def _extent(link, where, t):
+    """The link's geometry box in its owner body's frame (``t`` = T_owner_link), or ``_NO_BOX``."""
+    from .geometry import link_extent, transformed
+
+    if not link.collisions and not link.visuals:
+        return None  # no geometry at all: adds nothing to the owner's box
+    e = link_extent(link, os.path.dirname(os.path.abspath(where)))
+    return _NO_BOX if e is None else transformed(e, np.array(t.evalf(), dtype=float))
+
+
+def _union_extent(a, b):
+    from .geometry import union
+
+    return _NO_BOX if _NO_BOX in (a, b) else union(a, b)
+
+
+def _final_extent(e):
+    return None if e is _NO_BOX else e
 
 
 class _Edge:
