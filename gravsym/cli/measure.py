@@ -1,4 +1,4 @@
-"""The measurement subcommands: ``plan``, ``calibrate``, ``simulate``, ``identify``."""
+"""The measurement subcommands: ``plan``, ``calibrate``, ``simulate``, ``identify``, ``check``."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ def add_parsers(add) -> None:
     s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques)")
     s.add_argument("--plan", metavar="PLAN", help="the plan the measurements must follow (postures and joints)")
     s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the base parameters (JSON) for 'gravsym export-c --beta'")
+    physical_args(s)
 
     s = add("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
     robot_args(s)
@@ -43,6 +44,41 @@ def add_parsers(add) -> None:
     s.add_argument("--plot", metavar="PNG", help="plot measured against model torques (needs matplotlib)")
     s.add_argument("--plot-start", type=nonnegative_int, default=0, help="first plotted point (default 0)")
     s.add_argument("--plot-count", type=positive_int, default=2000, help="plotted consecutive points (default 2000)")
+    physical_args(s)
+
+    s = add("check", help="whether some physical robot has given base parameters (masses >= 0, centres of mass inside their links)")
+    robot_args(s)
+    s.add_argument("estimates", help="estimates JSON (gravsym identify/calibrate -o)")
+    s.add_argument("--json", action="store_true", help="print one JSON document instead of the text")
+    bounds_args(s)
+
+
+def bounds_args(s) -> None:
+    s.add_argument("--bounds", metavar="FILE", help="per-body mass and centre-of-mass bounds (TOML or JSON; README 'Physical identification')")
+    s.add_argument("--mass-factor", type=positive_float, default=2.0, help="masses within [0, F x the description's] (default 2)")
+    s.add_argument("--margin", type=nonnegative_float, default=0.25,
+                   help="box around a body without geometry: its CoM and joints grown by this fraction of the robot's length (default 0.25)")
+
+
+def physical_args(s) -> None:
+    s.add_argument("--physical", action="store_true", help="fit over physical robots only (a convex QP: masses in bounds, centres of mass inside their links)")
+    s.add_argument("--prior", type=nonnegative_float, default=0.0, metavar="WEIGHT",
+                   help="with --physical: pull toward the description's (CAD) values, weight relative to the data (default 0)")
+    bounds_args(s)
+
+
+def _bounds(args, d):
+    from ..measure.physical import physical_bounds
+
+    return physical_bounds(d, mass_factor=args.mass_factor, margin=args.margin, bounds_file=args.bounds)
+
+
+def _physical_ident(fit, model, base):
+    """The physical fit as an :class:`Identification` for ``write_estimates`` (no standard errors)."""
+    import numpy as np
+    from dataclasses import replace
+
+    return replace(base, beta=fit.beta, se=np.full(len(fit.beta), np.nan), loss=f"physical QP (prior {fit.prior:g})")
 
 
 def cmd_plan(args) -> int:
@@ -84,16 +120,33 @@ def cmd_calibrate(args) -> int:
                 raise DataError(args.measurements, f"measurement {k} (joint {m.joint_names[a.joint]} at {[round(float(x), 6) for x in a.posture]}) "
                                                    f"is not the plan's (joint {m.joint_names[b.joint]} at {[round(float(x), 6) for x in b.posture]})")
     beta, Ap, res = calibrate(m, plan, taus)
+    fit = None
+    if args.physical:
+        from ..measure.physical import physical_from_stack
+        from ..measure.plan import numeric_stack
+
+        fit = physical_from_stack(m, numeric_stack(m, plan), taus, bounds=_bounds(args, d), prior=args.prior)
+        beta = fit.beta
     over = len(plan) > m.base.count
     rms = float(np.sqrt(np.mean(res ** 2))) if over else None
     wrote = []
     if args.output:
         ident = Identification(tuple(m.base.names), beta, np.full(len(beta), np.nan), np.zeros(m.dof), np.full(m.dof, np.nan),
                                condition(Ap), len(plan), "plan (measurement form)", np.zeros((0, m.dof)), None)  # cond(A^+) = cond(A)
+        if fit is not None:
+            ident = _physical_ident(fit, m, ident)
         wrote.append(str(write_estimates(ident, m, args.output, data=args.measurements)))
     if args.json:
-        print_json({"robot": d.name, "measurements": len(plan), "base_parameters": [{"name": n, "value": float(b)} for n, b in zip(m.base.names, beta)],
-                     "condition_number": condition(Ap), "residual_rms": rms, "wrote": wrote})
+        doc = {"robot": d.name, "measurements": len(plan), "base_parameters": [{"name": n, "value": float(b)} for n, b in zip(m.base.names, beta)],
+               "condition_number": condition(Ap), "residual_rms": rms, "wrote": wrote}
+        if fit is not None:
+            doc["physical"] = fit.document()
+        print_json(doc)
+        return 0
+    if fit is not None:
+        print(fit.table())
+        for w in wrote:
+            print(f"wrote {w}")
         return 0
     print(f"calibrated from {len(plan)} measurements; base parameters (beta = A^+ c):")
     for n, b in zip(m.base.names, beta):
@@ -144,6 +197,8 @@ def cmd_identify(args) -> int:
     d0 = load(args)
     d = numeric_variant(d0)
     m = derive(d)
+    if args.physical:
+        return _identify_physical(args, d, m)
     res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
     known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
     model_beta = m.base.beta if known else None
@@ -165,10 +220,56 @@ def cmd_identify(args) -> int:
     return 0
 
 
+def _identify_physical(args, d, m) -> int:
+    from pathlib import Path
+
+    from ..measure.identify import DataError, iter_measurements, write_estimates
+    from ..measure.physical import identify_physical_chunks
+
+    if args.loss != "linear":
+        raise DataError(args.data, "--physical fits the linear loss only (a robust loss with constraints is not implemented)")
+    if args.plot:
+        raise DataError(args.data, "--plot is not available with --physical")
+    bounds = _bounds(args, d)
+    fit = identify_physical_chunks(m, lambda: ((x.Q, x.tau) for x in iter_measurements(args.data, m)), bounds=bounds,
+                                   prior=args.prior, where=args.data, desc=Path(args.data).name)
+    wrote = []
+    if args.output:
+        wrote.append(str(write_estimates(_physical_ident(fit, m, fit.unconstrained), m, args.output, data=args.data)))
+    if args.json:
+        doc = fit.document()
+        doc.update(robot=d.name, data=Path(args.data).name, wrote=wrote)
+        print_json(doc)
+        return 0
+    print(bounds.describe())
+    print(fit.table())
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from ..derivation import derive
+    from ..measure.identify import numeric_variant, read_estimates
+    from ..measure.physical import check_estimate
+
+    d = numeric_variant(load(args))
+    m = derive(d)
+    beta = read_estimates(args.estimates, m)
+    f = check_estimate(m, beta, bounds=_bounds(args, d))
+    if args.json:
+        doc = f.document()
+        doc["robot"] = d.name
+        print_json(doc)
+    else:
+        print(f.table())
+    return 0 if f.feasible else 1
+
+
 def sp_is_number(v) -> bool:
     import sympy as sp
 
     return sp.sympify(v).is_number
 
 
-COMMANDS = {"plan": cmd_plan, "calibrate": cmd_calibrate, "simulate": cmd_simulate, "identify": cmd_identify}
+COMMANDS = {"plan": cmd_plan, "calibrate": cmd_calibrate, "simulate": cmd_simulate, "identify": cmd_identify, "check": cmd_check}

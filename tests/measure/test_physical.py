@@ -204,3 +204,65 @@ def test_scale_invariance(exo):
     f2 = ph.identify_physical(m, Q, tau * 1000, bounds=b2)
     np.testing.assert_allclose(f2.beta, f1.beta * 1000, rtol=1e-5, atol=1e-6 * np.abs(f2.beta).max())
     assert f1.active == tuple(a.replace(f"{b2.mass[0, 1]:.4g}", f"{b.mass[0, 1]:.4g}") for a in f2.active) or len(f1.active) == len(f2.active)
+
+
+# -- the command line --------------------------------------------------------------------------------
+
+def _run(argv, capsys):
+    from gravsym.cli import main
+
+    rc = main(argv)
+    return rc, capsys.readouterr()
+
+
+def test_cli_identify_physical_then_check(tmp_path, capsys, shapes):
+    from gravsym.measure.identify import read_estimates
+
+    urdf = shapes.source
+    m = gravsym.derive(shapes)
+    rng = np.random.default_rng(0)
+    Q = random_configurations(m, 5, rng)
+    tau = regressor_stack(m, Q) @ _truth(m) + rng.normal(0, 0.05, (5, m.dof))
+    csv = tmp_path / "d.csv"
+    csv.write_text("q1,q2,q3,tau1,tau2,tau3\n" + "\n".join(",".join(f"{v:.17g}" for v in row) for row in np.hstack([Q, tau])) + "\n")
+    rc, out = _run(["identify", urdf, str(csv), "--physical", "--prior", "0.1", "-o", str(tmp_path / "e.json"), "--json"], capsys)
+    assert rc == 0
+    doc = json.loads(out.out)
+    assert doc["residual_rms"] >= doc["residual_rms_unconstrained"] - 1e-12
+    beta = read_estimates(tmp_path / "e.json", m)
+    np.testing.assert_allclose(beta, [e["value"] for e in doc["base_parameters"]])
+    rc, out = _run(["check", urdf, str(tmp_path / "e.json")], capsys)
+    assert rc == 0 and out.out.startswith("feasible")
+    # the same file with a negative total mass: infeasible, the mass constraint named
+    e = json.loads((tmp_path / "e.json").read_text())
+    k = [i for i, p in enumerate(e["base_parameters"]) if p["name"].startswith("m_")][0]
+    e["base_parameters"][k]["value"] = -1.0
+    (tmp_path / "bad.json").write_text(json.dumps(e))
+    rc, out = _run(["check", urdf, str(tmp_path / "bad.json"), "--json"], capsys)
+    assert rc == 1
+    doc = json.loads(out.out)
+    assert not doc["feasible"] and any(v["constraint"].startswith("m_") and v["unit"] == "kg" for v in doc["violations"])
+
+
+def test_cli_calibrate_physical_and_bad_bounds(tmp_path, capsys, exo):
+    from gravsym.measure.plan import numeric_stack, read_plan
+
+    plan_csv = gravsym.__path__[0] + "/../robots/moubarak_exo_plan.csv"
+    plan, _ = read_plan(plan_csv, exo)
+    A = numeric_stack(exo, plan)
+    c = A @ _truth(exo) + np.random.default_rng(2).normal(0, 0.3, len(plan))
+    lines = open(plan_csv).read().splitlines()
+    body = [ln for ln in lines if not ln.startswith("#")]
+    meas = tmp_path / "m.csv"
+    meas.write_text("\n".join([body[0] + ",tau"] + [f"{ln},{v:.17g}" for ln, v in zip(body[1:], c)]) + "\n")
+    rc, out = _run(["calibrate", "moubarak_exo", str(meas), "--physical", "--json"], capsys)
+    assert rc == 0
+    doc = json.loads(out.out)
+    beta = np.array([p["value"] for p in doc["base_parameters"]])
+    assert ph.check_estimate(exo, beta, bounds=ph.physical_bounds(exo.description)).feasible
+    bad = tmp_path / "b.toml"
+    bad.write_text("[bodies.nobody]\nmass = [0, 1]\n")
+    rc, out = _run(["calibrate", "moubarak_exo", str(meas), "--physical", "--bounds", str(bad), "-o", str(tmp_path / "o.json")], capsys)
+    assert rc == 2 and not (tmp_path / "o.json").exists()
+    err = out.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gravsym: error: ") and "nobody" in err[0]
