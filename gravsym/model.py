@@ -414,7 +414,7 @@ class RobotDescription:
         bodies = [self.bodies[0]]
         for k, b in enumerate(self.moving_bodies, start=1):
             s = [sp.Symbol(f"{stem}{k}", real=True) for stem in KHALIL_NAMES]
-            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:]))))
+            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:])), b.extent))
         return replace(self, bodies=tuple(bodies), name=self.name)
 
     @property
@@ -485,7 +485,7 @@ def substitute(description: RobotDescription, values: dict) -> RobotDescription:
         for c in description.closures
     )
     bodies = tuple(
-        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)))
+        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)), b.extent)
         for b in description.bodies
     )
     tips = tuple((n, b, sp.ImmutableMatrix(t.xreplace(values))) for n, b, t in description.tip_frames)
