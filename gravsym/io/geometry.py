@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import stat
 
 import numpy as np
 
@@ -55,11 +56,14 @@ def _mesh_extent(mesh, base_dir: str):
         return None
     full = path if os.path.isabs(path) else os.path.join(base_dir, path)
     try:
-        size = os.path.getsize(full)
-    except OSError:
+        st = os.stat(full)
+    except (OSError, ValueError):
         log.info("mesh %r not found: no box from it", name)
         return None
-    if size > MAX_MESH_BYTES:
+    if not stat.S_ISREG(st.st_mode):  # /dev/zero, a FIFO: never read
+        log.info("mesh %r is not a regular file: not read", name)
+        return None
+    if st.st_size > MAX_MESH_BYTES:
         log.info("mesh %r larger than %d bytes: not read", name, MAX_MESH_BYTES)
         return None
     try:

@@ -203,7 +203,14 @@ def test_scale_invariance(exo):
     b2 = ph.Bounds(b.bodies, b.mass * 1000, b.lo, b.hi, b.source, b.length, b.cad * 1000)
     f2 = ph.identify_physical(m, Q, tau * 1000, bounds=b2)
     np.testing.assert_allclose(f2.beta, f1.beta * 1000, rtol=1e-5, atol=1e-6 * np.abs(f2.beta).max())
-    assert f1.active == tuple(a.replace(f"{b2.mass[0, 1]:.4g}", f"{b.mass[0, 1]:.4g}") for a in f2.active) or len(f1.active) == len(f2.active)
+    strip = lambda names: [n.split()[0] + n.split()[1] for n in names]  # the constraint without its bound's value
+    assert strip(f1.active) == strip(f2.active)
+
+
+def test_mesh_that_is_not_a_regular_file_is_not_read(tmp_path):
+    (tmp_path / "s.urdf").write_text(URDF.replace('filename="tip.stl"', 'filename="/dev/zero"'))
+    d = gravsym.load(str(tmp_path / "s.urdf"))  # returns: /dev/zero is never read
+    assert {b.name: b.extent for b in d.bodies}["tip"] is None
 
 
 # -- the command line --------------------------------------------------------------------------------
