@@ -48,7 +48,7 @@ import sympy as sp
 
 from ..derivation.gravity import GravityModel
 from ..errors import DescriptionError
-from .identify import DataError, Identification, identify_chunks, regressor_stack
+from .identify import DataError, Identification, identify_chunks
 
 __all__ = ["Bounds", "PhysicalFit", "Feasibility", "physical_bounds", "read_bounds", "identify_physical",
            "identify_physical_chunks", "physical_from_stack", "check_estimate", "MASS_FACTOR", "MARGIN", "ACTIVE_TOL"]
@@ -333,10 +333,13 @@ def identify_physical_chunks(model: GravityModel, chunks, *, bounds: Bounds, pri
     :func:`gravsym.measure.identify.identify_chunks`): the unconstrained fit, one more pass for
     the centred Gram matrix, then the QP (module notes). ``tau_g = dV/dq`` in N m (or N)."""
     unc = identify_chunks(model, chunks, where=where, desc=desc)
+    from ..derivation.numeric import compile_matrix
+
     B = model.base.count
+    f = compile_matrix(model.definitions, model.Yb, model.q)  # once, not per chunk
     H, hv, r0, y2, n = np.zeros((B, B)), np.zeros(B), 0.0, 0.0, 0
     for Q, tau in chunks():
-        W = regressor_stack(model, Q).reshape(-1, B)
+        W = np.asarray(f(np.atleast_2d(np.asarray(Q, dtype=float))), dtype=float).reshape(-1, B)
         y = np.atleast_2d(np.asarray(tau, dtype=float)).reshape(-1)
         r = y - W @ unc.beta
         H += W.T @ W
