@@ -159,10 +159,17 @@ def _inertia_tuple(io: sp.Matrix):
 
 @dataclass(frozen=True)
 class Body:
-    """A rigid body. ``inertial`` is in the body frame (the frame of its parent joint)."""
+    """A rigid body. ``inertial`` is in the body frame (the frame of its parent joint).
+
+    ``extent``, when the description gives geometry (URDF collision or visual shapes), is the
+    body's axis-aligned bounding box in the body frame, ``((x_lo, y_lo, z_lo), (x_hi, y_hi,
+    z_hi))`` in m (floats): the region its centre of mass must lie in
+    (:mod:`gravsym.measure.physical`). It takes no part in the gravity model.
+    """
 
     name: str
     inertial: Inertial
+    extent: tuple | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -407,7 +414,7 @@ class RobotDescription:
         bodies = [self.bodies[0]]
         for k, b in enumerate(self.moving_bodies, start=1):
             s = [sp.Symbol(f"{stem}{k}", real=True) for stem in KHALIL_NAMES]
-            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:]))))
+            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:])), b.extent))
         return replace(self, bodies=tuple(bodies), name=self.name)
 
     @property
@@ -478,7 +485,7 @@ def substitute(description: RobotDescription, values: dict) -> RobotDescription:
         for c in description.closures
     )
     bodies = tuple(
-        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)))
+        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)), b.extent)
         for b in description.bodies
     )
     tips = tuple((n, b, sp.ImmutableMatrix(t.xreplace(values))) for n, b, t in description.tip_frames)
