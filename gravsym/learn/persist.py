@@ -245,11 +245,24 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
 
 
 def metrics(tau, predicted) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints)."""
+    """RMSE (N m) and R2 per joint, and overall (RMSE over all values; R2 the mean over joints).
+    Computed in units of each column's largest error, so torques near 1e308 do not overflow."""
     tau = np.asarray(tau, float)
     predicted = np.asarray(predicted, float)
-    res = tau - predicted
-    rmse = np.sqrt(np.mean(res ** 2, axis=0))
-    sst = np.sum((tau - tau.mean(axis=0)) ** 2, axis=0)
-    r2 = np.array([1.0 - float(np.sum(res[:, i] ** 2)) / float(sst[i]) if sst[i] > 0 else math.nan for i in range(tau.shape[1])])
-    return rmse, r2, float(np.sqrt(np.mean(res ** 2))), float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = tau - predicted
+    if not (np.all(np.isfinite(res)) and np.all(np.isfinite(tau))):
+        raise DataError("metrics", "non-finite torque or prediction (overflow)")
+
+    def rms(a, axis=None):
+        m = np.max(np.abs(a), axis=axis, keepdims=True)
+        m = np.where(m > 0, m, 1.0)
+        out = m * np.sqrt(np.mean((a / m) ** 2, axis=axis, keepdims=True))
+        return out.reshape(()) if axis is None else out.reshape(-1)
+
+    rmse = rms(res, axis=0)
+    top = np.max(np.abs(tau), axis=0)
+    top = np.where(top > 0, top, 1.0)
+    dev = rms(tau - top * np.mean(tau / top, axis=0), axis=0)
+    r2 = np.array([1.0 - (float(rmse[i]) / float(dev[i])) ** 2 if dev[i] > 0 else math.nan for i in range(tau.shape[1])])
+    return rmse, r2, float(rms(res)), float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan

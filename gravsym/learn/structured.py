@@ -52,15 +52,38 @@ MAX_DESIGN = 40_000_000
 MIN_DISTINCT = 3
 
 
+def library_size(kinds: str, max_order: int) -> int:
+    """Number of terms of :func:`library` in closed form, without enumerating them: the sum
+    over orders ``k = 1 .. max_order`` of the elementary symmetric polynomial ``e_k`` of the
+    per-joint factor counts (2 for a revolute joint, 1 for a prismatic one)."""
+    e = [1] + [0] * max(int(max_order), 0)
+    for k in kinds:
+        m = 2 if k == "R" else 1
+        for o in range(len(e) - 1, 0, -1):
+            e[o] += m * e[o - 1]
+    return sum(e[1:])
+
+
 def library(kinds: str, max_order: int) -> list[tuple[int, ...]]:
     """The energy library: one code per joint and term (0: 1; revolute 1: sin, 2: cos;
     prismatic 1: q), at least one and at most ``max_order`` non-constant factors, in a fixed
-    order (by order, then lexicographic)."""
-    choices = [(0, 1, 2) if k == "R" else (0, 1) for k in kinds]
-    terms = [t for t in itertools.product(*choices) if 1 <= sum(c != 0 for c in t) <= max_order]
+    order (by order, then lexicographic). Its size is counted first (:func:`library_size`)
+    and refused above :data:`MAX_TERMS` before any term is built."""
+    n = library_size(kinds, max_order)
+    if n > MAX_TERMS:
+        raise DataError("structured learner", f"energy library of {n} terms ({len(kinds)} joints, max_order {max_order}) exceeds "
+                                              f"{MAX_TERMS}: lower max_order or use fewer joints")
+    N = len(kinds)
+    choices = [(1, 2) if k == "R" else (1,) for k in kinds]
+    terms = []
+    for o in range(1, min(int(max_order), N) + 1):
+        for joints in itertools.combinations(range(N), o):
+            for codes in itertools.product(*(choices[j] for j in joints)):
+                t = [0] * N
+                for j, c in zip(joints, codes):
+                    t[j] = c
+                terms.append(tuple(t))
     terms.sort(key=lambda t: (sum(c != 0 for c in t), t))
-    if len(terms) > MAX_TERMS:
-        raise DataError("structured learner", f"energy library of {len(terms)} terms exceeds {MAX_TERMS}: lower max_order")
     return terms
 
 
@@ -115,16 +138,24 @@ def compile_regressor(model):
 
 def _stlsq(W, y, threshold):
     """Sequential thresholded least squares: fit, drop every term whose torque contribution
-    has an RMS below ``threshold`` (N m), refit, until the set is stable; ``(indices, coef)``."""
+    has an RMS below ``threshold`` (N m), refit, until the set is stable; ``(indices, coef)``.
+    If every term is below the threshold, only the largest is kept; the set shrinks at
+    every pass, so it ends after at most one pass per term."""
     keep = np.arange(W.shape[1])
     norms = np.linalg.norm(W, axis=0) / np.sqrt(len(y))
     while True:
         c, *_ = np.linalg.lstsq(W[:, keep], y, rcond=None)
-        small = np.abs(c) * norms[keep] < threshold
+        contrib = np.abs(c) * norms[keep]
+        small = contrib < threshold
         if not small.any():
             return keep, c
         if small.all():
-            small = np.abs(c) * norms[keep] < (np.abs(c) * norms[keep]).max()
+            if not contrib.max() > 0:
+                return keep[:0], c[:0]  # all-zero torques: no term
+            if len(keep) == 1:
+                return keep, c
+            small = np.ones(len(keep), bool)
+            small[int(np.argmax(contrib))] = False
         keep = keep[~small]
 
 
@@ -143,6 +174,14 @@ def _select(W, y, orders, threshold):
         if rms <= best + threshold / 4:
             return keep, c
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _pow2(x) -> float:
+    """A power of two within a factor 2 below ``x`` (1 for 0): an exact scale factor."""
+    import math
+
+    x = float(x)
+    return math.ldexp(1.0, math.frexp(x)[1] - 1) if x > 0 and math.isfinite(x) else 1.0
 
 
 def joint_kinds(description) -> str:
@@ -260,9 +299,10 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             W = energy_design(Q, terms, kinds).reshape(M * N, -1)
             self._rank_check(W, terms, kinds)
             orders = np.array([sum(c != 0 for c in t) for t in terms])
-            keep, c = _select(W, tau.reshape(-1), orders, self.threshold)
+            scale = _pow2(np.abs(tau).max())  # fit in units of the largest torque: no overflow near 1e308
+            keep, c = _select(W, tau.reshape(-1) / scale, orders, self.threshold / scale)
             coef = np.zeros(len(terms))
-            coef[keep] = c
+            coef[keep] = c * scale
             self.terms_ = [terms[k] for k in keep]
             self.coef_ = coef[keep]
             self.names_ = tuple(term_name(t, kinds) for t in self.terms_)
@@ -292,9 +332,10 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         return None
 
     def _structured(self, Q):
+        s = _pow2(np.abs(self.coef_).max()) if len(self.coef_) else 1.0  # sums of coefficients near 1e308 stay finite
         if self.model is not None:
-            return self.regressor_(Q).reshape(len(Q), self.n_joints_, -1) @ self.coef_
-        return energy_design(Q, self.terms_, self.kinds_) @ self.coef_
+            return (self.regressor_(Q).reshape(len(Q), self.n_joints_, -1) @ (self.coef_ / s)) * s
+        return (energy_design(Q, self.terms_, self.kinds_) @ (self.coef_ / s)) * s
 
     def predict(self, X):
         """Holding torques ``tau_g = dV/dq`` (M, N) at configurations ``X`` (M, N), N m (N)."""

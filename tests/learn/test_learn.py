@@ -402,3 +402,69 @@ def test_cli_bad_inputs(files, tmp_path, capsys):
     mixed.write_text("q1,q2,q3,tau1,tau2\n" + "".join(f"{i / 10},{i / 7},{i / 5},1,2\n" for i in range(20)))
     assert "3 joint columns q1..qN and 2 torque columns" in _fails(capsys, "learn", mixed, "-o", tmp_path / "e.json", written=[tmp_path / "e.json"])
     assert "x, y, z columns need a robot" in _fails(capsys, "learn", files / "xyz.csv", "-o", tmp_path / "d.json", written=[tmp_path / "d.json"])
+
+
+# -- scale and size of the data (issue 17 item 4) ----------------------------------------
+
+def _write_q_csv(path, Q, tau):
+    lines = [",".join([f"q{i + 1}" for i in range(Q.shape[1])] + [f"tau{i + 1}" for i in range(Q.shape[1])])]
+    lines += [",".join(repr(float(v)) for v in (*q, *t)) for q, t in zip(Q, tau)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class _Hang(Exception):
+    pass
+
+
+def _within(seconds, f, *args):
+    """Run ``f`` with an alarm: a hang (a loop that does not end) fails the test instead of
+    blocking the suite. Not a speed assertion: the bound is 10x what the fit needs."""
+    import signal
+
+    def ring(*_):
+        raise _Hang(f"still running after {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, ring)
+    signal.alarm(seconds)
+    try:
+        return f(*args)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+@pytest.mark.parametrize("scale", [1e308, 1e-3, 0.0])
+def test_learn_torques_near_overflow_tiny_or_zero(scale, tmp_path, capsys):
+    import warnings
+
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(-1, 1, (200, 3))
+    tau = scale * np.column_stack([np.cos(Q[:, 0]), -np.sin(Q[:, 1]), 0.5 * np.cos(Q[:, 2])])
+    data = _write_q_csv(tmp_path / "d.csv", Q, tau)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow is a RuntimeWarning: it fails here
+        assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
+    out = capsys.readouterr().out
+    rmse = float(out.split("training RMSE ")[1].split()[0])
+    assert np.isfinite(rmse) and rmse <= scale
+    doc = json.loads((tmp_path / "m.json").read_text(), parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
+    assert all(np.isfinite(doc["estimator"]["coef"]))
+
+
+@pytest.mark.parametrize("N", [16, 200])
+def test_learn_many_joint_columns_refused_by_the_library_count(N, tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(-1, 1, (30, N))
+    data = _write_q_csv(tmp_path / "d.csv", Q, np.cos(Q))
+    err = _within(60, _fails, capsys, "learn", data, "-o", tmp_path / "m.json")
+    assert "energy library of" in err and "exceeds 4096" in err and not (tmp_path / "m.json").exists()
+
+
+def test_library_size_is_the_count_of_the_library():
+    from gravsym.learn.structured import library, library_size
+
+    for kinds in ("R", "RRR", "RPR", "PPRRP", "RRRRRRR"):
+        for o in range(0, len(kinds) + 2):
+            assert library_size(kinds, o) == len(library(kinds, o)) if library_size(kinds, o) <= 4096 else True
+    assert library_size("R" * 200, 3) == 8 * 200 * 199 * 198 // 6 + 4 * 200 * 199 // 2 + 2 * 200
