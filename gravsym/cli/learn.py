@@ -3,9 +3,21 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
 
 from .common import positive_int, print_json
+
+
+def nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
 
 
 def add_parsers(add) -> None:
@@ -18,7 +30,12 @@ def add_parsers(add) -> None:
     s.add_argument("--model", choices=MODEL_NAMES, default="structured", help="the learner (default structured: gravsym's)")
     s.add_argument("--inputs", choices=["xyz", "joints"], help="features of a scikit-learn model (default xyz when the data has them)")
     s.add_argument("--energy", action="store_true", help="structured learner: the energy model even with a robot (no base regressor)")
-    s.add_argument("--residual", action="store_true", help="structured learner: add the bounded residual (Extra Trees)")
+    s.add_argument("--residual", action=argparse.BooleanOptionalAction, default=None,
+                   help="structured learner: the bounded residual (Extra Trees) on or off (default: on where cross-validation says it helps)")
+    s.add_argument("--threshold", type=nonnegative_float, metavar="TAU",
+                   help="structured learner: STLSQ threshold, N m of RMS contribution (default: chosen by cross-validation, scaled to the noise)")
+    s.add_argument("--max-order", type=positive_int, metavar="K",
+                   help="structured learner: library of terms up to K factors (default: order 1-3 chosen by cross-validation)")
     s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's / scikit-learn's)")
     s.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
 
@@ -76,13 +93,27 @@ def cmd_learn(args) -> int:
     base = model if (args.model == "structured" and not args.energy) else None
     kinds = None if d is None else joint_kinds(d)
     est = fit_learner(args.model, meas, inputs=inputs, model=base, kinds=None if base is not None else kinds,
-                      residual=args.residual, n_estimators=args.n_estimators)
+                      residual=args.residual, n_estimators=args.n_estimators, threshold=args.threshold, max_order=args.max_order)
     joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
     lm = LearnedModel(args.model, est, inputs, joints, None if d is None else _robot_record(d), Path(args.data).name, len(meas.Q))
     rmse, r2, all_rmse, all_r2 = metrics(meas.tau, lm.predict(meas.Q, meas.points))
     print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs); "
           f"training RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}")
     if args.model == "structured":
+        ch = est.choice_
+        chosen = [f"order {ch['order']}" if ch.get("order") else "base regressor",
+                  f"threshold {ch['threshold']:.3g} N m" if ch.get("threshold") is not None else None,
+                  f"residual {'on' if ch['residual'] else 'off'}",
+                  f"noise {ch['noise']:.3g} N m" if ch.get("noise") is not None else None]
+        how = "given" if (args.threshold is not None and args.max_order is not None and args.residual is not None) else \
+            f"{ch['folds']}-fold pose-grouped cross-validation" if ch["folds"] else "no cross-validation (too few poses)"
+        print(f"chose ({how}): " + ", ".join(c for c in chosen if c))
+        if ch.get("cv_rmse"):
+            print("cross-validated RMSE per joint (N m): " + ", ".join(f"{n} {v:.4g}" for n, v in zip(joints, ch["cv_rmse"])))
+        if ch.get("no_gravity"):
+            print("joints without gravity (zero structured model but a constant): " + ", ".join(ch["no_gravity"]))
+        if ch.get("constant_joints"):
+            print("joints that barely move (a linear factor in place of sin, cos): " + ", ".join(ch["constant_joints"]))
         print("structured part: " + ", ".join(f"{n} {c:.6g}" for n, c in zip(est.names_, est.coef_)))
     print(f"wrote {save_model(lm, args.output)}")
     return 0
@@ -117,9 +148,23 @@ def _learned(args):
 def cmd_predict(args) -> int:
     from ..io.files import write_file
 
+    import numpy as np
+
     lm, meas = _learned(args)
     tau = lm.predict(meas.Q, meas.points)
-    text = ",".join(f"tau{i + 1}" for i in range(tau.shape[1])) + "\n" + "".join(",".join(f"{v:.10g}" for v in row) + "\n" for row in tau)
+    est = lm.estimator
+    header = ",".join(f"tau{i + 1}" for i in range(tau.shape[1]))
+    if hasattr(est, "inside") and hasattr(est, "poses_"):  # the structured learner's trust region: a column and a count
+        inside = est.inside(meas.Q)
+        header += ",inside"
+        rows = [",".join(f"{v:.10g}" for v in row) + f",{int(k)}" for row, k in zip(tau, inside)]
+        out = int(np.sum(~inside))
+        if out:
+            print(f"gravsym: {out} of {len(inside)} rows outside the training region (inside = 0): the prediction there is "
+                  "an extrapolation", file=sys.stderr)
+    else:
+        rows = [",".join(f"{v:.10g}" for v in row) for row in tau]
+    text = header + "\n" + "".join(r + "\n" for r in rows)
     if args.output:
         print(f"wrote {write_file(args.output, text)}: {len(tau)} rows")
     else:

@@ -78,14 +78,18 @@ def check_rows(meas: Measurements, name: str, *, minimum: int = MIN_ROWS) -> Non
 
 
 def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds=None, joint_names=None,
-                residual: bool = False, n_estimators: int | None = None):
-    """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator."""
+                residual: bool | None = None, n_estimators: int | None = None, threshold: float | None = None,
+                max_order: int | None = None):
+    """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator.
+    Structured learner: ``residual`` None (cross-validated), True or False; ``threshold`` (N m)
+    and ``max_order`` None (cross-validated) or given."""
     from .compare import table3_estimator
     from .structured import StructuredGravity
 
     check_rows(meas, name)
     if name == "structured":
-        est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, residual="trees" if residual else None,
+        est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, threshold=threshold, max_order=max_order,
+                                residual="auto" if residual is None else ("trees" if residual else None),
                                 **({} if n_estimators is None else {"residual_estimators": n_estimators}))
         try:
             return est.fit(meas.Q, meas.tau)

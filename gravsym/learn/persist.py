@@ -105,7 +105,10 @@ def model_json(lm: LearnedModel) -> str:
         e = {"kind": "structured", "mode": "base" if est.model is not None else "energy", "kinds": est.kinds_,
              "names": list(est.names_), "coef": [float(c) for c in est.coef_], "terms": [list(t) for t in est.terms_],
              "params": {k: v for k, v in est.get_params().items() if k not in ("model",)},
-             "residual": None if est.residual_ is None else _skops_dump(est.residual_)}
+             "residual": None if est.residual_ is None else _skops_dump(est.residual_),
+             "residual_scale": float(est.residual_scale_), "choice": est.choice_,
+             "trust": {"lo": [float(v) for v in est.lo_], "hi": [float(v) for v in est.hi_], "radius": float(est.radius_),
+                       "poses": np.asarray(est.poses_, float).tolist()}}
     elif lm.name in LINEAR:
         e = {"kind": "linear", "coef": np.asarray(est.coef_, float).tolist(), "intercept": np.atleast_1d(est.intercept_).astype(float).tolist()}
     else:
@@ -194,6 +197,7 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
             est.coef_, est.intercept_, est.n_features_in_ = coef, intercept, coef.shape[1]
         elif e["kind"] == "structured":
             params = {k: e["params"][k] for k in ("max_order", "threshold", "residual", "residual_estimators", "residual_min_leaf", "random_state")}
+            params["cv"] = int(e["params"].get("cv", 5))
             pk, pj = e["params"].get("kinds"), e["params"].get("joint_names")
             if not (pk is None or isinstance(pk, str)) or not (pj is None or (isinstance(pj, list) and all(isinstance(n, str) for n in pj))):
                 raise ValueError("params kinds or joint_names")
@@ -220,7 +224,7 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
                 if len(kinds) != len(joints) or set(kinds) - {"R", "P"}:
                     raise ValueError("kinds")
                 for t in terms:
-                    if len(t) != len(kinds) or any(not (0 <= c <= (2 if k == "R" else 1)) for c, k in zip(t, kinds)):
+                    if len(t) != len(kinds) or any(not (0 <= c <= (3 if k == "R" else 1)) for c, k in zip(t, kinds)):
                         raise ValueError(f"term {t}")
                 if len(terms) != len(coef):
                     raise ValueError("terms and coef lengths")
@@ -235,6 +239,26 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
             est.kinds_ = kinds
             est.n_joints_ = est.n_features_in_ = len(joints)
             est.residual_ = None if e["residual"] is None else _skops_load(e["residual"], where)
+            est.residual_scale_ = float(e.get("residual_scale", 1.0))
+            if not (math.isfinite(est.residual_scale_) and est.residual_scale_ > 0):
+                raise ValueError("residual_scale")
+            choice = e.get("choice") or {}
+            if not isinstance(choice, dict):
+                raise ValueError("choice")
+            est.choice_ = choice
+            est.constant_joints_ = tuple(str(n) for n in choice.get("constant_joints") or ())
+            est.no_gravity_ = tuple(str(n) for n in choice.get("no_gravity") or ())
+            noise = choice.get("noise")
+            est.noise_ = None if noise is None else float(noise)
+            trust = e.get("trust")
+            if trust is not None:
+                lo, hi = np.array(trust["lo"], float), np.array(trust["hi"], float)
+                poses = np.array(trust["poses"], float).reshape(-1, len(joints))
+                radius = float(trust["radius"])
+                if lo.shape != (len(joints),) or hi.shape != lo.shape or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
+                                                                             and np.all(np.isfinite(poses)) and math.isfinite(radius)):
+                    raise ValueError("trust region")
+                est.lo_, est.hi_, est.poses_, est.radius_ = lo, hi, poses, radius
         else:
             raise ValueError(f"estimator kind {e['kind']!r}")
     except ModelFileError:

@@ -52,36 +52,60 @@ MAX_DESIGN = 40_000_000
 MIN_DISTINCT = 3
 
 
+def _spec(kinds: str) -> list[tuple[tuple[int, ...], int | None]]:
+    """Per joint: the factor codes a term may use and the code of its standalone constant-
+    torque term. ``R`` revolute: factors sin, cos (1, 2), standalone ``q`` (3: ``V = b q``,
+    a constant torque); ``P`` prismatic: factor ``q`` (1; its order-1 term is the constant
+    force); ``L`` a revolute joint that barely moves: factor ``q`` (3) in place of sin and cos
+    (the first-order expansion of V in it); ``Z`` a joint without gravity: no factor, only the
+    standalone constant (3 revolute ... given as ``Z``, 1 for a prismatic one given as ``z``)."""
+    out = []
+    for k in kinds:
+        out.append({"R": ((1, 2), 3), "P": ((1,), None), "L": ((3,), None), "Z": ((), 3), "z": ((), 1)}[k])
+    return out
+
+
 def library_size(kinds: str, max_order: int) -> int:
     """Number of terms of :func:`library` in closed form, without enumerating them: the sum
     over orders ``k = 1 .. max_order`` of the elementary symmetric polynomial ``e_k`` of the
-    per-joint factor counts (2 for a revolute joint, 1 for a prismatic one)."""
+    per-joint factor counts (2 for a revolute joint, 1 for a prismatic one), plus one
+    constant-torque term per revolute joint."""
     e = [1] + [0] * max(int(max_order), 0)
-    for k in kinds:
-        m = 2 if k == "R" else 1
+    extra = 0
+    for factors, alone in _spec(kinds):
+        m = len(factors)
+        extra += alone is not None and max_order >= 1
         for o in range(len(e) - 1, 0, -1):
             e[o] += m * e[o - 1]
-    return sum(e[1:])
+    return sum(e[1:]) + extra
 
 
 def library(kinds: str, max_order: int) -> list[tuple[int, ...]]:
-    """The energy library: one code per joint and term (0: 1; revolute 1: sin, 2: cos;
-    prismatic 1: q), at least one and at most ``max_order`` non-constant factors, in a fixed
-    order (by order, then lexicographic). Its size is counted first (:func:`library_size`)
-    and refused above :data:`MAX_TERMS` before any term is built."""
+    """The energy library: one code per joint and term (0: 1; revolute 1: sin, 2: cos, 3: q;
+    prismatic 1: q), at least one and at most ``max_order`` non-constant factors, and one
+    constant-torque term ``q_j`` per revolute joint (see :func:`_spec`), in a fixed order (by
+    order, then lexicographic). Its size is counted first (:func:`library_size`) and refused
+    above :data:`MAX_TERMS` before any term is built."""
     n = library_size(kinds, max_order)
     if n > MAX_TERMS:
         raise DataError("structured learner", f"energy library of {n} terms ({len(kinds)} joints, max_order {max_order}) exceeds "
                                               f"{MAX_TERMS}: lower max_order or use fewer joints")
     N = len(kinds)
-    choices = [(1, 2) if k == "R" else (1,) for k in kinds]
+    spec = _spec(kinds)
+    movable = [j for j in range(N) if spec[j][0]]
     terms = []
-    for o in range(1, min(int(max_order), N) + 1):
-        for joints in itertools.combinations(range(N), o):
-            for codes in itertools.product(*(choices[j] for j in joints)):
+    for o in range(1, min(int(max_order), len(movable)) + 1):
+        for joints in itertools.combinations(movable, o):
+            for codes in itertools.product(*(spec[j][0] for j in joints)):
                 t = [0] * N
                 for j, c in zip(joints, codes):
                     t[j] = c
+                terms.append(tuple(t))
+    if max_order >= 1:
+        for j, (_, alone) in enumerate(spec):
+            if alone is not None:
+                t = [0] * N
+                t[j] = alone
                 terms.append(tuple(t))
     terms.sort(key=lambda t: (sum(c != 0 for c in t), t))
     return terms
@@ -91,7 +115,7 @@ def term_name(term, kinds) -> str:
     parts = []
     for j, (c, k) in enumerate(zip(term, kinds), start=1):
         if c:
-            parts.append(f"q{j}" if k == "P" else ("s" if c == 1 else "c") + str(j))
+            parts.append(f"q{j}" if (k == "P" or c == 3) else ("s" if c == 1 else "c") + str(j))
     return "*".join(parts)
 
 
@@ -103,8 +127,8 @@ def _factors(Q, kinds):
         q = Q[:, j]
         if k == "R":
             s, c = np.sin(q), np.cos(q)
-            F.append((one, s, c))
-            D.append((zero, c, -s))
+            F.append((one, s, c, q))
+            D.append((zero, c, -s, one))
         else:
             F.append((one, q))
             D.append((zero, one))
@@ -157,6 +181,97 @@ def _stlsq(W, y, threshold):
             small = np.ones(len(keep), bool)
             small[int(np.argmax(contrib))] = False
         keep = keep[~small]
+
+KAPPAS = (1.0, 0.3, 0.1, 0.03, 0.01)
+"""STLSQ threshold candidates, in units of the estimated noise ``sigma`` (RMS torque contribution)."""
+
+DEFAULT_ORDERS = 3
+"""Largest order the cross-validation tries by default (bounded further by the library size)."""
+
+RELATIVE_FLOOR = 1e-9
+"""Smallest threshold, relative to the RMS torque: below it a contribution is round-off."""
+
+NO_GRAVITY_RATIO = 0.95
+"""A joint whose cross-validated RMSE with the structured model is at least this fraction of
+a constant's carries no gravity (its torque is indistinguishable from a constant and noise)."""
+
+
+def pose_groups(Q) -> np.ndarray:
+    """Group index of every row: rows that repeat one pose (equal to 1e-6 of each joint's span)
+    share a group (repeated holds)."""
+    Q = np.asarray(Q, float)
+    lo, hi = Q.min(axis=0), Q.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    key = np.round((Q - lo) / span * 1e6)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    return inv.reshape(-1)
+
+
+def repeat_noise(t, groups) -> float | None:
+    """Pooled within-pose RMS of ``t`` (all joints), or None without repeated poses."""
+    G = int(groups.max()) + 1
+    M, N = t.shape
+    if M - G < 1:
+        return None
+    counts = np.bincount(groups, minlength=G)
+    means = np.zeros((G, N))
+    np.add.at(means, groups, t)
+    means /= counts[:, None]
+    sse = float(np.sum((t - means[groups]) ** 2))
+    return float(np.sqrt(sse / ((M - G) * N)))
+
+
+def group_folds(groups, k, seed) -> list[np.ndarray]:
+    """``k`` folds of rows, whole groups to a fold (a held-out pose is unseen)."""
+    G = int(groups.max()) + 1
+    perm = np.random.default_rng(seed).permutation(G)
+    fold_of_group = np.empty(G, int)
+    fold_of_group[perm] = np.arange(G) % k
+    f = fold_of_group[groups]
+    return [np.flatnonzero(f == i) for i in range(k)]
+
+
+def _solve(G, b):
+    """Least squares from normal equations, columns scaled to unit diagonal (Cholesky;
+    an SVD where it is not positive definite)."""
+    import scipy.linalg as sl
+
+    d = np.sqrt(np.diag(G))
+    d = np.where(d > 0, d, 1.0)
+    Gs = G / np.outer(d, d)
+    bs = b / d
+    try:
+        c = sl.cho_solve(sl.cho_factor(Gs, check_finite=False), bs, check_finite=False)
+    except (np.linalg.LinAlgError, sl.LinAlgError):
+        c = np.linalg.lstsq(Gs, bs, rcond=None)[0]
+    return c / d
+
+
+def _stlsq_normal(G, b, n, threshold, first=None):
+    """:func:`_stlsq` on normal equations ``G = W'W``, ``b = W'y`` of ``n`` values
+    (``first``: the solution on every column, when the caller has it)."""
+    norms = np.sqrt(np.maximum(np.diag(G), 0.0) / n)
+    keep = np.flatnonzero(norms > 0)
+    while True:
+        if not len(keep):
+            return keep, np.zeros(0)
+        if first is not None and len(keep) == len(b):
+            c = first
+        else:
+            c = _solve(G[np.ix_(keep, keep)], b[keep])
+        contrib = np.abs(c) * norms[keep]
+        small = contrib < threshold
+        if not small.any():
+            return keep, c
+        if small.all():
+            if not contrib.max() > 0:
+                return keep[:0], c[:0]
+            if len(keep) == 1:
+                return keep, c
+            small = np.ones(len(keep), bool)
+            small[int(np.argmax(contrib))] = False
+        keep = keep[~small]
+
 
 
 def _select(W, y, orders, threshold):
@@ -223,8 +338,8 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         Base mode: the compiled ``Y_b``, ``Q (M, N) -> (M, N, B)``.
     """
 
-    def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=3, threshold=0.02, residual=None,
-                 residual_estimators=50, residual_min_leaf=5, random_state=0):
+    def __init__(self, *, model=None, kinds=None, joint_names=None, max_order=None, threshold=None, residual="auto",
+                 residual_estimators=50, residual_min_leaf=5, cv=5, random_state=0):
         self.model = model
         self.kinds = kinds
         self.joint_names = joint_names
@@ -233,6 +348,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         self.residual = residual
         self.residual_estimators = residual_estimators
         self.residual_min_leaf = residual_min_leaf
+        self.cv = cv
         self.random_state = random_state
 
     # -- checks -------------------------------------------------------------------------
@@ -273,16 +389,41 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         """
         if y is None:
             raise ValueError(f"{type(self).__name__} requires y to be passed, but the target y is None")
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):  # small dense algebra: one BLAS thread is several times faster on a busy machine
+            return self._fit(X, y)
+
+    def _fit(self, X, y):
         Q, tau = self._check(X, y)
         M, N = Q.shape
         names = self._names(N)
         kinds = self._kinds(N)
         if self.model is not None and self.model.dof != N:
             raise ValueError(f"the model has {self.model.dof} joints, X has {N} columns")
+        if self.residual not in (None, "auto", "trees"):
+            raise ValueError(f"residual must be None, 'auto' or 'trees', got {self.residual!r}")
+        if self.max_order is not None and (not isinstance(self.max_order, (int, np.integer)) or self.max_order < 1):
+            raise ValueError(f"max_order must be a positive integer or None, got {self.max_order!r}")
+        if self.threshold is not None and not (np.isfinite(self.threshold) and self.threshold >= 0):
+            raise ValueError(f"threshold must be a finite number >= 0 or None, got {self.threshold!r}")
         few = [f"{names[j]} ({len(np.unique(Q[:, j]))})" for j in range(N) if len(np.unique(Q[:, j])) < MIN_DISTINCT]
         if few:
             raise DataError("structured learner", f"the data cannot determine the structure: fewer than {MIN_DISTINCT} distinct "
                                                   f"values of {', '.join(few)}")
+        self.n_joints_ = N
+        self.n_features_in_ = N
+        self.kinds_ = kinds
+        self._trust(Q)
+        groups = pose_groups(Q)
+        scale = _pow2(np.abs(tau).max())  # fit in units of the largest torque: scale-free, no overflow near 1e308
+        t = tau / scale
+        G = int(groups.max()) + 1
+        k = int(min(self.cv, G)) if self.cv else 0
+        folds = group_folds(groups, k, self.random_state) if k >= 2 else []
+        sigma = repeat_noise(t, groups)
+        self.constant_joints_ = ()
+        self.no_gravity_ = ()
         if self.model is not None:
             from ..measure.identify import identify
 
@@ -291,45 +432,267 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             self.regressor_ = compile_regressor(self.model)
             self.coef_ = np.asarray(ident.beta, float)
             self.names_ = tuple(self.model.base.names)
+            Y = self.regressor_(Q).reshape(M * N, -1)
+            fold_fit = lambda tr: np.linalg.lstsq(Y.reshape(M, N, -1)[tr].reshape(-1, Y.shape[1]), t[tr].reshape(-1), rcond=None)[0]  # noqa: E731
+            fold_pred = lambda c: (Y @ c).reshape(M, N)  # noqa: E731
+            cv_rmse = self._cv_rmse(folds, t, fold_fit, fold_pred) if folds else None
+            choice = {"threshold": None, "order": None}
         else:
-            terms = library(kinds, self.max_order)
+            terms, c, choice, fold_fit, fold_pred, cv_rmse, sigma = self._fit_energy(Q, t, kinds, names, folds, sigma, scale)
+            self.terms_ = terms
+            self.coef_ = c * scale
+            self.names_ = tuple(term_name(tt, kinds) for tt in terms)
+            if choice.get("threshold") is not None:
+                choice["threshold"] = float(choice["threshold"] * scale)
+        self.noise_ = None if sigma is None else float(sigma * scale)
+        self.residual_ = None
+        self.residual_scale_ = scale
+        use = self.residual == "trees"
+        res_cv = None
+        if self.residual == "auto" and folds:
+            res_cv = self._cv_rmse(folds, t, fold_fit, fold_pred, residual=Q)
+            use = float(np.sqrt(np.mean(res_cv ** 2))) < float(np.sqrt(np.mean(cv_rmse ** 2)))
+        if use:
+            from sklearn.ensemble import ExtraTreesRegressor
+
+            r = t - self._structured(Q) / scale
+            self.residual_ = ExtraTreesRegressor(n_estimators=self.residual_estimators, min_samples_leaf=self.residual_min_leaf,
+                                                 random_state=self.random_state).fit(Q, r)
+        best = res_cv if (use and res_cv is not None) else cv_rmse
+        self.choice_ = {**choice, "noise": self.noise_, "residual": bool(use), "folds": len(folds),
+                        "cv_rmse": None if best is None else [float(v * scale) for v in best],
+                        "cv_rmse_structured": None if cv_rmse is None else [float(v * scale) for v in cv_rmse],
+                        "constant_joints": list(self.constant_joints_), "no_gravity": list(self.no_gravity_)}
+        return self
+
+    def _cv_rmse(self, folds, t, fold_fit, fold_pred, *, residual=None) -> np.ndarray:
+        """Pose-grouped cross-validated RMSE per joint (units of ``t``) of the structured fit
+        (``fold_fit(train rows) -> coef``, ``fold_pred(coef) -> all rows``), with the residual
+        trees fitted on each fold's training residuals when ``residual`` (the configurations)."""
+        sse = np.zeros(t.shape[1])
+        for f in folds:
+            tr = np.setdiff1d(np.arange(len(t)), f, assume_unique=True)
+            p = fold_pred(fold_fit(tr))
+            if residual is not None:
+                from sklearn.ensemble import ExtraTreesRegressor
+
+                et = ExtraTreesRegressor(n_estimators=min(self.residual_estimators, 20), min_samples_leaf=self.residual_min_leaf,
+                                         random_state=self.random_state).fit(residual[tr], t[tr] - p[tr])
+                pf = p[f] + et.predict(residual[f]).reshape(len(f), -1)
+            else:
+                pf = p[f]
+            sse += np.sum((t[f] - pf) ** 2, axis=0)
+        return np.sqrt(sse / len(t))
+
+    def _orders(self, kinds_spec, M, N):
+        if self.max_order is not None:
+            return [int(self.max_order)]
+        out = [o for o in range(1, DEFAULT_ORDERS + 1) if library_size(kinds_spec, o) <= MAX_TERMS and M * N * library_size(kinds_spec, o) <= MAX_DESIGN]
+        return out or [1]
+
+    def _fit_energy(self, Q, t, kinds, names, folds, sigma, scale):
+        M, N = Q.shape
+        self.n_values_ = M * N
+        rms = float(np.sqrt(np.mean(t ** 2)))
+        floor = RELATIVE_FLOOR * rms
+        spec = list(kinds)
+
+        def build(spec):
+            ks = "".join(spec)
+            orders = self._orders(ks, M, N)
+            terms = library(ks, max(orders))
             if M * N * len(terms) > MAX_DESIGN:
                 raise DataError("structured learner", f"{M} rows x {N} joints x {len(terms)} energy terms exceed {MAX_DESIGN} values: "
                                                       "use fewer rows or a lower max_order")
             W = energy_design(Q, terms, kinds).reshape(M * N, -1)
-            self._rank_check(W, terms, kinds)
-            orders = np.array([sum(c != 0 for c in t) for t in terms])
-            scale = _pow2(np.abs(tau).max())  # fit in units of the largest torque: no overflow near 1e308
-            keep, c = _select(W, tau.reshape(-1) / scale, orders, self.threshold / scale)
-            coef = np.zeros(len(terms))
-            coef[keep] = c * scale
-            self.terms_ = [terms[k] for k in keep]
-            self.coef_ = coef[keep]
-            self.names_ = tuple(term_name(t, kinds) for t in self.terms_)
-        self.n_joints_ = N
-        self.n_features_in_ = N
-        self.kinds_ = kinds
-        self.residual_ = None
-        if self.residual is not None:
-            if self.residual != "trees":
-                raise ValueError(f"residual must be None or 'trees', got {self.residual!r}")
-            from sklearn.ensemble import ExtraTreesRegressor
+            order_of = np.array([sum(c != 0 for c in tt) for tt in terms])
+            return orders, terms, W, order_of
 
-            r = tau - self._structured(Q)
-            self.residual_ = ExtraTreesRegressor(n_estimators=self.residual_estimators, min_samples_leaf=self.residual_min_leaf,
-                                                 random_state=self.random_state).fit(Q, r)
-        return self
+        def grams(W):
+            if not folds:
+                return None, W.T @ W, W.T @ t.reshape(-1)
+            Gf, bf = [], []
+            y = t.reshape(-1)
+            for f in folds:
+                rows = (f[:, None] * N + np.arange(N)).reshape(-1)
+                Gf.append(W[rows].T @ W[rows])
+                bf.append(W[rows].T @ y[rows])
+            return (Gf, bf), sum(Gf), sum(bf)
 
-    def _rank_check(self, W, terms, kinds):
-        norms = np.linalg.norm(W, axis=0)
-        _, s, Vt = np.linalg.svd(W / np.where(norms > 0, norms, 1.0), full_matrices=False)
-        rank = int(np.sum(s > 1e-10 * s[0]))
+        def near_constant(sig):
+            tol = max(1e-10, (sig or 0.0) / (rms * np.sqrt(M * N))) if rms > 0 else 1e-10
+            out = []
+            for j, k in enumerate(spec):
+                if k != "R":
+                    continue
+                A = np.column_stack([np.ones(M), np.sin(Q[:, j]), np.cos(Q[:, j])])
+                A /= np.linalg.norm(A, axis=0)
+                sv = np.linalg.svd(A, compute_uv=False)
+                if sv[-1] < tol * sv[0]:
+                    out.append(j)
+            return out
+
+        def cv_grid(orders, W, order_of, fg, sig, thresholds=None):
+            """CV SSE per (order, threshold) per joint, and per fold."""
+            if thresholds is None:
+                thresholds = ([self.threshold / scale] if self.threshold is not None
+                              else sorted({max(floor, kk * (sig or 0.0)) for kk in KAPPAS}, reverse=True))
+            res = {}
+            if not folds:
+                return thresholds, res
+            Gf, bf = fg
+            Gall, ball = sum(Gf), sum(bf)
+            for fi, f in enumerate(folds):
+                Gt, bt = Gall - Gf[fi], ball - bf[fi]
+                n = (M - len(f)) * N
+                rows = (f[:, None] * N + np.arange(N)).reshape(-1)
+                Wv = W[rows]
+                yv = t[f]
+                for o in orders:
+                    cols = np.flatnonzero(order_of <= o)
+                    Gs, bs = Gt[np.ix_(cols, cols)], bt[cols]
+                    first = _solve(Gs, bs) if np.all(np.diag(Gs) > 0) else None
+                    for th in thresholds:
+                        keep, c = _stlsq_normal(Gs, bs, n, th, first)
+                        pv = (Wv[:, cols[keep]] @ c).reshape(len(f), N)
+                        res.setdefault((o, th), []).append(np.sum((yv - pv) ** 2, axis=0))
+            return thresholds, res
+
+        orders, terms, W, order_of = build(spec)
+        fg, G, b = grams(W)
+        if sigma is None and folds:  # no repeated poses: the noise is the cross-validated residual of plain least squares
+            _, res = cv_grid([max(orders)], W, order_of, fg, 0.0, [floor])
+            sigma = float(np.sqrt(np.sum(res[(max(orders), floor)]) / (M * N))) if res else None
+        nc = near_constant(sigma)
+        if nc:
+            for j in nc:
+                spec[j] = "L"
+            orders, terms, W, order_of = build(spec)
+            fg, G, b = grams(W)
+        self.constant_joints_ = tuple(names[j] for j in nc)
+
+        def choose(orders, W, order_of, fg, G, b):
+            orders = self._rank_orders(G, terms_of[0], kinds, orders, sigma, rms)
+            thresholds, res = cv_grid(orders, W, order_of, fg, sigma)
+            if not res:
+                return orders[-1], thresholds[-1], None
+            tot = {key: np.sum(v) for key, v in res.items()}
+            best_key = min(tot, key=tot.get)
+            fold_mse = np.array([np.sum(v) for v in res[best_key]])
+            se = float(np.std(fold_mse) / np.sqrt(len(fold_mse)))
+            for o in orders:  # the simplest within one standard error of the best: lowest order, largest threshold
+                for th in thresholds:
+                    if tot[(o, th)] <= tot[best_key] + se:
+                        return o, th, np.sqrt(np.sum(res[(o, th)], axis=0) / M)
+            return best_key[0], best_key[1], np.sqrt(np.sum(res[best_key], axis=0) / M)  # pragma: no cover
+
+        terms_of = [terms]
+        o, th, cvj = choose(orders, W, order_of, fg, G, b)
+        if folds:  # joints whose torque a constant predicts as well: no gravity
+            const = np.zeros(N)
+            for f in folds:
+                tr = np.setdiff1d(np.arange(M), f, assume_unique=True)
+                const += np.sum((t[f] - t[tr].mean(axis=0)) ** 2, axis=0)
+            const = np.sqrt(const / M)
+            ng = [j for j in range(N) if cvj[j] >= NO_GRAVITY_RATIO * const[j]]
+            if ng and len(ng) < N:
+                for j in ng:
+                    spec[j] = "Z" if kinds[j] == "R" else "z"
+                orders, terms, W, order_of = build(spec)
+                fg, G, b = grams(W)
+                terms_of[0] = terms
+                o, th, cvj = choose(orders, W, order_of, fg, G, b)
+            elif len(ng) == N:
+                ng = []
+            self.no_gravity_ = tuple(names[j] for j in ng)
+        idx = np.flatnonzero(order_of <= o)
+        first = _stlsq_normal(G[np.ix_(idx, idx)], b[idx], M * N, th)[0]
+        final_cols = idx[first]
+        k2, c = _stlsq(W[:, final_cols], t.reshape(-1), th)  # polish the selected columns by QR (exact on exact data)
+        final_cols = final_cols[k2]
+        chosen = [terms[i] for i in final_cols]
+
+        fold_of = {len(f) and int(f[0]): i for i, f in enumerate(folds)}
+
+        def fold_fit(tr, _th=th, _idx=idx):
+            held = np.setdiff1d(np.arange(M), tr, assume_unique=True)
+            i = fold_of.get(int(held[0])) if len(held) else None
+            if i is not None and fg is not None:  # the training Gram of a CV fold: total minus the fold's
+                Gt, bt = G - fg[0][i], b - fg[1][i]
+            else:
+                rows = (tr[:, None] * N + np.arange(N)).reshape(-1)
+                Gt, bt = W[rows].T @ W[rows], W[rows].T @ t.reshape(-1)[rows]
+            kk, cc = _stlsq_normal(Gt[np.ix_(_idx, _idx)], bt[_idx], len(tr) * N, _th)
+            full = np.zeros(len(_idx))
+            full[kk] = cc
+            return full
+
+        fold_pred = lambda cc, _idx=idx: (W[:, _idx] @ cc).reshape(M, N)  # noqa: E731
+        choice = {"order": int(o), "threshold": float(th)}
+        return chosen, c, choice, fold_fit, fold_pred, cvj, sigma
+
+    def _rank_orders(self, G, terms, kinds, orders, sigma, rms):
+        """The candidate orders whose library the data determine: the Gram matrix of the
+        normalised design has no eigenvalue below ``tol^2`` of the largest, with ``tol`` the
+        noise over the torque scale per value (``sigma / (rms sqrt(MN))``: a direction below
+        it has a coefficient uncertainty larger than the whole torque) and at least 1e-7
+        (round-off of the Gram). An explicit order, or order 1, that they do not determine is
+        refused by name."""
+        n = float(np.trace(G)) if len(G) else 0.0
+        order_of = np.array([sum(c != 0 for c in tt) for tt in terms])
+        MN = None
+        del n, MN
+        for k in range(len(orders), 0, -1):  # the largest order the data determine (its lower orders are then determined too)
+            cols = np.flatnonzero(order_of <= orders[k - 1])
+            if not self._rank_check(G[np.ix_(cols, cols)], [terms[i] for i in cols], kinds, sigma=sigma, rms=rms, refuse=(k == 1)):
+                return list(orders[:k])
+        return list(orders[:1])  # pragma: no cover (order 1 refused above)
+
+    def _trust(self, Q):
+        """The training region: per-joint ranges and the distinct poses with the largest
+        nearest-neighbour distance between them (joints scaled by their spans)."""
+        self.lo_ = Q.min(axis=0)
+        self.hi_ = Q.max(axis=0)
+        span = np.where(self.hi_ > self.lo_, self.hi_ - self.lo_, 1.0)
+        P = np.unique(Q, axis=0)
+        self.poses_ = P
+        if len(P) < 2:
+            self.radius_ = 0.0
+            return
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree((P - self.lo_) / span).query((P - self.lo_) / span, k=2)
+        self.radius_ = float(d[:, 1].max())
+
+    def inside(self, X) -> np.ndarray:
+        """Whether each configuration ``X`` (M, N) is in the training region: inside the
+        per-joint ranges and within :attr:`radius_` of a training pose (joints scaled by span)."""
+        check_is_fitted(self, "coef_")
+        Q = np.atleast_2d(np.asarray(X, float))
+        span = np.where(self.hi_ > self.lo_, self.hi_ - self.lo_, 1.0)
+        box = np.all((Q >= self.lo_ - 1e-12 * span) & (Q <= self.hi_ + 1e-12 * span), axis=1)
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree((self.poses_ - self.lo_) / span).query((Q - self.lo_) / span, k=1)
+        return box & (d <= self.radius_ * (1 + 1e-9) + 1e-12)
+
+    def _rank_check(self, G, terms, kinds, *, sigma=None, rms=1.0, refuse=True):
+        d = np.sqrt(np.maximum(np.diag(G), 0.0))
+        n_values = getattr(self, "n_values_", None)
+        Gs = G / np.outer(np.where(d > 0, d, 1.0), np.where(d > 0, d, 1.0))
+        w, V = np.linalg.eigh(Gs)
+        tol = 1e-7
+        if sigma and rms > 0 and n_values:
+            tol = max(tol, sigma / (rms * np.sqrt(n_values)))
+        rank = int(np.sum(w > tol ** 2 * w[-1])) if len(w) else 0
         if rank < len(terms):
-            null = Vt[rank:]
+            if not refuse:
+                return True
+            null = V[:, : len(terms) - rank].T
             bad = [term_name(terms[k], kinds) for k in range(len(terms)) if np.abs(null[:, k]).max() > 1e-3]
             raise DataError("structured learner", f"rank-deficient data: rank {rank} of {len(terms)} energy terms; the data cannot "
                                                   f"separate {', '.join(bad[:12])}{' ...' if len(bad) > 12 else ''}")
-        return None
+        return False
 
     def _structured(self, Q):
         s = _pow2(np.abs(self.coef_).max()) if len(self.coef_) else 1.0  # sums of coefficients near 1e308 stay finite
@@ -345,7 +708,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             raise ValueError(f"X has {Q.shape[1]} columns, the model {self.n_joints_}")
         out = self._structured(Q)
         if self.residual_ is not None:
-            out = out + self.residual_.predict(Q).reshape(out.shape)
+            out = out + self.residual_.predict(Q).reshape(out.shape) * self.residual_scale_
         return out
 
     # -- symbolic -------------------------------------------------------------------------
@@ -367,8 +730,8 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         for j, (qj, k) in enumerate(zip(q, self.kinds_), start=1):
             if k == "R":
                 s, c = (sp.Symbol(f"s{j}", real=True), sp.Symbol(f"c{j}", real=True)) if trig else (sp.sin(qj), sp.cos(qj))
-                f.append((sp.Integer(1), s, c))
-                df.append((sp.Integer(0), c, -s))
+                f.append((sp.Integer(1), s, c, qj))
+                df.append((sp.Integer(0), c, -s, sp.Integer(1)))
             else:
                 f.append((sp.Integer(1), qj))
                 df.append((sp.Integer(0), sp.Integer(1)))

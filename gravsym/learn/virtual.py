@@ -43,7 +43,8 @@ import numpy as np
 from ..errors import GravsymError
 
 __all__ = ["FRICTION", "NOISE", "PAPER_X", "PAPER_Y", "PAPER_Z", "OFFSET", "Unmodelled", "HOMEREHAB_UNMODELLED",
-           "validation_points", "inside_workspace", "holds", "calibrate_friction"]
+           "validation_points", "inside_workspace", "holds", "calibrate_friction", "ARM_JOINTS", "ARM_GRAVITY", "ArmData",
+           "arm_grid", "arm_gravity", "arm_potential", "arm_unmodelled", "ARM_FRICTION", "ARM_NOISE"]
 
 FRICTION = 0.1763
 """Static-friction band ``F`` of each HomeRehab joint, N m (calibrated, see the module notes)."""
@@ -174,3 +175,92 @@ def calibrate_friction(points, tau_true, *, target_mse: float = 0.0156, noise: f
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+# -- a virtual 7-joint haptic master arm -------------------------------------------------
+
+ARM_JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6", "q7")
+ARM_GRAVITY = (1, 2, 3, 4)
+"""Indices of the arm's gravity-carrying joints (q2 .. q5); q1 (vertical axis), q6 and q7
+(rolls with their centres of mass on the axis) carry none."""
+ARM_LEVELS = ((-0.5, 0.7), (-0.6, 0.6), (-1.0, 1.0), (-0.8, 0.8))
+"""Range of each gravity-carrying joint (rad), sampled at 4 uniform levels."""
+ARM_WG = dict(A=0.35, B=0.25, H=0.04, D=0.06, E=0.02)
+"""Gravity constants ``m g r`` of the arm (N m): upper arm, forearm, roll body, wrist (2)."""
+ARM_BIAS = (0.012, -0.02, 0.015, 0.008, -0.01, 0.005, -0.006)
+"""Constant torque of each joint (N m): sensor or current offsets, cable preloads."""
+ARM_SPRING = (1, 0.05, -0.5)
+"""Balance spring on q2: ``(joint, k N m/rad, q0 rad)``."""
+ARM_CABLE = (2, 0.03, 0.2, 0.3)
+"""Cable on q3: ``(joint, T r N m, q_c rad, w rad)``."""
+ARM_FRICTION = 0.003
+"""Static friction left by a hold, N m, with the sign of the approach direction."""
+ARM_NOISE = 0.004
+"""Torque sensor noise (standard deviation), N m."""
+
+
+def arm_potential(Q) -> np.ndarray:
+    """Potential energy ``V(q)`` of the virtual arm's weights (J), ``(M,)``; see :func:`arm_torques`."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    s = np.sin(Q)
+    c = np.cos(Q)
+    s2, s3, c3, s4, c4, s5, c5 = s[:, 1], s[:, 2], c[:, 2], s[:, 3], c[:, 3], s[:, 4], c[:, 4]
+    w = ARM_WG
+    return (w["A"] * s2 - w["B"] * s3 + w["H"] * c3 * s4
+            - s3 * (w["D"] * c5 + w["E"] * s5) + c3 * c4 * (w["E"] * c5 - w["D"] * s5))
+
+
+def arm_gravity(Q) -> np.ndarray:
+    """Gravity holding torques ``tau_g = dV/dq`` of the virtual arm, ``(M, 7)`` N m (by hand)."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    s = np.sin(Q)
+    c = np.cos(Q)
+    c2, s3, c3, s4, c4, s5, c5 = c[:, 1], s[:, 2], c[:, 2], s[:, 3], c[:, 3], s[:, 4], c[:, 4]
+    w = ARM_WG
+    D, E = w["D"], w["E"]
+    out = np.zeros_like(Q)
+    out[:, 1] = w["A"] * c2
+    out[:, 2] = -w["B"] * c3 - w["H"] * s3 * s4 - c3 * (D * c5 + E * s5) - s3 * c4 * (E * c5 - D * s5)
+    out[:, 3] = w["H"] * c3 * c4 - c3 * s4 * (E * c5 - D * s5)
+    out[:, 4] = -s3 * (-D * s5 + E * c5) + c3 * c4 * (-E * s5 - D * c5)
+    return out
+
+
+def arm_unmodelled(Q) -> np.ndarray:
+    """Bias, balance spring and cable torques of the virtual arm, ``(M, 7)`` N m."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    u = Unmodelled(springs=(ARM_SPRING,), cables=(ARM_CABLE,))(Q)
+    return u + np.array(ARM_BIAS)
+
+
+@dataclass(frozen=True)
+class ArmData:
+    """Measurements of the virtual arm: ``Q`` (M, 7) rad, ``tau`` (M, 7) N m measured,
+    ``tau_true`` the holding torque without friction and noise, ``pose`` (M,) the pose index
+    of each row (repeated holds share one), ``floor`` the RMS of friction and noise (N m)."""
+
+    Q: np.ndarray
+    tau: np.ndarray
+    tau_true: np.ndarray
+    pose: np.ndarray
+    floor: float
+
+
+def arm_grid(rng: np.random.Generator, *, holds: int = 4, friction: float = ARM_FRICTION, noise: float = ARM_NOISE,
+             scale: float = 1.0) -> ArmData:
+    """The virtual arm measured on its grid: 4 levels on each gravity-carrying joint
+    (:data:`ARM_LEVELS`), each grid point visited 4 times with the wrist rolls q6, q7 drawn
+    uniformly in +-1.2 rad and q1 within +-0.012 rad (it barely moves), ``holds`` repeated
+    holds of every pose (4^4 x 4 = 1024 poses, 4096 rows by default). Each hold approaches every joint from a
+    random direction ``d = +-1`` and leaves the friction ``d F``; noise ``N(0, sigma^2)``.
+    ``scale`` multiplies every torque (a change of unit)."""
+    levels = [np.linspace(lo, hi, 4) for lo, hi in ARM_LEVELS]
+    g = np.meshgrid(*levels, indexing="ij")
+    P = np.repeat(np.column_stack([x.ravel() for x in g]), 4, axis=0)
+    poses = np.column_stack([rng.uniform(-0.012, 0.012, len(P)), P, rng.uniform(-1.2, 1.2, (len(P), 2))])
+    Q = np.repeat(poses, holds, axis=0)
+    pose = np.repeat(np.arange(len(poses)), holds)
+    true = arm_gravity(Q) + arm_unmodelled(Q)
+    d = rng.choice([-1.0, 1.0], Q.shape)
+    tau = true + friction * d + rng.normal(0.0, noise, Q.shape)
+    return ArmData(Q, scale * tau, scale * true, pose, scale * float(np.hypot(friction, noise)))

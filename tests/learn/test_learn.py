@@ -125,7 +125,7 @@ def test_base_regressor_mode_is_identification(model, sim):
 def test_residual_is_bounded_and_helps_with_spring_and_cable(sim):
     u = HOMEREHAB_UNMODELLED(sim.Q)
     tau = sim.tau + u
-    plain = StructuredGravity(kinds="RRR", max_order=1).fit(sim.Q, tau)
+    plain = StructuredGravity(kinds="RRR", max_order=1, residual=None).fit(sim.Q, tau)
     withr = StructuredGravity(kinds="RRR", max_order=1, residual="trees", residual_estimators=10).fit(sim.Q, tau)
     truth = sim.tau_true + u
     e0 = np.sqrt(np.mean((plain.predict(sim.Q) - truth) ** 2))
@@ -133,7 +133,7 @@ def test_residual_is_bounded_and_helps_with_spring_and_cable(sim):
     assert e1 < 0.5 * e0
     far = sim.Q + np.array([0.0, 3.0, 3.0])  # far outside the data: trees stay within their training residuals
     r = withr.residual_.predict(far)
-    train_r = tau - plain.__class__(kinds="RRR", max_order=1).fit(sim.Q, tau).predict(sim.Q)
+    train_r = tau - withr._structured(sim.Q)
     assert np.all(np.abs(r) <= np.abs(train_r).max(axis=0) + 1e-12)
 
 
@@ -145,7 +145,9 @@ def test_structure_flags_by_name():
     q = rng.uniform(-1, 1, 60)
     Q2 = np.column_stack([q, q + np.pi / 2])  # s1*c2 and c1*s2 have the same gradient on this data
     with pytest.raises(DataError, match=r"rank-deficient.*(s1\*c2.*c1\*s2|c1\*s2.*s1\*c2)"):
-        StructuredGravity().fit(Q2, np.zeros_like(Q2))
+        StructuredGravity(max_order=2).fit(Q2, np.zeros_like(Q2))  # an explicit order the data cannot determine
+    auto = StructuredGravity().fit(Q2, np.column_stack([np.cos(Q2[:, 0]), np.zeros(60)]))  # by default: the orders they can
+    assert auto.choice_["order"] == 1 and auto.names_ == ("s1",)
 
 
 def test_check_estimator_where_it_applies():
@@ -299,11 +301,13 @@ def test_cli_learn_predict_evaluate(files, tmp_path, capsys):
         pred = tmp_path / f"{name}{len(extra)}.csv"
         assert main(["predict", str(out), str(data), "-o", str(pred)]) == 0
         lines = pred.read_text().splitlines()
-        assert lines[0] == "tau1,tau2,tau3" and len(lines) == 601
+        assert lines[0] == ("tau1,tau2,tau3,inside" if name == "structured" else "tau1,tau2,tau3") and len(lines) == 601
+        if name == "structured":  # the training rows are inside the training region
+            assert {ln.rsplit(",", 1)[1] for ln in lines[1:]} == {"1"}
     capsys.readouterr()
     assert main(["predict", str(tmp_path / "structured2.json"), str(files / "xyz.csv")]) == 0
     full = capsys.readouterr().out
-    assert full.startswith("tau1,tau2,tau3\n")
+    assert full.startswith("tau1,tau2,tau3,inside\n")
     bare = tmp_path / "bare.csv"  # configurations only: predict needs no torque columns
     bare.write_text("".join(",".join(ln.split(",")[:3]) + "\n" for ln in (files / "xyz.csv").read_text().splitlines() if not ln.startswith("#")))
     assert main(["predict", str(tmp_path / "structured2.json"), str(bare)]) == 0
@@ -456,9 +460,15 @@ def test_learn_torques_near_overflow_tiny_or_zero(scale, tmp_path, capsys):
 def test_learn_many_joint_columns_refused_by_the_library_count(N, tmp_path, capsys):
     rng = np.random.default_rng(0)
     Q = rng.uniform(-1, 1, (30, N))
-    data = _write_q_csv(tmp_path / "d.csv", Q, np.cos(Q))
-    err = _within(60, _fails, capsys, "learn", data, "-o", tmp_path / "m.json")
+    data = _write_q_csv(tmp_path / "d.csv", Q, np.cos(Q))  # V = sum_j sin q_j
+    err = _within(60, _fails, capsys, "learn", data, "--max-order", "3", "-o", tmp_path / "m.json")
     assert "energy library of" in err and "exceeds 4096" in err and not (tmp_path / "m.json").exists()
+    # by default the cross-validated orders stop where the library fits its bound: a clean success
+    assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
+    out = capsys.readouterr().out
+    assert "order 1" in out
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert sorted(doc["estimator"]["names"]) == sorted(f"s{j + 1}" for j in range(N))
 
 
 def test_library_size_is_the_count_of_the_library():
@@ -467,4 +477,4 @@ def test_library_size_is_the_count_of_the_library():
     for kinds in ("R", "RRR", "RPR", "PPRRP", "RRRRRRR"):
         for o in range(0, len(kinds) + 2):
             assert library_size(kinds, o) == len(library(kinds, o)) if library_size(kinds, o) <= 4096 else True
-    assert library_size("R" * 200, 3) == 8 * 200 * 199 * 198 // 6 + 4 * 200 * 199 // 2 + 2 * 200
+    assert library_size("R" * 200, 3) == 8 * 200 * 199 * 198 // 6 + 4 * 200 * 199 // 2 + 2 * 200 + 200  # + a constant per joint
