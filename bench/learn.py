@@ -9,7 +9,16 @@ each model's training time (one ``fit``) and one-query prediction time (median o
 calls). Ratios are against Extra Trees measured in the same run (and the paper's figure).
 Targets: the structured learner under 20 us per query in Python (NumPy), under 1 us in C.
 
+The virtual 7-joint arm (:func:`gravsym.learn.virtual.arm_grid`, seed 0, 4,096 rows x 7
+joints): the defaults' fit time (cross-validation and all; its ratio to one Extra Trees fit
+of 50 trees measured in the same run), a pose-grouped hold-out (20 % of the poses, unseen)
+against the device's friction-and-noise floor, and three splits that hold out the top 30 %
+of one gravity-carrying joint's range, gravsym's defaults against Extra Trees (50 trees,
+``max_features=3``, the same joint columns). Targets (issue 18): fit under 10 s, hold-out
+within 1.5x of the floor, Extra Trees' RMSE outside at least 1.5x gravsym's on every split.
+
     .venv/bin/python bench/learn.py
+    .venv/bin/python bench/learn.py --arm           # the virtual arm only
     .venv/bin/python bench/learn.py --calibrate     # rerun the friction calibration (bisection)
 """
 
@@ -77,7 +86,10 @@ def c_time(header: Path, prefix: str, lo, hi) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calibrate", action="store_true", help="rerun the friction calibration and print it")
+    ap.add_argument("--arm", action="store_true", help="the virtual 7-joint arm only")
     args = ap.parse_args()
+    if args.arm:
+        return arm()
     model = gravsym.derive(gravsym.load(ROOT / "robots" / "homerehab_numeric.toml"))
     sim = simulate(model, np.random.default_rng(0), friction=FRICTION, noise=NOISE)
     if args.calibrate:
@@ -136,6 +148,55 @@ def main() -> int:
     print(f"  C gravity (gcc -O2):     {c * 1e9:.1f} ns  (target < 1 us: {'met' if c < 1e-6 else 'NOT met'}; "
           f"{et_query / c:.0f}x faster than Extra Trees' predict in this run)")
     print(f"  Extra Trees training in this run: {_t(et_train)} (paper {_t(PAPER_TABLE3['extra_trees'][2])})")
+    return 0
+
+
+def arm() -> int:
+    from gravsym.learn.structured import group_folds
+    from gravsym.learn.virtual import arm_grid
+
+    a = arm_grid(np.random.default_rng(0))
+    rms = lambda e: float(np.sqrt(np.mean(np.asarray(e) ** 2)))  # noqa: E731
+    t = time.perf_counter()
+    est = StructuredGravity().fit(a.Q, a.tau)
+    fit = time.perf_counter() - t
+    t = time.perf_counter()
+    table3_estimator("extra_trees").fit(a.Q, a.tau)
+    et_fit = time.perf_counter() - t
+    ch = est.choice_
+    print(f"Virtual 7-joint arm: {len(a.Q)} rows x 7 joints, {len(np.unique(a.pose))} poses, floor (friction and noise) "
+          f"{a.floor * 1e3:.2f} mN m")
+    print(f"  defaults: order {ch['order']}, threshold {ch['threshold'] * 1e3:.3g} mN m, residual {'on' if ch['residual'] else 'off'}, "
+          f"noise {ch['noise'] * 1e3:.3g} mN m; no gravity: {', '.join(ch['no_gravity']) or '-'}; barely moving: "
+          f"{', '.join(ch['constant_joints']) or '-'}; {len(est.coef_)} terms")
+    print(f"  fit with defaults (5-fold CV and all): {fit:.2f} s (target < 10 s: {'met' if fit < 10 else 'NOT met'}); "
+          f"{fit / et_fit:.2f}x one Extra Trees fit in this run ({et_fit:.2f} s)")
+    te = group_folds(a.pose, 5, 1)[0]
+    tr = np.setdiff1d(np.arange(len(a.Q)), te)
+    g = StructuredGravity().fit(a.Q[tr], a.tau[tr])
+    et = table3_estimator("extra_trees").fit(a.Q[tr], a.tau[tr])
+    eg, ee = rms(g.predict(a.Q[te]) - a.tau[te]), rms(et.predict(a.Q[te]) - a.tau[te])
+    print(f"  pose-grouped hold-out ({len(te)} rows): gravsym {eg * 1e3:.2f} mN m = {eg / a.floor:.2f}x the floor "
+          f"(target <= 1.5x: {'met' if eg <= 1.5 * a.floor else 'NOT met'}); Extra Trees {ee * 1e3:.2f} mN m")
+    print()
+    print("| held out (top 30 % of) | gravsym inside | gravsym outside | Extra Trees inside | Extra Trees outside | ET / gravsym outside | outside rows flagged |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    ok = True
+    for j in (1, 2, 4):
+        lo, hi = a.Q[:, j].min(), a.Q[:, j].max()
+        out = a.Q[:, j] > lo + 0.7 * (hi - lo)
+        idx = np.flatnonzero(~out)
+        inner = group_folds(a.pose[idx], 5, 1)[0]
+        fit_rows, test_in = np.setdiff1d(idx, idx[inner]), idx[inner]
+        g = StructuredGravity().fit(a.Q[fit_rows], a.tau[fit_rows])
+        et = table3_estimator("extra_trees").fit(a.Q[fit_rows], a.tau[fit_rows])
+        gi, go = rms(g.predict(a.Q[test_in]) - a.tau[test_in]), rms(g.predict(a.Q[out]) - a.tau[out])
+        ei, eo = rms(et.predict(a.Q[test_in]) - a.tau[test_in]), rms(et.predict(a.Q[out]) - a.tau[out])
+        ok &= eo >= 1.5 * go
+        print(f"| q{j + 1} | {gi * 1e3:.2f} | {go * 1e3:.2f} | {ei * 1e3:.2f} | {eo * 1e3:.2f} | {eo / go:.2f} | "
+              f"{int((~g.inside(a.Q[out])).sum())} of {int(out.sum())} |")
+    print(f"(RMSE in mN m against the measured torques; inside: unseen poses of the training region; "
+          f"target ET / gravsym >= 1.5 on every split: {'met' if ok else 'NOT met'})")
     return 0
 
 

@@ -7,6 +7,8 @@ and cosine of each joint computed once; small integer powers as products. Compil
 
 from __future__ import annotations
 
+import math
+
 import re
 
 import sympy as sp
@@ -274,7 +276,7 @@ def _c_string(s: str) -> str:
 
 
 def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
-             plan=None) -> dict[str, str]:
+             plan=None, trust=None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
 
     Parameters
@@ -289,6 +291,10 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     plan : sequence of gravsym.measure.plan.Measurement, keyword-only
         Also write ``<prefix>_gravity_measured(q, c, tau)``, the model in measurement form
         with the plan's measured torques ``c`` (K of them, ``<P>_K``) given at run time.
+    trust : (lo, hi), keyword-only
+        A learned model's training box (per-joint ranges, rad or m): also write ``<P>_Q_LO``,
+        ``<P>_Q_HI`` and ``int <prefix>_inside(q)``, 1 when every joint is within its range
+        (a controller falls back to a safe mode outside it).
     """
     if real not in REALS:
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
@@ -378,6 +384,24 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
             "tau_g(q) = W(q) c in measurement form: c[k] is the static torque measured on joint\n   "
             + "\n   ".join(f"c[{k}]: {c_comment(names[m.joint])} at q = ({', '.join(sp.sstr(v) for v in m.posture)})" for k, m in enumerate(plan))
             + "\n   (recalibrate by measuring again; no recompile).")
+    if trust is not None:
+        lo, hi = (tuple(float(v) for v in x) for x in trust)
+        if len(lo) != N or len(hi) != N or not all(math.isfinite(v) for v in lo + hi):
+            raise ValueError(f"trust: {N} finite lower and upper bounds expected")
+        out += [f"#define {P}_Q_LO {{{', '.join(printer._lit(v) for v in lo)}}}",
+                f"#define {P}_Q_HI {{{', '.join(printer._lit(v) for v in hi)}}}",
+                "",
+                "/* 1 when q is inside the training box (every joint within the range it was learned on), else 0:",
+                "   outside it the learned model extrapolates. */",
+                f"static inline int {prefix}_inside(const {rtype} q[{P}_N])",
+                "{",
+                f"    static const {rtype} lo[{P}_N] = {P}_Q_LO;",
+                f"    static const {rtype} hi[{P}_N] = {P}_Q_HI;",
+                f"    for (int i = 0; i < {P}_N; ++i)",
+                "        if (!(q[i] >= lo[i] && q[i] <= hi[i])) return 0;",
+                "    return 1;",
+                "}",
+                ""]
     for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
         if key not in rs:
             continue

@@ -37,8 +37,14 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
     gm = est.gravity_model(d)
     src = Path(str(data)).name
     acc = f"hold-out (20% of {len(meas.Q)} rows) RMSE {all_rmse:.4g} N m, R2 {all_r2:.4f}"
-    note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}), not derived: {why}"
-    files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note))
+    exported = ""
+    if est.residual_ is not None:  # the header and the module carry the structured part only: say what that costs
+        _, _, part, _ = metrics(meas.tau, est._structured(meas.Q))
+        _, _, full, _ = metrics(meas.tau, est.predict(meas.Q))
+        exported = (f"; the residual trees are NOT in this code: structured part only, training RMSE {part:.4g} N m "
+                    f"against {full:.4g} N m with the residual")
+    note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}{exported}), not derived: {why}"
+    files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note, trust=(est.lo_, est.hi_)))
     for name, text in numpy_module(gm, prefix=prefix).items():
         files[name] = f"# LEARNED model, not derived: {' '.join(note.split())}\n" + text
     doc = {
@@ -46,6 +52,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
         "why_not_derived": why, "data": src, "rows": len(meas.Q), "model": "structured energy model",
         "joint_names": list(d.joint_names), "sign_convention": "tau_g = dV/dq",
         "terms": [{"name": n, "coefficient": float(c)} for n, c in zip(est.names_, est.coef_)],
+        "choice": est.choice_, "training_region": {"lo": [float(v) for v in est.lo_], "hi": [float(v) for v in est.hi_]},
         "holdout": {"rmse_per_joint": [float(v) for v in rmse], "r2_per_joint": [float(v) for v in r2],
                     "rmse": all_rmse, "r2": all_r2},
     }

@@ -13,11 +13,17 @@ torque is its gradient, ``tau_g = dV/dq``. :class:`StructuredGravity` fits that 
 
   over the bounded library of products ``phi_k = prod_j f_j(q_j)``, ``f_j`` in
   ``{1, sin q_j, cos q_j}`` (revolute) or ``{1, q_j}`` (prismatic), at most ``max_order``
-  non-constant factors, selected sparsely by sequential thresholded least squares (STLSQ:
-  fit, drop every term whose torque contribution has an RMS below ``threshold`` N m, refit,
-  until the set is stable), run on the terms up to each order ``1 .. max_order``: the lowest
-  order whose residual RMS is within ``threshold / 4`` of the best is kept. (Higher-order
-  terms that the data cannot tell apart cancel inside the data and blow up outside it.)
+  non-constant factors, and a constant-torque term ``b_j q_j`` per revolute joint, selected
+  sparsely by sequential thresholded least squares (STLSQ: fit, drop every term whose torque
+  contribution has an RMS below the threshold, refit, until the set is stable).
+
+**Defaults chosen on the training data** (nothing in N m; see README "How the defaults are
+chosen"): pose-grouped cross-validation (repeated holds of one pose are one group) over
+orders 1-3 and thresholds ``sigma x`` :data:`KAPPAS`, ``sigma`` the noise of the repeated
+poses (else the cross-validated residual of least squares); the simplest candidate within one
+standard error of the best. Joints that barely move get a linear factor; joints without
+gravity a constant only; rank decisions use a tolerance scaled to the noise. The fit runs in
+units of a power of two of the largest torque.
 
 An optional residual model (``residual="trees"``: Extra Trees on ``q``) learns what the
 structure cannot hold (springs, cables); trees are bounded by the torques they were trained
@@ -274,23 +280,6 @@ def _stlsq_normal(G, b, n, threshold, first=None):
 
 
 
-def _select(W, y, orders, threshold):
-    """Sparse selection with the order chosen too: STLSQ on the terms up to each order
-    (``orders[k]`` is term k's number of factors); the lowest order whose residual RMS is
-    within ``threshold / 4`` of the best is kept. ``(indices, coef)``."""
-    fits = []
-    for o in range(1, int(orders.max()) + 1):
-        cols = np.flatnonzero(orders <= o)
-        keep, c = _stlsq(W[:, cols], y, threshold)
-        rms = float(np.sqrt(np.mean((y - W[:, cols[keep]] @ c) ** 2)))
-        fits.append((rms, cols[keep], c))
-    best = min(f[0] for f in fits)
-    for rms, keep, c in fits:
-        if rms <= best + threshold / 4:
-            return keep, c
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
 def _pow2(x) -> float:
     """A power of two within a factor 2 below ``x`` (1 for 0): an exact scale factor."""
     import math
@@ -315,14 +304,19 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         ``"R"``/``"P"`` per joint (energy model; default all revolute).
     joint_names : tuple of str or None
         Names used in messages (default ``q1 .. qN``).
-    max_order : int
-        Largest number of non-constant factors in an energy term.
-    threshold : float
-        STLSQ: smallest RMS torque contribution (N m) of a kept term (and the order tolerance).
-    residual : {None, "trees"}
-        Also fit a bounded residual model (Extra Trees on ``q``).
+    max_order : int or None
+        Largest number of non-constant factors in an energy term (None: orders 1-3 chosen by
+        cross-validation, within the library bounds).
+    threshold : float or None
+        STLSQ: smallest RMS torque contribution (N m) of a kept term (None: chosen by
+        cross-validation in units of the estimated noise).
+    residual : {"auto", None, "trees"}
+        The bounded residual model (Extra Trees on ``q``): on where cross-validation says it
+        helps, off, or on.
     residual_estimators, residual_min_leaf, random_state : int
-        Settings of the residual Extra Trees.
+        Settings of the residual Extra Trees (and the folds' seed).
+    cv : int
+        Number of pose-grouped folds (fewer with fewer poses; below 2, no cross-validation).
 
     Attributes
     ----------
@@ -334,6 +328,15 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
     names_ : tuple of str
         A name per coefficient (``s1*c2``, or the base parameters' names).
     residual_ : estimator or None
+        Fitted on the residuals divided by ``residual_scale_`` (a power of two).
+    choice_ : dict
+        What was chosen (order, threshold N m, noise N m, residual) and the cross-validated
+        RMSE per joint (N m), the joints without gravity and those that barely move.
+    noise_ : float or None
+        The estimated noise (N m).
+    no_gravity_, constant_joints_ : tuple of str
+    lo_, hi_, poses_, radius_ : ndarray, ndarray, ndarray, float
+        The training region (see :meth:`inside`).
     regressor_ : callable
         Base mode: the compiled ``Y_b``, ``Q (M, N) -> (M, N, B)``.
     """
@@ -421,7 +424,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         G = int(groups.max()) + 1
         k = int(min(self.cv, G)) if self.cv else 0
         folds = group_folds(groups, k, self.random_state) if k >= 2 else []
-        sigma = repeat_noise(t, groups)
+        sigma = repeats = repeat_noise(t, groups)
         self.constant_joints_ = ()
         self.no_gravity_ = ()
         if self.model is not None:
@@ -450,8 +453,18 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         use = self.residual == "trees"
         res_cv = None
         if self.residual == "auto" and folds:
+            if cv_rmse is None or len(getattr(self, "_fold_sse", [])) != len(folds):
+                cv_rmse = self._cv_rmse(folds, t, fold_fit, fold_pred)
+            base_sse = np.array(self._fold_sse)
+        # at the noise of the repeated poses already (within 2 %): trees cannot help, and are not tried
+        at_floor = repeats is not None and cv_rmse is not None and float(np.sqrt(np.mean(cv_rmse ** 2))) <= 1.02 * repeats
+        if self.residual == "auto" and folds and not at_floor:
             res_cv = self._cv_rmse(folds, t, fold_fit, fold_pred, residual=Q)
-            use = float(np.sqrt(np.mean(res_cv ** 2))) < float(np.sqrt(np.mean(cv_rmse ** 2)))
+            gain = base_sse - np.array(self._fold_sse)  # paired by fold: on when the mean gain exceeds its standard error
+            use = bool(gain.mean() > gain.std(ddof=1) / np.sqrt(len(gain))) if len(gain) > 1 else False
+            if float(np.sqrt(np.mean(cv_rmse ** 2))) <= 1e3 * RELATIVE_FLOOR * float(np.sqrt(np.mean(t ** 2))):
+                use = False  # the structured part is exact to round-off: nothing for trees to learn
+        self.__dict__.pop("_fold_sse", None)
         if use:
             from sklearn.ensemble import ExtraTreesRegressor
 
@@ -459,7 +472,9 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
             self.residual_ = ExtraTreesRegressor(n_estimators=self.residual_estimators, min_samples_leaf=self.residual_min_leaf,
                                                  random_state=self.random_state).fit(Q, r)
         best = res_cv if (use and res_cv is not None) else cv_rmse
-        self.choice_ = {**choice, "noise": self.noise_, "residual": bool(use), "folds": len(folds),
+        rule = ("given" if self.residual != "auto" else "no cross-validation" if not folds else
+                "off: the structured part is at the noise floor" if at_floor else "cross-validated")
+        self.choice_ = {**choice, "noise": self.noise_, "residual": bool(use), "residual_rule": rule, "folds": len(folds),
                         "cv_rmse": None if best is None else [float(v * scale) for v in best],
                         "cv_rmse_structured": None if cv_rmse is None else [float(v * scale) for v in cv_rmse],
                         "constant_joints": list(self.constant_joints_), "no_gravity": list(self.no_gravity_)}
@@ -470,18 +485,21 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         (``fold_fit(train rows) -> coef``, ``fold_pred(coef) -> all rows``), with the residual
         trees fitted on each fold's training residuals when ``residual`` (the configurations)."""
         sse = np.zeros(t.shape[1])
+        self._fold_sse = []
         for f in folds:
             tr = np.setdiff1d(np.arange(len(t)), f, assume_unique=True)
             p = fold_pred(fold_fit(tr))
             if residual is not None:
                 from sklearn.ensemble import ExtraTreesRegressor
 
-                et = ExtraTreesRegressor(n_estimators=min(self.residual_estimators, 20), min_samples_leaf=self.residual_min_leaf,
+                et = ExtraTreesRegressor(n_estimators=min(self.residual_estimators, 10), min_samples_leaf=self.residual_min_leaf,
                                          random_state=self.random_state).fit(residual[tr], t[tr] - p[tr])
                 pf = p[f] + et.predict(residual[f]).reshape(len(f), -1)
             else:
                 pf = p[f]
-            sse += np.sum((t[f] - pf) ** 2, axis=0)
+            e = np.sum((t[f] - pf) ** 2, axis=0)
+            sse += e
+            self._fold_sse.append(float(e.sum()))
         return np.sqrt(sse / len(t))
 
     def _orders(self, kinds_spec, M, N):
@@ -558,17 +576,21 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
                         res.setdefault((o, th), []).append(np.sum((yv - pv) ** 2, axis=0))
             return thresholds, res
 
+        nc = near_constant(sigma) if sigma is not None else []
+        for j in nc:
+            spec[j] = "L"
         orders, terms, W, order_of = build(spec)
         fg, G, b = grams(W)
         if sigma is None and folds:  # no repeated poses: the noise is the cross-validated residual of plain least squares
             _, res = cv_grid([max(orders)], W, order_of, fg, 0.0, [floor])
             sigma = float(np.sqrt(np.sum(res[(max(orders), floor)]) / (M * N))) if res else None
-        nc = near_constant(sigma)
-        if nc:
-            for j in nc:
-                spec[j] = "L"
-            orders, terms, W, order_of = build(spec)
-            fg, G, b = grams(W)
+        if not nc and sigma is not None:  # the noise is known only now: look again for joints that barely move
+            nc = near_constant(sigma)
+            if nc:
+                for j in nc:
+                    spec[j] = "L"
+                orders, terms, W, order_of = build(spec)
+                fg, G, b = grams(W)
         self.constant_joints_ = tuple(names[j] for j in nc)
 
         def choose(orders, W, order_of, fg, G, b):
@@ -612,7 +634,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         final_cols = final_cols[k2]
         chosen = [terms[i] for i in final_cols]
 
-        fold_of = {len(f) and int(f[0]): i for i, f in enumerate(folds)}
+        fold_of = {int(f[0]): i for i, f in enumerate(folds) if len(f)}
 
         def fold_fit(tr, _th=th, _idx=idx):
             held = np.setdiff1d(np.arange(M), tr, assume_unique=True)
@@ -638,10 +660,7 @@ class StructuredGravity(RegressorMixin, BaseEstimator):
         it has a coefficient uncertainty larger than the whole torque) and at least 1e-7
         (round-off of the Gram). An explicit order, or order 1, that they do not determine is
         refused by name."""
-        n = float(np.trace(G)) if len(G) else 0.0
         order_of = np.array([sum(c != 0 for c in tt) for tt in terms])
-        MN = None
-        del n, MN
         for k in range(len(orders), 0, -1):  # the largest order the data determine (its lower orders are then determined too)
             cols = np.flatnonzero(order_of <= orders[k - 1])
             if not self._rank_check(G[np.ix_(cols, cols)], [terms[i] for i in cols], kinds, sigma=sigma, rms=rms, refuse=(k == 1)):

@@ -56,7 +56,7 @@ def run_validation(model, *, unmodelled=None, seed: int = 0, names=TABLE3, n_est
     for n in names:
         pred[n] = table3_estimator(n, n_estimators=n_estimators).fit(sim.points, sim.tau).predict(P)
     kinds = joint_kinds(d)
-    pred["structured"] = StructuredGravity(kinds=kinds).fit(sim.Q, sim.tau).predict(Qv)  # energy model: no description used
+    pred["structured"] = StructuredGravity(kinds=kinds, residual=None).fit(sim.Q, sim.tau).predict(Qv)  # energy model: no description used
     pred["structured+residual"] = StructuredGravity(kinds=kinds, residual="trees").fit(sim.Q, sim.tau).predict(Qv)
     return Validation(P, out, tau_true, pred, FRICTION, unmodelled is not None)
 
