@@ -141,3 +141,36 @@ def test_header_exports_the_box_and_inside(tmp_path):
     out = subprocess.run([str(tmp_path / "t")], capture_output=True, text=True, check=True).stdout
     assert out == "10011"
     assert "".join(str(int(v)) for v in est.inside(np.array(pts))[:3]) == "100"  # Python's check agrees (box part)
+
+
+def test_cli_learn_prints_its_choice_and_predict_marks_rows_outside(arm, tmp_path, capsys):
+    import json
+
+    from gravsym.cli import main
+
+    def write(path, Q, tau):
+        head = ",".join([f"q{i + 1}" for i in range(7)] + [f"tau{i + 1}" for i in range(7)])
+        path.write_text(head + "\n" + "".join(",".join(repr(float(v)) for v in (*q, *t)) + "\n" for q, t in zip(Q, tau)))
+        return path
+
+    lo, hi = arm.Q[:, 1].min(), arm.Q[:, 1].max()
+    out = arm.Q[:, 1] > lo + 0.7 * (hi - lo)
+    train = write(tmp_path / "train.csv", arm.Q[~out], arm.tau[~out])
+    allrows = write(tmp_path / "all.csv", arm.Q, arm.tau)
+    assert main(["learn", str(train), "-o", str(tmp_path / "m.json")]) == 0
+    text = capsys.readouterr().out
+    assert "chose (5-fold pose-grouped cross-validation): order" in text and "cross-validated RMSE per joint (N m): q1 " in text
+    assert "joints without gravity (zero structured model but a constant): q1, q6, q7" in text
+    doc = json.loads((tmp_path / "m.json").read_text())
+    ch = doc["estimator"]["choice"]
+    assert len(ch["cv_rmse"]) == 7 and ch["order"] in (1, 2, 3) and doc["estimator"]["trust"]["lo"][1] == pytest.approx(lo)
+    assert main(["predict", str(tmp_path / "m.json"), str(allrows), "-o", str(tmp_path / "p.csv")]) == 0
+    err = capsys.readouterr().err
+    assert f"{int(out.sum())} of {len(out)} rows outside the training region" in err
+    lines = (tmp_path / "p.csv").read_text().splitlines()
+    flags = np.array([int(ln.rsplit(",", 1)[1]) for ln in lines[1:]])
+    assert lines[0].endswith(",inside") and np.array_equal(flags == 0, out)
+    # the knobs override the choice
+    assert main(["learn", str(train), "--threshold", "0.01", "--max-order", "1", "--no-residual", "-o", str(tmp_path / "k.json")]) == 0
+    text = capsys.readouterr().out
+    assert "chose (given): order 1, threshold 0.01 N m, residual off" in text
