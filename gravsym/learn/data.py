@@ -12,12 +12,12 @@ the file is (a device such as ``/dev/zero`` or an endless pipe stops at the boun
 * at most :data:`MAX_JOINTS` joint columns (64);
 * the structured learner's energy model: a library of at most
   :data:`gravsym.learn.structured.MAX_TERMS` terms, counted in closed form before any work
-  (:func:`check_learnable`; 15 revolute joints at the default order 3).
+  (:func:`check_learnable`; at order 3, 14 revolute joints; by default the cross-validated
+  orders 1-3 stop where the library fits).
 """
 
 from __future__ import annotations
 
-import math
 import re
 from types import SimpleNamespace
 
@@ -171,11 +171,13 @@ def check_rows(meas: Measurements, name: str, *, minimum: int = MIN_ROWS) -> Non
 
 def energy_terms(kinds: str, max_order: int) -> int:
     """The size of the structured learner's energy library
-    (:func:`gravsym.learn.structured.library`) in closed form, without enumerating it: the
-    coefficients of ``x^1 .. x^max_order`` in ``(1 + 2x)^r (1 + x)^p`` for ``r`` revolute
-    (``sin``, ``cos``) and ``p`` prismatic (``q``) joints."""
-    r, p = kinds.count("R"), kinds.count("P")
-    return sum(math.comb(r, a) * 2 ** a * math.comb(p, k - a) for k in range(1, max_order + 1) for a in range(0, k + 1))
+    (:func:`gravsym.learn.structured.library`) in closed form, without enumerating it
+    (:func:`gravsym.learn.structured.library_size`: the coefficients of ``x^1 .. x^max_order``
+    in ``(1 + 2x)^r (1 + x)^p`` for ``r`` revolute (``sin``, ``cos``) and ``p`` prismatic
+    (``q``) joints, plus one constant-torque term ``q_j`` per revolute joint)."""
+    from .structured import library_size
+
+    return library_size(kinds, max_order)
 
 
 def _max_revolute(max_order: int, terms: int) -> int:
@@ -190,9 +192,9 @@ def check_learnable(where: str, kinds: str, rows: int, *, max_order: int | None 
     a library beyond :data:`~gravsym.learn.structured.MAX_TERMS` terms (``kinds``: ``R``/``P``
     per joint) or a design matrix beyond :data:`~gravsym.learn.structured.MAX_DESIGN` values
     (``rows`` x joints x terms)."""
-    from .structured import MAX_DESIGN, MAX_TERMS, StructuredGravity
+    from .structured import MAX_DESIGN, MAX_TERMS
 
-    order = StructuredGravity().max_order if max_order is None else max_order
+    order = 1 if max_order is None else max_order  # by default the cross-validated orders stop where the library fits
     L = energy_terms(kinds, order)
     if L > MAX_TERMS:
         raise DataError(where, f"{len(kinds)} joints: the structured energy model would have {L} terms, more than {MAX_TERMS} "
@@ -221,17 +223,21 @@ def check_finite(where: str, what: str, values, *, names=None) -> None:
 
 
 def fit_learner(name: str, meas: Measurements, *, inputs: str, model=None, kinds=None, joint_names=None,
-                residual: bool = False, n_estimators: int | None = None):
+                residual: bool | None = None, n_estimators: int | None = None, threshold: float | None = None,
+                max_order: int | None = None):
     """Fit the learner ``name`` (Table III or ``structured``) to ``meas``; returns the estimator.
-    The energy model's size is checked first (:func:`check_learnable`)."""
+    Structured learner: ``residual`` None (cross-validated), True or False; ``threshold`` (N m)
+    and ``max_order`` None (cross-validated) or given. The energy model's size is checked
+    first (:func:`check_learnable`)."""
     from .compare import table3_estimator
     from .structured import StructuredGravity
 
     check_rows(meas, name)
     if name == "structured":
         if model is None:
-            check_learnable(meas.source, kinds if kinds is not None else "R" * meas.Q.shape[1], len(meas.Q))
-        est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, residual="trees" if residual else None,
+            check_learnable(meas.source, kinds if kinds is not None else "R" * meas.Q.shape[1], len(meas.Q), max_order=max_order)
+        est = StructuredGravity(model=model, kinds=kinds, joint_names=joint_names, threshold=threshold, max_order=max_order,
+                                residual="auto" if residual is None else ("trees" if residual else None),
                                 **({} if n_estimators is None else {"residual_estimators": n_estimators}))
         try:
             return est.fit(meas.Q, meas.tau)

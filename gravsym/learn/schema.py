@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import math
 import unicodedata
 
 import numpy as np
@@ -53,9 +54,12 @@ FIELDS = {
     "document": ("format", "version", "generated_by", "model", "inputs", "robot", "joint_names", "data", "rows", "estimator"),
     "robot": ("name", "source", "sha256"),
     "linear": ("kind", "coef", "intercept"),
-    "structured": ("kind", "mode", "kinds", "names", "coef", "terms", "params", "residual"),
+    "structured": ("kind", "mode", "kinds", "names", "coef", "terms", "params", "residual", "residual_scale", "choice", "trust"),
     "structured.params": ("kinds", "joint_names", "max_order", "threshold", "residual", "residual_estimators",
-                          "residual_min_leaf", "random_state"),
+                          "residual_min_leaf", "cv", "random_state"),
+    "structured.choice": ("order", "threshold", "noise", "residual", "residual_rule", "folds", "cv_rmse", "cv_rmse_structured",
+                          "constant_joints", "no_gravity"),
+    "structured.trust": ("lo", "hi", "radius", "n_poses", "poses"),
     "forest": ("kind", "trees"),
     "boosting": ("kind", "outputs"),
     "boosting.output": ("init", "learning_rate", "trees"),
@@ -66,6 +70,10 @@ FIELDS = {
 
 OPTIONAL: dict[str, tuple[str, ...]] = {k: () for k in FIELDS}
 """Keys an object may leave out."""
+V1_MISSING = {"structured": ("residual_scale", "choice", "trust"), "structured.params": ("cv",)}
+"""Keys a version-1 document may leave out (they came with version 2: issue 18's learner)."""
+RESIDUAL_RULES = ("given", "no cross-validation", "off: the structured part is at the noise floor", "cross-validated")
+"""The words ``choice.residual_rule`` may hold (what :class:`~gravsym.learn.structured.StructuredGravity` writes)."""
 
 KIND = {"linear": "linear", "ridge": "linear", "lasso": "linear", "extra_trees": "forest", "random_forest": "forest",
         "decision_tree": "forest", "gradient_boosting": "boosting", "knn": "neighbors", "structured": "structured"}
@@ -88,14 +96,15 @@ def _type(v) -> str:
             int: "an integer", float: "a number"}.get(type(v), type(v).__name__)
 
 
-def _obj(v, kind: str, path: str) -> dict:
+def _obj(v, kind: str, path: str, *, version: int = FORMAT_VERSION) -> dict:
     if type(v) is not dict:
         raise _Bad(path, f"expected an object, got {_type(v)}")
     fields = FIELDS[kind]
     extra = [k for k in v if k not in fields]
     if extra:
         raise _Bad(path, f"unknown key {str(extra[0])[:40]!r} (expected {', '.join(fields)})")
-    missing = [k for k in fields if k not in v and k not in OPTIONAL[kind]]
+    optional = OPTIONAL[kind] + (V1_MISSING.get(kind, ()) if version == 1 else ())
+    missing = [k for k in fields if k not in v and k not in optional]
     if missing:
         raise _Bad(path, f"missing key {missing[0]!r}")
     return v
@@ -251,8 +260,13 @@ def _neighbors(v, path, n_in, N, budget) -> dict:
             "y": _array(v["y"], _join(path, "y"), _F8, rows * N).reshape(rows, N)}
 
 
-def _structured(v, path, n_in, N, budget) -> dict:
+def _opt(v, check, *args, **kw):
+    return None if v is None else check(v, *args, **kw)
+
+
+def _structured(v, path, n_in, N, budget, *, joints=(), version=FORMAT_VERSION) -> dict:
     p = _join(path, "params")
+    _obj(v, "structured", path, version=version)
     mode = _str(v["mode"], _join(path, "mode"), choices=("energy", "base"))
     kinds = _str(v["kinds"], _join(path, "kinds"))
     if len(kinds) != N or set(kinds) - {"R", "P"}:
@@ -263,29 +277,89 @@ def _structured(v, path, n_in, N, budget) -> dict:
            "coef": _vector(coef, _join(path, "coef"), L)}
     terms = _list(v["terms"], _join(path, "terms"), L if mode == "energy" else 0, L if mode == "energy" else 0)
     out["terms"] = []
-    for i, t in enumerate(terms):
+    for i, t in enumerate(terms):  # codes: revolute 0 (1), 1 (sin), 2 (cos), 3 (q: a constant torque); prismatic 0, 1 (q)
         tp = _join(_join(path, "terms"), i)
-        codes = tuple(_int(c, _join(tp, j), 0, 2 if k == "R" else 1) for j, (c, k) in enumerate(zip(_list(t, tp, N, N), kinds)))
+        codes = tuple(_int(c, _join(tp, j), 0, 3 if k == "R" else 1) for j, (c, k) in enumerate(zip(_list(t, tp, N, N), kinds)))
         if not any(codes):
             raise _Bad(tp, "a constant term (no joint factor)")
         out["terms"].append(codes)
-    _obj(v["params"], "structured.params", p)
+    _obj(v["params"], "structured.params", p, version=version)
     q = v["params"]
     pk = q["kinds"]
     params = {"kinds": None if pk is None else _str(pk, _join(p, "kinds")),
               "joint_names": None if q["joint_names"] is None else _names(q["joint_names"], _join(p, "joint_names"), N, N),
-              "max_order": _int(q["max_order"], _join(p, "max_order"), 1, MAX_JOINTS),
-              "threshold": _num(q["threshold"], _join(p, "threshold"), 0.0),
-              "residual": None if q["residual"] is None else _str(q["residual"], _join(p, "residual"), choices=("trees",)),
+              "max_order": _opt(q["max_order"], _int, _join(p, "max_order"), 1, MAX_JOINTS),
+              "threshold": _opt(q["threshold"], _num, _join(p, "threshold"), 0.0),
+              "residual": _opt(q["residual"], _str, _join(p, "residual"), choices=("auto", "trees")),
               "residual_estimators": _int(q["residual_estimators"], _join(p, "residual_estimators"), 1, MAX_TREES),
               "residual_min_leaf": _int(q["residual_min_leaf"], _join(p, "residual_min_leaf"), 1, 1 << 31),
+              "cv": _int(q.get("cv", 5), _join(p, "cv"), 0, MAX_FOLDS),
               "random_state": None if q["random_state"] is None else _int(q["random_state"], _join(p, "random_state"), 0, 2 ** 32 - 1)}
     if params["kinds"] is not None and params["kinds"] != kinds:
         raise _Bad(_join(p, "kinds"), f"{params['kinds'][:40]!r} is not the model's kinds {kinds!r}")
     out["params"] = params
     r = v["residual"]
     out["residual"] = None if r is None else _forest(r, _join(path, "residual"), N, N, budget)
+    sp = _join(path, "residual_scale")
+    scale = _num(v.get("residual_scale", 1.0), sp, 0.0, open_lo=True)
+    if math.frexp(scale)[0] != 0.5:
+        raise _Bad(sp, f"{scale!r} is not a power of two")
+    out["residual_scale"] = scale
+    out["choice"] = None if "choice" not in v else _choice(v["choice"], _join(path, "choice"), N, joints, params["cv"], out["residual"])
+    out["trust"] = None if "trust" not in v else _trust(v["trust"], _join(path, "trust"), N)
     return out
+
+
+MAX_FOLDS = 1 << 16
+"""Most cross-validation folds a structured model's ``params.cv`` may name."""
+
+
+def _choice(v, path, N, joints, cv, residual) -> dict:
+    """``choice``: what the structured learner chose (see :attr:`StructuredGravity.choice_`)."""
+    _obj(v, "structured.choice", path)
+
+    def rmse(key):
+        return _opt(v[key], lambda x, kp: np.array([_num(y, _join(kp, i), 0.0) for i, y in enumerate(_list(x, kp, N, N))]),
+                    _join(path, key))
+
+    def subset(key):
+        names = _names(v[key], _join(path, key), 0, N)
+        bad = [n for n in names if n not in joints]
+        if bad:
+            raise _Bad(_join(path, key), f"{bad[0][:40]!r} is not one of the joint names")
+        return list(names)
+
+    used = v["residual"]
+    if type(used) is not bool:
+        raise _Bad(_join(path, "residual"), f"expected true/false, got {_type(used)}")
+    if used != (residual is not None):
+        raise _Bad(_join(path, "residual"), f"{str(used).lower()}, but the residual is {'absent' if residual is None else 'present'}")
+    out = {"order": _opt(v["order"], _int, _join(path, "order"), 1, MAX_JOINTS),
+           "threshold": _opt(v["threshold"], _num, _join(path, "threshold"), 0.0),
+           "noise": _opt(v["noise"], _num, _join(path, "noise"), 0.0),
+           "residual": used, "residual_rule": _str(v["residual_rule"], _join(path, "residual_rule"), choices=RESIDUAL_RULES),
+           "folds": _int(v["folds"], _join(path, "folds"), 0, max(cv, 0)),
+           "cv_rmse": rmse("cv_rmse"), "cv_rmse_structured": rmse("cv_rmse_structured"),
+           "constant_joints": subset("constant_joints"), "no_gravity": subset("no_gravity")}
+    for k in ("cv_rmse", "cv_rmse_structured"):
+        if out[k] is not None:
+            out[k] = [float(x) for x in out[k]]
+    return out
+
+
+def _trust(v, path, N) -> dict:
+    """``trust``: the training region (per-joint ranges, the distinct poses, the radius)."""
+    _obj(v, "structured.trust", path)
+    lo, hi = _vector(v["lo"], _join(path, "lo"), N), _vector(v["hi"], _join(path, "hi"), N)
+    if np.any(hi < lo):
+        j = int(np.flatnonzero(hi < lo)[0])
+        raise _Bad(_join(path, "hi"), f"entry {j}: {float(hi[j])!r} is below lo {float(lo[j])!r}")
+    radius = _num(v["radius"], _join(path, "radius"), 0.0, float(np.sqrt(N)))  # distances in the box scaled to unit spans
+    n = _int(v["n_poses"], _join(path, "n_poses"), 1, MAX_NEIGHBOR_VALUES // N)
+    poses = _array(v["poses"], _join(path, "poses"), _F8, n * N).reshape(n, N)
+    if np.any(poses < lo) or np.any(poses > hi):
+        raise _Bad(_join(path, "poses"), "a pose outside the ranges lo .. hi")
+    return {"lo": lo, "hi": hi, "radius": radius, "poses": poses}
 
 
 _ESTIMATORS = {"linear": _linear, "structured": _structured, "forest": None, "boosting": _boosting, "neighbors": _neighbors}
@@ -335,7 +409,7 @@ def validate(doc, where: str) -> dict:
                "data": _str(doc["data"], "data"), "rows": _int(doc["rows"], "rows", 0, 2 ** 53)}
         N = len(joints)
         n_in = N if (name == "structured" or inputs == "joints") else 3
-        e = _obj(doc["estimator"], KIND[name], "estimator") if type(doc["estimator"]) is dict and doc["estimator"].get("kind") == KIND[name] else None
+        e = _obj(doc["estimator"], KIND[name], "estimator", version=v) if type(doc["estimator"]) is dict and doc["estimator"].get("kind") == KIND[name] else None
         if e is None:
             got = doc["estimator"].get("kind") if type(doc["estimator"]) is dict else None
             if type(doc["estimator"]) is not dict:
@@ -347,7 +421,8 @@ def validate(doc, where: str) -> dict:
         if KIND[name] == "forest":
             out["estimator"] = _forest(e, "estimator", n_in, N, budget, single=name == "decision_tree")
         else:
-            out["estimator"] = _ESTIMATORS[KIND[name]](e, "estimator", n_in, N, budget)
+            kw = {"joints": joints, "version": v} if KIND[name] == "structured" else {}
+            out["estimator"] = _ESTIMATORS[KIND[name]](e, "estimator", n_in, N, budget, **kw)
         return out
     except _Bad as exc:
         raise ModelFileError(where, f"{exc.path}: {exc.what}") from None
