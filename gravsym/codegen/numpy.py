@@ -70,9 +70,11 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
     return lines
 
 
-def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -> dict[str, str]:
+def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, trust=None) -> dict[str, str]:
     """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.measure.plan
-    measurements) also ``gravity_measured(q, c)``, the measurement form."""
+    measurements) also ``gravity_measured(q, c)``, the measurement form; with ``trust``
+    (``(lo, hi)``, a learned model's training box, rad or m per joint) also ``Q_LO``, ``Q_HI``
+    and ``inside(q)``, the check of the C header's ``<prefix>_inside``."""
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     check_constants(model)
     printer = _Printer()
@@ -133,4 +135,14 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -
                     "    batch = numpy.broadcast_shapes(batch, c.shape[:-1])"]
         out += _body(rs[key], printer)
         out.append("")
+    if trust is not None:
+        lo, hi = (tuple(float(v) for v in x) for x in trust)
+        if len(lo) != N or len(hi) != N:
+            raise ValueError(f"trust: {N} lower and upper bounds expected")
+        out += ["", f"Q_LO = ({', '.join(_lit(v) for v in lo)},)", f"Q_HI = ({', '.join(_lit(v) for v in hi)},)", "",
+                "", "def inside(q):",
+                '    """True where q (..., N) is inside the training box (every joint within the range it was learned on),',
+                '    shape (...): outside it the learned model extrapolates (the C header\'s _inside)."""',
+                "    q, _ = _q(q)",
+                "    return numpy.all((q >= numpy.asarray(Q_LO)) & (q <= numpy.asarray(Q_HI)), axis=-1)", ""]
     return {f"{prefix}_gravity.py": "\n".join(out).rstrip() + "\n"}

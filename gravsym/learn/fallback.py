@@ -59,7 +59,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
                     f"against {full:.4g} N m with the residual")
     note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}{exported}), not derived: {why}"
     files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note, trust=(est.lo_, est.hi_)))
-    for name, text in numpy_module(gm, prefix=prefix).items():
+    for name, text in numpy_module(gm, prefix=prefix, trust=(est.lo_, est.hi_)).items():
         files[name] = f"# LEARNED model, not derived: {' '.join(note.split())}\n" + text
     doc = {
         "generated_by": f"gravsym {__version__}", "robot": d.name, "source_sha256": d.source_hash, "learned": True,

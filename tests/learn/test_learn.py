@@ -334,6 +334,18 @@ def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
     exec(compile((out / "homerehab_slider_gravity.py").read_text(), "gen", "exec"), ns)  # our own generated file
     Q = np.array([[-0.5, 0.5, 2.0], [-0.3, 1.0, 1.5]])
     assert np.max(np.abs(ns["gravity"](Q) - eq1(Q))) < 0.1
+    # the training box, as the header's _inside: against the data file's own joint ranges
+    lines = (files / "q.csv").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("q1"))
+    A = np.array([[float(v) for v in ln.split(",")] for ln in lines[k + 1:]])[:, :3]
+    lo, hi = A.min(axis=0), A.max(axis=0)
+    assert ns["inside"](A).all() and ns["inside"](A).shape == (len(A),)
+    assert ns["Q_LO"] == tuple(lo) and ns["Q_HI"] == tuple(hi)
+    for j in range(3):
+        for edge, step in ((hi, 1e-9), (lo, -1e-9)):
+            q = (lo + hi) / 2
+            q[j] = edge[j] + step * max(1.0, abs(edge[j]))
+            assert not ns["inside"](q) and ns["inside"]((lo + hi) / 2)
     _fails(capsys, "generate", SLIDER, "-o", tmp_path / "none")  # without --data: the derivation error
     assert not (tmp_path / "none").exists()
 
