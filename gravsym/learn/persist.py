@@ -39,7 +39,7 @@ import numpy as np
 from ..io.files import read_json
 from ..measure.identify import DataError
 from ..version import __version__
-from .schema import FORMAT, FORMAT_VERSION, KIND, ModelFileError, encode_array, validate
+from .schema import FIELDS, FORMAT, FORMAT_VERSION, KIND, ModelFileError, encode_array, validate
 
 __all__ = ["LearnedModel", "save_model", "model_json", "load_model", "read_model_document", "FORMAT", "FORMAT_VERSION",
            "ModelFileError", "MAX_FILE_BYTES", "forest_document", "forest_from_document"]
@@ -128,7 +128,10 @@ def _estimator_document(lm: LearnedModel) -> dict:
         return {"kind": "structured", "mode": "base" if est.model is not None else "energy", "kinds": est.kinds_,
                 "names": list(est.names_), "coef": [float(c) for c in est.coef_], "terms": [list(t) for t in est.terms_],
                 "params": {k: v for k, v in est.get_params().items() if k not in ("model",)},
-                "residual": None if est.residual_ is None else forest_document(est.residual_)}
+                "residual": None if est.residual_ is None else forest_document(est.residual_),
+                "residual_scale": float(est.residual_scale_), "choice": _choice_document(est.choice_),
+                "trust": {"lo": [float(v) for v in est.lo_], "hi": [float(v) for v in est.hi_], "radius": float(est.radius_),
+                          "n_poses": len(est.poses_), "poses": encode_array(np.asarray(est.poses_, float), "<f8")}}
     if kind == "linear":
         return {"kind": "linear", "coef": np.asarray(est.coef_, float).reshape(len(lm.joint_names), -1).tolist(),
                 "intercept": np.atleast_1d(est.intercept_).astype(float).tolist()}
@@ -146,6 +149,22 @@ def _estimator_document(lm: LearnedModel) -> dict:
         return {"kind": "neighbors", "n_neighbors": int(est.n_neighbors), "weights": est.weights, "algorithm": est.algorithm,
                 "leaf_size": int(est.leaf_size), "p": int(est.p), "rows": len(X), "X": encode_array(X, "<f8"), "y": encode_array(y, "<f8")}
     raise TypeError(f"unknown model {lm.name!r}")
+
+
+def _choice_document(choice: dict) -> dict:
+    """``choice_`` in plain JSON types (NumPy scalars become Python numbers)."""
+    def plain(x):
+        if isinstance(x, (list, tuple, np.ndarray)):
+            return [plain(y) for y in x]
+        if isinstance(x, (bool, np.bool_)):
+            return bool(x)
+        if isinstance(x, (int, np.integer)):
+            return int(x)
+        if isinstance(x, (float, np.floating)):
+            return float(x)
+        return x
+
+    return {k: plain(choice.get(k)) for k in FIELDS["structured.choice"]}  # the schema's order: the same model, the same bytes
 
 
 def model_json(lm: LearnedModel) -> str:
@@ -268,6 +287,17 @@ def load_model(path, *, model=None, document: dict | None = None) -> LearnedMode
         est.kinds_ = e["kinds"]
         est.n_joints_ = est.n_features_in_ = N
         est.residual_ = None if e["residual"] is None else forest_from_document(e["residual"], n_features=N, n_outputs=N)
+        est.residual_scale_ = e["residual_scale"]
+        choice = e["choice"] or {"order": None, "threshold": None, "noise": None, "residual": e["residual"] is not None,
+                                 "residual_rule": "given", "folds": 0, "cv_rmse": None, "cv_rmse_structured": None,
+                                 "constant_joints": [], "no_gravity": []}  # version 1 recorded no choice
+        est.choice_ = choice
+        est.constant_joints_ = tuple(choice["constant_joints"])
+        est.no_gravity_ = tuple(choice["no_gravity"])
+        est.noise_ = choice["noise"]
+        if e["trust"] is not None:  # version 1 recorded no training region: predict then has no inside column
+            t = e["trust"]
+            est.lo_, est.hi_, est.radius_, est.poses_ = t["lo"], t["hi"], t["radius"], t["poses"]
     return LearnedModel(name, est, inputs, joints, robot, doc["data"], doc["rows"], where)
 
 

@@ -300,12 +300,12 @@ def test_the_energy_library_is_counted_in_closed_form():
     for kinds in ("R", "P", "RR", "RPR", "RRRR", "PPRRP", "RRRRRRR"):
         for order in (1, 2, 3, 4):
             assert energy_terms(kinds, order) == len([t for t in __import__("itertools").product(
-                *[(0, 1, 2) if k == "R" else (0, 1) for k in kinds]) if 1 <= sum(c != 0 for c in t) <= order])
-    assert energy_terms("R" * 15, 3) <= MAX_TERMS < energy_terms("R" * 16, 3)
+                *[(0, 1, 2) if k == "R" else (0, 1) for k in kinds]) if 1 <= sum(c != 0 for c in t) <= order]) + kinds.count("R")
+    assert energy_terms("R" * 14, 3) <= MAX_TERMS < energy_terms("R" * 15, 3)  # + one constant-torque term q_j per revolute joint
     assert len(library("RRR", 3)) == energy_terms("RRR", 3)
 
 
-@pytest.mark.parametrize("n, want", [(16, "the structured energy model would have 4992 terms, more than 4096 (it takes at most 15 revolute joints"),
+@pytest.mark.parametrize("n, want", [(16, "the structured energy model would have 5008 terms, more than 4096 (it takes at most 14 revolute joints"),
                                      (200, "200 joints, more than the 64 the learned models support")])
 def test_joint_counts_beyond_the_learners_are_refused_before_fitting(tmp_path, capsys, monkeypatch, n, want):
     import gravsym.learn.structured as st
@@ -319,7 +319,8 @@ def test_joint_counts_beyond_the_learners_are_refused_before_fitting(tmp_path, c
     p = tmp_path / "wide.csv"
     p.write_text(",".join([f"q{i + 1}" for i in range(n)] + [f"tau{i + 1}" for i in range(n)]) + "\n"
                  + "".join(",".join(f"{v:.6f}" for v in row) + "\n" for row in A))
-    assert want in _fails(capsys, "learn", p, "-o", tmp_path / "w.json", written=[tmp_path / "w.json"])
+    # order 3 given (by default the cross-validated orders stop where the library fits: tests/learn/test_learn.py)
+    assert want in _fails(capsys, "learn", p, "--max-order", "3", "-o", tmp_path / "w.json", written=[tmp_path / "w.json"])
 
 
 # -- item 5: compare with an empty hold-out region; a plot window beyond the data --------------

@@ -124,7 +124,7 @@ def test_base_regressor_mode_is_identification(model, sim):
 def test_residual_is_bounded_and_helps_with_spring_and_cable(sim):
     u = HOMEREHAB_UNMODELLED(sim.Q)
     tau = sim.tau + u
-    plain = StructuredGravity(kinds="RRR", max_order=1).fit(sim.Q, tau)
+    plain = StructuredGravity(kinds="RRR", max_order=1, residual=None).fit(sim.Q, tau)
     withr = StructuredGravity(kinds="RRR", max_order=1, residual="trees", residual_estimators=10).fit(sim.Q, tau)
     truth = sim.tau_true + u
     e0 = np.sqrt(np.mean((plain.predict(sim.Q) - truth) ** 2))
@@ -132,7 +132,7 @@ def test_residual_is_bounded_and_helps_with_spring_and_cable(sim):
     assert e1 < 0.5 * e0
     far = sim.Q + np.array([0.0, 3.0, 3.0])  # far outside the data: trees stay within their training residuals
     r = withr.residual_.predict(far)
-    train_r = tau - plain.__class__(kinds="RRR", max_order=1).fit(sim.Q, tau).predict(sim.Q)
+    train_r = tau - withr._structured(sim.Q)
     assert np.all(np.abs(r) <= np.abs(train_r).max(axis=0) + 1e-12)
 
 
@@ -144,7 +144,9 @@ def test_structure_flags_by_name():
     q = rng.uniform(-1, 1, 60)
     Q2 = np.column_stack([q, q + np.pi / 2])  # s1*c2 and c1*s2 have the same gradient on this data
     with pytest.raises(DataError, match=r"rank-deficient.*(s1\*c2.*c1\*s2|c1\*s2.*s1\*c2)"):
-        StructuredGravity().fit(Q2, np.zeros_like(Q2))
+        StructuredGravity(max_order=2).fit(Q2, np.zeros_like(Q2))  # an explicit order the data cannot determine
+    auto = StructuredGravity().fit(Q2, np.column_stack([np.cos(Q2[:, 0]), np.zeros(60)]))  # by default: the orders they can
+    assert auto.choice_["order"] == 1 and auto.names_ == ("s1",)
 
 
 def test_check_estimator_where_it_applies():
@@ -279,11 +281,13 @@ def test_cli_learn_predict_evaluate(files, tmp_path, capsys):
         pred = tmp_path / f"{name}{len(extra)}.csv"
         assert main(["predict", str(out), str(data), "-o", str(pred)]) == 0
         lines = pred.read_text().splitlines()
-        assert lines[0] == "tau1,tau2,tau3" and len(lines) == 601
+        assert lines[0] == ("tau1,tau2,tau3,inside" if name == "structured" else "tau1,tau2,tau3") and len(lines) == 601
+        if name == "structured":  # the training rows are inside the training region
+            assert {ln.rsplit(",", 1)[1] for ln in lines[1:]} == {"1"}
     capsys.readouterr()
     assert main(["predict", str(tmp_path / "structured2.json"), str(files / "xyz.csv")]) == 0
     full = capsys.readouterr().out
-    assert full.startswith("tau1,tau2,tau3\n")
+    assert full.startswith("tau1,tau2,tau3,inside\n")
     bare = tmp_path / "bare.csv"  # configurations only: predict needs no torque columns
     bare.write_text("".join(",".join(ln.split(",")[:3]) + "\n" for ln in (files / "xyz.csv").read_text().splitlines() if not ln.startswith("#")))
     assert main(["predict", str(tmp_path / "structured2.json"), str(bare)]) == 0
@@ -330,6 +334,18 @@ def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
     exec(compile((out / "homerehab_slider_gravity.py").read_text(), "gen", "exec"), ns)  # our own generated file
     Q = np.array([[-0.5, 0.5, 2.0], [-0.3, 1.0, 1.5]])
     assert np.max(np.abs(ns["gravity"](Q) - eq1(Q))) < 0.1
+    # the training box, as the header's _inside: against the data file's own joint ranges
+    lines = (files / "q.csv").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("q1"))
+    A = np.array([[float(v) for v in ln.split(",")] for ln in lines[k + 1:]])[:, :3]
+    lo, hi = A.min(axis=0), A.max(axis=0)
+    assert ns["inside"](A).all() and ns["inside"](A).shape == (len(A),)
+    assert ns["Q_LO"] == tuple(lo) and ns["Q_HI"] == tuple(hi)
+    for j in range(3):
+        for edge, step in ((hi, 1e-9), (lo, -1e-9)):
+            q = (lo + hi) / 2
+            q[j] = edge[j] + step * max(1.0, abs(edge[j]))
+            assert not ns["inside"](q) and ns["inside"]((lo + hi) / 2)
     _fails(capsys, "generate", SLIDER, "-o", tmp_path / "none")  # without --data: the derivation error
     assert not (tmp_path / "none").exists()
 
@@ -382,3 +398,79 @@ def test_cli_bad_inputs(files, tmp_path, capsys):
     mixed.write_text("q1,q2,q3,tau1,tau2\n" + "".join(f"{i / 10},{i / 7},{i / 5},1,2\n" for i in range(20)))
     assert "3 joint columns q1..qN and 2 torque columns" in _fails(capsys, "learn", mixed, "-o", tmp_path / "e.json", written=[tmp_path / "e.json"])
     assert "x, y, z columns need a robot" in _fails(capsys, "learn", files / "xyz.csv", "-o", tmp_path / "d.json", written=[tmp_path / "d.json"])
+
+
+# -- scale and size of the data (issue 17 item 4) ----------------------------------------
+
+def _write_q_csv(path, Q, tau):
+    lines = [",".join([f"q{i + 1}" for i in range(Q.shape[1])] + [f"tau{i + 1}" for i in range(Q.shape[1])])]
+    lines += [",".join(repr(float(v)) for v in (*q, *t)) for q, t in zip(Q, tau)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class _Hang(Exception):
+    pass
+
+
+def _within(seconds, f, *args):
+    """Run ``f`` with an alarm: a hang (a loop that does not end) fails the test instead of
+    blocking the suite. Not a speed assertion: the bound is 10x what the fit needs."""
+    import signal
+
+    def ring(*_):
+        raise _Hang(f"still running after {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, ring)
+    signal.alarm(seconds)
+    try:
+        return f(*args)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+@pytest.mark.parametrize("scale", [1e308, 1e-3, 0.0])
+def test_learn_torques_near_overflow_tiny_or_zero(scale, tmp_path, capsys):
+    import warnings
+
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(-1, 1, (200, 3))
+    tau = scale * np.column_stack([np.cos(Q[:, 0]), -np.sin(Q[:, 1]), 0.5 * np.cos(Q[:, 2])])
+    data = _write_q_csv(tmp_path / "d.csv", Q, tau)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow is a RuntimeWarning: it fails here
+        assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
+    out = capsys.readouterr().out
+    rmse = float(out.split("training RMSE ")[1].split()[0])
+    assert np.isfinite(rmse) and rmse <= 1e-9 * scale  # exact structure at every scale (the threshold is relative to the noise)
+    if scale:
+        assert "chose (5-fold pose-grouped cross-validation): order 1" in out
+    doc = json.loads((tmp_path / "m.json").read_text(), parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
+    assert all(np.isfinite(doc["estimator"]["coef"]))
+
+
+# (200 joints: refused at the header, more than gravsym.learn.data.MAX_JOINTS = 64: tests/learn/test_hostile_data.py)
+@pytest.mark.parametrize("N", [16, 64])
+def test_learn_many_joint_columns_refused_by_the_library_count(N, tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(-1, 1, (30, N))
+    data = _write_q_csv(tmp_path / "d.csv", Q, np.cos(Q))  # V = sum_j sin q_j
+    err = _within(60, _fails, capsys, "learn", data, "--max-order", "3", "-o", tmp_path / "m.json")
+    # refused before any work: by the library (gravsym.learn.structured) or, counted first, by gravsym.learn.data.check_learnable
+    assert ("energy library of" in err and "exceeds 4096" in err or "more than 4096" in err) and not (tmp_path / "m.json").exists()
+    # by default the cross-validated orders stop where the library fits its bound: a clean success
+    assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
+    out = capsys.readouterr().out
+    assert "order 1" in out
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert sorted(doc["estimator"]["names"]) == sorted(f"s{j + 1}" for j in range(N))
+
+
+def test_library_size_is_the_count_of_the_library():
+    from gravsym.learn.structured import library, library_size
+
+    for kinds in ("R", "RRR", "RPR", "PPRRP", "RRRRRRR"):
+        for o in range(0, len(kinds) + 2):
+            assert library_size(kinds, o) == len(library(kinds, o)) if library_size(kinds, o) <= 4096 else True
+    assert library_size("R" * 200, 3) == 8 * 200 * 199 * 198 // 6 + 4 * 200 * 199 // 2 + 2 * 200 + 200  # + a constant per joint
