@@ -11,7 +11,7 @@ them in a fresh temporary folder with a time limit. Each run is classified:
 
 ``success``    exit 0; every generated ``.h`` compiles (``cc -std=c99 -Wall -Wextra -Werror
                -pedantic -fsyntax-only``, when a compiler exists) and every ``.py`` compiles
-``verdict``    exit 1 of ``verify`` (a FAIL verdict, printed as a table)
+``verdict``    exit 1 of ``verify``, ``check`` or ``validate`` (a FAIL, infeasible or not-held verdict, printed as a table)
 ``refusal``    exit 2, exactly one ``gravsym: error:`` line (``gravsym: warning:`` lines
                allowed), nothing written in the output folder
 ``messy``      exit 2 with other output on stderr or files written
@@ -326,9 +326,13 @@ DATA_COMMANDS = {
        for k in LEARNED},
     "plan.csv": [["plan", "{robot}", "--check", "{in}"], ["export-c", "{robot}", "--plan", "{in}", "-o", "{out}"]],
     "meas.csv": [["calibrate", "{robot}", "{in}", "-o", "{out}/est.json"]],
-    "est.json": [["export-c", "{robot}", "--beta", "{in}", "-o", "{out}"], ["export-numpy", "{robot}", "--beta", "{in}", "-o", "{out}"]],
+    "est.json": [["export-c", "{robot}", "--beta", "{in}", "-o", "{out}"], ["export-numpy", "{robot}", "--beta", "{in}", "-o", "{out}"],
+                 ["check", "{robot}", "{in}"]],
 }
 DATA_ROBOT = "elbow3"
+VERDICT_COMMANDS = ("verify", "check", "validate")
+"""Commands whose exit code 1 is a verdict printed as a table (a FAIL, an infeasible estimate,
+a posture not held), not an error."""
 LEARNED_SOURCES = [f"learned{k}.json" for k in LEARNED] + ["sim.csv"]
 """The learned-model surfaces: every stored model kind, and the data of learn/predict/evaluate/compare."""
 
@@ -470,7 +474,7 @@ def classify(code, stdout, stderr, tb, *, command, out: Path, sentinel: Path, st
     lines = [line for line in stderr.splitlines() if line.strip()]
     written = [str(p.relative_to(out)) for p in out.rglob("*")] if out.exists() else []
     noise = [line for line in lines if not line.startswith("gravsym: warning:")]
-    if code == 0 or (code == 1 and command[0] == "verify"):
+    if code == 0 or (code == 1 and command[0] in VERDICT_COMMANDS):
         bad = _compiles(out) if code == 0 and out.exists() else ""
         if bad:
             return "bad-output", bad
