@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import DescriptionError
 from ..model import RobotDescription
 
-__all__ = ["load", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
+__all__ = ["load", "check_mass", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
 
 _REPO_ROBOTS = Path(__file__).resolve().parents[2] / "robots"
 
@@ -77,7 +77,10 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
     fix_base : bool, keyword-only
         Weld a floating root joint to the world instead of refusing it.
     allow_massless : bool, keyword-only
-        Take a moved leaf link without ``<inertial>`` as massless instead of refusing it.
+        Take a moved link without ``<inertial>`` as massless instead of refusing it (URDF).
+        A robot with no moving mass at all is refused even then (``tau_g = 0``), and more
+        than :data:`MAX_QUIET_MASSLESS` massless moving links are warned about
+        (:func:`check_mass`); with ``symbolic`` neither, the parameters being unknowns.
     symbolic : bool, keyword-only
         Replace every inertial parameter by a Khalil-style symbol (``M3, MX3, ...``).
     gravity : sequence of 3, optional
@@ -92,9 +95,39 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
         from .urdf import load_urdf
 
         desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless, gravity=gravity)
-    return desc.with_symbolic_inertials() if symbolic else desc
+    if symbolic:
+        return desc.with_symbolic_inertials()
+    check_mass(desc)
+    return desc
 
 
+MAX_QUIET_MASSLESS = 2
+"""More massless moving links than this is warned about (a spherical joint written as three
+revolute ones has two massless links between them; a file with forgotten inertials has more)."""
+
+
+def check_mass(description: RobotDescription) -> None:
+    """Refuse a description whose moving links have no mass at all (``tau_g(q) = 0`` at every
+    ``q``: a header writing ``tau[i] = 0.0`` and a verify that passes with zero errors), and warn
+    when more than :data:`MAX_QUIET_MASSLESS` moving links are massless (a lighter model than
+    the robot). Symbolic masses are not judged."""
+    import logging
+
+    import sympy as sp
+
+    masses = [(b.name, sp.sympify(b.inertial.mass)) for b in description.moving_bodies]
+    if not all(m.is_number for _, m in masses):
+        return
+    massless = [n for n, m in masses if m == 0]
+    where = description.source or description.name
+    if len(massless) == len(masses):
+        raise DescriptionError(where, f"no moving link has mass (all {len(masses)} massless: no <inertial>, or mass 0): "
+                                      "tau_g(q) would be 0 at every q; give the links' inertials, "
+                                      "or pass --symbolic to identify them from measured torques")
+    if len(massless) > MAX_QUIET_MASSLESS:
+        shown = ", ".join(repr(n) for n in massless[:12]) + (f" and {len(massless) - 12} more" if len(massless) > 12 else "")
+        logging.getLogger("gravsym").warning(
+            "%s: %d of %d moving links are massless (%s): tau_g leaves out whatever they weigh", where, len(massless), len(masses), shown)
 def write_urdf(description: RobotDescription, path=None) -> str:
     """URDF text of an open-tree description (see :mod:`gravsym.io.urdf_write`)."""
     from .urdf_write import write_urdf as _w

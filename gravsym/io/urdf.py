@@ -32,6 +32,9 @@ inertias kg m^2, mimic multipliers and offsets): beyond it a value is a typo or 
 infinity (``1e308``), and is refused naming the element. A joint limit beyond it (``-1e16``
 for "unlimited", as some files write) is read as no limit on that side."""
 
+MAX_NAMED = 12
+"""At most this many links are named in one message (the count says how many more)."""
+
 MIN_AXIS_NORM = 1e-6
 """A joint axis shorter than this is refused: gravsym normalises an axis, Pinocchio takes a
 near-zero one as written, and no direction can be read from it."""
@@ -57,10 +60,11 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         A URDF whose root link hangs on a ``floating`` joint (a humanoid, a legged robot) is
         refused unless this is true; then that joint is treated as fixed at its origin.
     allow_massless : bool, keyword-only
-        A leaf link moved by a joint with no ``<inertial>`` is refused (a forgotten inertial)
-        unless this is true; then it is massless, as Pinocchio takes it. Intermediate links
-        without an inertial (the "virtual" links of a spherical joint written as three
-        revolute ones) are always accepted as massless.
+        A link moved by a joint with no ``<inertial>`` (on itself or on a link fixed to it) is
+        refused, every such link named (a forgotten inertial, or a file without inertials),
+        unless this is true; then it is massless, as Pinocchio takes it (the "virtual" links
+        of a spherical joint written as three revolute ones). :func:`gravsym.io.load` then
+        still refuses a robot with no mass at all and warns when several links are massless.
     gravity : sequence of 3, optional
         Gravity in the base frame, m/s^2. Default ``(0, 0, -9.81)``.
 
@@ -179,17 +183,20 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     for j in joints:
         if j.mimic is not None and j.mimic.joint not in names:
             raise DescriptionError(where, f"joint {j.name!r}: mimics {j.mimic.joint!r}, which is not a moving joint")
-    # A moved link with no <inertial> anywhere on it is accepted as a massless intermediate
-    # ("virtual") link when other joints hang on it (a spherical joint written as three
-    # revolute ones); on a leaf, nothing would be carried: that is a forgotten inertial.
-    has_children = {j.parent for j in joints}
-    for j in joints:
-        if not lumped_from_inertial[j.child] and j.child not in has_children and not allow_massless:
-            raise DescriptionError(
-                where,
-                f"link {j.child!r} (moved by joint {j.name!r}) has no <inertial>, nor has any link fixed to it; "
-                "give one (a zero mass is allowed) or pass --allow-massless",
-            )
+    # A moved link with no <inertial> on itself nor on any link fixed to it is a forgotten
+    # inertial (or a file without inertials, common in ROS-Industrial packages): a model
+    # lighter than the robot, or tau_g = 0, without a word. Refused, every such link named,
+    # unless the caller takes them as massless.
+    bare = [j for j in joints if not lumped_from_inertial[j.child]]
+    if bare and not allow_massless:
+        shown = ", ".join(f"{j.child!r} (joint {j.name!r})" for j in bare[:MAX_NAMED])
+        more = f" and {len(bare) - MAX_NAMED} more" if len(bare) > MAX_NAMED else ""
+        raise DescriptionError(
+            where,
+            f"{len(bare)} of {len(joints)} moved link{'s' if len(joints) > 1 else ''} {'have' if len(bare) > 1 else 'has'} no <inertial>, "
+            f"nor has any link fixed to {'them' if len(bare) > 1 else 'it'}: {shown}{more}; "
+            "give one (a zero mass is allowed) or pass --allow-massless",
+        )
     if not joints:
         raise DescriptionError(where, "no moving joints: nothing to compensate")
 

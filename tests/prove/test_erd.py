@@ -72,6 +72,6 @@ def test_massless_leaf_needs_allow_massless(tmp_path):
     text = resolve("elbow3").read_text()
     path = tmp_path / "leaf.urdf"
     path.write_text(re.sub(r'(<link name="link3">)\s*<inertial>.*?</inertial>', r"\1", text, flags=re.S))
-    with pytest.raises(gravsym.DescriptionError, match="link 'link3' .* has no <inertial>"):
+    with pytest.raises(gravsym.DescriptionError, match=r"has no <inertial>.*'link3' \(joint "):
         gravsym.load(path)
     assert gravsym.load(path, allow_massless=True).body("link3").inertial.mass == 0
