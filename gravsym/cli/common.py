@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 __all__ = ["robot_args", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
-           "value", "num", "print_json"]
+           "value", "num", "print_json", "gravity_vector"]
 
 
 def robot_args(p):
@@ -13,6 +13,30 @@ def robot_args(p):
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
     p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
     p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
+    # where the robot is mounted (issue 19): gravity in the base frame
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--gravity", type=gravity_vector, metavar="GX,GY,GZ",
+                   help="gravity in the base frame, m/s^2 (default: the description's, (0, 0, -9.81) for a URDF)")
+    g.add_argument("--mount", choices=list(MOUNT_CHOICES),
+                   help="which base axis points up: floor (+z), ceiling (-z, hanging), wall (+x up, z out of the wall), "
+                        "or +x, -x, +y, -y, +z, -z; the description's gravity magnitude")
+
+
+MOUNT_CHOICES = ("floor", "ceiling", "wall", "+x", "-x", "+y", "-y", "+z", "-z")  # gravsym.io.MOUNTS, without importing io here
+
+
+def gravity_vector(s: str) -> tuple[str, str, str]:
+    """``GX,GY,GZ``: three finite decimal numbers (kept as text, made exact by the loader)."""
+    import math
+    import re
+
+    parts = [p.strip() for p in s.split(",")]
+    num = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+    if len(parts) != 3 or not all(num.fullmatch(p) and math.isfinite(float(p)) and abs(float(p)) <= 1e6 for p in parts):
+        raise argparse.ArgumentTypeError(f"expected GX,GY,GZ, three decimal numbers in m/s^2 (at most 1e6), got {s!r}")
+    if all(float(p) == 0 for p in parts):
+        raise argparse.ArgumentTypeError(f"a zero gravity vector {s!r}: tau_g would be 0 at every q")
+    return tuple(parts)
 
 
 def positive_int(s: str) -> int:
@@ -69,7 +93,8 @@ def positive_float(s: str) -> float:
 def load(args):
     from ..io import load
 
-    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic)
+    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic,
+                gravity=getattr(args, "gravity", None), mount=getattr(args, "mount", None))
 
 
 def value(v):

@@ -21,6 +21,8 @@ def add_parsers(add) -> None:
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
     s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
     s.add_argument("--data", help="measured static torques (CSV): if the description cannot be derived, learn the model from them")
+    s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
     robot_args(s)
@@ -30,12 +32,16 @@ def add_parsers(add) -> None:
     s.add_argument("--beta", metavar="ESTIMATES", help="build in identified base parameters (the JSON of 'gravsym identify -o')")
     s.add_argument("--plan", metavar="PLAN", help="also write <prefix>_gravity_measured(q, c, tau): the model in measurement form, "
                                                    "the plan's measured torques c given at run time")
+    s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     robot_args(s)
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
     s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
+    s.add_argument("--payload", metavar="LINK", help="link of gravity_payload(q, m, c), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
@@ -136,8 +142,8 @@ def cmd_generate(args) -> int:
     except UnsupportedError as exc:
         skipped = str(exc)
     if skipped is None:
-        files.update(c_header(m, real=args.real, prefix=prefix))
-        files.update(numpy_module(m, prefix=prefix))
+        files.update(c_header(m, real=args.real, prefix=prefix, payload=args.payload))
+        files.update(numpy_module(m, prefix=prefix, payload=args.payload))
     for path in write(out, files):
         print(f"wrote {path}")
     if skipped is not None:
@@ -167,7 +173,7 @@ def cmd_export_c(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan)):
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan, payload=args.payload)):
         print(f"wrote {path}")
     return 0
 
@@ -186,7 +192,7 @@ def cmd_export_numpy(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan)):
+    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan, payload=args.payload)):
         print(f"wrote {path}")
     return 0
 

@@ -121,7 +121,7 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     names = {}
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
-            names[s] = f"{arg}[{k}]"
+            names[s] = arg if arg in r.scalars else f"{arg}[{k}]"
     pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
     by_arg: dict = {}
     for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
@@ -273,8 +273,29 @@ def _c_string(s: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def run_time_routines(model: GravityModel, rs: dict, *, payload: str | None = None, gravity_g: bool = True) -> tuple[dict, str | None]:
+    """``gravity_g`` and ``gravity_payload`` for the C header and the NumPy module (issue 19):
+    both for a derived robot with numeric parameters (``gravity`` in ``rs``); ``gravity_g``
+    only with the description's own parameters (``gravity_g=False`` for identified ones);
+    ``gravity_payload`` at ``payload`` or :func:`~gravsym.codegen.routine.default_payload_link`
+    (none when the branches part at the base and no link is named). Returns ``(routines, link)``."""
+    from .routine import default_payload_link, gravity_g_routine, is_derived, payload_routine
+
+    out = {}
+    if "gravity" not in rs or not is_derived(model):
+        if payload is not None:
+            raise OptionError("--payload", "a payload function needs a derived model with numeric parameters")
+        return out, None
+    if gravity_g:
+        out["gravity_g"] = gravity_g_routine(model)
+    link = payload if payload is not None else default_payload_link(model.description)
+    if link is not None:
+        out["gravity_payload"] = payload_routine(model, link)
+    return out, link
+
+
 def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
-             plan=None) -> dict[str, str]:
+             plan=None, payload: str | None = None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
 
     Parameters
@@ -289,6 +310,11 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     plan : sequence of gravsym.measure.plan.Measurement, keyword-only
         Also write ``<prefix>_gravity_measured(q, c, tau)``, the model in measurement form
         with the plan's measured torques ``c`` (K of them, ``<P>_K``) given at run time.
+    payload : str, keyword-only
+        The link of ``<prefix>_gravity_payload(q, m, c, tau)`` (default: the last link of the
+        chain, :func:`gravsym.codegen.routine.default_payload_link`). With the description's
+        parameters built in the header also has ``<prefix>_gravity_g(q, g, tau)``, gravity
+        given at run time (not with identified ones, ``parameters_note``).
     """
     if real not in REALS:
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
@@ -301,6 +327,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         from .routine import measured_routine
 
         rs["gravity_measured"] = measured_routine(model, plan)
+    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=parameters_note is None)
+    rs.update(extra)
     d = model.description
     N, B = model.dof, model.base.count
     rtype = f"{prefix}_real"
@@ -316,6 +344,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     ]
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
         out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
+    out.append(f" * Gravity of the built-in functions, base frame: ({', '.join(f'{float(v):.17g}' for v in d.gravity)}) m/s^2"
+               + (f"; {prefix}_gravity_g takes it at run time." if "gravity_g" in rs else "."))
     if parameters_note:
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
     groups = [sp.sstr(grouping(model, k)) for k in range(model.base.count)]
@@ -340,6 +370,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f"#define {P}_JOINT_NAMES {{{', '.join(_c_string(n) for n in d.joint_names)}}}",
         f"#define {P}_BETA_NAMES {{{', '.join(_c_string(n) for n in model.base.names)}}}",
         *([f"#define {P}_K {len(plan)}"] if plan is not None else []),
+        *([f"#define {P}_PAYLOAD_LINK {_c_string(link)}"] if "gravity_payload" in rs else []),
     ]
     if "gravity" in rs:
         out.append(f"#define {P}_BETA_DEFAULT {{{', '.join(printer._lit(float(b)) for b in model.base.beta)}}}")
@@ -371,6 +402,15 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         "base_regressor": (f"void {prefix}_base_regressor(const {rtype} q[{P}_N], {rtype} Y[{P}_N * {P}_B])",
                            "the base regressor Y_b(q), row-major."),
     }
+    if "gravity_g" in rs:
+        sigs["gravity_g"] = (f"void {prefix}_gravity_g(const {rtype} q[{P}_N], const {rtype} g[3], {rtype} tau[{P}_N])",
+                             "tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or\n"
+                             "   moving base, an IMU's reading), the description's parameters built in; linear in g.")
+    if "gravity_payload" in rs:
+        sigs["gravity_payload"] = (
+            f"void {prefix}_gravity_payload(const {rtype} q[{P}_N], {rtype} m, const {rtype} c[3], {rtype} tau[{P}_N])",
+            f"tau_g(q) of the robot (the parameters of {prefix}_gravity) carrying a payload of mass m (kg) with its centre\n"
+            f"   of mass at c (m) in the frame of link {c_comment(link)} ({P}_PAYLOAD_LINK); m = 0 gives {prefix}_gravity.")
     if plan is not None:
         names = model.joint_names
         sigs["gravity_measured"] = (
@@ -378,7 +418,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
             "tau_g(q) = W(q) c in measurement form: c[k] is the static torque measured on joint\n   "
             + "\n   ".join(f"c[{k}]: {c_comment(names[m.joint])} at q = ({', '.join(sp.sstr(v) for v in m.posture)})" for k, m in enumerate(plan))
             + "\n   (recalibrate by measuring again; no recompile).")
-    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
+    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload"):
         if key not in rs:
             continue
         sig, doc = sigs[key]

@@ -54,7 +54,7 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
     names = {}
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
-            names[s] = sp.Symbol(f"{arg}[..., {k}]")
+            names[s] = sp.Symbol(arg if arg in r.scalars else f"{arg}[..., {k}]")
     pr = lambda e: printer.doprint(e.xreplace(names))  # noqa: E731
     lines = []
     for s, e in r.trig:
@@ -70,9 +70,15 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
     return lines
 
 
-def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -> dict[str, str]:
+def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, payload: str | None = None,
+                 gravity_g: bool = True) -> dict[str, str]:
     """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.measure.plan
-    measurements) also ``gravity_measured(q, c)``, the measurement form."""
+    measurements) also ``gravity_measured(q, c)``, the measurement form. With numeric
+    parameters also ``gravity_payload(q, m, c)`` at link ``payload`` (default: the last link of
+    the chain) and, unless ``gravity_g`` is false (identified parameters), ``gravity_g(q, g)``
+    (see :func:`gravsym.codegen.c.run_time_routines`)."""
+    from .c import run_time_routines
+
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     check_constants(model)
     printer = _Printer()
@@ -81,6 +87,8 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -
         from .routine import measured_routine
 
         rs["gravity_measured"] = measured_routine(model, plan)
+    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
+    rs.update(extra)
     d = model.description
     N, B = model.dof, model.base.count
     src = d.source.replace("\\", "/").split("/")[-1]
@@ -102,6 +110,9 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -
         f"JOINT_NAMES = {tuple(d.joint_names)!r}",
         f"BETA_NAMES = {tuple(model.base.names)!r}",
     ]
+    out.append(f"GRAVITY = ({', '.join(_lit(v) for v in d.gravity)})")
+    if link is not None:
+        out.append(f"PAYLOAD_LINK = {link!r}")
     if plan is not None:
         out.append(f"K = {len(plan)}")
     if "gravity" in rs:
@@ -113,12 +124,18 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -
         "gravity_beta": ("def gravity_beta(q, beta):", "tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."),
         "base_regressor": ("def base_regressor(q):", "Y_b(q), shape (..., N, B)."),
     }
+    docs["gravity_g"] = ("def gravity_g(q, g):", "tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()\n"
+                         "    built in; GRAVITY is the vector gravity() uses.")
+    if link is not None:
+        docs["gravity_payload"] = ("def gravity_payload(q, m, c):", "tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),\n"
+                                   f"    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link {doc_text(link)}\n"
+                                   "    (PAYLOAD_LINK).")
     if plan is not None:
         names = model.joint_names
         docs["gravity_measured"] = ("def gravity_measured(q, c):", "tau_g(q) = W(q) c in measurement form; c of shape (K,) or (..., K),\n    "
                                     + "\n    ".join(f"c[{k}]: the static torque of {doc_text(names[m.joint])} at q = ({', '.join(sp.sstr(v) for v in m.posture)})"
                                                      for k, m in enumerate(plan)) + ".\n    ")
-    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
+    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload"):
         if key not in rs:
             continue
         sig, doc = docs[key]
@@ -127,6 +144,14 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None) -
             out += ["    beta = numpy.asarray(beta, dtype=float)", "    if beta.shape[-1:] != (B,):",
                     '        raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")',
                     "    batch = numpy.broadcast_shapes(batch, beta.shape[:-1])"]
+        if key == "gravity_g":
+            out += ["    g = numpy.asarray(g, dtype=float)", "    if g.shape[-1:] != (3,):",
+                    '        raise ValueError(f"g must have shape (..., 3), got {g.shape}")',
+                    "    batch = numpy.broadcast_shapes(batch, g.shape[:-1])"]
+        if key == "gravity_payload":
+            out += ["    m = numpy.asarray(m, dtype=float)", "    c = numpy.asarray(c, dtype=float)", "    if c.shape[-1:] != (3,):",
+                    '        raise ValueError(f"c must have shape (..., 3), got {c.shape}")',
+                    "    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])"]
         if key == "gravity_measured":
             out += ["    c = numpy.asarray(c, dtype=float)", "    if c.shape[-1:] != (K,):",
                     '        raise ValueError(f"c must have shape (..., {K}), got {c.shape}")',

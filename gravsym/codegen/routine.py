@@ -52,6 +52,8 @@ class Routine:
     assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
     outputs: tuple[sp.Expr, ...]
     shape: tuple[int, ...]
+    scalars: tuple[str, ...] = ()
+    """Inputs passed as one number rather than an array (the payload mass ``m``)."""
 
     def counts(self) -> dict[str, int]:
         """Multiplications, additions (and subtractions) and trigonometric calls."""
@@ -281,3 +283,126 @@ def measured_routine(model: GravityModel, plan) -> Routine:
     N, B = model.dof, model.base.count
     tau = [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)]
     return _routine(model, "gravity_measured", [("q", tuple(model.q)), ("c", c)], "tau", tau, (N,))
+
+
+# -- run-time gravity direction and payload (issue 19) ------------------------------------------
+
+def gravity_vector_symbols() -> tuple[sp.Symbol, sp.Symbol, sp.Symbol]:
+    """The three components of a run-time gravity vector (``g[0..2]`` in generated code)."""
+    return tuple(sp.Symbol(f"_gravity{k}", real=True) for k in range(3))
+
+
+def payload_symbols() -> tuple[sp.Symbol, tuple[sp.Symbol, sp.Symbol, sp.Symbol]]:
+    """The payload mass and centre of mass (``m``, ``c[0..2]`` in generated code)."""
+    return sp.Symbol("_payload_m", real=True), tuple(sp.Symbol(f"_payload_c{k}", real=True) for k in range(3))
+
+
+def is_derived(model: GravityModel) -> bool:
+    """Whether ``model``'s regressor is its description's (a learned model's is not): the
+    payload and run-time gravity forms exist only then."""
+    return tuple(model.parameter_names) == tuple(model.description.parameter_names())
+
+
+@functools.lru_cache(maxsize=4)
+def gravity_g_routine(model: GravityModel) -> Routine:
+    """``gravity_g``: ``tau_g(q, g)`` with the gravity vector ``g`` (m/s^2, base frame) given at
+    run time and the description's parameters built in.
+
+    ``tau_g`` is linear in ``g``: the same recursion (:func:`gravsym.derivation.gravity.derive_tree`)
+    is run once with a symbolic ``g``, and the result goes through the same CSE as the other
+    routines. The base parameters are not used: which parameter combinations are identifiable
+    depends on the gravity direction (a vertical first axis carries no gravity), so the built-in
+    ``gravity`` of identified base parameters has no run-time-gravity form.
+
+    Notes
+    -----
+    .. math:: \\tau_g(q, g) = \\sum_{k=1}^3 g_k\\, \\tau_g(q, e_k)
+    """
+    from dataclasses import replace
+
+    from ..derivation.gravity import derive_tree
+
+    check_numeric_geometry(model)
+    g = gravity_vector_symbols()
+    mg = derive_tree(replace(model.description, gravity=g))
+    return _routine(mg, "gravity_g", [("q", tuple(mg.q)), ("g", g)], "tau", list(mg.tau), (model.dof,))
+
+
+def default_payload_link(description) -> str | None:
+    """The link a payload goes on by default: the deepest moving body that carries every other
+    moving body (the last link of a serial chain; an arm's last link when fingers branch off it).
+    ``None`` when the branches part at the base (no body carries them all)."""
+    parent = {j.child: j.parent for j in description.joints}
+    leaves = [b.name for b in description.moving_bodies if b.name not in {j.parent for j in description.joints}]
+
+    def path(b):
+        out = [b]
+        while out[-1] in parent:
+            out.append(parent[out[-1]])
+        return out[::-1]
+
+    paths = [path(b) for b in leaves]
+    common = None
+    for level in zip(*paths):
+        if len(set(level)) != 1:
+            break
+        common = level[0]
+    return None if common is None or common == description.root else common
+
+
+def payload_frame(description, link: str):
+    """``(body index k in joint order, c0, R)``: a point ``c`` in ``link``'s frame is
+    ``c0 + R c`` in the frame of moving body ``k``. ``link`` is a moving body or a link fixed to
+    one (a URDF tool frame such as ``tool0``). Raises :class:`~gravsym.errors.DescriptionError`
+    for an unknown link or one fixed to the base (a payload there loads no joint)."""
+    from ..errors import DescriptionError
+
+    try:
+        body, t = description.frame(link)
+    except DescriptionError:
+        known = [b.name for b in description.moving_bodies] + [n for n, b, _ in description.tip_frames if b != description.root]
+        raise DescriptionError(description.source or description.name,
+                               f"--payload: no link {link!r} (links that move: {', '.join(known[:20])}{' ...' if len(known) > 20 else ''})") from None
+    if body == description.root:
+        raise DescriptionError(description.source or description.name, f"--payload: link {link!r} is fixed to the base: a payload there loads no joint")
+    k = [b.name for b in description.moving_bodies].index(body)
+    t = sp.Matrix(t)
+    return k, t[:3, 3], t[:3, :3]
+
+
+def payload_regressor(model: GravityModel, link: str) -> sp.Matrix:
+    """``Y_p(q)``, ``N x 4``: the torque of a payload at ``link`` is ``Y_p(q) [m, m c_x, m c_y, m c_z]``
+    (``c`` in the link's frame), over the model's definitions. The payload's inertia does not
+    enter gravity.
+
+    Notes
+    -----
+    With the payload's centre of mass :math:`c_b = c_0 + R c` in the frame of body ``k``, its
+    parameters there are :math:`(m, m c_0 + R\\, m c)`, hence
+    :math:`Y_p = [Y_{m_k} + Y_{mc_k} c_0,\\; Y_{mc_k} R]`.
+    """
+    k, c0, R = payload_frame(model.description, link)
+    Y = sp.Matrix(model.Y)
+    Ym, Yh = Y[:, 10 * k], Y[:, 10 * k + 1: 10 * k + 4]
+    return sp.Matrix.hstack(Ym + Yh * c0, Yh * R)
+
+
+@functools.lru_cache(maxsize=8)
+def payload_routine(model: GravityModel, link: str) -> Routine:
+    """``gravity_payload``: ``tau_g(q)`` of the robot (its built-in parameters, as ``gravity``)
+    carrying a payload of mass ``m`` (kg) with its centre of mass at ``c`` (m, in ``link``'s
+    frame), both given at run time.
+
+    Notes
+    -----
+    .. math:: \\tau_g(q; m, c) = \\tau_g(q) + Y_p(q)\\,[m,\\; m c]^T
+    """
+    check_numeric_geometry(model)
+    m, c = payload_symbols()
+    Yp = payload_regressor(model, link)
+    theta = [m] + [m * ci for ci in c]
+    exprs = [model.tau[i] + sp.Add(*(Yp[i, j] * theta[j] for j in range(4))) for i in range(model.dof)]
+    r = _routine(model, "gravity_payload", [("q", tuple(model.q)), ("m", (m,)), ("c", c)], "tau", exprs, (model.dof,))
+    from dataclasses import replace
+
+    return replace(r, scalars=("m",))

@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import DescriptionError
 from ..model import RobotDescription
 
-__all__ = ["load", "check_mass", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
+__all__ = ["load", "check_mass", "MOUNTS", "mount_gravity", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
 
 _REPO_ROBOTS = Path(__file__).resolve().parents[2] / "robots"
 
@@ -66,7 +66,49 @@ def resolve(robot: str | os.PathLike) -> Path:
     raise DescriptionError(name, f"no such file or bundled robot (bundled: {known}; example-robot-data names such as panda, ur5 also work)")
 
 
-def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symbolic: bool = False, gravity=None) -> RobotDescription:
+MOUNTS = {"floor": "+z", "ceiling": "-z", "wall": "+x", **{a: a for a in ("+x", "-x", "+y", "-y", "+z", "-z")}}
+"""``--mount`` shortcuts: which base-frame axis points up (against gravity). ``floor``: ``+z``
+(gravity ``(0, 0, -G)``); ``ceiling``: ``-z``, the robot hanging upside down (``(0, 0, +G)``);
+``wall``: ``+x``, the base's ``z`` axis horizontal, out of the wall, and its ``x`` axis up
+(``(-G, 0, 0)``); ``+x ... -z`` name the up axis directly. ``G`` is the magnitude of the
+description's own gravity (9.81 m/s^2 for a URDF)."""
+
+
+def mount_gravity(mount: str, magnitude) -> tuple:
+    """Gravity in the base frame (exact) for a :data:`MOUNTS` shortcut and a magnitude."""
+    import sympy as sp
+
+    if mount not in MOUNTS:
+        raise DescriptionError("--mount", f"unknown mount {mount!r} (one of {', '.join(MOUNTS)})")
+    up = MOUNTS[mount]
+    g = [sp.Integer(0)] * 3
+    g["xyz".index(up[1])] = -sp.sympify(magnitude) if up[0] == "+" else sp.sympify(magnitude)
+    return tuple(g)
+
+
+def _with_gravity(desc: RobotDescription, gravity, mount) -> RobotDescription:
+    import sympy as sp
+    from dataclasses import replace
+
+    from .exact import exact_number
+
+    if gravity is not None and mount is not None:
+        raise DescriptionError("--gravity", "give --gravity or --mount, not both")
+    if mount is not None:
+        g = mount_gravity(mount, sp.sqrt(sum(sp.sympify(v) ** 2 for v in desc.gravity)))
+    elif gravity is not None:
+        if len(gravity) != 3:
+            raise DescriptionError("--gravity", f"expected 3 numbers GX,GY,GZ (m/s^2, base frame), got {len(gravity)}")
+        g = tuple(exact_number(v, "--gravity", "gravity") for v in gravity)
+        if all(v == 0 for v in g):
+            raise DescriptionError("--gravity", "a zero gravity vector: tau_g would be 0 at every q")
+    else:
+        return desc
+    return replace(desc, gravity=tuple(g))
+
+
+def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symbolic: bool = False, gravity=None,
+         mount: str | None = None) -> RobotDescription:
     """Load a robot description.
 
     Parameters
@@ -84,7 +126,11 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
     symbolic : bool, keyword-only
         Replace every inertial parameter by a Khalil-style symbol (``M3, MX3, ...``).
     gravity : sequence of 3, optional
-        Gravity in the base frame (m/s^2), URDF only; tables carry their own.
+        Gravity in the base frame (m/s^2), replacing the description's (a URDF's default
+        ``(0, 0, -9.81)``, a table's own): a robot on a wall, a ceiling, a tilted base.
+    mount : str, optional
+        A :data:`MOUNTS` shortcut instead of ``gravity``: which base axis points up, with the
+        magnitude of the description's gravity.
     """
     path = resolve(robot)
     if path.suffix == ".toml":
@@ -94,7 +140,8 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
     else:
         from .urdf import load_urdf
 
-        desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless, gravity=gravity)
+        desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless)
+    desc = _with_gravity(desc, gravity, mount)
     if symbolic:
         return desc.with_symbolic_inertials()
     check_mass(desc)

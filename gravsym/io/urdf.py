@@ -71,7 +71,9 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     Returns
     -------
     RobotDescription
-        Fixed joints merged into their parents (inertia lumped exactly), numbers exact.
+        Fixed joints merged into their parents (inertia lumped exactly), numbers exact; each
+        link merged so is kept as a tip frame (``T_body_link``), so that a tool, a payload or
+        a sub-chain can name it.
     """
     from lxml import etree
     import yourdfpy
@@ -162,6 +164,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where, check_psd=False)}
     lumped_from_inertial = {root_link: links[root_link].inertial is not None}
     joints: list[Joint] = []
+    fixed_frames: list = []
     for edge in order:
         j = edge.joint
         parent_owner, t_owner_parent = owner[j.parent]
@@ -171,6 +174,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
                             check_psd=not (kinds[j.name] == "fixed" and parent_owner == root_link))
         if kinds[j.name] == "fixed":
             owner[j.child] = (parent_owner, t)
+            fixed_frames.append((j.child, parent_owner, sp.ImmutableMatrix(t)))  # a tool or payload frame, by link name
             inertials[parent_owner] = inertials[parent_owner] + li.transformed(t)
             lumped_from_inertial[parent_owner] |= links[j.child].inertial is not None
             continue
@@ -210,6 +214,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         bodies=tuple(bodies),
         joints=tuple(joints),
         gravity=g,
+        tip_frames=tuple(fixed_frames),
         source=where,
         source_hash=hash_source(data),
     )

@@ -52,6 +52,10 @@ def build_c(header: Path, workdir: Path) -> tuple[ctypes.CDLL, str, str]:
         f"void w_gravity_beta(const {real} *q, const {real} *b, {real} *t) {{ {prefix}_gravity_beta(q, b, t); }}\n"
         f"void w_regressor(const {real} *q, {real} *y) {{ {prefix}_base_regressor(q, y); }}\n"
         + (f"void w_gravity(const {real} *q, {real} *t) {{ {prefix}_gravity(q, t); }}\n" if f"{prefix}_gravity(const" in text else "")
+        + (f"void w_gravity_g(const {real} *q, const {real} *g, {real} *t) {{ {prefix}_gravity_g(q, g, t); }}\n"
+           if f"{prefix}_gravity_g(const" in text else "")
+        + (f"void w_gravity_payload(const {real} *q, const {real} *mc, {real} *t) {{ {prefix}_gravity_payload(q, mc[0], mc + 1, t); }}\n"
+           if f"{prefix}_gravity_payload(const" in text else "")
     )
     lib = workdir / "libgen.so"
     res = subprocess.run([cc, *C_FLAGS, str(shim), "-o", str(lib), "-lm"], capture_output=True, text=True)
@@ -59,6 +63,52 @@ def build_c(header: Path, workdir: Path) -> tuple[ctypes.CDLL, str, str]:
         first = (res.stderr.strip().splitlines() or ["?"])[0]
         raise GeneratedError(str(header), f"does not compile with {' '.join(C_FLAGS[:5])}: {first}")
     return ctypes.CDLL(str(lib)), prefix, real
+
+
+def header_payload_link(text: str, prefix: str) -> str | None:
+    """The link of a header's ``<prefix>_gravity_payload`` (its ``<P>_PAYLOAD_LINK`` string,
+    octal escapes decoded), or ``None``."""
+    m = re.search(rf'#define {prefix.upper()}_PAYLOAD_LINK "((?:[^"\\]|\\.)*)"', text)
+    if m is None:
+        return None
+    raw = re.sub(rb"\\([0-7]{3}|.)", lambda e: bytes([int(e.group(1), 8)]) if len(e.group(1)) == 3 else e.group(1),
+                 m.group(1).encode("ascii"))
+    return raw.decode("utf-8", errors="replace")
+
+
+PAYLOAD_GROUPS = 8
+"""Distinct random payloads per check (each over a slice of the configurations)."""
+
+
+def run_time_cases(model: GravityModel, Q: np.ndarray, rng: np.random.Generator):
+    """Random gravity vectors, one per configuration (uniform directions, the description's
+    magnitude), and :data:`PAYLOAD_GROUPS` random payloads (mass up to the robot's moving
+    mass, centre of mass within the robot's size), each repeated over a slice of ``Q``:
+    ``(G, M, C)``, scaled from the description, never fixed in kg or m."""
+    d = model.description
+    n = len(Q)
+    G = rng.normal(size=(n, 3))
+    G *= float(np.linalg.norm([float(v) for v in d.gravity])) / np.linalg.norm(G, axis=1, keepdims=True)
+    masses = [sp.sympify(b.inertial.mass) for b in d.moving_bodies]
+    total = sum(float(m) for m in masses) if all(m.is_number for m in masses) else 0.0
+    size = sum(float(np.linalg.norm(np.array(j.origin[:3, 3], dtype=float))) for j in d.joints)
+    M, C = np.empty(n), np.empty((n, 3))
+    for idx in np.array_split(np.arange(n), min(PAYLOAD_GROUPS, n)):
+        M[idx] = rng.uniform(0.05, 1.0) * (total or 1.0)
+        C[idx] = rng.uniform(-0.5, 0.5, 3) * (size or 1.0)
+    return G, M, C
+
+
+def reference_payload(model: GravityModel, pm, link: str, Q, M, C) -> np.ndarray:
+    """Pinocchio's gravity at ``Q`` with a payload body (mass ``M[s]`` at ``C[s]`` in ``link``'s
+    frame) appended to the model, one model per distinct payload of :func:`run_time_cases`."""
+    from .pinocchio import with_payload
+
+    out = np.empty((len(Q), model.dof))
+    for idx in np.array_split(np.arange(len(Q)), min(PAYLOAD_GROUPS, len(Q))):
+        if len(idx):
+            out[idx] = pinocchio_at(model, with_payload(pm, link, M[idx[0]], C[idx[0]]), Q[idx])[0]
+    return out
 
 
 def _call(fn, real: str, *arrays, out_size: int) -> np.ndarray:
@@ -72,6 +122,11 @@ def _call(fn, real: str, *arrays, out_size: int) -> np.ndarray:
 def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed: int = 0, tol: float = 1e-12) -> list[Check]:
     """Checks of every ``*_gravity.h`` and ``*_gravity.py`` in ``directory`` against Pinocchio.
 
+    ``gravity_g`` is compared with Pinocchio's gravity with ``model.gravity`` set to a random
+    vector per configuration (uniform direction, the description's magnitude);
+    ``gravity_payload`` with Pinocchio's model with a payload body appended at the link the file
+    names (``appendBodyToJoint`` at Pinocchio's own frame of that link), eight random payloads.
+
     Double-precision code must agree to ``tol`` (relative); float code is reported with its
     error and checked against 1e-4.
     """
@@ -84,6 +139,16 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
     Q = random_configurations(model, samples, np.random.default_rng(seed), within_limits=True)
     ref = reference_gravity(model, Q)
     N, B = model.dof, model.base.count
+    pm = pinocchio_model(model.description, from_source=False)
+    G, M, C = run_time_cases(model, Q, np.random.default_rng(seed + 1))
+    ref_g = pinocchio_at(model, pm, Q, gravity=G)[0]
+    ref_p = {}  # payload link -> Pinocchio's gravity with the payload body
+
+    def payload_ref(link):
+        if link not in ref_p:
+            ref_p[link] = reference_payload(model, pm, link, Q, M, C)
+        return ref_p[link]
+
     beta = np.array([float(b) for b in model.base.beta]) if all(sp.sympify(b).is_number for b in model.base.beta) else None
     checks: list[Check] = []
     for h in headers:
@@ -93,6 +158,13 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             if hasattr(lib, "w_gravity"):
                 tau = np.array([_call(lib.w_gravity, real, q, out_size=N) for q in Q])
                 checks.append(numeric_check(f"{h.name} gravity ({real})", tau, ref, t, samples))
+            if hasattr(lib, "w_gravity_g"):
+                tg = np.array([_call(lib.w_gravity_g, real, q, g, out_size=N) for q, g in zip(Q, G)])
+                checks.append(numeric_check(f"{h.name} gravity_g ({real}; random g)", tg, ref_g, t, samples))
+            link = header_payload_link(h.read_text(), prefix)
+            if hasattr(lib, "w_gravity_payload") and link is not None:
+                tp = np.array([_call(lib.w_gravity_payload, real, q, np.r_[m, c], out_size=N) for q, m, c in zip(Q, M, C)])
+                checks.append(numeric_check(f"{h.name} gravity_payload ({real}; at {link})", tp, payload_ref(link), t, samples))
             Yb = np.array([_call(lib.w_regressor, real, q, out_size=N * B).reshape(N, B) for q in Q])
             if beta is not None:
                 tb = np.array([_call(lib.w_gravity_beta, real, q, beta, out_size=N) for q in Q])
@@ -107,6 +179,11 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             raise GeneratedError(str(py), f"cannot be imported ({type(exc).__name__}: {exc})") from None
         if hasattr(mod, "gravity"):
             checks.append(numeric_check(f"{py.name} gravity", mod.gravity(Q), ref, tol, samples))
+        if hasattr(mod, "gravity_g"):
+            checks.append(numeric_check(f"{py.name} gravity_g (random g)", mod.gravity_g(Q, G), ref_g, tol, samples))
+        if hasattr(mod, "gravity_payload") and isinstance(getattr(mod, "PAYLOAD_LINK", None), str):
+            checks.append(numeric_check(f"{py.name} gravity_payload (at {mod.PAYLOAD_LINK})", mod.gravity_payload(Q, M, C),
+                                        payload_ref(mod.PAYLOAD_LINK), tol, samples))
         if beta is not None:
             checks.append(numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples))
             checks.append(numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples))

@@ -134,10 +134,12 @@ def _pin_configuration(pm, description, theta_tree: np.ndarray):
     return qp
 
 
-def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = None, *, regressor: bool = False):
+def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = None, *, regressor: bool = False,
+                 gravity: np.ndarray | None = None):
     """Pinocchio's gravity (and, with ``regressor``, its torque regressor restricted to the
     model's bodies) at the configurations ``Q`` of ``model``, projected on the independent
-    coordinates with ``J^T``. Returns ``(tau, Y or None)``."""
+    coordinates with ``J^T``. Returns ``(tau, Y or None)``. ``gravity`` (``len(Q) x 3``, m/s^2,
+    base frame) sets ``pm.gravity`` for each configuration (restored after)."""
     import pinocchio as pin
 
     desc = model.description
@@ -158,7 +160,10 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
     tau = np.empty((len(Q), model.dof))
     Y = np.empty((len(Q), model.dof, len(cols))) if regressor else None
     zero = np.zeros(pm.nv)
+    g_before = np.array(pm.gravity.linear)
     for s, q in enumerate(Q):
+        if gravity is not None:
+            pm.gravity.linear = np.asarray(gravity[s], dtype=float)
         th = np.array(np.broadcast_arrays(*theta(list(q), vals)), dtype=float).ravel()
         if Jf is not None:
             J = np.array(Jf(list(q)), dtype=float)
@@ -167,7 +172,25 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
         if regressor:
             Yr = np.asarray(pin.computeJointTorqueRegressor(pm, data, qp, zero, zero)).reshape(pm.nv, -1)
             Y[s] = J.T @ Yr[np.ix_(vidx, cols)]
+    pm.gravity.linear = g_before
     return tau, Y
+
+
+def with_payload(pm, link: str, mass: float, com, inertia=None):
+    """A copy of Pinocchio model ``pm`` with a payload body of ``mass`` (kg) whose centre of mass
+    is ``com`` (m) in the frame of ``link`` (a link of the URDF ``pm`` was built from: Pinocchio's
+    own frame placement, ``appendBodyToJoint``), rotational inertia ``inertia`` about it (3x3)."""
+    import pinocchio as pin
+
+    out = pin.Model(pm)
+    fid = out.getFrameId(link)
+    if fid >= len(out.frames):
+        raise KeyError(link)
+    frame = out.frames[fid]
+    placement = frame.placement * pin.SE3(np.eye(3), np.asarray(com, dtype=float))
+    body = pin.Inertia(float(mass), np.zeros(3), np.eye(3) * 1e-3 if inertia is None else np.asarray(inertia, dtype=float))
+    out.appendBodyToJoint(frame.parentJoint, body, placement)
+    return out
 
 
 def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL) -> list[Check]:
@@ -238,4 +261,4 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
     return out
 
 
-__all__ = ["compare_pinocchio", "pinocchio_at", "pinocchio_inertia", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]
+__all__ = ["compare_pinocchio", "pinocchio_at", "with_payload", "pinocchio_inertia", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]
