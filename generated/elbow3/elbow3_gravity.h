@@ -6,6 +6,7 @@
  *   [0] shoulder_yaw: q in rad, tau in N m
  *   [1] shoulder_pitch: q in rad, tau in N m
  *   [2] elbow: q in rad, tau in N m
+ * Gravity of the built-in functions, base frame: (0.0, 0.0, -9.81) m/s^2; elbow3_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_link2R = 2*m_link3/5 + mx_link2 = 1
  *   beta[1] mz_link2 = 0.029999999999999999
@@ -25,6 +26,7 @@
 #define ELBOW3_SOURCE_SHA256 "3d24f9ff30451e3a68fd6d01e721e46b11c919688f267ae578579656482c23b2"
 #define ELBOW3_JOINT_NAMES {"shoulder_yaw", "shoulder_pitch", "elbow"}
 #define ELBOW3_BETA_NAMES {"mx_link2R", "mz_link2", "mx_link3", "mz_link3"}
+#define ELBOW3_PAYLOAD_LINK "link3"
 #define ELBOW3_BETA_DEFAULT {1.0, 0.03, 0.225, 0.015}
 
 typedef double elbow3_real;
@@ -162,6 +164,50 @@ static inline void elbow3_base_regressor(const elbow3_real q[ELBOW3_N], elbow3_r
     Y[9] = 0.0;
     Y[10] = t3;
     Y[11] = t4;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void elbow3_gravity_g(const elbow3_real q[ELBOW3_N], const elbow3_real g[3], elbow3_real tau[ELBOW3_N])
+{
+    (void)q;
+    (void)g;
+    elbow3_real s1, c1, s2, c2;
+    ELBOW3_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    elbow3_real s3, c3;
+    ELBOW3_SINCOS(q[2], &s3, &c3);
+    const elbow3_real t0 = c1*g[0] + g[1]*s1;
+    const elbow3_real t1 = c2*t0 + g[2]*s2;
+    const elbow3_real t2 = c2*g[2] - s2*t0;
+    const elbow3_real t3 = (0.225)*c3;
+    const elbow3_real t4 = (0.015)*s3;
+    const elbow3_real t5 = t3 - t4 + 1.0;
+    const elbow3_real t6 = (0.015)*c3;
+    const elbow3_real t7 = (0.225)*s3;
+    const elbow3_real t8 = t6 + t7 + 0.03;
+    tau[0] = (0.04)*t0 + (-c1*g[1] + g[0]*s1)*(c2*t5 - s2*t8 + 0.06);
+    tau[1] = t1*t8 - t2*t5;
+    tau[2] = t1*t6 + t1*t7 - t2*t3 + t2*t4;
+}
+
+/* tau_g(q) of the robot (the parameters of elbow3_gravity) carrying a payload of mass m (kg) with its centre
+   of mass at c (m) in the frame of link link3 (ELBOW3_PAYLOAD_LINK); m = 0 gives elbow3_gravity. */
+static inline void elbow3_gravity_payload(const elbow3_real q[ELBOW3_N], elbow3_real m, const elbow3_real c[3], elbow3_real tau[ELBOW3_N])
+{
+    (void)q;
+    (void)m;
+    (void)c;
+    elbow3_real s2, c2, s3, c3;
+    ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    const elbow3_real t0 = (9.81)*c2;
+    const elbow3_real t1 = (9.81)*s2;
+    const elbow3_real t2 = c3*t1 + s3*t0;
+    const elbow3_real t3 = c3*t0 - s3*t1;
+    const elbow3_real t4 = (0.015)*t2 - 0.225*t3;
+    const elbow3_real t5 = c[2]*m*t2;
+    tau[0] = 0.0;
+    tau[1] = (3.924)*c2*m + c[0]*m*t3 - 0.2943*s2 + t0 - t4 - t5;
+    tau[2] = c[0]*m*t3 - t4 - t5;
 }
 
 #endif /* ELBOW3_GRAVITY_H */

@@ -14,6 +14,8 @@ GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "26db47a6eef7c734d475177848be8094a0496f1e4f154c904d2613368bce6672"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 BETA_NAMES = ('mx_link2R', 'my_link2', 'mx_link3', 'my_link3')
+GRAVITY = (0.0, 0.0, -9.81)
+PAYLOAD_LINK = 'link3'
 BETA_DEFAULT = (1.0, 0.03, 0.225, 0.015)
 
 
@@ -88,3 +90,60 @@ def base_regressor(q):
     Y[..., 2, 2] = t3
     Y[..., 2, 3] = t4
     return Y
+
+
+def gravity_g(q, g):
+    """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
+    built in; GRAVITY is the vector gravity() uses."""
+    q, batch = _q(q)
+    g = numpy.asarray(g, dtype=float)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"g must have shape (..., 3), got {g.shape}")
+    batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    t0 = c1*g[..., 0] + g[..., 1]*s1
+    t1 = c2*t0 + g[..., 2]*s2
+    t2 = c2*g[..., 2] - s2*t0
+    t3 = (0.225)*c3
+    t4 = (0.015)*s3
+    t5 = t3 - t4 + 1.0
+    t6 = (0.015)*c3
+    t7 = (0.225)*s3
+    t8 = t6 + t7 + 0.03
+    tau = numpy.empty(batch + (3,))
+    tau[..., 0] = (0.04)*t0 + (-c1*g[..., 1] + g[..., 0]*s1)*(c2*t5 - s2*t8 + 0.06)
+    tau[..., 1] = t1*t8 - t2*t5
+    tau[..., 2] = t1*t6 + t1*t7 - t2*t3 + t2*t4
+    return tau
+
+
+def gravity_payload(q, m, c):
+    """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
+    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link link3
+    (PAYLOAD_LINK)."""
+    q, batch = _q(q)
+    m = numpy.asarray(m, dtype=float)
+    c = numpy.asarray(c, dtype=float)
+    if c.shape[-1:] != (3,):
+        raise ValueError(f"c must have shape (..., 3), got {c.shape}")
+    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    t0 = (9.81)*c2
+    t1 = (9.81)*s2
+    t2 = c3*t1 + s3*t0
+    t3 = c3*t0 - s3*t1
+    t4 = (0.015)*t2 - 0.225*t3
+    t5 = c[..., 1]*m*t2
+    tau = numpy.empty(batch + (3,))
+    tau[..., 0] = 0.0
+    tau[..., 1] = (3.924)*c2*m + c[..., 0]*m*t3 - 0.2943*s2 + t0 - t4 - t5
+    tau[..., 2] = c[..., 0]*m*t3 - t4 - t5
+    return tau

@@ -5,6 +5,7 @@
  * Units: SI. Joint order (q[i], tau[i]):
  *   [0] motor1: q in rad, tau in N m
  *   [1] motor2: q in rad, tau in N m
+ * Gravity of the built-in functions, base frame: (0.0, -9.81, 0.0) m/s^2; fivebar_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_proximal1R = m_distal1/5 + 0.5*mx_distal2 + mx_proximal1 = 0.23000000000000001
  *   beta[1] my_proximal1R = 0.5*my_distal2 + my_proximal1 = -0.002
@@ -386,6 +387,118 @@ static inline void fivebar_base_regressor(const fivebar_real q[FIVEBAR_N], fiveb
     Y[9] = -8.495709211125343*c2 - 4.905*s2;
     Y[10] = t40*t69;
     Y[11] = -t38*t69;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void fivebar_gravity_g(const fivebar_real q[FIVEBAR_N], const fivebar_real g[3], fivebar_real tau[FIVEBAR_N])
+{
+    (void)q;
+    (void)g;
+    fivebar_real s1, c1, s2, c2;
+    FIVEBAR_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    const fivebar_real t0 = cos(q[1]);
+    const fivebar_real t1 = sin(q[1]);
+    const fivebar_real t2 = 0.06928203230275509*t1;
+    const fivebar_real t3 = cos(q[0]);
+    const fivebar_real t4 = (0.04)*t3;
+    const fivebar_real t5 = (0.04)*t0;
+    const fivebar_real t6 = sin(q[0]);
+    const fivebar_real t7 = 0.06928203230275509*t6;
+    const fivebar_real t8 = -t0*t4 + t0*t7 - 0.04*t1*t6 - t2*t3 - t2 + t4 + t5 + t7 + 0.12;
+    const fivebar_real t9 = -t8;
+    const fivebar_real t10 = -0.17320508075688773*t3 + (0.1)*t6;
+    const fivebar_real t11 = 0.17320508075688773*t0 + (0.1)*t1;
+    const fivebar_real t12 = t10 + t11;
+    const fivebar_real t13 = -t12;
+    const fivebar_real t14 = 0.04434050067376326*t1;
+    const fivebar_real t15 = t1*t6;
+    const fivebar_real t16 = sqrt(-0.0256*t0*t3 + 0.04434050067376326*t0*t6 + (0.0256)*t0 - t14*t3 - t14 - 0.0256*t15 + (0.0256)*t3 + 0.04434050067376326*t6 + 0.0768 - (t8*t8));
+    const fivebar_real t17 = t13*t16;
+    const fivebar_real t18 = 0.17320508075688773*t1;
+    const fivebar_real t19 = (0.1)*t3 + 0.17320508075688773*t6;
+    const fivebar_real t20 = (0.1)*t0 - t18 + t19 + 0.2;
+    const fivebar_real t21 = t17 + t20*t9;
+    const fivebar_real t22 = -0.2*t0 - 0.34641016151377546*t1;
+    const fivebar_real t23 = t16*t20;
+    const fivebar_real t24 = t12*t9 + t23;
+    const fivebar_real t25 = -0.34641016151377546*t0 + (0.2)*t1;
+    const fivebar_real t26 = -t25;
+    const fivebar_real t27 = t21*t26 - t22*t24;
+    const fivebar_real t28 = -t27;
+    const fivebar_real t29 = t21*t22;
+    const fivebar_real t30 = t24*t26 + t29;
+    const fivebar_real t31 = t28*t28 + t30*t30;
+    const fivebar_real t32 = pow(t31, -0.5);
+    const fivebar_real t33 = t28*t32;
+    const fivebar_real t34 = t30*t32;
+    const fivebar_real t35 = 0.8660254037844386*c1 - 0.5*s1;
+    const fivebar_real t36 = -0.5*c1 - 0.8660254037844386*s1;
+    const fivebar_real t37 = -g[0]*t35 + g[1]*t36;
+    const fivebar_real t38 = (0.5)*c2 - 0.8660254037844386*s2;
+    const fivebar_real t39 = 0.8660254037844386*c2 + (0.5)*s2;
+    const fivebar_real t40 = g[0]*t38 + g[1]*t39;
+    const fivebar_real t41 = -g[0]*t39 + g[1]*t38;
+    const fivebar_real t42 = (0.2)*t3 - 0.34641016151377546*t6;
+    const fivebar_real t43 = t17 + t20*t8;
+    const fivebar_real t44 = t42*t43;
+    const fivebar_real t45 = 0.34641016151377546*t3 + (0.2)*t6;
+    const fivebar_real t46 = t12*t8 + t23;
+    const fivebar_real t47 = t44 + t45*t46;
+    const fivebar_real t48 = -t42*t46 + t43*t45;
+    const fivebar_real t49 = -t48;
+    const fivebar_real t50 = t47*t47 + t49*t49;
+    const fivebar_real t51 = pow(t50, -0.5);
+    const fivebar_real t52 = (0.5)*t51;
+    const fivebar_real t53 = 0.8660254037844386*t51;
+    const fivebar_real t54 = t37*(t47*t52 + t49*t53) + (g[0]*t36 + g[1]*t35)*(t47*t53 - t49*t52);
+    const fivebar_real t55 = (0.5)*t33 + 0.8660254037844386*t34;
+    const fivebar_real t56 = -0.8660254037844386*t33 + (0.5)*t34;
+    const fivebar_real t57 = -0.08*t40*t55 + (0.004)*t40*t56 + (0.004)*t41*t55 + (0.08)*t41*t56;
+    const fivebar_real t58 = (0.2)*t54;
+    const fivebar_real t59 = 0.06928203230275509*t3;
+    const fivebar_real t60 = t0*t59 - t1*t4 + t1*t7 + t5*t6;
+    const fivebar_real t61 = t59 - 0.04*t6 + t60;
+    const fivebar_real t62 = -t61;
+    const fivebar_real t63 = -t10;
+    const fivebar_real t64 = 1.0/t16;
+    const fivebar_real t65 = (0.0128)*t6;
+    const fivebar_real t66 = 0.02217025033688163*t3;
+    const fivebar_real t67 = (0.08)*t6;
+    const fivebar_real t68 = 0.13856406460551018*t3;
+    const fivebar_real t69 = (0.08)*t1;
+    const fivebar_real t70 = t0*t67 + t0*t68 + 0.13856406460551018*t15 - t3*t69;
+    const fivebar_real t71 = (0.5)*t8;
+    const fivebar_real t72 = (0.0128)*t1;
+    const fivebar_real t73 = t0*t65 + t0*t66 + 0.02217025033688163*t15 - t3*t72;
+    const fivebar_real t74 = t64*(-t65 + t66 - t71*(-t67 + t68 + t70) + t73);
+    const fivebar_real t75 = t16*t63 + t20*t74;
+    const fivebar_real t76 = t12*t62 + t19*t9 + t75;
+    const fivebar_real t77 = t13*t74 - t16*t19;
+    const fivebar_real t78 = t20*t62 + t63*t9 + t77;
+    const fivebar_real t79 = 1.0/t31;
+    const fivebar_real t80 = t30*t79;
+    const fivebar_real t81 = t27*t79;
+    const fivebar_real t82 = -t45;
+    const fivebar_real t83 = t20*t61 + t63*t8 + t77;
+    const fivebar_real t84 = t12*t61 + t19*t8 + t75;
+    const fivebar_real t85 = 1.0/t50;
+    const fivebar_real t86 = t48*t85;
+    const fivebar_real t87 = t47*t85;
+    const fivebar_real t88 = -0.1*t0 + t18;
+    const fivebar_real t89 = -t88;
+    const fivebar_real t90 = 0.06928203230275509*t0 + (0.04)*t1 + t60;
+    const fivebar_real t91 = -t90;
+    const fivebar_real t92 = -t11;
+    const fivebar_real t93 = t64*(-0.02217025033688163*t0 - t71*(-0.13856406460551018*t0 - t69 - t70) - t72 - t73);
+    const fivebar_real t94 = t16*t92 + t20*t93;
+    const fivebar_real t95 = t12*t91 + t8*t89 + t94;
+    const fivebar_real t96 = t13*t93 + t16*t88;
+    const fivebar_real t97 = t20*t91 + t8*t92 + t96;
+    const fivebar_real t98 = t20*t90 + t9*t92 + t96;
+    const fivebar_real t99 = t12*t90 + t89*t9 + t94;
+    tau[0] = -0.19*t37 - t57*(t80*(t22*t76 - t26*t78) + t81*(t22*t78 + t26*t76)) - t58*(t86*(t42*t46 + t42*t83 + t43*t82 + t45*t84) + t87*(t42*t84 - t44 - t45*t83 + t46*t82)) - t58;
+    tau[1] = (0.0025)*t40 - 0.13*t41 - t57*(t80*(t22*t99 + t24*t25 - t26*t98 - t29) + t81*(t21*t25 + t22*t24 + t22*t98 + t26*t99)) - t57 - t58*(t86*(t42*t97 + t45*t95) + t87*(t42*t95 - t45*t97));
 }
 
 #endif /* FIVEBAR_GRAVITY_H */

@@ -6,6 +6,7 @@
  *   [0] theta1: q in rad, tau in N m
  *   [1] theta2: q in rad, tau in N m
  *   [2] theta3: q in rad, tau in N m
+ * Gravity of the built-in functions, base frame: (0.0, 0.0, -9.81) m/s^2; homerehab_numeric_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_frame_F = -0.2089704383282365
  *   beta[1] my_frame_FR = my_frame_F - mz_link_B - mz_link_C - mz_link_D + mz_link_E = 0.33944954128440369
@@ -26,6 +27,7 @@
 #define HOMEREHAB_NUMERIC_SOURCE_SHA256 "69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68"
 #define HOMEREHAB_NUMERIC_JOINT_NAMES {"theta1", "theta2", "theta3"}
 #define HOMEREHAB_NUMERIC_BETA_NAMES {"mx_frame_F", "my_frame_FR", "mx_link_ER", "mx_link_DR", "my_link_B"}
+#define HOMEREHAB_NUMERIC_PAYLOAD_LINK "frame_F"
 #define HOMEREHAB_NUMERIC_BETA_DEFAULT {-0.2089704383282365, 0.3394495412844037, 0.40468909276248727, 0.4057084607543323, 0.07849133537206932}
 
 typedef double homerehab_numeric_real;
@@ -190,6 +192,72 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     Y[12] = 0.0;
     Y[13] = c3*t2;
     Y[14] = -c2*t0*t2 + t1*t3;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void homerehab_numeric_gravity_g(const homerehab_numeric_real q[HOMEREHAB_NUMERIC_N], const homerehab_numeric_real g[3], homerehab_numeric_real tau[HOMEREHAB_NUMERIC_N])
+{
+    (void)q;
+    (void)g;
+    homerehab_numeric_real s1, c1, s2, c2;
+    HOMEREHAB_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    homerehab_numeric_real s3, c3;
+    HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = c1*g[1] + g[2]*s1;
+    const homerehab_numeric_real t3 = -c2*t2 + g[0]*s2;
+    const homerehab_numeric_real t4 = c2*g[0] + s2*t2;
+    const homerehab_numeric_real t5 = c3*g[0] - s3*t2;
+    const homerehab_numeric_real t6 = c3*t2 + g[0]*s3;
+    const homerehab_numeric_real t7 = t1*t5;
+    const homerehab_numeric_real t8 = t0*t6 + t7;
+    const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
+    const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
+    const homerehab_numeric_real t11 = (0.44)*t0;
+    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t13 = (0.44)*t1;
+    const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
+    const homerehab_numeric_real t15 = t13 - t14;
+    const homerehab_numeric_real t16 = t10*t4 + t11*t4 - t13*t3 + t14*t3;
+    tau[0] = (0.3394495412844037)*t2 + (-c1*g[2] + g[1]*s1)*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
+    tau[1] = t12*t4 - t15*t3 - t16 + (0.075)*t8;
+    tau[2] = -t16 - t6*t9 - 0.075*t7 + (0.075)*t8;
+}
+
+/* tau_g(q) of the robot (the parameters of homerehab_numeric_gravity) carrying a payload of mass m (kg) with its centre
+   of mass at c (m) in the frame of link frame_F (HOMEREHAB_NUMERIC_PAYLOAD_LINK); m = 0 gives homerehab_numeric_gravity. */
+static inline void homerehab_numeric_gravity_payload(const homerehab_numeric_real q[HOMEREHAB_NUMERIC_N], homerehab_numeric_real m, const homerehab_numeric_real c[3], homerehab_numeric_real tau[HOMEREHAB_NUMERIC_N])
+{
+    (void)q;
+    (void)m;
+    (void)c;
+    homerehab_numeric_real s1, c1, s2, c2;
+    HOMEREHAB_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    homerehab_numeric_real s3, c3;
+    HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
+    const homerehab_numeric_real t0 = c2*s3 + c3*s2;
+    const homerehab_numeric_real t1 = c2*c3 - s2*s3;
+    const homerehab_numeric_real t2 = (9.81)*s1;
+    const homerehab_numeric_real t3 = c2*t2;
+    const homerehab_numeric_real t4 = s2*t2;
+    const homerehab_numeric_real t5 = s3*t2;
+    const homerehab_numeric_real t6 = c3*t2;
+    const homerehab_numeric_real t7 = t1*t5;
+    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
+    const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
+    const homerehab_numeric_real t11 = (0.44)*t0;
+    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t13 = (0.44)*t1;
+    const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
+    const homerehab_numeric_real t15 = t13 - t14;
+    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
+    const homerehab_numeric_real t17 = (9.81)*c1;
+    tau[0] = c[0]*m*t17 - c[1]*m*t2 - 3.33*s1 + t17*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
+    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
+    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
 }
 
 #endif /* HOMEREHAB_NUMERIC_GRAVITY_H */

@@ -14,6 +14,8 @@ GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68"
 JOINT_NAMES = ('theta1', 'theta2', 'theta3')
 BETA_NAMES = ('mx_frame_F', 'my_frame_FR', 'mx_link_ER', 'mx_link_DR', 'my_link_B')
+GRAVITY = (0.0, 0.0, -9.81)
+PAYLOAD_LINK = 'frame_F'
 BETA_DEFAULT = (-0.2089704383282365, 0.3394495412844037, 0.40468909276248727, 0.4057084607543323, 0.07849133537206932)
 
 
@@ -115,3 +117,82 @@ def base_regressor(q):
     Y[..., 2, 3] = c3*t2
     Y[..., 2, 4] = -c2*t0*t2 + t1*t3
     return Y
+
+
+def gravity_g(q, g):
+    """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
+    built in; GRAVITY is the vector gravity() uses."""
+    q, batch = _q(q)
+    g = numpy.asarray(g, dtype=float)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"g must have shape (..., 3), got {g.shape}")
+    batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    t0 = c2*s3 + c3*s2
+    t1 = c2*c3 - s2*s3
+    t2 = c1*g[..., 1] + g[..., 2]*s1
+    t3 = -c2*t2 + g[..., 0]*s2
+    t4 = c2*g[..., 0] + s2*t2
+    t5 = c3*g[..., 0] - s3*t2
+    t6 = c3*t2 + g[..., 0]*s3
+    t7 = t1*t5
+    t8 = t0*t6 + t7
+    t9 = (0.075)*t0 - 0.03429153924566768
+    t10 = (0.07849133537206932)*t1
+    t11 = (0.44)*t0
+    t12 = t10 + t11 + 0.32968909276248726
+    t13 = (0.44)*t1
+    t14 = (0.07849133537206932)*t0
+    t15 = t13 - t14
+    t16 = t10*t4 + t11*t4 - t13*t3 + t14*t3
+    tau = numpy.empty(batch + (3,))
+    tau[..., 0] = (0.3394495412844037)*t2 + (-c1*g[..., 2] + g[..., 1]*s1)*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365)
+    tau[..., 1] = t12*t4 - t15*t3 - t16 + (0.075)*t8
+    tau[..., 2] = -t16 - t6*t9 - 0.075*t7 + (0.075)*t8
+    return tau
+
+
+def gravity_payload(q, m, c):
+    """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
+    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link frame_F
+    (PAYLOAD_LINK)."""
+    q, batch = _q(q)
+    m = numpy.asarray(m, dtype=float)
+    c = numpy.asarray(c, dtype=float)
+    if c.shape[-1:] != (3,):
+        raise ValueError(f"c must have shape (..., 3), got {c.shape}")
+    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    t0 = c2*s3 + c3*s2
+    t1 = c2*c3 - s2*s3
+    t2 = (9.81)*s1
+    t3 = c2*t2
+    t4 = s2*t2
+    t5 = s3*t2
+    t6 = c3*t2
+    t7 = t1*t5
+    t8 = -t0*t6 + t7
+    t9 = (0.075)*t0 - 0.03429153924566768
+    t10 = (0.07849133537206932)*t1
+    t11 = (0.44)*t0
+    t12 = t10 + t11 + 0.32968909276248726
+    t13 = (0.44)*t1
+    t14 = (0.07849133537206932)*t0
+    t15 = t13 - t14
+    t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3
+    t17 = (9.81)*c1
+    tau = numpy.empty(batch + (3,))
+    tau[..., 0] = c[..., 0]*m*t17 - c[..., 1]*m*t2 - 3.33*s1 + t17*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365)
+    tau[..., 1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8
+    tau[..., 2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8
+    return tau

@@ -7,6 +7,7 @@
  *   [1] q2_flexion: q in rad, tau in N m
  *   [2] q3_rotation: q in rad, tau in N m
  *   [3] q4_elbow: q in rad, tau in N m
+ * Gravity of the built-in functions, base frame: (-9.81, 0.0, 0.0) m/s^2; moubarak_exo_numeric_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_link1 = 0.048000000000000001
  *   beta[1] my_link1R = my_link1 - mz_link2 = 0.021999999999999999
@@ -30,6 +31,7 @@
 #define MOUBARAK_EXO_NUMERIC_SOURCE_SHA256 "37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21"
 #define MOUBARAK_EXO_NUMERIC_JOINT_NAMES {"q1_abduction", "q2_flexion", "q3_rotation", "q4_elbow"}
 #define MOUBARAK_EXO_NUMERIC_BETA_NAMES {"mx_link1", "my_link1R", "mx_link2", "my_link2R", "mx_upper_arm", "my_upper_armR", "mx_forearm", "my_forearm"}
+#define MOUBARAK_EXO_NUMERIC_PAYLOAD_LINK "forearm"
 #define MOUBARAK_EXO_NUMERIC_BETA_DEFAULT {0.048, 0.022, 0.03, 0.895, 0.05, 0.057, -0.234, 0.036}
 
 typedef double moubarak_exo_numeric_real;
@@ -215,6 +217,69 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     Y[29] = 0.0;
     Y[30] = -c4*t2 - s4*t4;
     Y[31] = -c4*t4 + s4*t2;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void moubarak_exo_numeric_gravity_g(const moubarak_exo_numeric_real q[MOUBARAK_EXO_NUMERIC_N], const moubarak_exo_numeric_real g[3], moubarak_exo_numeric_real tau[MOUBARAK_EXO_NUMERIC_N])
+{
+    (void)q;
+    (void)g;
+    moubarak_exo_numeric_real s1, c1, s2, c2;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    moubarak_exo_numeric_real s3, c3, s4, c4;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const moubarak_exo_numeric_real t0 = c1*g[0] + g[1]*s1;
+    const moubarak_exo_numeric_real t1 = -c1*g[1] + g[0]*s1;
+    const moubarak_exo_numeric_real t2 = c2*t0 + g[2]*s2;
+    const moubarak_exo_numeric_real t3 = c2*g[2] - s2*t0;
+    const moubarak_exo_numeric_real t4 = c3*t2 - s3*t1;
+    const moubarak_exo_numeric_real t5 = (0.234)*c4;
+    const moubarak_exo_numeric_real t6 = (0.036)*s4;
+    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
+    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t9 = (0.036)*c4;
+    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
+    tau[0] = -t0*(-0.057*c3 + s3*t7 - 0.022) + t1*(-c2*t8 + s2*t10 + 0.048);
+    tau[1] = -t10*t2 + t3*t8;
+    tau[2] = (0.057)*t4 - t7*(c3*t1 + s3*t2);
+    tau[3] = -0.234*s4*t4 + t3*t5 + t3*t6 + t4*t9;
+}
+
+/* tau_g(q) of the robot (the parameters of moubarak_exo_numeric_gravity) carrying a payload of mass m (kg) with its centre
+   of mass at c (m) in the frame of link forearm (MOUBARAK_EXO_NUMERIC_PAYLOAD_LINK); m = 0 gives moubarak_exo_numeric_gravity. */
+static inline void moubarak_exo_numeric_gravity_payload(const moubarak_exo_numeric_real q[MOUBARAK_EXO_NUMERIC_N], moubarak_exo_numeric_real m, const moubarak_exo_numeric_real c[3], moubarak_exo_numeric_real tau[MOUBARAK_EXO_NUMERIC_N])
+{
+    (void)q;
+    (void)m;
+    (void)c;
+    moubarak_exo_numeric_real s1, c1, s2, c2;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    moubarak_exo_numeric_real s3, c3, s4, c4;
+    MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const moubarak_exo_numeric_real t0 = (9.81)*c1;
+    const moubarak_exo_numeric_real t1 = c2*t0;
+    const moubarak_exo_numeric_real t2 = s2*t0;
+    const moubarak_exo_numeric_real t3 = (9.81)*s1;
+    const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
+    const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
+    const moubarak_exo_numeric_real t6 = c4*t4 - s4*t2;
+    const moubarak_exo_numeric_real t7 = c4*t2 + s4*t4;
+    const moubarak_exo_numeric_real t8 = (0.234)*c4 + (0.036)*s4 - 0.05;
+    const moubarak_exo_numeric_real t9 = c3*t8 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t10 = -0.036*c4 + (0.234)*s4 - 0.895;
+    const moubarak_exo_numeric_real t11 = c2*t3;
+    const moubarak_exo_numeric_real t12 = s2*t3;
+    const moubarak_exo_numeric_real t13 = c3*t11 + s3*t0;
+    const moubarak_exo_numeric_real t14 = c3*t2;
+    const moubarak_exo_numeric_real t15 = (0.3)*m;
+    const moubarak_exo_numeric_real t16 = c[1]*m;
+    const moubarak_exo_numeric_real t17 = c[0]*m;
+    const moubarak_exo_numeric_real t18 = c[2]*m;
+    tau[0] = t0*(-0.057*c3 + s3*t8 - 0.022) + t12*t15 + t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12) + t18*(c3*t0 - s3*t11) - t3*(-c2*t9 + s2*t10 + 0.048);
+    tau[1] = -s3*t18*t2 + t1*t10 - t1*t15 - t16*(c4*t1 - s4*t14) - t17*(c4*t14 + s4*t1) + t2*t9;
+    tau[2] = -c4*t17*t5 + s4*t16*t5 + t18*t4 - 0.057*t4 + t5*t8;
+    tau[3] = -t16*t6 - t17*t7 - 0.036*t6 + (0.234)*t7;
 }
 
 #endif /* MOUBARAK_EXO_NUMERIC_GRAVITY_H */

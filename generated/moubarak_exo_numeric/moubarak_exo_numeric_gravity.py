@@ -14,6 +14,8 @@ GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21"
 JOINT_NAMES = ('q1_abduction', 'q2_flexion', 'q3_rotation', 'q4_elbow')
 BETA_NAMES = ('mx_link1', 'my_link1R', 'mx_link2', 'my_link2R', 'mx_upper_arm', 'my_upper_armR', 'mx_forearm', 'my_forearm')
+GRAVITY = (-9.81, 0.0, 0.0)
+PAYLOAD_LINK = 'forearm'
 BETA_DEFAULT = (0.048, 0.022, 0.03, 0.895, 0.05, 0.057, -0.234, 0.036)
 
 
@@ -142,3 +144,83 @@ def base_regressor(q):
     Y[..., 3, 6] = -c4*t2 - s4*t4
     Y[..., 3, 7] = -c4*t4 + s4*t2
     return Y
+
+
+def gravity_g(q, g):
+    """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
+    built in; GRAVITY is the vector gravity() uses."""
+    q, batch = _q(q)
+    g = numpy.asarray(g, dtype=float)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"g must have shape (..., 3), got {g.shape}")
+    batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    t0 = c1*g[..., 0] + g[..., 1]*s1
+    t1 = -c1*g[..., 1] + g[..., 0]*s1
+    t2 = c2*t0 + g[..., 2]*s2
+    t3 = c2*g[..., 2] - s2*t0
+    t4 = c3*t2 - s3*t1
+    t5 = (0.234)*c4
+    t6 = (0.036)*s4
+    t7 = t5 + t6 - 0.05
+    t8 = c3*t7 + (0.057)*s3 - 0.03
+    t9 = (0.036)*c4
+    t10 = (0.234)*s4 - t9 - 0.895
+    tau = numpy.empty(batch + (4,))
+    tau[..., 0] = -t0*(-0.057*c3 + s3*t7 - 0.022) + t1*(-c2*t8 + s2*t10 + 0.048)
+    tau[..., 1] = -t10*t2 + t3*t8
+    tau[..., 2] = (0.057)*t4 - t7*(c3*t1 + s3*t2)
+    tau[..., 3] = -0.234*s4*t4 + t3*t5 + t3*t6 + t4*t9
+    return tau
+
+
+def gravity_payload(q, m, c):
+    """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
+    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link forearm
+    (PAYLOAD_LINK)."""
+    q, batch = _q(q)
+    m = numpy.asarray(m, dtype=float)
+    c = numpy.asarray(c, dtype=float)
+    if c.shape[-1:] != (3,):
+        raise ValueError(f"c must have shape (..., 3), got {c.shape}")
+    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    t0 = (9.81)*c1
+    t1 = c2*t0
+    t2 = s2*t0
+    t3 = (9.81)*s1
+    t4 = c3*t1 - s3*t3
+    t5 = c3*t3 + s3*t1
+    t6 = c4*t4 - s4*t2
+    t7 = c4*t2 + s4*t4
+    t8 = (0.234)*c4 + (0.036)*s4 - 0.05
+    t9 = c3*t8 + (0.057)*s3 - 0.03
+    t10 = -0.036*c4 + (0.234)*s4 - 0.895
+    t11 = c2*t3
+    t12 = s2*t3
+    t13 = c3*t11 + s3*t0
+    t14 = c3*t2
+    t15 = (0.3)*m
+    t16 = c[..., 1]*m
+    t17 = c[..., 0]*m
+    t18 = c[..., 2]*m
+    tau = numpy.empty(batch + (4,))
+    tau[..., 0] = t0*(-0.057*c3 + s3*t8 - 0.022) + t12*t15 + t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12) + t18*(c3*t0 - s3*t11) - t3*(-c2*t9 + s2*t10 + 0.048)
+    tau[..., 1] = -s3*t18*t2 + t1*t10 - t1*t15 - t16*(c4*t1 - s4*t14) - t17*(c4*t14 + s4*t1) + t2*t9
+    tau[..., 2] = -c4*t17*t5 + s4*t16*t5 + t18*t4 - 0.057*t4 + t5*t8
+    tau[..., 3] = -t16*t6 - t17*t7 - 0.036*t6 + (0.234)*t7
+    return tau

@@ -11,6 +11,7 @@
  *   [5] panda_joint6: q in rad, tau in N m
  *   [6] panda_joint7: q in rad, tau in N m
  *   [7] panda_finger_joint1: q in m, tau in N
+ * Gravity of the built-in functions, base frame: (0.0, 0.0, -9.81) m/s^2; panda_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_panda_link2 = -0.002031994566
  *   beta[1] my_panda_link2R = -79*m_panda_link3/250 - 79*m_panda_link4/250 - 79*m_panda_link5/250 - 79*m_panda_link6/250 - 79*m_panda_link7/250 - 79*m_panda_rightfinger/125 + my_panda_link2 - mz_panda_link3 = -3.3445000435119998
@@ -39,6 +40,7 @@
 #define PANDA_SOURCE_SHA256 "63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555"
 #define PANDA_JOINT_NAMES {"panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", "panda_joint6", "panda_joint7", "panda_finger_joint1"}
 #define PANDA_BETA_NAMES {"mx_panda_link2", "my_panda_link2R", "mx_panda_link3R", "my_panda_link3R", "mx_panda_link4R", "my_panda_link4R", "mx_panda_link5", "my_panda_link5R", "mx_panda_link6R", "my_panda_link6R", "mx_panda_link7R", "my_panda_link7R", "m_panda_leftfingerR"}
+#define PANDA_PAYLOAD_LINK "panda_link7"
 #define PANDA_BETA_DEFAULT {-0.002031994566, -3.344500043512, 0.746857959872, 0.028227094878, -0.55278027465, 2.012523553603, -0.014653732538, 0.067870631425, 0.231847552695, -0.173804705569, 0.002573605371338203, 0.002034439958661797, 0.0}
 
 typedef double panda_real;
@@ -383,6 +385,114 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[101] = 0.0;
     Y[102] = 0.0;
     Y[103] = 0.7071067811865476*t11 - 0.7071067811865476*t12;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void panda_gravity_g(const panda_real q[PANDA_N], const panda_real g[3], panda_real tau[PANDA_N])
+{
+    (void)q;
+    (void)g;
+    panda_real s1, c1, s2, c2;
+    PANDA_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    panda_real s3, c3, s4, c4;
+    PANDA_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    panda_real s5, c5, s6, c6;
+    PANDA_SINCOS2(q[4], q[5], &s5, &c5, &s6, &c6);
+    panda_real s7, c7;
+    PANDA_SINCOS(q[6], &s7, &c7);
+    const panda_real t0 = c1*g[0] + g[1]*s1;
+    const panda_real t1 = -c1*g[1] + g[0]*s1;
+    const panda_real t2 = -c2*t0 + g[2]*s2;
+    const panda_real t3 = c2*g[2] + s2*t0;
+    const panda_real t4 = c3*t2 + s3*t1;
+    const panda_real t5 = c3*t1 - s3*t2;
+    const panda_real t6 = c4*t4 - s4*t3;
+    const panda_real t7 = c4*t3 + s4*t4;
+    const panda_real t8 = c5*t6 + s5*t5;
+    const panda_real t9 = c5*t5 - s5*t6;
+    const panda_real t10 = c6*t8 - s6*t7;
+    const panda_real t11 = c7*t10 - s7*t9;
+    const panda_real t12 = c7*t9 + s7*t10;
+    const panda_real t13 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
+    const panda_real t14 = c6*t13 + (0.173804705569)*s6 - 0.014653732538;
+    const panda_real t15 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
+    const panda_real t16 = c5*t14 + s5*t15 - 0.55278027465;
+    const panda_real t17 = (0.173804705569)*c6 - s6*t13 - 2.012523553603;
+    const panda_real t18 = c4*t16 + s4*t17 + 0.746857959872;
+    const panda_real t19 = c5*t15 - s5*t14 - 0.028227094878;
+    const panda_real t20 = c3*t18 + s3*t19 - 0.002031994566;
+    const panda_real t21 = c4*t17 - s4*t16 - 3.344500043512;
+    tau[0] = t0*(-c3*t19 + s3*t18 + 0.012604999774) + t1*(c2*t20 - s2*t21 + 0.0192614005);
+    tau[1] = -t2*t21 + t20*t3;
+    tau[2] = t18*t5 + t19*t4;
+    tau[3] = -t16*t7 + t17*t6;
+    tau[4] = t14*t9 + t15*t8;
+    tau[5] = (0.173804705569)*t10 - t13*(c6*t7 + s6*t8);
+    tau[6] = -0.002034439958661797*t11 - 0.002573605371338203*t12;
+    tau[7] = 0.0;
+}
+
+/* tau_g(q) of the robot (the parameters of panda_gravity) carrying a payload of mass m (kg) with its centre
+   of mass at c (m) in the frame of link panda_link7 (PANDA_PAYLOAD_LINK); m = 0 gives panda_gravity. */
+static inline void panda_gravity_payload(const panda_real q[PANDA_N], panda_real m, const panda_real c[3], panda_real tau[PANDA_N])
+{
+    (void)q;
+    (void)m;
+    (void)c;
+    panda_real s2, c2, s3, c3;
+    PANDA_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    panda_real s4, c4, s5, c5;
+    PANDA_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
+    panda_real s6, c6, s7, c7;
+    PANDA_SINCOS2(q[5], q[6], &s6, &c6, &s7, &c7);
+    const panda_real t0 = (9.81)*s2;
+    const panda_real t1 = c3*t0;
+    const panda_real t2 = s3*t0;
+    const panda_real t3 = (9.81)*c2;
+    const panda_real t4 = -c4*t1 + s4*t3;
+    const panda_real t5 = c4*t3 + s4*t1;
+    const panda_real t6 = c5*t4 + s5*t2;
+    const panda_real t7 = c5*t2 - s5*t4;
+    const panda_real t8 = c6*t6 + s6*t5;
+    const panda_real t9 = c6*t5 - s6*t6;
+    const panda_real t10 = c7*t8 - s7*t7;
+    const panda_real t11 = c7*t7 + s7*t8;
+    const panda_real t12 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
+    const panda_real t13 = c6*t12 + (0.173804705569)*s6 - 0.014653732538;
+    const panda_real t14 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
+    const panda_real t15 = c5*t13 + s5*t14 - 0.55278027465;
+    const panda_real t16 = (0.173804705569)*c6 - s6*t12 - 2.012523553603;
+    const panda_real t17 = c4*t15 + s4*t16 + 0.746857959872;
+    const panda_real t18 = c5*t14 - s5*t13 - 0.028227094878;
+    const panda_real t19 = c3*t3;
+    const panda_real t20 = s3*t3;
+    const panda_real t21 = c4*t19 + s4*t0;
+    const panda_real t22 = c4*t0 - s4*t19;
+    const panda_real t23 = c5*t21 - s5*t20;
+    const panda_real t24 = c5*t20 + s5*t21;
+    const panda_real t25 = c6*t23 + s6*t22;
+    const panda_real t26 = c4*t2;
+    const panda_real t27 = s4*t2;
+    const panda_real t28 = c5*t26 + s5*t1;
+    const panda_real t29 = c5*t1 - s5*t26;
+    const panda_real t30 = c6*t28 - s6*t27;
+    const panda_real t31 = c5*t5;
+    const panda_real t32 = s5*t5;
+    const panda_real t33 = c6*t31 - s6*t4;
+    const panda_real t34 = c6*t7;
+    const panda_real t35 = c[0]*m;
+    const panda_real t36 = c[1]*m;
+    const panda_real t37 = c[2]*m;
+    const panda_real t38 = (0.088)*m;
+    tau[0] = 0.0;
+    tau[1] = c[2]*m*(c6*t22 - s6*t23) - m*((3.09996)*s2 + (0.0825)*t19 - 0.0825*t21 + (0.384)*t22 + (0.088)*t25) + (9.81)*s2*(c4*t16 - s4*t15 - 3.344500043512) - t3*(c3*t17 + s3*t18 - 0.002031994566) - t35*(c7*t25 + s7*t24) - t36*(c7*t24 - s7*t25);
+    tau[2] = -m*(-0.0825*t2 + (0.0825)*t26 + (0.384)*t27 - 0.088*t30) - t1*t18 + t17*t2 + t35*(c7*t30 - s7*t29) - t36*(c7*t29 + s7*t30) + t37*(c6*t27 + s6*t28);
+    tau[3] = -m*(-0.088*t33 + (0.384)*t4 + (0.0825)*t5) + t15*t5 + t16*t4 + t35*(c7*t33 + s7*t32) + t36*(c7*t32 - s7*t33) + t37*(c6*t4 + s6*t31);
+    tau[4] = s6*t37*t7 + t13*t7 + t14*t6 + t34*t38 + t35*(c7*t34 + s7*t6) + t36*(c7*t6 - s7*t34);
+    tau[5] = c7*t35*t9 - s7*t36*t9 + t12*t9 + t37*t8 + t38*t9 + (0.173804705569)*t8;
+    tau[6] = -t10*t36 - 0.002034439958661797*t10 - t11*t35 - 0.002573605371338203*t11;
+    tau[7] = 0.0;
 }
 
 #endif /* PANDA_GRAVITY_H */

@@ -14,6 +14,8 @@ GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555"
 JOINT_NAMES = ('panda_joint1', 'panda_joint2', 'panda_joint3', 'panda_joint4', 'panda_joint5', 'panda_joint6', 'panda_joint7', 'panda_finger_joint1')
 BETA_NAMES = ('mx_panda_link2', 'my_panda_link2R', 'mx_panda_link3R', 'my_panda_link3R', 'mx_panda_link4R', 'my_panda_link4R', 'mx_panda_link5', 'my_panda_link5R', 'mx_panda_link6R', 'my_panda_link6R', 'mx_panda_link7R', 'my_panda_link7R', 'm_panda_leftfingerR')
+GRAVITY = (0.0, 0.0, -9.81)
+PAYLOAD_LINK = 'panda_link7'
 BETA_DEFAULT = (-0.002031994566, -3.344500043512, 0.746857959872, 0.028227094878, -0.55278027465, 2.012523553603, -0.014653732538, 0.067870631425, 0.231847552695, -0.173804705569, 0.002573605371338203, 0.002034439958661797, 0.0)
 
 
@@ -307,3 +309,132 @@ def base_regressor(q):
     Y[..., 7, 11] = 0.0
     Y[..., 7, 12] = 0.7071067811865476*t11 - 0.7071067811865476*t12
     return Y
+
+
+def gravity_g(q, g):
+    """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
+    built in; GRAVITY is the vector gravity() uses."""
+    q, batch = _q(q)
+    g = numpy.asarray(g, dtype=float)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"g must have shape (..., 3), got {g.shape}")
+    batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    s5 = numpy.sin(q[..., 4])
+    c5 = numpy.cos(q[..., 4])
+    s6 = numpy.sin(q[..., 5])
+    c6 = numpy.cos(q[..., 5])
+    s7 = numpy.sin(q[..., 6])
+    c7 = numpy.cos(q[..., 6])
+    t0 = c1*g[..., 0] + g[..., 1]*s1
+    t1 = -c1*g[..., 1] + g[..., 0]*s1
+    t2 = -c2*t0 + g[..., 2]*s2
+    t3 = c2*g[..., 2] + s2*t0
+    t4 = c3*t2 + s3*t1
+    t5 = c3*t1 - s3*t2
+    t6 = c4*t4 - s4*t3
+    t7 = c4*t3 + s4*t4
+    t8 = c5*t6 + s5*t5
+    t9 = c5*t5 - s5*t6
+    t10 = c6*t8 - s6*t7
+    t11 = c7*t10 - s7*t9
+    t12 = c7*t9 + s7*t10
+    t13 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695
+    t14 = c6*t13 + (0.173804705569)*s6 - 0.014653732538
+    t15 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425
+    t16 = c5*t14 + s5*t15 - 0.55278027465
+    t17 = (0.173804705569)*c6 - s6*t13 - 2.012523553603
+    t18 = c4*t16 + s4*t17 + 0.746857959872
+    t19 = c5*t15 - s5*t14 - 0.028227094878
+    t20 = c3*t18 + s3*t19 - 0.002031994566
+    t21 = c4*t17 - s4*t16 - 3.344500043512
+    tau = numpy.empty(batch + (8,))
+    tau[..., 0] = t0*(-c3*t19 + s3*t18 + 0.012604999774) + t1*(c2*t20 - s2*t21 + 0.0192614005)
+    tau[..., 1] = -t2*t21 + t20*t3
+    tau[..., 2] = t18*t5 + t19*t4
+    tau[..., 3] = -t16*t7 + t17*t6
+    tau[..., 4] = t14*t9 + t15*t8
+    tau[..., 5] = (0.173804705569)*t10 - t13*(c6*t7 + s6*t8)
+    tau[..., 6] = -0.002034439958661797*t11 - 0.002573605371338203*t12
+    tau[..., 7] = 0.0
+    return tau
+
+
+def gravity_payload(q, m, c):
+    """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
+    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link panda_link7
+    (PAYLOAD_LINK)."""
+    q, batch = _q(q)
+    m = numpy.asarray(m, dtype=float)
+    c = numpy.asarray(c, dtype=float)
+    if c.shape[-1:] != (3,):
+        raise ValueError(f"c must have shape (..., 3), got {c.shape}")
+    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    s5 = numpy.sin(q[..., 4])
+    c5 = numpy.cos(q[..., 4])
+    s6 = numpy.sin(q[..., 5])
+    c6 = numpy.cos(q[..., 5])
+    s7 = numpy.sin(q[..., 6])
+    c7 = numpy.cos(q[..., 6])
+    t0 = (9.81)*s2
+    t1 = c3*t0
+    t2 = s3*t0
+    t3 = (9.81)*c2
+    t4 = -c4*t1 + s4*t3
+    t5 = c4*t3 + s4*t1
+    t6 = c5*t4 + s5*t2
+    t7 = c5*t2 - s5*t4
+    t8 = c6*t6 + s6*t5
+    t9 = c6*t5 - s6*t6
+    t10 = c7*t8 - s7*t7
+    t11 = c7*t7 + s7*t8
+    t12 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695
+    t13 = c6*t12 + (0.173804705569)*s6 - 0.014653732538
+    t14 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425
+    t15 = c5*t13 + s5*t14 - 0.55278027465
+    t16 = (0.173804705569)*c6 - s6*t12 - 2.012523553603
+    t17 = c4*t15 + s4*t16 + 0.746857959872
+    t18 = c5*t14 - s5*t13 - 0.028227094878
+    t19 = c3*t3
+    t20 = s3*t3
+    t21 = c4*t19 + s4*t0
+    t22 = c4*t0 - s4*t19
+    t23 = c5*t21 - s5*t20
+    t24 = c5*t20 + s5*t21
+    t25 = c6*t23 + s6*t22
+    t26 = c4*t2
+    t27 = s4*t2
+    t28 = c5*t26 + s5*t1
+    t29 = c5*t1 - s5*t26
+    t30 = c6*t28 - s6*t27
+    t31 = c5*t5
+    t32 = s5*t5
+    t33 = c6*t31 - s6*t4
+    t34 = c6*t7
+    t35 = c[..., 0]*m
+    t36 = c[..., 1]*m
+    t37 = c[..., 2]*m
+    t38 = (0.088)*m
+    tau = numpy.empty(batch + (8,))
+    tau[..., 0] = 0.0
+    tau[..., 1] = c[..., 2]*m*(c6*t22 - s6*t23) - m*((3.09996)*s2 + (0.0825)*t19 - 0.0825*t21 + (0.384)*t22 + (0.088)*t25) + (9.81)*s2*(c4*t16 - s4*t15 - 3.344500043512) - t3*(c3*t17 + s3*t18 - 0.002031994566) - t35*(c7*t25 + s7*t24) - t36*(c7*t24 - s7*t25)
+    tau[..., 2] = -m*(-0.0825*t2 + (0.0825)*t26 + (0.384)*t27 - 0.088*t30) - t1*t18 + t17*t2 + t35*(c7*t30 - s7*t29) - t36*(c7*t29 + s7*t30) + t37*(c6*t27 + s6*t28)
+    tau[..., 3] = -m*(-0.088*t33 + (0.384)*t4 + (0.0825)*t5) + t15*t5 + t16*t4 + t35*(c7*t33 + s7*t32) + t36*(c7*t32 - s7*t33) + t37*(c6*t4 + s6*t31)
+    tau[..., 4] = s6*t37*t7 + t13*t7 + t14*t6 + t34*t38 + t35*(c7*t34 + s7*t6) + t36*(c7*t6 - s7*t34)
+    tau[..., 5] = c7*t35*t9 - s7*t36*t9 + t12*t9 + t37*t8 + t38*t9 + (0.173804705569)*t8
+    tau[..., 6] = -t10*t36 - 0.002034439958661797*t10 - t11*t35 - 0.002573605371338203*t11
+    tau[..., 7] = 0.0
+    return tau

@@ -9,6 +9,7 @@
  *   [3] wrist_1_joint: q in rad, tau in N m
  *   [4] wrist_2_joint: q in rad, tau in N m
  *   [5] wrist_3_joint: q in rad, tau in N m
+ * Gravity of the built-in functions, base frame: (0.0, 0.0, -9.81) m/s^2; ur5_gravity_g takes it at run time.
  * Base parameters beta[k] and their exact grouping (parameters in the body frames):
  *   beta[0] mx_upper_arm_link = 0
  *   beta[1] mz_upper_arm_linkR = 17*m_forearm_link/40 + 17*m_wrist_1_link/40 + 17*m_wrist_2_link/40 + 17*m_wrist_3_link/40 + mz_upper_arm_link = 4.4329225000000001
@@ -34,6 +35,7 @@
 #define UR5_SOURCE_SHA256 "cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb"
 #define UR5_JOINT_NAMES {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"}
 #define UR5_BETA_NAMES {"mx_upper_arm_link", "mz_upper_arm_linkR", "mx_forearm_link", "mz_forearm_linkR", "mx_wrist_1_link", "mz_wrist_1_linkR", "mx_wrist_2_link", "my_wrist_2_linkR", "mx_wrist_3_link", "mz_wrist_3_link"}
+#define UR5_PAYLOAD_LINK "wrist_3_link"
 #define UR5_BETA_DEFAULT {0.0, 4.4329225, 0.0, 1.598759275, 0.0, 0.017784735, 0.0, 0.0, 0.0, 0.0}
 
 typedef double ur5_real;
@@ -258,6 +260,77 @@ static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N 
     Y[57] = 0.0;
     Y[58] = c6*t5 - s6*t6;
     Y[59] = c6*t6 + s6*t5;
+}
+
+/* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
+   moving base, an IMU's reading), the description's parameters built in; linear in g. */
+static inline void ur5_gravity_g(const ur5_real q[UR5_N], const ur5_real g[3], ur5_real tau[UR5_N])
+{
+    (void)q;
+    (void)g;
+    ur5_real s1, c1, s2, c2;
+    UR5_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
+    ur5_real s3, c3, s4, c4;
+    UR5_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
+    const ur5_real t0 = c1*g[0] + g[1]*s1;
+    const ur5_real t1 = c2*g[2] + s2*t0;
+    const ur5_real t2 = -c2*t0 + g[2]*s2;
+    const ur5_real t3 = c3*t1 - s3*t2;
+    const ur5_real t4 = c3*t2 + s3*t1;
+    const ur5_real t5 = (0.017784735)*s4;
+    const ur5_real t6 = t5 - 1.598759275;
+    const ur5_real t7 = (0.017784735)*c4;
+    const ur5_real t8 = c3*t7 - s3*t6;
+    const ur5_real t9 = c3*t6 + s3*t7 - 4.4329225;
+    const ur5_real t10 = t4*t7;
+    tau[0] = (1.350180285)*t0 - (-c1*g[1] + g[0]*s1)*(c2*t9 + s2*t8);
+    tau[1] = -t1*t9 - t2*t8;
+    tau[2] = -t10 - t3*t6;
+    tau[3] = -t10 - t3*t5;
+    tau[4] = 0.0;
+    tau[5] = 0.0;
+}
+
+/* tau_g(q) of the robot (the parameters of ur5_gravity) carrying a payload of mass m (kg) with its centre
+   of mass at c (m) in the frame of link wrist_3_link (UR5_PAYLOAD_LINK); m = 0 gives ur5_gravity. */
+static inline void ur5_gravity_payload(const ur5_real q[UR5_N], ur5_real m, const ur5_real c[3], ur5_real tau[UR5_N])
+{
+    (void)q;
+    (void)m;
+    (void)c;
+    ur5_real s2, c2, s3, c3;
+    UR5_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
+    ur5_real s4, c4, s5, c5;
+    UR5_SINCOS2(q[3], q[4], &s4, &c4, &s5, &c5);
+    ur5_real s6, c6;
+    UR5_SINCOS(q[5], &s6, &c6);
+    const ur5_real t0 = (9.81)*c3;
+    const ur5_real t1 = (9.81)*s3;
+    const ur5_real t2 = c2*t0 - s2*t1;
+    const ur5_real t3 = c2*t1 + s2*t0;
+    const ur5_real t4 = c4*t3 + s4*t2;
+    const ur5_real t5 = c4*t2 - s4*t3;
+    const ur5_real t6 = c5*t4;
+    const ur5_real t7 = s5*t4;
+    const ur5_real t8 = (0.017784735)*t4;
+    const ur5_real t9 = (1.598759275)*t2 - t8;
+    const ur5_real t10 = c5*t5;
+    const ur5_real t11 = s5*t5;
+    const ur5_real t12 = c6*t10 - s6*t4;
+    const ur5_real t13 = c6*t4 + s6*t10;
+    const ur5_real t14 = (0.09465)*t4;
+    const ur5_real t15 = -t14 + (0.39225)*t2;
+    const ur5_real t16 = c[1]*m;
+    const ur5_real t17 = t11*t16;
+    const ur5_real t18 = -c[0]*m*t12 - c[2]*m*t13 + t17 + t9;
+    const ur5_real t19 = c[0]*m;
+    const ur5_real t20 = c[2]*m;
+    tau[0] = 0.0;
+    tau[1] = -43.486969725*c2 - m*((4.16925)*c2 + t15) - t18;
+    tau[2] = -m*t15 - t18;
+    tau[3] = m*t14 + t12*t19 + t13*t20 - t17 + t8;
+    tau[4] = -c6*t19*t7 - s6*t20*t7 - t16*t6;
+    tau[5] = t19*(c6*t5 - s6*t6) + t20*(c6*t6 + s6*t5);
 }
 
 #endif /* UR5_GRAVITY_H */

@@ -14,6 +14,8 @@ GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb"
 JOINT_NAMES = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
 BETA_NAMES = ('mx_upper_arm_link', 'mz_upper_arm_linkR', 'mx_forearm_link', 'mz_forearm_linkR', 'mx_wrist_1_link', 'mz_wrist_1_linkR', 'mx_wrist_2_link', 'my_wrist_2_linkR', 'mx_wrist_3_link', 'mz_wrist_3_link')
+GRAVITY = (0.0, 0.0, -9.81)
+PAYLOAD_LINK = 'wrist_3_link'
 BETA_DEFAULT = (0.0, 4.4329225, 0.0, 1.598759275, 0.0, 0.017784735, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -179,3 +181,91 @@ def base_regressor(q):
     Y[..., 5, 8] = c6*t5 - s6*t6
     Y[..., 5, 9] = c6*t6 + s6*t5
     return Y
+
+
+def gravity_g(q, g):
+    """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
+    built in; GRAVITY is the vector gravity() uses."""
+    q, batch = _q(q)
+    g = numpy.asarray(g, dtype=float)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"g must have shape (..., 3), got {g.shape}")
+    batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    s1 = numpy.sin(q[..., 0])
+    c1 = numpy.cos(q[..., 0])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    t0 = c1*g[..., 0] + g[..., 1]*s1
+    t1 = c2*g[..., 2] + s2*t0
+    t2 = -c2*t0 + g[..., 2]*s2
+    t3 = c3*t1 - s3*t2
+    t4 = c3*t2 + s3*t1
+    t5 = (0.017784735)*s4
+    t6 = t5 - 1.598759275
+    t7 = (0.017784735)*c4
+    t8 = c3*t7 - s3*t6
+    t9 = c3*t6 + s3*t7 - 4.4329225
+    t10 = t4*t7
+    tau = numpy.empty(batch + (6,))
+    tau[..., 0] = (1.350180285)*t0 - (-c1*g[..., 1] + g[..., 0]*s1)*(c2*t9 + s2*t8)
+    tau[..., 1] = -t1*t9 - t2*t8
+    tau[..., 2] = -t10 - t3*t6
+    tau[..., 3] = -t10 - t3*t5
+    tau[..., 4] = 0.0
+    tau[..., 5] = 0.0
+    return tau
+
+
+def gravity_payload(q, m, c):
+    """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
+    shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link wrist_3_link
+    (PAYLOAD_LINK)."""
+    q, batch = _q(q)
+    m = numpy.asarray(m, dtype=float)
+    c = numpy.asarray(c, dtype=float)
+    if c.shape[-1:] != (3,):
+        raise ValueError(f"c must have shape (..., 3), got {c.shape}")
+    batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    s2 = numpy.sin(q[..., 1])
+    c2 = numpy.cos(q[..., 1])
+    s3 = numpy.sin(q[..., 2])
+    c3 = numpy.cos(q[..., 2])
+    s4 = numpy.sin(q[..., 3])
+    c4 = numpy.cos(q[..., 3])
+    s5 = numpy.sin(q[..., 4])
+    c5 = numpy.cos(q[..., 4])
+    s6 = numpy.sin(q[..., 5])
+    c6 = numpy.cos(q[..., 5])
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = c2*t0 - s2*t1
+    t3 = c2*t1 + s2*t0
+    t4 = c4*t3 + s4*t2
+    t5 = c4*t2 - s4*t3
+    t6 = c5*t4
+    t7 = s5*t4
+    t8 = (0.017784735)*t4
+    t9 = (1.598759275)*t2 - t8
+    t10 = c5*t5
+    t11 = s5*t5
+    t12 = c6*t10 - s6*t4
+    t13 = c6*t4 + s6*t10
+    t14 = (0.09465)*t4
+    t15 = -t14 + (0.39225)*t2
+    t16 = c[..., 1]*m
+    t17 = t11*t16
+    t18 = -c[..., 0]*m*t12 - c[..., 2]*m*t13 + t17 + t9
+    t19 = c[..., 0]*m
+    t20 = c[..., 2]*m
+    tau = numpy.empty(batch + (6,))
+    tau[..., 0] = 0.0
+    tau[..., 1] = -43.486969725*c2 - m*((4.16925)*c2 + t15) - t18
+    tau[..., 2] = -m*t15 - t18
+    tau[..., 3] = m*t14 + t12*t19 + t13*t20 - t17 + t8
+    tau[..., 4] = -c6*t19*t7 - s6*t20*t7 - t16*t6
+    tau[..., 5] = t19*(c6*t5 - s6*t6) + t20*(c6*t6 + s6*t5)
+    return tau

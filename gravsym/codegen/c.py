@@ -344,7 +344,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     ]
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
         out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
-    out.append(f" * Gravity of the built-in functions, base frame: ({', '.join(f'{float(v):.17g}' for v in d.gravity)}) m/s^2"
+    out.append(f" * Gravity of the built-in functions, base frame: ({', '.join(repr(float(v)) for v in d.gravity)}) m/s^2"
                + (f"; {prefix}_gravity_g takes it at run time." if "gravity_g" in rs else "."))
     if parameters_note:
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
