@@ -14,6 +14,9 @@ def add_parsers(add) -> None:
     s.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
     s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
     s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
+    s.add_argument("--payload", metavar="LINK", help="instead: poses to hold a payload at LINK in, for 'identify --payload' "
+                                                     "(CSV q1..qN, tau1..tauN to fill in)")
+    s.add_argument("--poses", type=positive_int, default=3, help="poses with --payload (default 3; at least 2)")
 
     s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
     robot_args(s)
@@ -43,6 +46,8 @@ def add_parsers(add) -> None:
     s.add_argument("--plot", metavar="PNG", help="plot measured against model torques (needs matplotlib)")
     s.add_argument("--plot-start", type=nonnegative_int, default=0, help="first plotted point (default 0)")
     s.add_argument("--plot-count", type=positive_int, default=2000, help="plotted consecutive points (default 2000)")
+    s.add_argument("--payload", metavar="LINK", help="estimate a payload's mass and centre of mass at LINK (its frame) from held poses, "
+                                                     "the robot's own parameters known")
 
 
 def cmd_plan(args) -> int:
@@ -51,6 +56,8 @@ def cmd_plan(args) -> int:
     from ..measure.plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
 
     m = derive(load(args))
+    if args.payload:
+        return plan_payload(args, m)
     if args.check:
         plan, _ = read_plan(args.check, m)
         rank, cond = check_plan(m, plan)
@@ -144,6 +151,8 @@ def cmd_identify(args) -> int:
     d0 = load(args)
     d = numeric_variant(d0)
     m = derive(d)
+    if args.payload:
+        return identify_payload_cmd(args, m)
     res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
     known = all(sp_is_number(b) for b in m.base.beta) and not d0.is_symbolic
     model_beta = m.base.beta if known else None
@@ -160,6 +169,55 @@ def cmd_identify(args) -> int:
         print_json(doc)
         return 0
     print(res.table(model_beta))
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def plan_payload(args, m) -> int:
+    """``plan --payload LINK``: the poses to hold a payload in (:func:`gravsym.measure.payload.payload_poses`)."""
+    import numpy as np
+
+    from ..io.files import write_file
+    from ..measure.payload import payload_poses
+
+    P = payload_poses(m, args.payload, count=args.poses, rng=np.random.default_rng(args.seed))
+    names = [f"q{i + 1}" for i in range(m.dof)]
+    print(f"{len(P)} poses to hold the payload at {args.payload!r} in (inside the joint limits; "
+          "two fix mass and centre of mass, more give standard errors):")
+    print("  pose  " + " ".join(f"{n:>9}" for n in names))
+    for k, q in enumerate(P, start=1):
+        print(f"  {k:>4}  " + " ".join(f"{v:>9.4f}" for v in q))
+    if args.output:
+        rows = [",".join(names + [f"tau{i + 1}" for i in range(m.dof)])]
+        rows += [",".join([repr(float(v)) for v in q] + [""] * m.dof) for q in P]
+        print(f"wrote {write_file(args.output, chr(10).join(rows) + chr(10))} (fill in tau1..tau{m.dof}, the held torques)")
+    return 0
+
+
+def identify_payload_cmd(args, m) -> int:
+    """``identify --payload LINK``: :func:`gravsym.measure.payload.identify_payload` on the data."""
+    import json
+
+    from ..codegen.c import OptionError
+    from ..io.files import write_file
+    from ..measure.identify import read_measurements
+    from ..measure.payload import identify_payload
+
+    if args.plot or args.loss != "linear":
+        raise OptionError("--payload", "--plot and --loss are for the base parameters; a payload fit is linear least squares")
+    meas = read_measurements(args.data, m)
+    est = identify_payload(m, args.payload, meas.Q, meas.tau, where=args.data)
+    names = list(m.joint_names)
+    doc = est.document(names)
+    wrote = []
+    if args.output:
+        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
+    if args.json:
+        doc["wrote"] = wrote
+        print_json(doc)
+        return 0
+    print(est.table(names))
     for w in wrote:
         print(f"wrote {w}")
     return 0
