@@ -38,7 +38,7 @@ BAD_URDF = {
     "non-finite mass": (urdf(GOOD_LINK.replace('value="1"', 'value="nan"') + joint()), "link 'l1' inertial <mass value>: 'nan' is not a decimal number"),
     "non-finite origin": (urdf(GOOD_LINK + joint(extra='<origin xyz="0 inf 0"/>')), "joint 'j1' <origin xyz>: 'inf' is not a decimal number"),
     "negative mass": (urdf(GOOD_LINK.replace('value="1"', 'value="-2"') + joint()), "link 'l1' inertial: negative mass"),
-    "missing inertial": (urdf('<link name="l1"/>' + joint()), "link 'l1' (moved by joint 'j1') has no <inertial>"),
+    "missing inertial": (urdf('<link name="l1"/>' + joint()), "has no <inertial>, nor has any link fixed to it: 'l1' (joint 'j1')"),
     "no moving joints": (urdf(GOOD_LINK + joint(type_="fixed")), "no moving joints"),
     "missing parent": (urdf(GOOD_LINK + joint(parent="nowhere")), "joint 'j1': parent link 'nowhere' does not exist"),
 }

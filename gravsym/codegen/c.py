@@ -277,9 +277,10 @@ def run_time_routines(model: GravityModel, rs: dict, *, payload: str | None = No
     """``gravity_g`` and ``gravity_payload`` for the C header and the NumPy module (issue 19):
     both for a derived robot with numeric parameters (``gravity`` in ``rs``); ``gravity_g``
     only with the description's own parameters (``gravity_g=False`` for identified ones);
-    ``gravity_payload`` at ``payload`` or :func:`~gravsym.codegen.routine.default_payload_link`
+    ``gravity_payload`` at ``payload`` or :func:`~gravsym.derivation.payload.default_payload_link`
     (none when the branches part at the base and no link is named). Returns ``(routines, link)``."""
-    from .routine import default_payload_link, gravity_g_routine, is_derived, payload_routine
+    from ..derivation.payload import default_payload_link
+    from .routine import gravity_g_routine, is_derived, payload_routine
 
     out = {}
     if "gravity" not in rs or not is_derived(model):
@@ -312,7 +313,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         with the plan's measured torques ``c`` (K of them, ``<P>_K``) given at run time.
     payload : str, keyword-only
         The link of ``<prefix>_gravity_payload(q, m, c, tau)`` (default: the last link of the
-        chain, :func:`gravsym.codegen.routine.default_payload_link`). With the description's
+        chain, :func:`gravsym.derivation.payload.default_payload_link`). With the description's
         parameters built in the header also has ``<prefix>_gravity_g(q, g, tau)``, gravity
         given at run time (not with identified ones, ``parameters_note``).
     """

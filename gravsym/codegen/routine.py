@@ -328,65 +328,6 @@ def gravity_g_routine(model: GravityModel) -> Routine:
     return _routine(mg, "gravity_g", [("q", tuple(mg.q)), ("g", g)], "tau", list(mg.tau), (model.dof,))
 
 
-def default_payload_link(description) -> str | None:
-    """The link a payload goes on by default: the deepest moving body that carries every other
-    moving body (the last link of a serial chain; an arm's last link when fingers branch off it).
-    ``None`` when the branches part at the base (no body carries them all)."""
-    parent = {j.child: j.parent for j in description.joints}
-    leaves = [b.name for b in description.moving_bodies if b.name not in {j.parent for j in description.joints}]
-
-    def path(b):
-        out = [b]
-        while out[-1] in parent:
-            out.append(parent[out[-1]])
-        return out[::-1]
-
-    paths = [path(b) for b in leaves]
-    common = None
-    for level in zip(*paths):
-        if len(set(level)) != 1:
-            break
-        common = level[0]
-    return None if common is None or common == description.root else common
-
-
-def payload_frame(description, link: str):
-    """``(body index k in joint order, c0, R)``: a point ``c`` in ``link``'s frame is
-    ``c0 + R c`` in the frame of moving body ``k``. ``link`` is a moving body or a link fixed to
-    one (a URDF tool frame such as ``tool0``). Raises :class:`~gravsym.errors.DescriptionError`
-    for an unknown link or one fixed to the base (a payload there loads no joint)."""
-    from ..errors import DescriptionError
-
-    try:
-        body, t = description.frame(link)
-    except DescriptionError:
-        known = [b.name for b in description.moving_bodies] + [n for n, b, _ in description.tip_frames if b != description.root]
-        raise DescriptionError(description.source or description.name,
-                               f"--payload: no link {link!r} (links that move: {', '.join(known[:20])}{' ...' if len(known) > 20 else ''})") from None
-    if body == description.root:
-        raise DescriptionError(description.source or description.name, f"--payload: link {link!r} is fixed to the base: a payload there loads no joint")
-    k = [b.name for b in description.moving_bodies].index(body)
-    t = sp.Matrix(t)
-    return k, t[:3, 3], t[:3, :3]
-
-
-def payload_regressor(model: GravityModel, link: str) -> sp.Matrix:
-    """``Y_p(q)``, ``N x 4``: the torque of a payload at ``link`` is ``Y_p(q) [m, m c_x, m c_y, m c_z]``
-    (``c`` in the link's frame), over the model's definitions. The payload's inertia does not
-    enter gravity.
-
-    Notes
-    -----
-    With the payload's centre of mass :math:`c_b = c_0 + R c` in the frame of body ``k``, its
-    parameters there are :math:`(m, m c_0 + R\\, m c)`, hence
-    :math:`Y_p = [Y_{m_k} + Y_{mc_k} c_0,\\; Y_{mc_k} R]`.
-    """
-    k, c0, R = payload_frame(model.description, link)
-    Y = sp.Matrix(model.Y)
-    Ym, Yh = Y[:, 10 * k], Y[:, 10 * k + 1: 10 * k + 4]
-    return sp.Matrix.hstack(Ym + Yh * c0, Yh * R)
-
-
 @functools.lru_cache(maxsize=8)
 def payload_routine(model: GravityModel, link: str) -> Routine:
     """``gravity_payload``: ``tau_g(q)`` of the robot (its built-in parameters, as ``gravity``)
@@ -397,6 +338,8 @@ def payload_routine(model: GravityModel, link: str) -> Routine:
     -----
     .. math:: \\tau_g(q; m, c) = \\tau_g(q) + Y_p(q)\\,[m,\\; m c]^T
     """
+    from ..derivation.payload import payload_regressor
+
     check_numeric_geometry(model)
     m, c = payload_symbols()
     Yp = payload_regressor(model, link)

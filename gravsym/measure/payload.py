@@ -6,7 +6,7 @@ holding torque
 
 .. math:: \\tau(q) - \\tau_{robot}(q) = Y_p(q)\\,\\theta, \\qquad \\theta = [m,\\; m c_x,\\; m c_y,\\; m c_z]^T,
 
-with ``Y_p`` the ``N x 4`` payload regressor (:func:`gravsym.codegen.routine.payload_regressor`).
+with ``Y_p`` the ``N x 4`` payload regressor (:func:`gravsym.derivation.payload.payload_regressor`).
 In one pose the component of ``m c`` along gravity (in the link's frame) does not enter, the
 point mass being anywhere on the vertical through its centre of mass: one pose gives rank 3 at
 most. Two poses whose link orientations differ by a rotation about a horizontal axis give rank 4;
@@ -38,7 +38,7 @@ DEFAULT_POSES = 3
 def payload_functions(model: GravityModel, link: str):
     """``(tau_robot(Q), Y_p(Q))``, compiled: the robot's own holding torque (its built-in
     parameters, ``dV/dq``) and the payload regressor at ``link``, for ``Q`` of shape ``(..., N)``."""
-    from ..codegen.routine import payload_regressor
+    from ..derivation.payload import payload_regressor
     from ..derivation.numeric import compile_matrix
 
     Yp = payload_regressor(model, link)

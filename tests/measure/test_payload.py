@@ -102,7 +102,7 @@ def test_default_link_of_a_branched_arm(tmp_path):
     """panda (fingers branch off link7): the payload at the default link, panda_link7."""
     import pinocchio as pin
 
-    from gravsym.codegen.routine import default_payload_link
+    from gravsym.derivation.payload import default_payload_link
 
     model = gravsym.derive(gravsym.load("panda"))
     link = default_payload_link(model.description)

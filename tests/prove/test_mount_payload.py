@@ -145,7 +145,7 @@ CASES = [  # robot, load options, payload link (None: the default), the default 
 @pytest.mark.skipif(GCC is None, reason="no C compiler")
 @pytest.mark.parametrize("robot,opts,link,default", CASES, ids=[c[0] for c in CASES])
 def test_run_time_gravity_and_payload_against_pinocchio(tmp_path, robot, opts, link, default):
-    from gravsym.codegen.routine import default_payload_link
+    from gravsym.derivation.payload import default_payload_link
 
     model = gravsym.derive(gravsym.load(robot, **opts))
     d = model.description
