@@ -47,6 +47,14 @@ def payload_functions(model: GravityModel, link: str):
     return (lambda Q: f_tau(np.asarray(Q, dtype=float))[..., 0]), (lambda Q: f_Y(np.asarray(Q, dtype=float)))
 
 
+def check_known(model: GravityModel, where: str) -> None:
+    """The robot's own parameters must be numbers: the payload is what the torques add to them."""
+    syms = sorted(s.name for s in model.description.symbols())
+    if syms:
+        raise DataError(where, f"a payload is identified with the robot's own parameters known; these are symbols: "
+                               f"{', '.join(syms[:10])}{' ...' if len(syms) > 10 else ''} (give them values, or identify the robot first)")
+
+
 def _stack(Y: np.ndarray):
     """Rows of the joints the payload loads (others are identically zero in ``Y``), stacked."""
     loaded = np.abs(Y).max(axis=(0, 2)) > 1e-12 * max(float(np.abs(Y).max()), 1e-300)
@@ -111,6 +119,7 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     """
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     tau = np.atleast_2d(np.asarray(tau, dtype=float))
+    check_known(model, where or link)
     f_tau, f_Y = payload_functions(model, link)
     Y = f_Y(Q)
     A, loaded = _stack(Y)
@@ -123,6 +132,11 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     rank = int(np.sum(sv > 1e-9 * sv[0])) if sv[0] > 0 else 0
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     if rank < 4:
+        reach = structural_rank(model, link)
+        if reach < 4:
+            raise DataError(where or link, f"a payload at {link!r} enters this robot's joint torques through only {reach} of its 4 "
+                                           "unknowns (m, m c) in any pose (a planar arm never sees the centre of mass along its "
+                                           f"joint axes): the {4 - reach} other combination{'s' if 4 - reach > 1 else ''} cannot be identified from holding torques")
         raise DataError(where or link, f"{len(Q)} pose{'s' if len(Q) != 1 else ''} determine{'s' if len(Q) == 1 else ''} only {rank} of the "
                                        "payload's 4 unknowns (m, m c): in one pose the centre of mass along gravity is invisible; "
                                        "hold it in at least two poses whose link orientations differ by a turn about a horizontal "
@@ -147,6 +161,20 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     rms = np.sqrt(np.mean(res ** 2, axis=0))
     return PayloadEstimate(link, m, com, math.sqrt(cov[0, 0]) if math.isfinite(cov[0, 0]) else math.nan, se_com, theta, cov,
                            len(Q), n, rank, cond, rms)
+
+
+def structural_rank(model: GravityModel, link: str, *, samples: int = 200) -> int:
+    """Rank of the payload regressor stacked over ``samples`` seeded random configurations: how
+    many of ``(m, m c)`` reach the joint torques at all."""
+    from ..derivation.base import random_configurations
+
+    _, f_Y = payload_functions(model, link)
+    A = f_Y(random_configurations(model, samples, np.random.default_rng(0), within_limits=True)).reshape(-1, 4)
+    norms = np.linalg.norm(A, axis=0)
+    if not norms.any():
+        return 0
+    sv = np.linalg.svd(A / np.where(norms > 0, norms, 1.0), compute_uv=False)
+    return int(np.sum(sv > 1e-9 * sv[0]))
 
 
 def payload_poses(model: GravityModel, link: str, *, count: int = DEFAULT_POSES, rng: np.random.Generator,

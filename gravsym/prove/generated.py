@@ -144,9 +144,13 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
     ref_g = pinocchio_at(model, pm, Q, gravity=G)[0]
     ref_p = {}  # payload link -> Pinocchio's gravity with the payload body
 
-    def payload_ref(link):
+    def payload_ref(link, path):
         if link not in ref_p:
-            ref_p[link] = reference_payload(model, pm, link, Q, M, C)
+            try:
+                ref_p[link] = reference_payload(model, pm, link, Q, M, C)
+            except KeyError:
+                raise GeneratedError(str(path), f"its payload link {link!r} is not a link of {model.description.name!r}: "
+                                                "generated for another robot?") from None
         return ref_p[link]
 
     beta = np.array([float(b) for b in model.base.beta]) if all(sp.sympify(b).is_number for b in model.base.beta) else None
@@ -164,7 +168,7 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             link = header_payload_link(h.read_text(), prefix)
             if hasattr(lib, "w_gravity_payload") and link is not None:
                 tp = np.array([_call(lib.w_gravity_payload, real, q, np.r_[m, c], out_size=N) for q, m, c in zip(Q, M, C)])
-                checks.append(numeric_check(f"{h.name} gravity_payload ({real}; at {link})", tp, payload_ref(link), t, samples))
+                checks.append(numeric_check(f"{h.name} gravity_payload ({real}; at {link})", tp, payload_ref(link, h), t, samples))
             Yb = np.array([_call(lib.w_regressor, real, q, out_size=N * B).reshape(N, B) for q in Q])
             if beta is not None:
                 tb = np.array([_call(lib.w_gravity_beta, real, q, beta, out_size=N) for q in Q])
@@ -183,7 +187,7 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             checks.append(numeric_check(f"{py.name} gravity_g (random g)", mod.gravity_g(Q, G), ref_g, tol, samples))
         if hasattr(mod, "gravity_payload") and isinstance(getattr(mod, "PAYLOAD_LINK", None), str):
             checks.append(numeric_check(f"{py.name} gravity_payload (at {mod.PAYLOAD_LINK})", mod.gravity_payload(Q, M, C),
-                                        payload_ref(mod.PAYLOAD_LINK), tol, samples))
+                                        payload_ref(mod.PAYLOAD_LINK, py), tol, samples))
         if beta is not None:
             checks.append(numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples))
             checks.append(numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples))

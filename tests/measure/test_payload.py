@@ -114,3 +114,13 @@ def test_default_link_of_a_branched_arm(tmp_path):
     tau, _ = _held(model, pm, link, Q, m, c, rng, noise=1e-3)
     est = identify_payload(model, link, Q, tau)
     assert abs(est.mass - m) <= 4 * est.se_mass and np.all(np.abs(est.com - c) <= 4 * est.se_com)
+
+
+def test_a_planar_robot_says_what_no_pose_can_identify(tmp_path):
+    """elbow3's joints 2 and 3 share an axis: the centre of mass along it never enters a torque,
+    whatever the poses; the refusal says so (not 'hold it in more poses')."""
+    model = gravsym.derive(gravsym.load("elbow3"))
+    rng = np.random.default_rng(2)
+    Q = rng.uniform(-1, 1, (6, 3))
+    with pytest.raises(DataError, match="in any pose"):
+        identify_payload(model, "link3", Q, np.zeros((6, 3)))
