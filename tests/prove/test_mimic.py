@@ -43,7 +43,8 @@ def test_mimic_end_to_end_against_pinocchio(tmp_path, m, o):
     out = tmp_path / "gen"
     write(out, {**c_header(model), **numpy_module(model), **c_header(model, real="float", prefix="mimic_f")})
     checks = check_generated(model, out, samples=100)
-    assert len(checks) == 9
+    assert len(checks) == 15  # per file: gravity, gravity_beta, base_regressor, gravity_g, gravity_payload
+    assert sum("gravity_g" in c.name for c in checks) == 3 and sum("gravity_payload" in c.name for c in checks) == 3
     assert all(c.passed for c in checks), "\n".join(str(c) for c in checks)
     if shutil.which("g++"):
         import subprocess
