@@ -78,7 +78,7 @@ def _urdf_for_mujoco(text: bytes | str, where: str) -> str:
     return etree.tostring(root, encoding="unicode")
 
 
-def mujoco_spec(description: RobotDescription, *, values: dict | None = None, from_source: bool = True):
+def mujoco_spec(description: RobotDescription, *, values: dict | None = None, from_source: bool = True, regularize: bool = True):
     """An ``mujoco.MjSpec`` of ``description`` (symbols replaced by ``values``), gravity set.
 
     With ``from_source`` a URDF description without free symbols is read from its file by
@@ -102,7 +102,8 @@ def mujoco_spec(description: RobotDescription, *, values: dict | None = None, fr
         first = (str(exc).strip().splitlines() or ["?"])[0]
         raise MujocoError(src or desc.name, f"MuJoCo cannot read this description, which gravsym read ({first})") from None
     spec.option.gravity = [float(sp.N(g, 30)) for g in desc.gravity]
-    regularize_inertias(spec)
+    if regularize:
+        regularize_inertias(spec)
     names = {j.name for j in spec.joints}
     missing = [j.name for j in desc.joints if j.name not in names]
     if missing:

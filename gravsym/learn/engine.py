@@ -1,0 +1,504 @@
+"""Hold-still in a physics engine: the gravity compensator in closed loop on MuJoCo.
+
+The static test of :mod:`gravsym.learn.virtual` says a joint holds when the model's torque is
+within a friction band of the true one; here MuJoCo, which no one here wrote, judges it with
+dynamics, static friction, the control period and sensor noise, the way the HomeRehab paper
+did it on the device: hold the robot with a PD controller, switch the PD off and apply the
+model's torque alone, and see whether the robot stays.
+
+The engine's robot
+------------------
+:func:`gravsym.prove.mujoco.mujoco_spec` (MuJoCo's URDF compiler on the robot's own URDF, or
+gravsym's URDF writer for a table; its gravity is checked against Pinocchio's by
+``gravsym verify --reference mujoco``). Added to it:
+
+* each loop closure a ``connect`` equality between two sites at the cut frames (``mimic``
+  joints are joint equalities already), stiff (``solref = (2 dt, 1)``);
+* on every actuated joint ``i``: static friction ``frictionloss = F_i``, viscous damping
+  ``D_i`` and armature (reflected rotor inertia) ``A_i`` (passive and mimic joints: none),
+  all scaled from the robot (:class:`EngineOptions`):
+
+  .. math:: F_i = f \\max(G_i, G_{max}/10), \\quad A_i = a \\bar M_{ii}, \\quad D_i = z \\bar M_{ii} \\omega
+
+  with ``G_i`` the joint's largest holding torque over the postures (MuJoCo's own gravity,
+  not the model under test), ``M_ii`` its median inertia there and ``omega = 2 pi rate / 50``
+  the PD bandwidth; the floor ``G_max / 10`` gives a joint that carries no weight (a vertical
+  axis) the friction of its robot's size;
+* joint limits off (a posture starting against a stop would "hold" by the stop, not by the
+  torque), time step ``1 / (rate * substeps)``, the ``implicitfast`` integrator.
+
+The experiment (per posture, all postures stepped together on one model, one MjData each,
+reset to its posture)
+---------------------------------------------------------------------------------
+1. ``hold`` seconds of PD about the posture plus the model's torque,
+   ``tau = tau_hat(q_m) + K_p (q^* - q_m) - K_d \\dot q`` with ``K_p = m_i omega^2``,
+   ``K_d = 2 m_i omega``, ``m_i = 1 / (M^{-1})_{ii}`` the coordinate's effective inertia at
+   the posture (``M = J^T M_tree J``);
+2. ``duration`` seconds of the model's torque alone, ``tau = tau_hat(q_m)``, where
+   ``q_m = q + n``, ``n ~ N(0, sigma^2)`` is the measured position, the torque computed at
+   the control rate and held for the period (zero-order hold);
+3. the joint drift (largest ``|q_i(t) - q_i(t_0)|`` over step 2, rad or m) and the
+   end-effector drift (largest displacement of any leaf body of the tree, the tool frames,
+   m); held when every joint drift is within ``joint_tol`` and the end-effector drift within
+   ``ee_tol``. Defaults scaled from the robot: ``ee_tol`` 1 % of its reach ``L`` (the largest
+   distance of a leaf body from the root over the postures), ``joint_tol = ee_tol / L`` rad
+   (``ee_tol`` for a prismatic joint), ``sigma = joint_tol / 50``.
+
+The torque ``tau_hat`` comes from any path a user ships: the generated C header compiled to a
+shared library and called in-process through ctypes (double or float, :func:`header_torque`),
+the generated NumPy module (:func:`numpy_torque`), a learned model
+(:func:`learned_torque`), identified base parameters (the header built with them), or none.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import GravsymError
+
+__all__ = ["EngineOptions", "HoldStill", "EngineRobot", "engine_robot", "hold_still", "sample_postures",
+           "header_torque", "numpy_torque", "learned_torque", "zero_torque", "summary", "drift_figure", "map_figure", "drift_csv"]
+
+
+class EngineError(GravsymError):
+    """An engine option or posture set that cannot be used."""
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Options of the engine and the experiment (every default scaled from the robot).
+
+    ``friction``: ``f``, static friction as a fraction of the joint's holding-torque scale,
+    or ``friction_torque`` (N m or N, scalar or per actuated joint) to give it outright;
+    ``damping``: ``z`` (fraction of ``M_ii omega``, default 0: static friction alone);
+    ``armature``: ``a`` (fraction of the joint's inertia, default 0.1); ``rate``: control rate
+    (Hz); ``substeps``: engine steps per control period; ``hold``, ``duration``: seconds of
+    PD and of the model alone; ``noise``: sigma of the position sensor (rad or m, default
+    ``joint_tol / 50``); ``ee_tol`` (m), ``joint_tol`` (rad or m): the tolerances.
+    """
+
+    friction: float = 0.05
+    friction_torque: float | tuple | None = None
+    damping: float = 0.0
+    armature: float = 0.1
+    rate: float = 1000.0
+    substeps: int = 1
+    hold: float = 0.5
+    duration: float = 3.0
+    noise: float | None = None
+    ee_tol: float | None = None
+    joint_tol: float | None = None
+
+    def check(self) -> None:
+        for name in ("friction", "damping", "armature"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise EngineError(f"--{name}", f"must be a finite number >= 0, got {v}")
+        for name in ("rate", "duration"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise EngineError(f"--{name}", f"must be a finite number > 0, got {v}")
+        if not (math.isfinite(self.hold) and self.hold >= 0):
+            raise EngineError("--hold", f"must be a finite number >= 0, got {self.hold}")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
+            raise EngineError("--substeps", f"must be an integer in 1..100, got {self.substeps}")
+        steps = (self.hold + self.duration) * self.rate * self.substeps
+        if steps > MAX_STEPS:
+            raise EngineError("--duration", f"{steps:.3g} engine steps per posture; at most {MAX_STEPS:.0e} "
+                                            "(shorten --duration or --hold, or lower --rate)")
+        for name in ("noise", "ee_tol", "joint_tol"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= (0 if name == "noise" else 1e-300)):
+                raise EngineError(f"--{name.replace('_', '-')}", f"must be a finite number {'>= 0' if name == 'noise' else '> 0'}, got {v}")
+
+
+MAX_STEPS = 1e7
+"""Most engine steps one posture may take (bounds the work an option can cause)."""
+
+MAX_POSTURES = 100_000
+"""Most postures one run may hold."""
+
+
+@dataclass(frozen=True)
+class EngineRobot:
+    """The compiled MuJoCo model and what the experiment needs of it."""
+
+    mm: object                  # mujoco.MjModel
+    model: object               # the GravityModel of the description (kinematics; not the torque under test)
+    qadr: np.ndarray            # qpos addresses of the tree joints
+    vadr: np.ndarray            # dof addresses of the tree joints
+    iadr: np.ndarray            # dof addresses of the independent (actuated) joints
+    tips: np.ndarray            # body ids of the leaf bodies (the end effectors)
+    friction: np.ndarray        # (N,) F_i, N m or N
+    armature: np.ndarray        # (N,)
+    damping: np.ndarray         # (N,)
+    inertia: np.ndarray         # (N,) median M_ii over the postures (without armature)
+    gravity_scale: np.ndarray   # (N,) G_i
+    reach: float                # L, m
+    regularized: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class HoldStill:
+    """One run: per posture, the drifts and the verdict."""
+
+    postures: np.ndarray        # (M, N) the commanded postures q*
+    joint_drift: np.ndarray     # (M, N) rad or m
+    ee_drift: np.ndarray        # (M,) m
+    tips: np.ndarray            # (M, 3) position of the farthest tip at the switch (m, base frame)
+    joint_tol: np.ndarray       # (N,)
+    ee_tol: float
+    noise: np.ndarray           # (N,)
+    robot: EngineRobot = field(repr=False)
+    label: str = ""
+
+    @property
+    def held(self) -> np.ndarray:
+        return np.all(self.joint_drift <= self.joint_tol, axis=1) & (self.ee_drift <= self.ee_tol)
+
+
+def _mujoco():
+    from ..prove.mujoco import _mujoco as m
+
+    return m()
+
+
+def sample_postures(model, count: int, rng: np.random.Generator, *, margin: float = 0.1) -> np.ndarray:
+    """``count`` postures inside the joint limits, ``margin`` of each range kept free at both
+    ends (revolute joints without limits in [-pi, pi], prismatic in [-1, 1] m); for a closed
+    chain only postures where the loop assembles inside the passive joints' limits."""
+    from ..prove.mujoco import joint_maps
+
+    if not 1 <= count <= MAX_POSTURES:
+        raise EngineError("--postures", f"between 1 and {MAX_POSTURES} postures, got {count}")
+    d = model.description
+    lo, hi = [], []
+    for j in d.independent_joints:
+        a, b = (-np.pi, np.pi) if j.kind.is_revolute else (-1.0, 1.0)
+        a = max(a, float(j.lower)) if j.lower is not None else a
+        b = min(b, float(j.upper)) if j.upper is not None else b
+        w = b - a
+        lo.append(a + margin * w)
+        hi.append(b - margin * w)
+    lo, hi = np.array(lo), np.array(hi)
+    if not d.is_closed:
+        return lo + (hi - lo) * rng.random((count, model.dof))
+    theta, _ = joint_maps(model)
+    limits = [(float(j.lower) if j.lower is not None else -np.inf, float(j.upper) if j.upper is not None else np.inf) for j in d.joints]
+    out = []
+    for _ in range(50):
+        for q in lo + (hi - lo) * rng.random((count, model.dof)):
+            with np.errstate(all="ignore"):
+                th = theta(q)
+            if np.all(np.isfinite(th)) and all(a <= t <= b for t, (a, b) in zip(th, limits)):
+                out.append(q)
+        if len(out) >= count:
+            return np.array(out[:count])
+    raise EngineError(d.source, f"the loop assembles at {len(out)} of {50 * count} sampled postures; give postures in a CSV")
+
+
+def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = EngineOptions()) -> EngineRobot:
+    """Build the engine's robot of ``model.description`` (see the module notes) and its scales
+    from ``postures`` (M, N)."""
+    mujoco = _mujoco()
+    from ..prove.mujoco import compile_spec, joint_maps, mujoco_gravity, mujoco_spec, tree_addresses
+
+    options.check()
+    d = model.description
+    where = d.source or d.name
+    spec = mujoco_spec(d, regularize=False)
+    from ..prove.mujoco import regularize_inertias
+
+    regularized = tuple(regularize_inertias(spec))
+    dt = 1.0 / (options.rate * options.substeps)
+    spec.option.timestep = dt
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    for k, c in enumerate(d.closures):
+        sites = []
+        for body, T in ((c.body_a, c.frame_a), (c.body_b, c.frame_b)):
+            pos = [float(np.asarray(T[i, 3].evalf(), float)) for i in range(3)]
+            sites.append(spec.body(body).add_site(name=f"_gravsym_loop{k}_{len(sites)}", pos=pos).name)
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE, name1=sites[0], name2=sites[1])
+    for e in spec.equalities:
+        e.solref = [2 * dt, 1.0]
+        e.solimp = [0.99, 0.999, 0.001, 0.5, 2.0]
+    mm0 = compile_spec(spec, where)
+    # scales of the robot: MuJoCo's own gravity and inertia at the postures (not the model under test)
+    G = np.abs(mujoco_gravity(model, mm0, postures)).max(axis=0)
+    qadr, vadr = tree_addresses(mm0, d)
+    ind = [k for k, j in enumerate(d.joints) if not j.dependent]
+    theta, J = joint_maps(model)
+    md = mujoco.MjData(mm0)
+    Mii, reach = [], 0.0
+    tips = _tips(mm0)
+    root = mm0.body(d.root).id if d.root in [mm0.body(i).name for i in range(mm0.nbody)] else 0
+    full = np.zeros((mm0.nv, mm0.nv))
+    for q in postures:
+        md.qpos[:] = mm0.qpos0
+        md.qpos[qadr] = theta(q)
+        mujoco.mj_forward(mm0, md)
+        mujoco.mj_fullM(mm0, md, full)
+        Jq = J(q)
+        Mii.append(np.diag(Jq.T @ full[np.ix_(vadr, vadr)] @ Jq))
+        reach = max(reach, float(np.linalg.norm(md.xpos[tips] - md.xpos[root], axis=1).max()))
+    Mbar = np.median(np.array(Mii), axis=0)
+    if options.friction_torque is not None:
+        F = np.broadcast_to(np.asarray(options.friction_torque, float), (model.dof,)).copy()
+    else:
+        F = options.friction * np.maximum(G, G.max() / 10)
+    omega = 2 * np.pi * options.rate / 50
+    A = options.armature * Mbar
+    D = options.damping * Mbar * omega
+    for k, i in enumerate(ind):
+        jt = spec.joint(d.joints[i].name)
+        jt.frictionloss = float(F[k])
+        jt.armature = float(A[k])
+        jt.damping = [float(D[k]), 0.0, 0.0]  # linear coefficient (MuJoCo 4: polynomial damping)
+        jt.solref_friction = [2 * dt, 1.0]
+        jt.solimp_friction = [0.99, 0.999, 0.001, 0.5, 2.0]
+    mm = compile_spec(spec, where)
+    return EngineRobot(mm, model, qadr, vadr, vadr[ind], tips, F, A, D, Mbar, G, reach or 1.0, regularized)
+
+
+def _tips(mm) -> np.ndarray:
+    parents = set(int(mm.body_parentid[i]) for i in range(1, mm.nbody))
+    leaves = [i for i in range(1, mm.nbody) if i not in parents]
+    return np.array(leaves or [mm.nbody - 1], int)
+
+
+def hold_still(robot: EngineRobot, torque, postures: np.ndarray, *, options: EngineOptions = EngineOptions(),
+               rng: np.random.Generator, label: str = "") -> HoldStill:
+    """Run the experiment (module notes) at ``postures`` (M, N) with ``torque``: a function of
+    the measured positions ``(M, N)`` returning the holding torques ``tau_g = dV/dq`` ``(M, N)``
+    (N m or N) that are applied."""
+    mujoco = _mujoco()
+    from ..prove.mujoco import joint_maps
+
+    options.check()
+    mm, model = robot.mm, robot.model
+    P = np.atleast_2d(np.asarray(postures, float))
+    M, N = P.shape
+    if N != model.dof:
+        raise EngineError("postures", f"{N} columns, the robot has {model.dof} joints")
+    theta, J = joint_maps(model)
+    kinds = np.array([j.kind.is_revolute for j in model.description.independent_joints])
+    ee_tol = options.ee_tol if options.ee_tol is not None else 0.01 * robot.reach
+    jt = options.joint_tol if options.joint_tol is not None else ee_tol / robot.reach
+    joint_tol = np.where(kinds, jt, ee_tol) if options.joint_tol is None else np.full(N, jt)
+    noise = np.full(N, options.noise) if options.noise is not None else joint_tol / 50
+    datas = []
+    full = np.zeros((mm.nv, mm.nv))
+    Kp, Kd = np.empty((M, N)), np.empty((M, N))
+    omega = 2 * np.pi * options.rate / 50
+    for k, q in enumerate(P):
+        md = mujoco.MjData(mm)
+        md.qpos[:] = mm.qpos0
+        md.qpos[robot.qadr] = theta(q)
+        mujoco.mj_forward(mm, md)
+        mujoco.mj_fullM(mm, md, full)
+        Jq = J(q)
+        # the effective inertia of each coordinate, 1 / (M^-1)_ii <= M_ii: explicit PD gains on
+        # it stay stable when the joints are coupled (a light wrist under a heavy arm)
+        meff = 1.0 / np.diag(np.linalg.inv(Jq.T @ full[np.ix_(robot.vadr, robot.vadr)] @ Jq))
+        Kp[k], Kd[k] = meff * omega**2, 2 * meff * omega
+        datas.append(md)
+    iadr, tips, sub = robot.iadr, robot.tips, options.substeps
+    n_hold, n_free = int(round(options.hold * options.rate)), int(round(options.duration * options.rate))
+    qi = robot.qadr[_ind(model)]
+    Q = np.array([md.qpos[qi] for md in datas])
+    V = np.zeros((M, N))
+    q0 = tip0 = None
+    drift = np.zeros((M, N))
+    ee = np.zeros(M)
+    for step in range(n_hold + n_free):
+        if step == n_hold:
+            q0 = Q.copy()
+            tip0 = np.array([md.xpos[tips] for md in datas])
+        Qm = Q + rng.normal(0.0, 1.0, Q.shape) * noise
+        tau = np.asarray(torque(Qm), float).reshape(M, N)
+        if step < n_hold:
+            tau = tau + Kp * (P - Qm) - Kd * V
+        for k, md in enumerate(datas):
+            md.qfrc_applied[iadr] = tau[k]
+            for _ in range(sub):
+                mujoco.mj_step(mm, md)
+            Q[k] = md.qpos[qi]
+            V[k] = md.qvel[iadr]
+        if step >= n_hold:
+            drift = np.maximum(drift, np.abs(Q - q0))
+            tip = np.array([md.xpos[tips] for md in datas])
+            ee = np.maximum(ee, np.linalg.norm(tip - tip0, axis=2).max(axis=1))
+    if q0 is None:  # no free phase (duration rounds to zero steps)
+        tip0 = np.array([md.xpos[tips] for md in datas])
+    far = np.array([t[np.argmax(np.linalg.norm(t, axis=1))] for t in tip0])
+    return HoldStill(P, drift, ee, far, joint_tol, float(ee_tol), noise, robot, label)
+
+
+def _ind(model) -> list[int]:
+    return [k for k, j in enumerate(model.description.joints) if not j.dependent]
+
+
+# -- torque sources ----------------------------------------------------------------------------
+
+def zero_torque(model):
+    """No compensation: the motors apply nothing."""
+    return lambda Q: np.zeros((len(Q), model.dof))
+
+
+def header_torque(model, *, real: str = "double", workdir=None):
+    """The generated C header of ``model`` (its ``<prefix>_gravity(q, tau)``), compiled with the
+    strict flags of ``verify --generated`` into a shared library and called in-process through
+    ctypes, one call per posture and control tick, in ``real`` (double or float) precision."""
+    from ..codegen.c import c_header
+    from ..prove.generated import C_FLAGS, GeneratedError
+
+    import shutil
+    import subprocess
+
+    files = c_header(model, real=real, prefix="gs")
+    name, text = next(iter(files.items()))
+    if "gs_gravity(const" not in text:
+        raise EngineError(model.description.source, "the header has no gs_gravity(q, tau) (symbolic parameters): identify them first (--beta)")
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        raise GeneratedError(name, "no C compiler found (gcc or cc)")
+    N = model.dof
+    with tempfile.TemporaryDirectory() as tmp:
+        h = Path(tmp) / name
+        h.write_text(text)
+        shim = Path(tmp) / "shim.c"
+        shim.write_text(f'#include "{h}"\n'
+                        f"void w_batch(int n, const gs_real *q, gs_real *t) {{ for (int k = 0; k < n; ++k) gs_gravity(q + {N} * k, t + {N} * k); }}\n")
+        lib = Path(tmp) / "libhold.so"
+        res = subprocess.run([cc, *C_FLAGS, str(shim), "-o", str(lib), "-lm"], capture_output=True, text=True)
+        if res.returncode != 0:
+            first = (res.stderr.strip().splitlines() or ["?"])[0]
+            raise GeneratedError(name, f"does not compile: {first}")
+        dll = ctypes.CDLL(str(lib))
+    dtype, ctype = (np.float64, ctypes.c_double) if real == "double" else (np.float32, ctypes.c_float)
+    fn = dll.w_batch
+    fn.argtypes = [ctypes.c_int, ctypes.POINTER(ctype), ctypes.POINTER(ctype)]
+    fn.restype = None
+
+    def torque(Q):
+        q = np.ascontiguousarray(Q, dtype=dtype)
+        out = np.empty_like(q)
+        fn(len(q), q.ctypes.data_as(ctypes.POINTER(ctype)), out.ctypes.data_as(ctypes.POINTER(ctype)))
+        return out.astype(float)
+
+    torque.library = dll  # keeps the library loaded as long as the function lives
+    return torque
+
+
+def numpy_torque(model):
+    """The generated NumPy module of ``model`` (its vectorised ``gravity(Q)``)."""
+    import importlib.util
+
+    from ..codegen.numpy import numpy_module
+
+    files = numpy_module(model, prefix="gs")
+    name, text = next(iter(files.items()))
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / name
+        p.write_text(text)
+        spec = importlib.util.spec_from_file_location("_gravsym_hold_numpy", p)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    if not hasattr(mod, "gravity"):
+        raise EngineError(model.description.source, "the module has no gravity(q) (symbolic parameters): identify them first (--beta)")
+    return lambda Q: np.asarray(mod.gravity(Q), float).reshape(len(Q), -1)
+
+
+def learned_torque(lm, description):
+    """A learned model (:class:`gravsym.learn.persist.LearnedModel`); Cartesian inputs through
+    the description's forward kinematics of its tool frame."""
+    if lm.name != "structured" and lm.inputs == "xyz":
+        from ..measure.ik import forward
+
+        return lambda Q: lm.predict(Q, forward(description, Q))
+    return lambda Q: lm.predict(Q)
+
+
+# -- reports and figures -----------------------------------------------------------------------
+
+def summary(r: HoldStill) -> str:
+    """One line: how many held, the largest drifts, the tolerances."""
+    unit = "rad" if all(j.kind.is_revolute for j in r.robot.model.description.independent_joints) else "rad or m"
+    return (f"{r.label or 'model'}: held {int(r.held.sum())}/{len(r.held)}; largest joint drift {r.joint_drift.max():.3g} {unit}"
+            f" (tolerance {r.joint_tol.max():.3g}), end-effector drift {1000 * r.ee_drift.max():.3g} mm (tolerance {1000 * r.ee_tol:.3g} mm)")
+
+
+def drift_csv(results: list[HoldStill]) -> str:
+    """CSV: one row per model and posture: q*, joint drifts, end-effector drift (mm), held."""
+    r0 = results[0]
+    N = r0.postures.shape[1]
+    head = ["model", "posture"] + [f"q{i + 1}" for i in range(N)] + [f"drift{i + 1}" for i in range(N)] + ["ee_drift_mm", "held"]
+    lines = [",".join(head)]
+    for r in results:
+        for k in range(len(r.postures)):
+            lines.append(",".join([r.label, str(k + 1)] + [f"{v:.10g}" for v in r.postures[k]] + [f"{v:.6g}" for v in r.joint_drift[k]]
+                                  + [f"{1000 * r.ee_drift[k]:.6g}", str(int(r.held[k]))]))
+    return "\n".join(lines) + "\n"
+
+
+def drift_figure(results: list[HoldStill]) -> bytes:
+    """Fig. 6 analogue for the engine: per joint, each posture's drift (log scale) for every
+    model, with the tolerance; the last panel the end-effector drift (PNG bytes)."""
+    from .validate import _plt, _png
+
+    plt = _plt()
+    r0 = results[0]
+    M, N = r0.joint_drift.shape
+    fig, axes = plt.subplots(N + 1, 1, figsize=(9, 1.9 * (N + 1)), sharex=True, squeeze=False)
+    x = np.arange(1, M + 1)
+    floor = 1e-9
+    for i in range(N + 1):
+        ax = axes[i, 0]
+        for c, r in enumerate(results):
+            y = r.joint_drift[:, i] if i < N else 1000 * r.ee_drift
+            ax.semilogy(x, np.maximum(y, floor), "o", ms=2.5, color=f"C{c}", label=r.label)
+        tol = r0.joint_tol[i] if i < N else 1000 * r0.ee_tol
+        ax.axhline(tol, color="C3", lw=0.8, ls="--", label="tolerance")
+        ax.set_ylabel(f"joint {i + 1}" if i < N else "tip (mm)", fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=7, ncol=4, loc="best")
+    axes[0, 0].set_title(f"{r0.robot.model.description.name}: drift after the switch to the model's torque "
+                         f"({'rad' if True else ''} per joint, mm at the tip)", fontsize=9)
+    axes[-1, 0].set_xlabel("posture")
+    fig.tight_layout()
+    data = _png(fig)
+    plt.close(fig)
+    return data
+
+
+def map_figure(results: list[HoldStill], *, points: np.ndarray | None = None) -> bytes:
+    """The held / not-held map over the workspace: each posture's tip (or ``points``, e.g. the
+    HomeRehab handle) in the x-y and x-z planes, one row per model (PNG bytes)."""
+    from .validate import _plt, _png
+
+    plt = _plt()
+    P = results[0].tips if points is None else np.asarray(points, float)
+    fig, axes = plt.subplots(len(results), 2, figsize=(8, 3.2 * len(results)), squeeze=False)
+    for row, r in enumerate(results):
+        h = r.held
+        for col, (a, b, name) in enumerate(((0, 1, "y"), (0, 2, "z"))):
+            ax = axes[row, col]
+            ax.scatter(P[h, a], P[h, b], s=14, c="C2", marker="o", label=f"held ({int(h.sum())})")
+            ax.scatter(P[~h, a], P[~h, b], s=18, c="C3", marker="x", label=f"not held ({int((~h).sum())})")
+            ax.set_xlabel("x (m)", fontsize=8)
+            ax.set_ylabel(f"{name} (m)", fontsize=8)
+            ax.set_title(r.label, fontsize=9)
+            ax.grid(alpha=0.3)
+            ax.set_aspect("equal", adjustable="datalim")
+        axes[row, 0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    data = _png(fig)
+    plt.close(fig)
+    return data
