@@ -40,11 +40,14 @@ def add_parsers(add) -> None:
     s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
     s.add_argument("--no-memory", action="store_true", help="skip the peak-memory runs (a second fit per model)")
 
-    s = add("validate", help="the HomeRehab hold-still experiment (120 points, Figs. 6-7) on the virtual device")
-    s.add_argument("robot", help="homerehab (its numeric variant robots/homerehab_numeric.toml) or a path to it")
+    s = add("validate", help="hold-still: the HomeRehab experiment (120 points, Figs. 6-7) on the virtual device, "
+                             "or any robot's compensator in closed loop on MuJoCo (--engine mujoco)")
+    s.add_argument("robot", help="homerehab (its numeric variant robots/homerehab_numeric.toml) or a path to it; "
+                                 "with --engine mujoco any robot gravsym loads")
     s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
     s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
     s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
+    add_engine_arguments(s)
 
 
 def _learn_robot(path):
@@ -182,6 +185,8 @@ def cmd_validate(args) -> int:
     from ..learn.virtual import HOMEREHAB_UNMODELLED
 
     model, d = _learn_robot(args.robot)
+    if args.engine == "mujoco":
+        return validate_engine(args, model, d)
     if d.workspace is None or d.dof != 3:
         from ..errors import UnsupportedError
 
@@ -195,6 +200,116 @@ def cmd_validate(args) -> int:
         for p in write(args.output, files):
             print(f"wrote {p}")
     return 0
+
+
+# -- validate --engine mujoco (gravsym.learn.engine) ------------------------------------------
+
+def add_engine_arguments(s) -> None:
+    from .common import nonnegative_float, positive_float
+
+    g = s.add_argument_group("physics engine (--engine mujoco; defaults scaled from the robot, see gravsym.learn.engine)")
+    g.add_argument("--engine", choices=["virtual", "mujoco"], default="virtual", help="who judges the hold (default virtual: the static band)")
+    g.add_argument("--torque", choices=["header", "numpy", "none"], help="the compensator: the generated C header (default), "
+                                                                       "the NumPy module, or none")
+    g.add_argument("--real", choices=["double", "float"], default="double", help="real type of the header (default double)")
+    g.add_argument("--beta", metavar="ESTIMATES", help="the header built with identified base parameters ('gravsym identify -o')")
+    g.add_argument("--learned", metavar="MODEL", help="a learned model ('gravsym learn -o') instead of the header")
+    g.add_argument("--baseline", action="store_true", help="also run without compensation (friction alone)")
+    g.add_argument("--postures", metavar="N|CSV", help="N seeded postures inside the limits (default 20) or a CSV of them "
+                                                       "(q1..qN, joint names, or x,y,z)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the postures and of the sensor noise (default 0)")
+    g.add_argument("--duration", type=positive_float, default=3.0, help="seconds on the model's torque alone (default 3)")
+    g.add_argument("--hold", type=nonnegative_float, default=0.5, help="seconds of PD hold before the switch (default 0.5)")
+    g.add_argument("--rate", type=positive_float, default=1000.0, help="control rate, Hz (default 1000)")
+    g.add_argument("--substeps", type=positive_int, default=1, help="engine steps per control period (default 1)")
+    g.add_argument("--friction", type=nonnegative_float, default=0.05,
+                   help="static friction, fraction of each joint's holding-torque scale (default 0.05)")
+    g.add_argument("--friction-torque", type=nonnegative_float, metavar="NM", help="static friction of every motor, N m (N) outright")
+    g.add_argument("--damping", type=nonnegative_float, default=0.0, help="viscous damping, fraction of M_ii*omega (default 0)")
+    g.add_argument("--armature", type=nonnegative_float, default=0.1, help="rotor inertia, fraction of the joint's (default 0.1)")
+    g.add_argument("--noise", type=nonnegative_float, help="position sensor noise sigma, rad or m (default joint tolerance / 50)")
+    g.add_argument("--ee-tol", type=positive_float, metavar="MM", help="end-effector drift tolerance, mm (default 1%% of the reach)")
+    g.add_argument("--joint-tol", type=positive_float, help="joint drift tolerance, rad or m (default ee tolerance / reach)")
+
+
+def _engine_options(args):
+    from ..learn.engine import EngineOptions
+
+    return EngineOptions(friction=args.friction, friction_torque=args.friction_torque, damping=args.damping, armature=args.armature,
+                         rate=args.rate, substeps=args.substeps, hold=args.hold, duration=args.duration, noise=args.noise,
+                         ee_tol=None if args.ee_tol is None else args.ee_tol / 1000, joint_tol=args.joint_tol)
+
+
+def validate_engine(args, model, d) -> int:
+    import numpy as np
+
+    from ..errors import UnsupportedError
+    from ..io.files import write
+    from ..learn import engine
+
+    if args.unmodelled:
+        raise UnsupportedError("--unmodelled", "the spring and cable are effects of the virtual device, not of the MuJoCo model")
+    options = _engine_options(args)
+    options.check()
+    experiment = d.workspace is not None and d.dof == 3 and d.is_closed and not any(
+        (args.torque, args.beta, args.learned, args.postures, args.baseline))
+    if experiment:  # the HomeRehab paper's 120 points, three models
+        v = engine.homerehab_engine(model, options=options, seed=args.seed, n_estimators=args.n_estimators)
+        print(engine.engine_counts_table(v), end="")
+        results = list(v.results.values())
+        points = v.points
+    else:
+        results, points = _engine_runs(args, model, d, options, engine, np)
+    for r in results:
+        print(engine.summary(r))
+    if args.output:
+        files = {"engine_drift.csv": engine.drift_csv(results), "engine_drift.png": engine.drift_figure(results),
+                 "engine_map.png": engine.map_figure(results, points=points)}
+        for p in write(args.output, files):
+            print(f"wrote {p}")
+    return 0 if experiment or bool(results[0].held.all()) else 1
+
+
+def _engine_runs(args, model, d, options, engine, np):
+    from ..learn.data import read_configurations
+
+    if args.postures is None or args.postures.isdigit():
+        P = engine.sample_postures(model, int(args.postures or 20), np.random.default_rng(args.seed))
+    else:
+        P = read_configurations(args.postures, joint_names=d.joint_names, model=model).Q
+        if not 1 <= len(P) <= engine.MAX_POSTURES:
+            raise engine.EngineError(args.postures, f"between 1 and {engine.MAX_POSTURES} postures, got {len(P)}")
+    label = args.torque or "header"
+    if args.learned:
+        from ..learn.persist import load_model
+
+        lm = load_model(args.learned, model=model)
+        if tuple(lm.joint_names) != tuple(d.joint_names):
+            from ..learn.persist import ModelFileError
+
+            raise ModelFileError(args.learned, f"joints {', '.join(lm.joint_names)}; the robot has {', '.join(d.joint_names)}")
+        source, label = engine.learned_torque(lm, d), f"learned {lm.name}"
+    else:
+        m = model
+        if args.beta:
+            from ..measure.identify import read_estimates, with_base_values
+
+            m = with_base_values(model, read_estimates(args.beta, model))
+            label = f"{label} (identified)"
+        source = {"header": lambda: engine.header_torque(m, real=args.real), "numpy": lambda: engine.numpy_torque(m),
+                  "none": lambda: engine.zero_torque(m)}[args.torque or "header"]()
+        if (args.torque or "header") == "header" and args.real == "float":
+            label += " float"
+    robot = engine.engine_robot(model, P, options=options)
+    runs = [(label, source)] + ([("none", engine.zero_torque(model))] if args.baseline else [])
+    results = [engine.hold_still(robot, src, P, options=options, rng=np.random.default_rng(args.seed + 1), label=lab) for lab, src in runs]
+    r = results[0]
+    print(f"{d.name} on MuJoCo: {len(P)} postures, {options.hold:g} s PD then {options.duration:g} s on the model's torque at "
+          f"{options.rate:g} Hz; static friction {', '.join(f'{v:.3g}' for v in robot.friction)}")
+    print(f"{'posture':>7} {'held':>5} {'tip drift (mm)':>15} {'joint drift (max)':>18}")
+    for k in range(len(P)):
+        print(f"{k + 1:>7} {'yes' if r.held[k] else 'NO':>5} {1000 * r.ee_drift[k]:>15.4g} {r.joint_drift[k].max():>18.4g}")
+    return results, None
 
 
 def generate_learned(args, d, exc) -> int:

@@ -45,6 +45,9 @@ def add_parsers(add) -> None:
     s.add_argument("--tol", type=positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
     s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
+    s.add_argument("--reference", choices=["pinocchio", "mujoco"], action="append",
+                   help="references beside the exact identities (repeatable; default pinocchio; mujoco adds MuJoCo's "
+                        "inverse dynamics at zero velocity and acceleration, compared with tau_g and with Pinocchio)")
 
 
 def cmd_info(args) -> int:
@@ -203,6 +206,13 @@ def cmd_verify(args) -> int:
     # checks then FAIL on their non-finite errors, which the table says; no RuntimeWarnings.
     with np.errstate(over="ignore", invalid="ignore"):
         report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
+    if "mujoco" in (args.reference or ()):
+        from dataclasses import replace
+
+        from ..prove.mujoco import compare_mujoco
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            report = replace(report, checks=report.checks + tuple(compare_mujoco(m, samples=args.samples, seed=args.seed, tol=args.tol)))
     if args.generated:
         from dataclasses import replace
 

@@ -22,8 +22,9 @@ gravsym's URDF writer for a table; its gravity is checked against Pinocchio's by
 
   with ``G_i`` the joint's largest holding torque over the postures (MuJoCo's own gravity,
   not the model under test), ``M_ii`` its median inertia there and ``omega = 2 pi rate / 50``
-  the PD bandwidth; the floor ``G_max / 10`` gives a joint that carries no weight (a vertical
-  axis) the friction of its robot's size;
+  the PD bandwidth; the floor ``G_max / 10`` (the largest ``G`` of the joints of the same
+  kind, N m for revolute and N for prismatic) gives a joint that carries no weight (a
+  vertical axis) the friction of its robot's size;
 * joint limits off (a posture starting against a stop would "hold" by the stop, not by the
   torque), time step ``1 / (rate * substeps)``, the ``implicitfast`` integrator.
 
@@ -62,7 +63,7 @@ import numpy as np
 
 from ..errors import GravsymError
 
-__all__ = ["EngineOptions", "HoldStill", "EngineRobot", "engine_robot", "hold_still", "sample_postures",
+__all__ = ["EngineOptions", "HoldStill", "EngineRobot", "EngineValidation", "homerehab_engine", "engine_counts_table", "engine_robot", "hold_still", "sample_postures",
            "header_torque", "numpy_torque", "learned_torque", "zero_torque", "summary", "drift_figure", "map_figure", "drift_csv"]
 
 
@@ -252,7 +253,9 @@ def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = Engine
     if options.friction_torque is not None:
         F = np.broadcast_to(np.asarray(options.friction_torque, float), (model.dof,)).copy()
     else:
-        F = options.friction * np.maximum(G, G.max() / 10)
+        rev = np.array([j.kind.is_revolute for j in d.independent_joints])
+        floor = np.where(rev, G[rev].max(initial=0.0), G[~rev].max(initial=0.0)) / 10  # N m and N apart
+        F = options.friction * np.maximum(G, floor)
     omega = 2 * np.pi * options.rate / 50
     A = options.armature * Mbar
     D = options.damping * Mbar * omega
@@ -420,10 +423,93 @@ def learned_torque(lm, description):
     """A learned model (:class:`gravsym.learn.persist.LearnedModel`); Cartesian inputs through
     the description's forward kinematics of its tool frame."""
     if lm.name != "structured" and lm.inputs == "xyz":
-        from ..measure.ik import forward
+        from ..measure.ik import _compile
 
-        return lambda Q: lm.predict(Q, forward(description, Q))
+        fx, _ = _compile(description, jacobian=False)  # ik.forward, compiled once
+        return lambda Q: lm.predict(Q, fx(np.asarray(Q, float)))
     return lambda Q: lm.predict(Q)
+
+
+# -- the HomeRehab experiment -----------------------------------------------------------------
+
+HOMEREHAB_MODELS = ("analytical", "extra_trees", "structured")
+
+
+@dataclass(frozen=True)
+class EngineValidation:
+    """The paper's 120 points held on MuJoCo by each model, beside the virtual device's verdicts."""
+
+    points: np.ndarray          # (120, 3) the handle, m, gravsym's frame
+    outside: np.ndarray         # (120,) the paper's 36 outside the box
+    results: dict               # model name -> HoldStill
+    virtual: dict               # model name -> (120,) held on the virtual device (same models)
+
+
+def homerehab_engine(model, *, options: EngineOptions | None = None, seed: int = 0, n_estimators: int | None = None,
+                     models=HOMEREHAB_MODELS) -> EngineValidation:
+    """The HomeRehab hold-still experiment on MuJoCo: the paper's 120 points (the translation of
+    :func:`gravsym.learn.virtual.validation_points`), the models trained as
+    :func:`gravsym.learn.validate.run_validation` trains them (the 4920-point grid measured with
+    the calibrated friction band and noise, seed ``seed``): the analytical model (identified base
+    parameters, through the generated C header), Extra Trees on ``x, y, z`` and the structured
+    energy learner on ``q``; the engine's static friction is the calibrated band
+    (:data:`gravsym.learn.virtual.FRICTION`) on each motor."""
+    from dataclasses import replace as _replace
+
+    from ..measure.identify import identify, with_base_values
+    from ..measure.ik import inverse
+    from ..measure.simulate import simulate
+    from .compare import table3_estimator
+    from .persist import LearnedModel
+    from .structured import StructuredGravity, joint_kinds
+    from .virtual import FRICTION, NOISE, holds, validation_points
+
+    d = model.description
+    options = options or EngineOptions()
+    if options.friction_torque is None:
+        options = _replace(options, friction_torque=FRICTION)
+    sim = simulate(model, np.random.default_rng(seed), friction=FRICTION, noise=NOISE)
+    P, out = validation_points()
+    Qv = inverse(d, P)
+    from ..derivation.numeric import compile_matrix
+
+    tau_true = np.asarray(compile_matrix(model.definitions, model.tau, model.q)(Qv), float).reshape(len(P), model.dof)
+    sources, virtual = {}, {}
+    for name in models:
+        if name == "analytical":
+            analytical = with_base_values(model, identify(model, sim.Q, sim.tau).beta)
+            sources[name] = header_torque(analytical)
+        elif name == "structured":
+            est = StructuredGravity(kinds=joint_kinds(d)).fit(sim.Q, sim.tau)  # energy model: no description used
+            sources[name] = learned_torque(LearnedModel("structured", est, "joints", d.joint_names), d)
+        else:
+            est = table3_estimator(name, n_estimators=n_estimators).fit(sim.points, sim.tau)
+            sources[name] = learned_torque(LearnedModel(name, est, "xyz", d.joint_names), d)
+        virtual[name] = holds(sources[name](Qv), tau_true, FRICTION)
+    robot = engine_robot(model, Qv, options=options)
+    results = {}
+    for k, (name, src) in enumerate(sources.items()):
+        results[name] = hold_still(robot, src, Qv, options=options, rng=np.random.default_rng(seed + 1 + k), label=name)
+    return EngineValidation(P, out, results, virtual)
+
+
+def engine_counts_table(v: EngineValidation) -> str:
+    """Markdown: held inside (of 84) and outside (of 36) on MuJoCo, on the virtual device and in the paper."""
+    from .compare import LABELS
+
+    paper = {"analytical": ("84", "36"), "extra_trees": ("84", "11")}
+    r0 = next(iter(v.results.values()))
+    n_in, n_out = int((~v.outside).sum()), int(v.outside.sum())
+    lines = [f"Hold-still on MuJoCo: {len(v.points)} points, static friction {r0.robot.friction.max():.4g} N m per motor, "
+             f"{r0.robot.mm.opt.timestep * 1000:.3g} ms step, tolerances {1000 * r0.ee_tol:.3g} mm and {r0.joint_tol.max():.3g} rad", "",
+             f"| model | MuJoCo inside ({n_in}) | virtual | paper | MuJoCo outside ({n_out}) | virtual | paper |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, r in v.results.items():
+        h, hv = r.held, v.virtual[name]
+        pi, po = paper.get(name, ("", ""))
+        lines.append(f"| {LABELS.get(name, name)} | {int(h[~v.outside].sum())} | {int(hv[~v.outside].sum())} | {pi} | "
+                     f"{int(h[v.outside].sum())} | {int(hv[v.outside].sum())} | {po} |")
+    return "\n".join(lines) + "\n"
 
 
 # -- reports and figures -----------------------------------------------------------------------
@@ -470,7 +556,7 @@ def drift_figure(results: list[HoldStill]) -> bytes:
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=7, ncol=4, loc="best")
     axes[0, 0].set_title(f"{r0.robot.model.description.name}: drift after the switch to the model's torque "
-                         f"({'rad' if True else ''} per joint, mm at the tip)", fontsize=9)
+                         "(rad or m per joint, mm at the tip)", fontsize=9)
     axes[-1, 0].set_xlabel("posture")
     fig.tight_layout()
     data = _png(fig)
