@@ -34,6 +34,8 @@ coordinates with ``J = dtheta/dq``.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import sympy as sp
 
@@ -54,11 +56,20 @@ class MujocoError(GravsymError):
     """MuJoCo is missing, or cannot compile a description gravsym read."""
 
 
+log = logging.getLogger(__name__)
+
+
+def _warning(text: str) -> None:
+    log.warning("MuJoCo: %s", " ".join(str(text).split()))
+
+
 def _mujoco():
     try:
         import mujoco
     except ImportError:
         raise MujocoError("mujoco", "the MuJoCo reference needs the mujoco package: pip install 'gravsym[mujoco]'") from None
+    if mujoco.get_mju_user_warning() is None:  # MuJoCo prints its warnings itself: one logged line each instead
+        mujoco.set_mju_user_warning(_warning)
     return mujoco
 
 
