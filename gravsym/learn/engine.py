@@ -22,9 +22,10 @@ gravsym's URDF writer for a table; its gravity is checked against Pinocchio's by
 
   with ``G_i`` the joint's largest holding torque over the postures (MuJoCo's own gravity,
   not the model under test), ``M_ii`` its median inertia there and ``omega = 2 pi rate / 50``
-  the PD bandwidth; the floor ``G_max / 10`` (the largest ``G`` of the joints of the same
-  kind, N m for revolute and N for prismatic) gives a joint that carries no weight (a
-  vertical axis) the friction of its robot's size;
+  the PD bandwidth; the floor ``G_max / 10`` (``W L / 10`` N m for a revolute joint, ``W / 10``
+  N for a prismatic one, ``W = max(max_rev G / L, max_pris G)`` the robot's weight scale and
+  ``L`` its reach) gives a joint that carries no weight (a vertical axis, a finger pair) the
+  friction of its robot's size;
 * joint limits off (a posture starting against a stop would "hold" by the stop, not by the
   torque), time step ``1 / (rate * substeps)``, the ``implicitfast`` integrator.
 
@@ -204,16 +205,17 @@ def sample_postures(model, count: int, rng: np.random.Generator, *, margin: floa
     raise EngineError(d.source, f"the loop assembles at {len(out)} of {50 * count} sampled postures; give postures in a CSV")
 
 
-def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = EngineOptions()) -> EngineRobot:
+def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = EngineOptions(), from_source: bool = True) -> EngineRobot:
     """Build the engine's robot of ``model.description`` (see the module notes) and its scales
-    from ``postures`` (M, N)."""
+    from ``postures`` (M, N); ``from_source=False`` compiles the description as gravsym holds
+    it (:func:`gravsym.io.write_urdf`) even when it was read from a URDF."""
     mujoco = _mujoco()
     from ..prove.mujoco import compile_spec, joint_maps, mujoco_gravity, mujoco_spec, tree_addresses
 
     options.check()
     d = model.description
     where = d.source or d.name
-    spec = mujoco_spec(d, regularize=False)
+    spec = mujoco_spec(d, regularize=False, from_source=from_source)
     from ..prove.mujoco import regularize_inertias
 
     regularized = tuple(regularize_inertias(spec))
@@ -254,7 +256,9 @@ def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = Engine
         F = np.broadcast_to(np.asarray(options.friction_torque, float), (model.dof,)).copy()
     else:
         rev = np.array([j.kind.is_revolute for j in d.independent_joints])
-        floor = np.where(rev, G[rev].max(initial=0.0), G[~rev].max(initial=0.0)) / 10  # N m and N apart
+        L = reach or 1.0
+        weight = max(G[rev].max(initial=0.0) / L, G[~rev].max(initial=0.0))  # N: the robot's weight scale
+        floor = np.where(rev, weight * L, weight) / 10  # N m for revolute joints, N for prismatic
         F = options.friction * np.maximum(G, floor)
     omega = 2 * np.pi * options.rate / 50
     A = options.armature * Mbar
