@@ -118,3 +118,21 @@ def test_cli_validate_engine_refuses(bad, what, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and what in err and err.count("\n") == 1 and err.startswith("gravsym: error:")
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_validate_engine_identified_and_learned_and_a_table(tmp_path, capsys):
+    """Every path a user ships: identified base parameters built into the header, a learned
+    model (the structured learner on measured torques), and a table description (URDF writer)."""
+    data, est, lm = tmp_path / "data.csv", tmp_path / "est.json", tmp_path / "m.json"
+    assert main(["simulate", "elbow3", "-o", str(data), "--seed", "4"]) == 0
+    assert main(["identify", "elbow3", str(data), "-o", str(est)]) == 0
+    assert main(["learn", str(data), "--robot", "elbow3", "-o", str(lm)]) == 0
+    capsys.readouterr()
+    common = ["--engine", "mujoco", "--postures", "3", "--hold", "0.1", "--duration", "0.3"]
+    assert main(["validate", "elbow3", *common, "--beta", str(est)]) == 0
+    assert "header (identified): held 3/3" in capsys.readouterr().out
+    assert main(["validate", "elbow3", *common, "--learned", str(lm)]) == 0
+    assert "learned structured: held 3/3" in capsys.readouterr().out
+    assert main(["validate", "elbow3_dh", *common, "--torque", "numpy", "--baseline"]) == 0
+    out = capsys.readouterr().out
+    assert "numpy: held 3/3" in out and "none: held 0/3" in out
