@@ -123,8 +123,8 @@ class EngineOptions:
 MAX_STEPS = 1e7
 """Most engine steps one posture may take (bounds the work an option can cause)."""
 
-MAX_POSTURES = 100_000
-"""Most postures one run may hold."""
+MAX_POSTURES = 5000
+"""Most postures one run may hold (one MjData each, all in memory)."""
 
 
 @dataclass(frozen=True)
