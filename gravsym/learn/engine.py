@@ -26,6 +26,7 @@ gravsym's URDF writer for a table; its gravity is checked against Pinocchio's by
   N for a prismatic one, ``W = max(max_rev G / L, max_pris G)`` the robot's weight scale and
   ``L`` its reach) gives a joint that carries no weight (a vertical axis, a finger pair) the
   friction of its robot's size;
+* checked first: its gravity at the postures equals Pinocchio's (1e-9 of the largest torque);
 * joint limits off (a posture starting against a stop would "hold" by the stop, not by the
   torque), time step ``1 / (rate * substeps)``, the ``implicitfast`` integrator.
 
@@ -106,6 +107,10 @@ class EngineOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise EngineError(f"--{name}", f"must be a finite number > 0, got {v}")
+        if self.friction_torque is not None:
+            ft = np.asarray(self.friction_torque, float)
+            if ft.ndim > 1 or not (np.all(np.isfinite(ft)) and np.all(ft >= 0)):
+                raise EngineError("--friction-torque", f"must be finite numbers >= 0, got {self.friction_torque}")
         if not (math.isfinite(self.hold) and self.hold >= 0):
             raise EngineError("--hold", f"must be a finite number >= 0, got {self.hold}")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
@@ -234,7 +239,9 @@ def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = Engine
         e.solimp = [0.99, 0.999, 0.001, 0.5, 2.0]
     mm0 = compile_spec(spec, where)
     # scales of the robot: MuJoCo's own gravity and inertia at the postures (not the model under test)
-    G = np.abs(mujoco_gravity(model, mm0, postures)).max(axis=0)
+    g_mj = mujoco_gravity(model, mm0, postures)
+    _agrees_with_pinocchio(model, g_mj, postures, from_source=from_source)
+    G = np.abs(g_mj).max(axis=0)
     qadr, vadr = tree_addresses(mm0, d)
     ind = [k for k, j in enumerate(d.joints) if not j.dependent]
     theta, J = joint_maps(model)
@@ -272,6 +279,21 @@ def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = Engine
         jt.solimp_friction = [0.99, 0.999, 0.001, 0.5, 2.0]
     mm = compile_spec(spec, where)
     return EngineRobot(mm, model, qadr, vadr, vadr[ind], tips, F, A, D, Mbar, G, reach or 1.0, regularized)
+
+
+def _agrees_with_pinocchio(model, g_mj: np.ndarray, postures: np.ndarray, *, from_source: bool) -> None:
+    """Before MuJoCo judges anything: its gravity at the postures is Pinocchio's (1e-9 of the
+    largest torque), or the engine would hold another robot than the one described."""
+    from ..prove.mujoco import MujocoError
+    from ..prove.pinocchio import pinocchio_at, pinocchio_model
+
+    ref, _ = pinocchio_at(model, pinocchio_model(model.description, from_source=from_source), postures)
+    err = float(np.abs(g_mj - ref).max()) if len(ref) else 0.0
+    scale = max(float(np.abs(ref).max(initial=0.0)), 1e-300)
+    if not err <= 1e-9 * scale:
+        raise MujocoError(model.description.source or model.description.name,
+                          f"MuJoCo's gravity differs from Pinocchio's by {err:.3g} (largest torque {scale:.3g}): "
+                          "the engine would hold another robot than the one described")
 
 
 def _tips(mm) -> np.ndarray:

@@ -136,3 +136,14 @@ def test_cli_validate_engine_identified_and_learned_and_a_table(tmp_path, capsys
     assert main(["validate", "elbow3_dh", *common, "--torque", "numpy", "--baseline"]) == 0
     out = capsys.readouterr().out
     assert "numpy: held 3/3" in out and "none: held 0/3" in out
+
+
+def test_engine_refuses_a_mujoco_model_whose_gravity_is_not_pinocchios():
+    from gravsym.prove.mujoco import MujocoError, mujoco_gravity, mujoco_model
+
+    model = gravsym.derive(gravsym.load("elbow3"))
+    P = engine.sample_postures(model, 3, np.random.default_rng(0))
+    g = mujoco_gravity(model, mujoco_model(model.description), P)
+    engine._agrees_with_pinocchio(model, g, P, from_source=True)  # the real one passes
+    with pytest.raises(MujocoError, match="differs from Pinocchio"):
+        engine._agrees_with_pinocchio(model, g * (1 + 1e-6), P, from_source=True)
