@@ -226,6 +226,16 @@ class LoopClosure:
 
 
 @dataclass(frozen=True)
+class SubChain:
+    """Where a sub-chain came from: its ``base`` and ``tip`` bodies, and the source
+    description's gravity in the source's root frame (m/s^2), the reference's gravity."""
+
+    base: str
+    tip: str
+    source_gravity: tuple[sp.Expr, sp.Expr, sp.Expr]
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     """A fixed-base robot: a tree of bodies and moving joints, and the gravity vector.
 
@@ -252,6 +262,10 @@ class RobotDescription:
     workspace: tuple | None = None
     """``(((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), step)``: the grid of tool positions where
     the device is measured (m), used by ``gravsym simulate``."""
+    chain: "SubChain | None" = None
+    """Set when this is a sub-chain of the source description
+    (:func:`gravsym.derivation.subchain.subchain`): the joints are the path from ``base`` to
+    ``tip``, gravity is in the ``base`` frame, subtrees hanging off the chain are lumped in."""
 
     def __post_init__(self):
         names = [b.name for b in self.bodies]

@@ -13,6 +13,8 @@ def robot_args(p):
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
     p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
     p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
+    p.add_argument("--base", metavar="LINK", help="sub-chain: the body it starts from (default the root); gravity in its frame")
+    p.add_argument("--tip", metavar="LINK", help="sub-chain: its last body; subtrees hanging off the chain are lumped in, joints frozen at 0")
 
 
 def positive_int(s: str) -> int:
@@ -69,7 +71,12 @@ def positive_float(s: str) -> float:
 def load(args):
     from ..io import load
 
-    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic)
+    d = load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic)
+    if getattr(args, "base", None) is not None or getattr(args, "tip", None) is not None:
+        from ..derivation.subchain import subchain
+
+        d = subchain(d, base=args.base, tip=args.tip)
+    return d
 
 
 def value(v):

@@ -64,7 +64,7 @@ def cmd_info(args) -> int:
             dependent.append({"name": j.name, "passive": "closed form (atan2, sqrt)" if is_closed_form(c) else str(c)})
     if args.json:
         print_json({"robot": d.name, "source": str(d.source), "gravity": [value(g) for g in d.gravity], "bodies": len(d.bodies),
-                     "root": d.root, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
+                     "root": d.root, "chain": None if d.chain is None else {"base": d.chain.base, "tip": d.chain.tip}, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
                      "independent_joints": joints, "dependent_joints": dependent,
                      "loops": [{"name": c.name, "body_a": c.body_a, "body_b": c.body_b} for c in m.description.closures],
                      "parameters": len(m.pi), "symbolic": bool(args.symbolic), "base_parameters": m.base.count,
@@ -72,6 +72,8 @@ def cmd_info(args) -> int:
         return 0
     print(f"robot: {d.name}  ({d.source})")
     print(f"gravity: ({', '.join(str(g) for g in d.gravity)}) m/s^2 in the base frame")
+    if d.chain is not None:
+        print(f"sub-chain: {d.chain.base} -> {d.chain.tip} (coordinates in chain order; subtrees off the chain lumped in, joints frozen at 0)")
     print(f"bodies: {len(d.bodies)} (root '{d.root}' + {len(d.moving_bodies)} moving, fixed links merged)")
     print(f"joints: {len(d.joints)} moving, {d.dof} independent coordinates")
     for q, j in zip(m.q, d.independent_joints):

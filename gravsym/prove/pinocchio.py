@@ -84,7 +84,25 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
             params = np.array([float(v) for v in body.inertial.params()], dtype=float)
             pm.inertias[jid] = pinocchio_inertia(params)
     pm.gravity.linear = np.array([float(v) for v in desc.gravity], dtype=float)
+    if desc.chain is not None and from_source and src.endswith(".urdf"):
+        pm = reduced_to_chain(pm, desc)
     return pm
+
+
+def reduced_to_chain(pm, description: RobotDescription):
+    """Pinocchio's model of the whole URDF with every joint off the sub-chain locked
+    (``pinocchio.buildReducedModel``, which merges their bodies' inertias), and its gravity
+    the source's, in the source's root frame (not the chain's, rotated into the ``base``
+    frame by gravsym). Locked joints sit at zero (a locked mimic joint too, where gravsym
+    freezes it at its offset: a non-zero offset then shows as a disagreement)."""
+    import pinocchio as pin
+
+    keep = {j.name for j in description.joints}
+    qref = pin.neutral(pm)
+    lock = [jid for jid in range(1, pm.njoints) if pm.names[jid] not in keep]
+    reduced = pin.buildReducedModel(pm, lock, qref)
+    reduced.gravity.linear = np.array([float(v) for v in description.chain.source_gravity], dtype=float)
+    return reduced
 
 
 def pinocchio_inertia(params: np.ndarray):
