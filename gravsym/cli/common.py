@@ -9,7 +9,7 @@ __all__ = ["robot_args", "positive_int", "nonnegative_int", "nonnegative_float",
 
 
 def robot_args(p):
-    p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
+    p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, an MJCF .xml (through MuJoCo), a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
     p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
     p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")

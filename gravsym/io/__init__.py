@@ -49,7 +49,7 @@ def bundled_robots() -> dict[str, Path]:
 def resolve(robot: str | os.PathLike) -> Path:
     """A path, the name of a robot in ``robots/``, or an example-robot-data name (``panda``)."""
     p = Path(robot)
-    if p.suffix in (".urdf", ".toml", ".xml") or p.exists():
+    if p.suffix in (".urdf", ".toml", ".xml", ".mjcf") or p.exists():
         return p
     name = str(robot)
     bundled = bundled_robots()
@@ -88,11 +88,27 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
         from .table import load_table
 
         desc = load_table(path)
+    elif path.suffix in (".xml", ".mjcf") and _is_mjcf(path):
+        from .mjcf import load_mjcf
+
+        desc = load_mjcf(path, fix_base=fix_base)
+        if gravity is not None:
+            from dataclasses import replace
+
+            from .exact import exact_number
+
+            desc = replace(desc, gravity=tuple(exact_number(v, str(path), "gravity") for v in gravity))
     else:
         from .urdf import load_urdf
 
         desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless, gravity=gravity)
     return desc.with_symbolic_inertials() if symbolic else desc
+
+
+def _is_mjcf(path) -> bool:
+    from .mjcf import is_mjcf
+
+    return is_mjcf(path)
 
 
 def write_urdf(description: RobotDescription, path=None) -> str:

@@ -91,6 +91,9 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
             isinstance(e.tag, str) and (e.tag.startswith("{") and "xacro" in e.tag.split("}")[0]
                                         or any("${" in v or "$(" in v for v in e.attrib.values())) for e in root.iter()):
         raise DescriptionError(where, "a xacro file: expand it with xacro first (xacro robot.urdf.xacro > robot.urdf)")
+    if root.tag == "mujoco":
+        raise DescriptionError(where, "an MJCF file (MuJoCo's format, root <mujoco>), not a URDF: name it .xml or .mjcf "
+                                      "and gravsym reads it through MuJoCo's compiler")
     if root.tag != "robot":
         raise DescriptionError(where, f"root element is <{root.tag}>, expected <robot>")
     etree.strip_tags(root, etree.Comment)

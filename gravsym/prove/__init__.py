@@ -7,6 +7,7 @@ gives one :class:`~.check.Check` per comparison, with its error against the tole
   configurations, loop closure in Pinocchio's own kinematics;
 - :mod:`.identities`: exact SymPy identities (``Y pi == tau_g``, ``tau_g == dV/dq``,
   ``Y_b beta == tau_g``), proved or checked at exact rational points;
+- :mod:`.mujoco`: ``tau_g`` of a model read from MJCF against MuJoCo's ``qfrc_bias``;
 - :mod:`.generated`: the generated C header (compiled) and NumPy module against Pinocchio.
 """
 
@@ -46,6 +47,10 @@ def verify(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: floa
     """
     step("verify %s: against Pinocchio at %d configurations", model.description.name, samples)
     checks = compare_pinocchio(model, samples=samples, seed=seed, tol=tol)
+    if model.description.source.endswith((".xml", ".mjcf")) and not model.description.symbols():
+        from .mujoco import compare_mujoco  # MuJoCo compiles the MJCF source itself
+
+        checks += compare_mujoco(model, samples=samples, seed=seed, tol=tol)
     if identities != "none":
         checks += identity_checks(model, method=identities, seed=seed)
     return Report(model.description.name, tuple(checks), notes=symbol_notes(model))
