@@ -23,6 +23,7 @@
 #define ELBOW3_B 4
 #define ELBOW3_GRAVSYM_VERSION "0.1.0"
 #define ELBOW3_SOURCE_SHA256 "3d24f9ff30451e3a68fd6d01e721e46b11c919688f267ae578579656482c23b2"
+#define ELBOW3_MODEL_SHA256 "086d529c38bd14522f93be8193c48b0f3835a062d487b3c0358b7974283244aa"
 #define ELBOW3_JOINT_NAMES {"shoulder_yaw", "shoulder_pitch", "elbow"}
 #define ELBOW3_BETA_NAMES {"mx_link2R", "mz_link2", "mx_link3", "mz_link3"}
 #define ELBOW3_BETA_DEFAULT {1.0, 0.03, 0.225, 0.015}

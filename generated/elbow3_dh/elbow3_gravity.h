@@ -23,6 +23,7 @@
 #define ELBOW3_B 4
 #define ELBOW3_GRAVSYM_VERSION "0.1.0"
 #define ELBOW3_SOURCE_SHA256 "26db47a6eef7c734d475177848be8094a0496f1e4f154c904d2613368bce6672"
+#define ELBOW3_MODEL_SHA256 "66e2482a38ed41e0c99bb9ac80be0da7c54ec94770c24bd69be3e4c8e316dbfc"
 #define ELBOW3_JOINT_NAMES {"shoulder_yaw", "shoulder_pitch", "elbow"}
 #define ELBOW3_BETA_NAMES {"mx_link2R", "my_link2", "mx_link3", "my_link3"}
 #define ELBOW3_BETA_DEFAULT {1.0, 0.03, 0.225, 0.015}

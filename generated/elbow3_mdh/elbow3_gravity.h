@@ -23,6 +23,7 @@
 #define ELBOW3_B 4
 #define ELBOW3_GRAVSYM_VERSION "0.1.0"
 #define ELBOW3_SOURCE_SHA256 "7f8d86708da2ae0f6d843fc72a7682af58d3c929baa958cec2890e44c70b2b61"
+#define ELBOW3_MODEL_SHA256 "c9418bea2ba4a0bc1b8ce3b101a26f51ac2fa826e90e939f6ee931c3f3db53c9"
 #define ELBOW3_JOINT_NAMES {"shoulder_yaw", "shoulder_pitch", "elbow"}
 #define ELBOW3_BETA_NAMES {"mx_link2R", "my_link2", "mx_link3", "my_link3"}
 #define ELBOW3_BETA_DEFAULT {1.0, 0.03, 0.225, 0.015}

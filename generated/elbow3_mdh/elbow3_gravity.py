@@ -12,6 +12,7 @@ N = 3
 B = 4
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "7f8d86708da2ae0f6d843fc72a7682af58d3c929baa958cec2890e44c70b2b61"
+MODEL_SHA256 = "c9418bea2ba4a0bc1b8ce3b101a26f51ac2fa826e90e939f6ee931c3f3db53c9"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 BETA_NAMES = ('mx_link2R', 'my_link2', 'mx_link3', 'my_link3')
 BETA_DEFAULT = (1.0, 0.03, 0.225, 0.015)

@@ -12,6 +12,7 @@ N = 2
 B = 6
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "c4439a83a14cb1352bc0819d235cf459004df0cfbc1a8fed801115bafceac139"
+MODEL_SHA256 = "64230a6137329187fb3b2f2328b792e67cb271f619e5467a7839f9cad50a980e"
 JOINT_NAMES = ('motor1', 'motor2')
 BETA_NAMES = ('mx_proximal1R', 'my_proximal1R', 'mx_proximal2R', 'my_proximal2R', 'mx_distal1R', 'my_distal1R')
 BETA_DEFAULT = (0.23, -0.002, 0.09, 0.0045, 0.28, -0.004)

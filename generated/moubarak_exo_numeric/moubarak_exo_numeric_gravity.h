@@ -28,6 +28,7 @@
 #define MOUBARAK_EXO_NUMERIC_B 8
 #define MOUBARAK_EXO_NUMERIC_GRAVSYM_VERSION "0.1.0"
 #define MOUBARAK_EXO_NUMERIC_SOURCE_SHA256 "37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21"
+#define MOUBARAK_EXO_NUMERIC_MODEL_SHA256 "a72e747b7164bf2430ea6392dda4992e0d75ac54daa4af6c2d9597299f9242bb"
 #define MOUBARAK_EXO_NUMERIC_JOINT_NAMES {"q1_abduction", "q2_flexion", "q3_rotation", "q4_elbow"}
 #define MOUBARAK_EXO_NUMERIC_BETA_NAMES {"mx_link1", "my_link1R", "mx_link2", "my_link2R", "mx_upper_arm", "my_upper_armR", "mx_forearm", "my_forearm"}
 #define MOUBARAK_EXO_NUMERIC_BETA_DEFAULT {0.048, 0.022, 0.03, 0.895, 0.05, 0.057, -0.234, 0.036}

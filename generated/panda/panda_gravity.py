@@ -12,6 +12,7 @@ N = 8
 B = 13
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555"
+MODEL_SHA256 = "26329713ba13a9f6a06b547ca6e0a97b9dda2cc3ccc4925b49a9fdd89e29851d"
 JOINT_NAMES = ('panda_joint1', 'panda_joint2', 'panda_joint3', 'panda_joint4', 'panda_joint5', 'panda_joint6', 'panda_joint7', 'panda_finger_joint1')
 BETA_NAMES = ('mx_panda_link2', 'my_panda_link2R', 'mx_panda_link3R', 'my_panda_link3R', 'mx_panda_link4R', 'my_panda_link4R', 'mx_panda_link5', 'my_panda_link5R', 'mx_panda_link6R', 'my_panda_link6R', 'mx_panda_link7R', 'my_panda_link7R', 'm_panda_leftfingerR')
 BETA_DEFAULT = (-0.002031994566, -3.344500043512, 0.746857959872, 0.028227094878, -0.55278027465, 2.012523553603, -0.014653732538, 0.067870631425, 0.231847552695, -0.173804705569, 0.002573605371338203, 0.002034439958661797, 0.0)

@@ -32,6 +32,7 @@
 #define UR5_B 10
 #define UR5_GRAVSYM_VERSION "0.1.0"
 #define UR5_SOURCE_SHA256 "cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb"
+#define UR5_MODEL_SHA256 "201049ed052698ae3362c4583b3a66ef3e2d20b738ec30156c32dd75ce5d6f87"
 #define UR5_JOINT_NAMES {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"}
 #define UR5_BETA_NAMES {"mx_upper_arm_link", "mz_upper_arm_linkR", "mx_forearm_link", "mz_forearm_linkR", "mx_wrist_1_link", "mz_wrist_1_linkR", "mx_wrist_2_link", "my_wrist_2_linkR", "mx_wrist_3_link", "mz_wrist_3_link"}
 #define UR5_BETA_DEFAULT {0.0, 4.4329225, 0.0, 1.598759275, 0.0, 0.017784735, 0.0, 0.0, 0.0, 0.0}

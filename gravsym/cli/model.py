@@ -45,6 +45,7 @@ def add_parsers(add) -> None:
     s.add_argument("--tol", type=positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
     s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
+    s.add_argument("--beta", metavar="ESTIMATES", help="with --generated: code built with 'export-c --beta ESTIMATES' is checked against those estimates")
 
 
 def cmd_info(args) -> int:
@@ -128,7 +129,7 @@ def cmd_generate(args) -> int:
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
     prefix = args.prefix  # None: each builder takes the robot's name
     stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
-    out = args.output or f"generated/{stem}"
+    out = args.output or f"generated/{stem}" + ("" if d.chain is None else "_" + default_prefix_of(d.chain.tip))
     files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
     from ..codegen.routine import check_numeric_geometry
 
@@ -140,6 +141,8 @@ def cmd_generate(args) -> int:
     if skipped is None:
         files.update(c_header(m, real=args.real, prefix=prefix))
         files.update(numpy_module(m, prefix=prefix))
+    if args.output is None:
+        refuse_other_robot(out, files, d)
     for path in write(out, files):
         print(f"wrote {path}")
     if skipped is not None:
@@ -148,6 +151,37 @@ def cmd_generate(args) -> int:
     if eq is not None:
         print(eq)
     return 0
+
+
+def default_prefix_of(name: str) -> str:
+    import re
+
+    return re.sub(r"\W", "_", name, flags=re.ASCII) or "chain"
+
+
+_FROM = __import__("re").compile(r'from (\S+?) \(sha256 ([0-9a-f]{64})\)|"source": "([^"]*)",\s*"source_sha256": "([0-9a-f]{64})"')
+
+
+def refuse_other_robot(out: str, files: dict, d) -> None:
+    """Default output names are the robot's name, which several files may share (a vendor's
+    URDFs all named 'robot'): refuse to overwrite files generated from another source file
+    (another name and another SHA-256); the same file, edited, is regenerated in place."""
+    from pathlib import Path
+
+    from ..errors import OutputError
+
+    src = d.source.replace("\\", "/").split("/")[-1]
+    for name in files:
+        p = Path(out) / name
+        if not p.is_file():
+            continue
+        m = _FROM.search(p.read_text(errors="replace")[:100000])
+        if m is None:
+            continue
+        old_src, old_hash = (m.group(1), m.group(2)) if m.group(1) else (m.group(3), m.group(4))
+        if old_hash != d.source_hash and old_src != src:
+            raise OutputError(str(p), f"holds the model of another robot ({old_src}, sha256 {old_hash[:16]}...), not of {src}: "
+                                      "choose the folder with -o (and --prefix)")
 
 
 def cmd_export_c(args) -> int:
@@ -210,7 +244,17 @@ def cmd_verify(args) -> int:
 
         from ..prove.generated import check_generated
 
-        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
+        est = None
+        if args.beta:
+            from ..measure.identify import read_estimates
+
+            est = read_estimates(args.beta, m)
+        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed,
+                                                                              beta_estimates=est, beta_file=args.beta)))
+    elif args.beta:
+        from ..codegen.c import OptionError
+
+        raise OptionError("--beta", "only with --generated DIR (the code built with those estimates)")
     if args.json:
         print_json({"robot": report.robot, "checks": [{"name": c.name, "passed": bool(c.passed), "max_abs_err": c.max_abs, "max_rel_err": c.max_rel,
                                                         "tolerance": c.tol, "detail": c.detail} for c in report.checks],

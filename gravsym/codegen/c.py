@@ -18,7 +18,7 @@ from ..errors import GravsymError
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from ..derivation.base import grouping
-from .routine import Routine, routines
+from .routine import Routine, model_fingerprint, routines
 
 REALS = {"double": float64, "float": float32}
 
@@ -314,6 +314,9 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f" * Sign convention: {SIGN_CONVENTION}.",
         " * Units: SI. Joint order (q[i], tau[i]):",
     ]
+    if d.chain is not None:
+        out.insert(-2, f" * Sub-chain {c_comment(d.chain.base)} -> {c_comment(d.chain.tip)}: gravity in the base frame, "
+                       "bodies hanging off the chain lumped in (their joints frozen at 0).")
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
         out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
     if parameters_note:
@@ -337,6 +340,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f"#define {P}_B {B}",
         f'#define {P}_GRAVSYM_VERSION "{__version__}"',
         f'#define {P}_SOURCE_SHA256 "{d.source_hash}"',
+        f'#define {P}_MODEL_SHA256 "{model_fingerprint(model)}"',
         f"#define {P}_JOINT_NAMES {{{', '.join(_c_string(n) for n in d.joint_names)}}}",
         f"#define {P}_BETA_NAMES {{{', '.join(_c_string(n) for n in model.base.names)}}}",
         *([f"#define {P}_K {len(plan)}"] if plan is not None else []),
