@@ -226,7 +226,7 @@ def model_markdown(model: GravityModel) -> str:
         "",
         f"- Source: `{md['source']}` (sha256 `{d.source_hash[:16]}...`)",
         f"- Degrees of freedom: {model.dof}; parameters: {len(model.pi)}; base parameters: {model.base.count if model.base else '-'}"
-        + ("" if model.base is None or model.base.exact else " (grouping numeric, not exact)"),
+        + ("" if model.base is None or model.base.exact else f" (grouping numeric, not exact: {model.base.reason})"),
         f"- Gravity (base frame, m/s^2): ({', '.join(md['gravity'])})",
         f"- Sign convention: {SIGN_CONVENTION}.",
         f"- Units: {UNITS}.",

@@ -5,7 +5,7 @@
  * Units: SI. Joint order (q[i], tau[i]):
  *   [0] motor1: q in rad, tau in N m
  *   [1] motor2: q in rad, tau in N m
- * Base parameters beta[k] and their exact grouping (parameters in the body frames):
+ * Base parameters beta[k] and their numeric grouping (a closed-form loop closure (sqrt, atan2) has no rational points) (parameters in the body frames):
  *   beta[0] mx_proximal1R = m_distal1/5 + 0.5*mx_distal2 + mx_proximal1 = 0.23000000000000001
  *   beta[1] my_proximal1R = 0.5*my_distal2 + my_proximal1 = -0.002
  *   beta[2] mx_proximal2R = m_distal2/5 - 0.5*mx_distal2 + mx_proximal2 = 0.089999999999999997

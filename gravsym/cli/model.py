@@ -69,7 +69,7 @@ def cmd_info(args) -> int:
                      "independent_joints": joints, "dependent_joints": dependent,
                      "loops": [{"name": c.name, "body_a": c.body_a, "body_b": c.body_b} for c in m.description.closures],
                      "parameters": len(m.pi), "symbolic": bool(args.symbolic), "base_parameters": m.base.count,
-                     "base_grouping_exact": bool(m.base.exact)})
+                     "base_grouping_exact": bool(m.base.exact), "base_grouping_numeric_reason": m.base.reason or None})
         return 0
     print(f"robot: {d.name}  ({d.source})")
     print(f"gravity: ({', '.join(str(g) for g in d.gravity)}) m/s^2 in the base frame")
@@ -93,7 +93,7 @@ def cmd_info(args) -> int:
     print("free symbols: " + ("none" if not geo + other else "; ".join(
         f"{', '.join(names)} ({kind})" for names, kind in ((geo, "geometry"), (other, "inertial")) if names)))
     print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")
-    print(f"base parameters: {m.base.count}{'' if m.base.exact else ' (grouping numeric, not exact)'}")
+    print(f"base parameters: {m.base.count}{'' if m.base.exact else f' (grouping numeric, not exact: {m.base.reason})'}")
     return 0
 
 
@@ -257,7 +257,7 @@ def cmd_verify(args) -> int:
         raise OptionError("--beta", "only with --generated DIR (the code built with those estimates)")
     if args.json:
         print_json({"robot": report.robot, "checks": [{"name": c.name, "passed": bool(c.passed), "max_abs_err": c.max_abs, "max_rel_err": c.max_rel,
-                                                        "tolerance": c.tol, "detail": c.detail} for c in report.checks],
+                                                        "tolerance": c.tol, "method": None if c.tol is not None else c.method, "detail": c.detail} for c in report.checks],
                      "passed": report.passed, "passed_checks": sum(c.passed for c in report.checks), "total_checks": len(report.checks)})
     else:
         print(report.table())

@@ -323,7 +323,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
     groups = [sp.sstr(grouping(model, k)) for k in range(model.base.count)]
     regrouped = [g != n for g, n in zip(groups, model.base.names)]  # a learned model's coefficients never are
-    out.append(" * Base parameters beta[k]" + (" and their exact grouping (parameters in the body frames):" if any(regrouped) else ":"))
+    kind = "exact grouping" if model.base.exact else f"numeric grouping ({c_comment(model.base.reason)})"
+    out.append(" * Base parameters beta[k]" + (f" and their {kind} (parameters in the body frames):" if any(regrouped) else ":"))
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
         val = f" = {float(beta):.17g}" if sp.sympify(beta).is_number else ""
         out.append(f" *   beta[{k}] {c_comment(name)}" + (f" = {c_comment(groups[k])}" if regrouped[k] else "") + val)

@@ -53,6 +53,10 @@ class BaseParameters:
         ``K pi``: values (numeric robot) or expressions in the parameter symbols.
     exact : bool
         Whether ``K`` was obtained in exact arithmetic (otherwise it is numeric, and says so).
+    reason : str
+        Why the grouping is numeric (empty when exact): a closed-form loop closure, or the
+        constant angles that are not multiples of pi/12, each with its distance to the
+        nearest one.
     """
 
     indices: tuple[int, ...]
@@ -60,6 +64,7 @@ class BaseParameters:
     K: sp.ImmutableMatrix
     beta: tuple[sp.Expr, ...]
     exact: bool
+    reason: str = ""
 
     @property
     def count(self) -> int:
@@ -305,7 +310,32 @@ def base_parameters(model: GravityModel, *, seed: int = 0) -> BaseParameters:
     for b, i in enumerate(base):
         grouped = any(K[b, k] != 0 for k in range(P) if k != i)
         names.append(model.parameter_names[i] + ("R" if grouped else ""))
-    return BaseParameters(indices=tuple(base), names=tuple(names), K=sp.ImmutableMatrix(K), beta=beta, exact=exact)
+    reason = "" if exact else ("a closed-form loop closure (sqrt, atan2) has no rational points" if closed_form_closure(model)
+                               else numeric_reason(model, base + list(dep)))
+    return BaseParameters(indices=tuple(base), names=tuple(names), K=sp.ImmutableMatrix(K), beta=beta, exact=exact, reason=reason)
+
+
+def numeric_reason(model: GravityModel, columns) -> str:
+    """Why exact grouping failed: the constant angles in the columns' expressions that were
+    not recognised as multiples of pi/12 (within 1e-9), with their distance to the nearest."""
+    import math
+
+    N = model.dof
+    angles = set()
+    for _, e in needed_definitions(model.definitions, [model.Y[r, c] for r in range(N) for c in columns]):
+        for f in sp.sympify(e).atoms(sp.sin, sp.cos):
+            if not f.free_symbols:
+                angles.add(f.args[0])
+    if not angles:
+        return "the exact solve of the grouping failed"
+    parts = []
+    for a in sorted(angles, key=lambda a: abs(float(a)))[:3]:
+        v = float(a)
+        k = round(v / (math.pi / 12))
+        parts.append(f"{v:.10g} rad ({abs(v - k * math.pi / 12):.2g} from {k}*pi/12)")
+    more = f" and {len(angles) - 3} more" if len(angles) > 3 else ""
+    return (f"{len(angles)} constant angle{'s' if len(angles) > 1 else ''} not a multiple of pi/12 within 1e-9 "
+            f"enter{'s' if len(angles) == 1 else ''} the grouping: {', '.join(parts)}{more}")
 
 
 def _exact_coefficients(model: GravityModel, base, dep, *, seed: int):

@@ -20,6 +20,9 @@ class Check:
     max_rel: float | None = None
     tol: float | None = None
     detail: str = ""
+    method: str = "exact"
+    """The tolerance column of a check without a numeric tolerance: ``exact`` for a proof,
+    ``points`` for exact arithmetic at random points (a probabilistic test)."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +46,7 @@ class Report:
         for c in self.checks:
             fa = "-" if c.max_abs is None else f"{c.max_abs:.3e}"
             fr = "-" if c.max_rel is None else f"{c.max_rel:.3e}"
-            ft = "exact" if c.tol is None else f"{c.tol:.0e}"
+            ft = c.method if c.tol is None else f"{c.tol:.0e}"
             lines.append(f"{c.name:<{w}} {fa:>12} {fr:>12} {ft:>10}  {'PASS' if c.passed else 'FAIL'}" + (f"  ({c.detail})" if c.detail else ""))
         lines.extend(f"note: {n}" for n in self.notes)
         lines.append(f"overall: {'PASS' if self.passed else 'FAIL'} ({sum(c.passed for c in self.checks)}/{len(self.checks)} checks)")

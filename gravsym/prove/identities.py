@@ -184,7 +184,8 @@ def _identity(model, name, exprs, method, seed) -> Check:
         bad = _zero_at_points(model, exprs, seed=seed)
     except _NoProof as exc:
         return Check(name, False, detail=f"no exact method applies ({exc})")
-    return Check(name, bad == 0, detail=f"exact at 3 random rational points: {trivial}{len(exprs)} evaluated, {bad} nonzero")
+    return Check(name, bad == 0, detail=f"exact arithmetic at 3 random rational points, not a proof: {trivial}{len(exprs)} evaluated, "
+                                        f"{bad} nonzero", method="points")
 
 
 def _in_model_trig(model: GravityModel, e):

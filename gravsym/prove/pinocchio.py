@@ -213,7 +213,7 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
         tau_b = f_Yb(Q, vals) @ beta
         check = numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples)
         if not model.base.exact:  # then there is no exact identity to prove; say so here
-            check = replace(check, detail=check.detail + "; grouping numeric, not exact")
+            check = replace(check, detail=check.detail + f"; grouping numeric, not exact: {model.base.reason}")
         checks.append(check)
     return checks
 
