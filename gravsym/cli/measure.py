@@ -131,9 +131,9 @@ def cmd_simulate(args) -> int:
     if unmodelled is not None:
         note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
     p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))
-    t1 = sim.tau_true[:, 0]
     print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
-    print(f"tau1 over the points (model, without friction and noise): mean {t1.mean():.3f} N m, max |tau1| {np.abs(t1).max():.3f} N m")
+    print("tau_g over the points (model, without friction and noise), mean / max |tau_g| (N m or N): "
+          + "; ".join(f"{n} {a:.4g} / {b:.4g}" for n, a, b in zip(m.joint_names, sim.tau_true.mean(axis=0), np.abs(sim.tau_true).max(axis=0))))
     return 0
 
 
@@ -152,8 +152,15 @@ def cmd_identify(args) -> int:
         wrote.append(str(write_estimates(res, m, args.output, data=args.data)))
     if args.plot:
         tau, pred = predicted_window(m, args.data, res.beta, start=args.plot_start, count=args.plot_count)
-        wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
-                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")))
+        if d.workspace is None:  # random configurations: their order means nothing, plot model against measured
+            from ..measure.identify import plot_scatter
+
+            wrote.append(str(plot_scatter(tau, pred, args.plot, names=m.joint_names, flags=res.flags,
+                                          title=f"{d.name}: model against measured torque, points {args.plot_start}.."
+                                                f"{args.plot_start + len(tau) - 1}")))
+        else:
+            wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
+                                      title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + args.plot_count - 1}")))
     if args.json:
         doc = estimates_document(res, m, data=args.data, model_beta=model_beta)
         doc["wrote"] = wrote

@@ -343,6 +343,15 @@ class Identification:
     loss: str
     predicted: np.ndarray
     scale: float | None
+    joint_names: tuple[str, ...] = ()
+    """The model's joint names, in ``tau1 .. tauN`` order."""
+    flags: tuple[str, ...] = ()
+    """Per joint, why its ``R^2`` means nothing (empty when it does): the model gives it no
+    gravity torque at all (its row of ``Y_b`` is zero: a vertical first axis), or the measured
+    torque varies no more than twice the fit's residual (no gravity signal above the noise)."""
+
+    def joint_label(self, i: int) -> str:
+        return f"tau{i + 1} ({self.joint_names[i]})" if i < len(self.joint_names) else f"tau{i + 1}"
 
     def table(self, model_beta=None) -> str:
         """Plain-text report; ``model_beta`` adds the description's own values for comparison."""
@@ -360,7 +369,10 @@ class Identification:
             if model_beta is not None:
                 line += f" {row.get('model_p', row['model_value']):>12.6g} {_fmt(row['z'], '>8.2f')}"
             lines.append(line)
-        lines.append("per joint: " + "; ".join(f"tau{i + 1} rms {r:.4g} N m, R^2 {_fmt(q, '.6f').strip()}" for i, (r, q) in enumerate(zip(self.rms, self.r2))))
+        lines.append("per joint:")
+        for i, (r, q) in enumerate(zip(self.rms, self.r2)):
+            flag = self.flags[i] if i < len(self.flags) else ""
+            lines.append(f"  {self.joint_label(i)}: rms {r:.4g} N m, " + (f"R^2 {_fmt(q, '.6f').strip()}" if not flag else f"R^2 not meaningful: {flag}"))
         lines.append(f"condition number (columns scaled to unit norm): {self.condition:.4g}")
         return "\n".join(lines)
 
@@ -384,7 +396,9 @@ class Identification:
         """The content of :meth:`table` as a JSON-ready dict (non-finite numbers as ``None``)."""
         doc = {"loss": self.loss, "rows": self.rows, "condition_number": self.condition,
                "base_parameters": self._rows(model_beta), "gravity_scale": self.scale,
-               "rms_per_joint": [float(v) for v in self.rms], "r2_per_joint": [float(v) for v in self.r2]}
+               "rms_per_joint": [float(v) for v in self.rms],
+               "r2_per_joint": [None if i < len(self.flags) and self.flags[i] else float(v) for i, v in enumerate(self.r2)],
+               "joint_names": list(self.joint_names), "flags_per_joint": [f or None for f in self.flags]}
         return finite_json(doc)
 
 
@@ -695,7 +709,24 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
 
     G = gravity_scale(model)
     scale_g = float(G) if G is not None and sp.sympify(G).is_number else None
-    return Identification(tuple(names), beta * s + 0.0, se, rms, r2, cond, M, loss, np.zeros((0, N)), scale_g)
+    return Identification(tuple(names), beta * s + 0.0, se, rms, r2, cond, M, loss, np.zeros((0, N)), scale_g,
+                          tuple(model.joint_names), joint_flags(model, np.sqrt(M2 / M) * s if M else np.zeros(N), rms))
+
+
+def joint_flags(model: GravityModel, spread: np.ndarray, rms: np.ndarray) -> tuple[str, ...]:
+    """Per joint: ``"carries no gravity ..."`` when its row of ``Y_b`` is identically zero,
+    ``"no gravity signal above the noise ..."`` when the measured torque's spread about its
+    mean (``spread``, rms) is under twice the fit's residual ``rms``; else ``""``. A ratio of
+    two torques of the same joint: no unit is fixed."""
+    out = []
+    for i in range(model.dof):
+        if all(sp.sympify(model.Yb[i, k]) == 0 for k in range(model.Yb.shape[1])):
+            out.append("the model gives this joint no gravity torque at any configuration (its Y_b row is zero)")
+        elif not spread[i] > 2.0 * rms[i]:
+            out.append(f"its measured torque varies by {spread[i]:.3g} rms, within twice the residual: no gravity signal above the noise")
+        else:
+            out.append("")
+    return tuple(out)
 
 
 def identify(model: GravityModel, Q: np.ndarray, tau: np.ndarray, *, loss: str = "linear", f_scale: float | None = None,
@@ -825,6 +856,53 @@ def plot_fit(tau: np.ndarray, predicted: np.ndarray, path, *, start: int = 0, co
     axes[-1, 0].set_xlabel("measurement")
     if title:
         axes[0, 0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    from ..io.files import write_file
+
+    return write_file(path, buf.getvalue())
+
+
+def plot_scatter(tau: np.ndarray, predicted: np.ndarray, path, *, names=(), flags=(), title: str = "") -> Path:
+    """Model against measured torque, one panel per joint with the line ``model = measured``:
+    readable for measurements at random configurations, whose order means nothing. PNG; a
+    joint flagged in ``flags`` (:func:`joint_flags`) says so in its panel."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise DataError(str(path), "plotting needs matplotlib: pip install 'gravsym[plot]'") from None
+    import io
+
+    n = tau.shape[1]
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.3 * rows), squeeze=False)
+    for i in range(rows * cols):
+        ax = axes[i // cols, i % cols]
+        if i >= n:
+            ax.axis("off")
+            continue
+        t, p = tau[:, i], predicted[:, i]
+        lo, hi = float(min(t.min(), p.min())), float(max(t.max(), p.max()))
+        pad = 0.05 * (hi - lo) if hi > lo else 1.0
+        ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], lw=0.8, color="0.6")
+        ax.plot(t, p, ".", ms=2.5, color="C0", alpha=0.6)
+        ax.set_xlim(lo - pad, hi + pad)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_title(f"tau{i + 1} ({names[i]})" if i < len(names) else f"tau{i + 1}", fontsize=9)
+        ax.set_xlabel("measured (N m)", fontsize=8)
+        ax.set_ylabel("model (N m)", fontsize=8)
+        ax.grid(alpha=0.3)
+        if i < len(flags) and flags[i]:
+            ax.text(0.5, 0.92, "no gravity signal above the noise" if "noise" in flags[i] else "no gravity on this joint",
+                    transform=ax.transAxes, ha="center", va="top", fontsize=8, color="C3")
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
