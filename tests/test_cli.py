@@ -270,8 +270,8 @@ def test_identify_and_calibrate_json(capsys, tmp_path):
         cells = row.split()
         assert float(cells[2]) == pytest.approx(e["value"], rel=1e-5) and float(cells[3]) == pytest.approx(e["std_err"], rel=1e-2)
         assert float(cells[-1]) == pytest.approx(e["z"], abs=0.006)
-    for i, (rms, r2) in enumerate(zip(doc["rms_per_joint"], doc["r2_per_joint"]), start=1):
-        assert f"tau{i} rms {rms:.4g} N m, R^2 {r2:.6f}" in table
+    for i, (rms, r2, name) in enumerate(zip(doc["rms_per_joint"], doc["r2_per_joint"], doc["joint_names"]), start=1):
+        assert f"tau{i} ({name}): rms {rms:.4g} N m, " + ("R^2 not meaningful" if r2 is None else f"R^2 {r2:.6f}") in table
     plan = tmp_path / "plan.csv"
     assert main(["plan", "elbow3", "--limits", "-o", str(plan)]) == 0
     capsys.readouterr()

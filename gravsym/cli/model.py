@@ -244,13 +244,13 @@ def cmd_verify(args) -> int:
 
         from ..prove.generated import check_generated
 
-        est = None
+        identified = None
         if args.beta:
-            from ..measure.identify import read_estimates
+            from ..measure.identify import read_estimates, with_base_values
 
-            est = read_estimates(args.beta, m)
+            identified = with_base_values(m, read_estimates(args.beta, m))
         report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed,
-                                                                              beta_estimates=est, beta_file=args.beta)))
+                                                                              identified=identified, beta_file=args.beta)))
     elif args.beta:
         from ..codegen.c import OptionError
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.codegen.rewriting import create_expand_pow_optimization
 
-from ..derivation.gravity import GravityModel
+from ..derivation.gravity import GravityModel, model_fingerprint  # noqa: F401 (re-exported for the printers)
 from ..derivation.numeric import needed_definitions
 from ..progress import progress
 
@@ -215,21 +215,6 @@ def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) 
         used |= e.free_symbols
     trig = tuple((s, e) for s, e in model.trig if s in used and s in trig_syms)
     return Routine(name, tuple(inputs), output, trig, tuple(repl), tuple(reduced), tuple(shape))
-
-
-def model_fingerprint(model: GravityModel) -> str:
-    """SHA-256 (hex) of what a generated file was built from: the source description's hash,
-    the sub-chain, gravity, the joint order and the base parameters with their values (the
-    description's, or identified ones: :func:`gravsym.measure.identify.with_base_values`).
-    Written as ``<P>_MODEL_SHA256`` / ``MODEL_SHA256``; ``verify --generated`` compares it."""
-    import hashlib
-    import json
-
-    d = model.description
-    doc = {"source_sha256": d.source_hash, "chain": None if d.chain is None else [d.chain.base, d.chain.tip],
-           "gravity": [sp.sstr(g) for g in d.gravity], "joints": list(d.joint_names),
-           "beta": [[n, sp.sstr(b)] for n, b in zip(model.base.names, model.base.beta)]}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def check_numeric_geometry(model: GravityModel) -> None:

@@ -504,3 +504,19 @@ def tau_from_potential(description: RobotDescription, *, expand: bool = False) -
         v = sp.expand(v)
     q = description.coordinates()
     return sp.Matrix([sp.diff(v, qi) for qi in q])
+
+
+def model_fingerprint(model: GravityModel) -> str:
+    """SHA-256 (hex) of what a generated file was built from: the source description's hash,
+    the sub-chain, gravity, the joint order and the base parameters with their values (the
+    description's, or identified ones: :func:`gravsym.measure.identify.with_base_values`).
+    Written as ``<P>_MODEL_SHA256`` / ``MODEL_SHA256`` by :mod:`gravsym.codegen`;
+    ``verify --generated`` compares it."""
+    import hashlib
+    import json
+
+    d = model.description
+    doc = {"source_sha256": d.source_hash, "chain": None if d.chain is None else [d.chain.base, d.chain.tip],
+           "gravity": [sp.sstr(g) for g in d.gravity], "joints": list(d.joint_names),
+           "beta": [[n, sp.sstr(b)] for n, b in zip(model.base.names, model.base.beta)]}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()

@@ -76,7 +76,7 @@ _STAMP = re.compile(r'(?:_SOURCE_SHA256 "|SOURCE_SHA256 = ")([0-9a-f]{64})"[\s\S
 def _identify(path: Path, model: GravityModel, identified: GravityModel | None, beta_file: str | None) -> bool:
     """Whether ``path`` was built from ``model`` (False) or from ``identified`` (True), read
     from its recorded hashes; otherwise one line saying what it was built from."""
-    from ..codegen.routine import model_fingerprint
+    from ..derivation.gravity import model_fingerprint
 
     m = _STAMP.search(path.read_text(errors="replace")[:200000])
     if m is None:
@@ -98,15 +98,16 @@ def _identify(path: Path, model: GravityModel, identified: GravityModel | None, 
 
 
 def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed: int = 0, tol: float = 1e-12,
-                    beta_estimates=None, beta_file: str | None = None) -> list[Check]:
+                    identified: GravityModel | None = None, beta_file: str | None = None) -> list[Check]:
     """Checks of every ``*_gravity.h`` and ``*_gravity.py`` in ``directory`` against Pinocchio.
 
     Each file's recorded SHA-256 of its source description and of its model
     (:func:`gravsym.codegen.routine.model_fingerprint`) must be ``model``'s: a file of another
     robot, or built with other options, is reported in one line (:class:`GeneratedError`)
     instead of numeric failures. A file built with identified base parameters
-    (``export-c --beta``) is checked, given the same ``beta_estimates``, against
-    ``Y_b(q) beta_estimates`` (``Y_b`` being proved against Pinocchio by the other rows).
+    (``export-c --beta``) is checked, given the same estimates as ``identified`` (``model``
+    with them: :func:`gravsym.measure.identify.with_base_values`), against
+    ``Y_b(q) beta_hat`` (``Y_b`` being proved against Pinocchio by the other rows).
 
     The reference is Pinocchio on the geometry as gravsym holds it (angles within 1e-9 of a
     multiple of pi/12 snapped); where that differs from Pinocchio on the source file's own
@@ -122,18 +123,14 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
     headers, modules = sorted(d.glob("*_gravity.h")), sorted(d.glob("*_gravity.py"))
     if not headers and not modules:
         raise GeneratedError(str(d), "no generated code (*_gravity.h or *_gravity.py) here")
-    identified = None
-    if beta_estimates is not None:
-        from ..measure.identify import with_base_values
-
-        identified = with_base_values(model, beta_estimates)
     kinds = {p: _identify(p, model, identified, beta_file) for p in headers + modules}
     Q = random_configurations(model, samples, np.random.default_rng(seed), within_limits=True)
     ref = reference_gravity(model, Q)
     note = _snap_note(model, Q, ref)
     ref_identified = None
     if any(kinds.values()):
-        ref_identified = compile_matrix(identified.definitions, identified.Yb, identified.q, [])(Q, []) @ np.asarray(beta_estimates, float)
+        beta_hat = np.array([float(b) for b in identified.base.beta])
+        ref_identified = compile_matrix(identified.definitions, identified.Yb, identified.q, [])(Q, []) @ beta_hat
     N, B = model.dof, model.base.count
     beta = np.array([float(b) for b in model.base.beta]) if all(sp.sympify(b).is_number for b in model.base.beta) else None
 

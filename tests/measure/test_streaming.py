@@ -199,7 +199,7 @@ def test_all_zero_torques_print_no_inf_or_nan(tmp_path, capsys):
     est = tmp_path / "est.json"
     assert main(["identify", "elbow3", str(path), "-o", str(est)]) == 0
     out = capsys.readouterr().out
-    assert "inf" not in out and "nan" not in out and "R^2 -" in out
+    assert "inf" not in out and "nan" not in out and out.count("R^2 not meaningful") == 3  # flagged: no torque varies
     doc = _strict(est.read_text())
     assert doc["r2_per_joint"] == [None, None, None] and all(e["value"] == 0 for e in doc["base_parameters"])
     assert main(["identify", "elbow3", str(path), "--json"]) == 0

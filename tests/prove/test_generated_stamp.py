@@ -62,21 +62,21 @@ def test_identified_reference_can_fail(tmp_path, estimates):
     parameters are edited (its stamp kept) fails it."""
     from gravsym.derivation import derive
     from gravsym.io import load
-    from gravsym.measure.identify import read_estimates
+    from gravsym.measure.identify import read_estimates, with_base_values
     from gravsym.prove.generated import check_generated
 
     out = tmp_path / "c"
     assert main(["export-c", "elbow3", "-o", str(out), "--beta", str(estimates)]) == 0
     m = derive(load("elbow3"))
-    est = read_estimates(estimates, m)
-    checks = check_generated(m, out, samples=10, beta_estimates=est, beta_file=str(estimates))
+    ident = with_base_values(m, read_estimates(estimates, m))
+    checks = check_generated(m, out, samples=10, identified=ident, beta_file=str(estimates))
     assert all(c.passed for c in checks)
     h = out / "elbow3_gravity.h"
     text = h.read_text()
     body = text.split("void elbow3_gravity(")[1]
     first = re.search(r"\b(\d+\.\d+e[-+]\d+|\d+\.\d+)\b", body).group(1)
     h.write_text(text.replace("void elbow3_gravity(" + body, "void elbow3_gravity(" + body.replace(first, repr(float(first) * 1.01), 1)))
-    checks = check_generated(m, out, samples=10, beta_estimates=est, beta_file=str(estimates))
+    checks = check_generated(m, out, samples=10, identified=ident, beta_file=str(estimates))
     assert not [c for c in checks if "[identified beta]" in c.name][0].passed
 
 
