@@ -6,7 +6,7 @@
  *   [0] motor1: q in rad, tau in N m
  *   [1] motor2: q in rad, tau in N m
  * Gravity of the built-in functions, base frame: (0.0, -9.81, 0.0) m/s^2; fivebar_gravity_g takes it at run time.
- * Base parameters beta[k] and their exact grouping (parameters in the body frames):
+ * Base parameters beta[k] and their numeric grouping (a closed-form loop closure (sqrt, atan2) has no rational points) (parameters in the body frames):
  *   beta[0] mx_proximal1R = m_distal1/5 + 0.5*mx_distal2 + mx_proximal1 = 0.23000000000000001
  *   beta[1] my_proximal1R = 0.5*my_distal2 + my_proximal1 = -0.002
  *   beta[2] mx_proximal2R = m_distal2/5 - 0.5*mx_distal2 + mx_proximal2 = 0.089999999999999997
@@ -25,6 +25,7 @@
 #define FIVEBAR_B 6
 #define FIVEBAR_GRAVSYM_VERSION "0.1.0"
 #define FIVEBAR_SOURCE_SHA256 "c4439a83a14cb1352bc0819d235cf459004df0cfbc1a8fed801115bafceac139"
+#define FIVEBAR_MODEL_SHA256 "64230a6137329187fb3b2f2328b792e67cb271f619e5467a7839f9cad50a980e"
 #define FIVEBAR_JOINT_NAMES {"motor1", "motor2"}
 #define FIVEBAR_BETA_NAMES {"mx_proximal1R", "my_proximal1R", "mx_proximal2R", "my_proximal2R", "mx_distal1R", "my_distal1R"}
 #define FIVEBAR_BETA_DEFAULT {0.23, -0.002, 0.09, 0.0045, 0.28, -0.004}

@@ -12,6 +12,7 @@ N = 3
 B = 5
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68"
+MODEL_SHA256 = "03f1e6cf39be1576e8c4da3921fa519b6f0d35343cbf98857594543d2e5977b2"
 JOINT_NAMES = ('theta1', 'theta2', 'theta3')
 BETA_NAMES = ('mx_frame_F', 'my_frame_FR', 'mx_link_ER', 'mx_link_DR', 'my_link_B')
 GRAVITY = (0.0, 0.0, -9.81)

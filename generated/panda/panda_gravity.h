@@ -38,6 +38,7 @@
 #define PANDA_B 13
 #define PANDA_GRAVSYM_VERSION "0.1.0"
 #define PANDA_SOURCE_SHA256 "63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555"
+#define PANDA_MODEL_SHA256 "26329713ba13a9f6a06b547ca6e0a97b9dda2cc3ccc4925b49a9fdd89e29851d"
 #define PANDA_JOINT_NAMES {"panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", "panda_joint6", "panda_joint7", "panda_finger_joint1"}
 #define PANDA_BETA_NAMES {"mx_panda_link2", "my_panda_link2R", "mx_panda_link3R", "my_panda_link3R", "mx_panda_link4R", "my_panda_link4R", "mx_panda_link5", "my_panda_link5R", "mx_panda_link6R", "my_panda_link6R", "mx_panda_link7R", "my_panda_link7R", "m_panda_leftfingerR"}
 #define PANDA_PAYLOAD_LINK "panda_link7"

@@ -12,6 +12,7 @@ N = 8
 B = 13
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555"
+MODEL_SHA256 = "26329713ba13a9f6a06b547ca6e0a97b9dda2cc3ccc4925b49a9fdd89e29851d"
 JOINT_NAMES = ('panda_joint1', 'panda_joint2', 'panda_joint3', 'panda_joint4', 'panda_joint5', 'panda_joint6', 'panda_joint7', 'panda_finger_joint1')
 BETA_NAMES = ('mx_panda_link2', 'my_panda_link2R', 'mx_panda_link3R', 'my_panda_link3R', 'mx_panda_link4R', 'my_panda_link4R', 'mx_panda_link5', 'my_panda_link5R', 'mx_panda_link6R', 'my_panda_link6R', 'mx_panda_link7R', 'my_panda_link7R', 'm_panda_leftfingerR')
 GRAVITY = (0.0, 0.0, -9.81)

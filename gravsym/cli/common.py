@@ -9,7 +9,7 @@ __all__ = ["robot_args", "positive_int", "nonnegative_int", "nonnegative_float",
 
 
 def robot_args(p):
-    p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
+    p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, an MJCF .xml (through MuJoCo), a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
     p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
     p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
@@ -20,6 +20,9 @@ def robot_args(p):
     g.add_argument("--mount", choices=list(MOUNT_CHOICES),
                    help="which base axis points up: floor (+z), ceiling (-z, hanging), wall (+x up, z out of the wall), "
                         "or +x, -x, +y, -y, +z, -z; the description's gravity magnitude")
+    # a sub-chain (issue 19); applied after --gravity/--mount, which are in the root's frame
+    p.add_argument("--base", metavar="LINK", help="sub-chain: the body it starts from (default the root); --gravity/--mount (root frame) is rotated into its frame")
+    p.add_argument("--tip", metavar="LINK", help="sub-chain: its last body; subtrees hanging off the chain are lumped in, joints frozen at 0")
 
 
 MOUNT_CHOICES = ("floor", "ceiling", "wall", "+x", "-x", "+y", "-y", "+z", "-z")  # gravsym.io.MOUNTS, without importing io here
@@ -93,8 +96,15 @@ def positive_float(s: str) -> float:
 def load(args):
     from ..io import load
 
-    return load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic,
-                gravity=getattr(args, "gravity", None), mount=getattr(args, "mount", None))
+    # order: --gravity/--mount replace the description's gravity, given in the frame of its
+    # root; a --base/--tip sub-chain then rotates that gravity into the frame of its base
+    d = load(args.robot, fix_base=args.fix_base, allow_massless=args.allow_massless, symbolic=args.symbolic,
+             gravity=getattr(args, "gravity", None), mount=getattr(args, "mount", None))
+    if getattr(args, "base", None) is not None or getattr(args, "tip", None) is not None:
+        from ..derivation.subchain import subchain
+
+        d = subchain(d, base=args.base, tip=args.tip)
+    return d
 
 
 def value(v):

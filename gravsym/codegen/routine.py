@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.codegen.rewriting import create_expand_pow_optimization
 
-from ..derivation.gravity import GravityModel
+from ..derivation.gravity import GravityModel, model_fingerprint  # noqa: F401 (re-exported for the printers)
 from ..derivation.numeric import needed_definitions
 from ..progress import progress
 

@@ -49,7 +49,7 @@ def bundled_robots() -> dict[str, Path]:
 def resolve(robot: str | os.PathLike) -> Path:
     """A path, the name of a robot in ``robots/``, or an example-robot-data name (``panda``)."""
     p = Path(robot)
-    if p.suffix in (".urdf", ".toml", ".xml") or p.exists():
+    if p.suffix in (".urdf", ".toml", ".xml", ".mjcf") or p.exists():
         return p
     name = str(robot)
     bundled = bundled_robots()
@@ -114,7 +114,7 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
     Parameters
     ----------
     robot : str or os.PathLike
-        A ``.urdf`` file, a ``.toml`` DH/MDH table, a bundled robot name (``elbow3``) or an
+        A ``.urdf`` file, a ``.toml`` DH/MDH table, an MJCF ``.xml``/``.mjcf``, a bundled robot name (``elbow3``) or an
         example-robot-data name (``panda``, ``ur5``).
     fix_base : bool, keyword-only
         Weld a floating root joint to the world instead of refusing it.
@@ -137,6 +137,10 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
         from .table import load_table
 
         desc = load_table(path)
+    elif path.suffix in (".xml", ".mjcf") and _is_mjcf(path):
+        from .mjcf import load_mjcf
+
+        desc = load_mjcf(path, fix_base=fix_base)
     else:
         from .urdf import load_urdf
 
@@ -175,6 +179,14 @@ def check_mass(description: RobotDescription) -> None:
         shown = ", ".join(repr(n) for n in massless[:12]) + (f" and {len(massless) - 12} more" if len(massless) > 12 else "")
         logging.getLogger("gravsym").warning(
             "%s: %d of %d moving links are massless (%s): tau_g leaves out whatever they weigh", where, len(massless), len(masses), shown)
+
+
+def _is_mjcf(path) -> bool:
+    from .mjcf import is_mjcf
+
+    return is_mjcf(path)
+
+
 def write_urdf(description: RobotDescription, path=None) -> str:
     """URDF text of an open-tree description (see :mod:`gravsym.io.urdf_write`)."""
     from .urdf_write import write_urdf as _w

@@ -1,6 +1,7 @@
 """MuJoCo as a reference: the same description compiled by MuJoCo, its gravity from inverse
-dynamics at zero velocity and acceleration (``gravsym verify --reference mujoco``), and the
-model the physics-engine hold-still (:mod:`gravsym.learn.engine`) simulates.
+dynamics at zero velocity and acceleration (``gravsym verify --reference mujoco``), the
+model the physics-engine hold-still (:mod:`gravsym.learn.engine`) simulates, and the proof of
+a model read from MJCF against MuJoCo's own reading of that file (:func:`compare_mjcf`).
 
 Which file MuJoCo reads
 -----------------------
@@ -30,6 +31,15 @@ The gravity
 ``qfrc_inverse = qfrc_bias = dV/dtheta`` on the tree joints (the holding torque, the same
 quantity as ``pinocchio.computeGeneralizedGravity``), projected on the independent
 coordinates with ``J = dtheta/dq``.
+
+An MJCF description
+-------------------
+:func:`compare_mjcf` (the rows ``verify`` adds by itself for an MJCF source) compiles the
+source file itself, unchanged; at zero velocity its bias force ``qfrc_bias`` is the gravity term
+of ``M qacc + qfrc_bias = tau`` (Coriolis terms vanish): the same quantity, and sign, as
+``tau_g = dV/dq``. ``qfrc_bias`` rather than ``qfrc_inverse``: the file's joint springs
+(``stiffness``) are passive forces, not gravity. A mimic joint (``<equality joint>``) is
+independent in MuJoCo: its result is projected on the independent coordinates with ``J^T``.
 """
 
 from __future__ import annotations
@@ -45,7 +55,8 @@ from ..errors import GravsymError
 from ..model import RobotDescription, substitute
 from .check import Check, numeric_check
 
-__all__ = ["MujocoError", "mujoco_spec", "mujoco_model", "tree_addresses", "mujoco_gravity", "compare_mujoco", "COMPILER"]
+__all__ = ["MujocoError", "mujoco_spec", "mujoco_model", "tree_addresses", "mujoco_gravity", "compare_mujoco", "mjcf_gravity",
+           "compare_mjcf", "COMPILER"]
 
 COMPILER = {"discardvisual": "true", "fusestatic": "false", "balanceinertia": "false", "inertiafromgeom": "false",
             "boundmass": "0", "boundinertia": "0", "angle": "radian"}
@@ -202,9 +213,14 @@ def joint_maps(model: GravityModel, values: dict | None = None):
     return theta, lambda q: J
 
 
-def mujoco_gravity(model: GravityModel, mm, Q: np.ndarray, values: dict | None = None) -> np.ndarray:
+def mujoco_gravity(model: GravityModel, mm, Q: np.ndarray, values: dict | None = None, *,
+                   field: str = "qfrc_inverse") -> np.ndarray:
     """MuJoCo's holding torque ``dV/dq`` ``(S, N)`` at the configurations ``Q`` (N m or N):
-    ``mj_inverse`` at zero velocity and acceleration, constraints off, projected with ``J^T``."""
+    ``mj_inverse`` at zero velocity and acceleration, constraints off, projected with ``J^T``.
+    ``field`` is the ``MjData`` array read: ``qfrc_inverse``, or ``qfrc_bias`` (gravity
+    without the passive forces of the model's joint springs, :func:`mjcf_gravity`)."""
+    if field not in ("qfrc_inverse", "qfrc_bias"):
+        raise ValueError(f"field: qfrc_inverse or qfrc_bias, not {field!r}")
     mujoco = _mujoco()
     mm.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     md = mujoco.MjData(mm)
@@ -217,7 +233,7 @@ def mujoco_gravity(model: GravityModel, mm, Q: np.ndarray, values: dict | None =
         md.qvel[:] = 0.0
         md.qacc[:] = 0.0
         mujoco.mj_inverse(mm, md)
-        out[s] = J(q).T @ md.qfrc_inverse[vadr]
+        out[s] = J(q).T @ getattr(md, field)[vadr]
     return out
 
 
@@ -239,3 +255,36 @@ def compare_mujoco(model: GravityModel, *, samples: int = 1000, seed: int = 0, t
     tau_p, _ = pinocchio_at(model, pinocchio_model(desc, values=values), Q, values)
     return [numeric_check("tau_g vs MuJoCo inverse dynamics", tau, ref, tol, samples),
             numeric_check("Pinocchio vs MuJoCo gravity", tau_p, ref, tol, samples)]
+
+
+def mjcf_gravity(model: GravityModel, Q: np.ndarray) -> np.ndarray:
+    """MuJoCo's ``qfrc_bias`` at zero velocity for the configurations ``Q`` of ``model``, its
+    MJCF source compiled by MuJoCo as written (gravity set from the description: the
+    ``--gravity``/``--mount`` one, in the root frame for a sub-chain), projected on the
+    independent coordinates (:func:`mujoco_gravity`)."""
+    mujoco = _mujoco()
+    desc = model.description
+    try:
+        mm = mujoco.MjModel.from_xml_path(desc.source)
+    except Exception as exc:  # noqa: BLE001 - mujoco raises ValueError or its own types
+        first = (str(exc).strip().splitlines() or ["?"])[0]
+        raise MujocoError(desc.source, f"MuJoCo cannot compile this MJCF, which gravsym read ({first})") from None
+    mm.opt.gravity[:] = [float(g) for g in (desc.gravity if desc.chain is None else desc.chain.source_gravity)]
+    return mujoco_gravity(model, mm, Q, field="qfrc_bias")
+
+
+def compare_mjcf(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = 1e-9) -> list[Check]:
+    """``tau_g`` and ``Y_b beta`` of a model read from MJCF against MuJoCo's gravity of the same
+    file (:func:`mjcf_gravity`) at random configurations."""
+    from ..derivation.base import random_configurations
+    from ..derivation.numeric import compile_matrix
+
+    Q = random_configurations(model, samples, np.random.default_rng(seed + 1), within_limits=True)
+    ref = mjcf_gravity(model, Q)
+    tau = compile_matrix(model.definitions, model.tau, model.q, [])(Q, [])[..., 0]
+    checks = [numeric_check("tau_g vs MuJoCo qfrc_bias", tau, ref, tol, samples)]
+    if model.base is not None and all(sp.sympify(b).is_number for b in model.base.beta):
+        beta = np.array([float(b) for b in model.base.beta])
+        checks.append(numeric_check("Y_b beta vs MuJoCo qfrc_bias",
+                                    compile_matrix(model.definitions, model.Yb, model.q, [])(Q, []) @ beta, ref, tol, samples))
+    return checks
