@@ -14,6 +14,9 @@ def add_parsers(add) -> None:
     s.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
     s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
     s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
+    s.add_argument("--payload", metavar="LINK", help="instead: poses to hold a payload at LINK in, for 'identify --payload' "
+                                                     "(CSV q1..qN, tau1..tauN to fill in)")
+    s.add_argument("--poses", type=positive_int, default=3, help="poses with --payload (default 3; at least 2)")
 
     s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
     robot_args(s)
@@ -45,6 +48,8 @@ def add_parsers(add) -> None:
     s.add_argument("--plot-start", type=nonnegative_int, default=0, help="first plotted point (default 0)")
     s.add_argument("--plot-count", type=positive_int, default=2000, help="plotted consecutive points (default 2000)")
     physical_args(s)
+    s.add_argument("--payload", metavar="LINK", help="estimate a payload's mass and centre of mass at LINK (its frame) from held poses, "
+                                                     "the robot's own parameters known")
 
     s = add("check", help="whether some physical robot has given base parameters (masses >= 0, centres of mass inside their links)")
     robot_args(s)
@@ -87,6 +92,8 @@ def cmd_plan(args) -> int:
     from ..measure.plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
 
     m = derive(load(args))
+    if args.payload:
+        return plan_payload(args, m)
     if args.check:
         plan, _ = read_plan(args.check, m)
         rank, cond = check_plan(m, plan)
@@ -184,9 +191,9 @@ def cmd_simulate(args) -> int:
     if unmodelled is not None:
         note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
     p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))
-    t1 = sim.tau_true[:, 0]
     print(f"wrote {p}: {len(sim.Q)} points, {'x, y, z' if sim.points is not None else 'q1..qN'} and tau1..tau{m.dof}")
-    print(f"tau1 over the points (model, without friction and noise): mean {t1.mean():.3f} N m, max |tau1| {np.abs(t1).max():.3f} N m")
+    print("tau_g over the points (model, without friction and noise), mean / max |tau_g| (N m or N): "
+          + "; ".join(f"{n} {a:.4g} / {b:.4g}" for n, a, b in zip(m.joint_names, sim.tau_true.mean(axis=0), np.abs(sim.tau_true).max(axis=0))))
     return 0
 
 
@@ -197,6 +204,8 @@ def cmd_identify(args) -> int:
     d0 = load(args)
     d = numeric_variant(d0)
     m = derive(d)
+    if args.payload:
+        return identify_payload_cmd(args, m)
     if args.physical:
         return _identify_physical(args, d, m)
     res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
@@ -208,8 +217,15 @@ def cmd_identify(args) -> int:
     if args.output:
         wrote.append(str(write_estimates(res, m, args.output, data=args.data)))
     if args.plot:
-        wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
-                                  title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + len(tau) - 1}")))
+        if d.workspace is None:  # random configurations: their order means nothing, plot model against measured
+            from ..measure.identify import plot_scatter
+
+            wrote.append(str(plot_scatter(tau, pred, args.plot, names=m.joint_names, flags=res.flags,
+                                          title=f"{d.name}: model against measured torque, points {args.plot_start}.."
+                                                f"{args.plot_start + len(tau) - 1}")))
+        else:
+            wrote.append(str(plot_fit(tau, pred, args.plot, start=args.plot_start, count=args.plot_count, first=args.plot_start,
+                                      title=f"{d.name}: measured and model torques, points {args.plot_start}..{args.plot_start + len(tau) - 1}")))
     if args.json:
         doc = estimates_document(res, m, data=args.data, model_beta=model_beta)
         doc["wrote"] = wrote
@@ -244,6 +260,55 @@ def _identify_physical(args, d, m) -> int:
         return 0
     print(bounds.describe())
     print(fit.table())
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def plan_payload(args, m) -> int:
+    """``plan --payload LINK``: the poses to hold a payload in (:func:`gravsym.measure.payload.payload_poses`)."""
+    import numpy as np
+
+    from ..io.files import write_file
+    from ..measure.payload import payload_poses
+
+    P = payload_poses(m, args.payload, count=args.poses, rng=np.random.default_rng(args.seed))
+    names = [f"q{i + 1}" for i in range(m.dof)]
+    print(f"{len(P)} poses to hold the payload at {args.payload!r} in (inside the joint limits; "
+          "two fix mass and centre of mass, more give standard errors):")
+    print("  pose  " + " ".join(f"{n:>9}" for n in names))
+    for k, q in enumerate(P, start=1):
+        print(f"  {k:>4}  " + " ".join(f"{v:>9.4f}" for v in q))
+    if args.output:
+        rows = [",".join(names + [f"tau{i + 1}" for i in range(m.dof)])]
+        rows += [",".join([repr(float(v)) for v in q] + [""] * m.dof) for q in P]
+        print(f"wrote {write_file(args.output, chr(10).join(rows) + chr(10))} (fill in tau1..tau{m.dof}, the held torques)")
+    return 0
+
+
+def identify_payload_cmd(args, m) -> int:
+    """``identify --payload LINK``: :func:`gravsym.measure.payload.identify_payload` on the data."""
+    import json
+
+    from ..codegen.c import OptionError
+    from ..io.files import write_file
+    from ..measure.identify import read_measurements
+    from ..measure.payload import identify_payload
+
+    if args.plot or args.loss != "linear":
+        raise OptionError("--payload", "--plot and --loss are for the base parameters; a payload fit is linear least squares")
+    meas = read_measurements(args.data, m)
+    est = identify_payload(m, args.payload, meas.Q, meas.tau, where=args.data)
+    names = list(m.joint_names)
+    doc = est.document(names)
+    wrote = []
+    if args.output:
+        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
+    if args.json:
+        doc["wrote"] = wrote
+        print_json(doc)
+        return 0
+    print(est.table(names))
     for w in wrote:
         print(f"wrote {w}")
     return 0

@@ -21,6 +21,8 @@ def add_parsers(add) -> None:
     s.add_argument("--real", choices=["double", "float"], default="double", help="real type of the C header (default double)")
     s.add_argument("--prefix", help="C identifier prefixing the generated code (default: the robot's name)")
     s.add_argument("--data", help="measured static torques (CSV): if the description cannot be derived, learn the model from them")
+    s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
     robot_args(s)
@@ -30,12 +32,16 @@ def add_parsers(add) -> None:
     s.add_argument("--beta", metavar="ESTIMATES", help="build in identified base parameters (the JSON of 'gravsym identify -o')")
     s.add_argument("--plan", metavar="PLAN", help="also write <prefix>_gravity_measured(q, c, tau): the model in measurement form, "
                                                    "the plan's measured torques c given at run time")
+    s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     robot_args(s)
     s.add_argument("-o", "--output", required=True, help="output folder")
     s.add_argument("--prefix", help="module name prefix (default: the robot's name)")
     s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
+    s.add_argument("--payload", metavar="LINK", help="link of gravity_payload(q, m, c), a payload's mass and centre of mass "
+                                                     "given at run time (default: the last link of the chain)")
 
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
@@ -45,6 +51,10 @@ def add_parsers(add) -> None:
     s.add_argument("--tol", type=positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
     s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
+    s.add_argument("--reference", choices=["pinocchio", "mujoco"], action="append",
+                   help="references beside the exact identities (repeatable; default pinocchio; mujoco adds MuJoCo's "
+                        "inverse dynamics at zero velocity and acceleration, compared with tau_g and with Pinocchio; an MJCF file always has its own qfrc_bias rows)")
+    s.add_argument("--beta", metavar="ESTIMATES", help="with --generated: code built with 'export-c --beta ESTIMATES' is checked against those estimates")
 
 
 def cmd_info(args) -> int:
@@ -64,14 +74,16 @@ def cmd_info(args) -> int:
             dependent.append({"name": j.name, "passive": "closed form (atan2, sqrt)" if is_closed_form(c) else str(c)})
     if args.json:
         print_json({"robot": d.name, "source": str(d.source), "gravity": [value(g) for g in d.gravity], "bodies": len(d.bodies),
-                     "root": d.root, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
+                     "root": d.root, "chain": None if d.chain is None else {"base": d.chain.base, "tip": d.chain.tip}, "moving_bodies": len(d.moving_bodies), "joints": len(d.joints), "coordinates": d.dof,
                      "independent_joints": joints, "dependent_joints": dependent,
                      "loops": [{"name": c.name, "body_a": c.body_a, "body_b": c.body_b} for c in m.description.closures],
                      "parameters": len(m.pi), "symbolic": bool(args.symbolic), "base_parameters": m.base.count,
-                     "base_grouping_exact": bool(m.base.exact)})
+                     "base_grouping_exact": bool(m.base.exact), "base_grouping_numeric_reason": m.base.reason or None})
         return 0
     print(f"robot: {d.name}  ({d.source})")
     print(f"gravity: ({', '.join(str(g) for g in d.gravity)}) m/s^2 in the base frame")
+    if d.chain is not None:
+        print(f"sub-chain: {d.chain.base} -> {d.chain.tip} (coordinates in chain order; subtrees off the chain lumped in, joints frozen at 0)")
     print(f"bodies: {len(d.bodies)} (root '{d.root}' + {len(d.moving_bodies)} moving, fixed links merged)")
     print(f"joints: {len(d.joints)} moving, {d.dof} independent coordinates")
     for q, j in zip(m.q, d.independent_joints):
@@ -90,7 +102,7 @@ def cmd_info(args) -> int:
     print("free symbols: " + ("none" if not geo + other else "; ".join(
         f"{', '.join(names)} ({kind})" for names, kind in ((geo, "geometry"), (other, "inertial")) if names)))
     print(f"parameters: {len(m.pi)} ({len(d.moving_bodies)} bodies x 10){'  symbolic' if args.symbolic else ''}")
-    print(f"base parameters: {m.base.count}{'' if m.base.exact else ' (grouping numeric, not exact)'}")
+    print(f"base parameters: {m.base.count}{'' if m.base.exact else f' (grouping numeric, not exact: {m.base.reason})'}")
     return 0
 
 
@@ -126,7 +138,7 @@ def cmd_generate(args) -> int:
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
     prefix = args.prefix  # None: each builder takes the robot's name
     stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
-    out = args.output or f"generated/{stem}"
+    out = args.output or f"generated/{stem}" + ("" if d.chain is None else "_" + default_prefix_of(d.chain.tip))
     files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
     from ..codegen.routine import check_numeric_geometry
 
@@ -136,8 +148,10 @@ def cmd_generate(args) -> int:
     except UnsupportedError as exc:
         skipped = str(exc)
     if skipped is None:
-        files.update(c_header(m, real=args.real, prefix=prefix))
-        files.update(numpy_module(m, prefix=prefix))
+        files.update(c_header(m, real=args.real, prefix=prefix, payload=args.payload))
+        files.update(numpy_module(m, prefix=prefix, payload=args.payload))
+    if args.output is None:
+        refuse_other_robot(out, files, d)
     for path in write(out, files):
         print(f"wrote {path}")
     if skipped is not None:
@@ -146,6 +160,37 @@ def cmd_generate(args) -> int:
     if eq is not None:
         print(eq)
     return 0
+
+
+def default_prefix_of(name: str) -> str:
+    import re
+
+    return re.sub(r"\W", "_", name, flags=re.ASCII) or "chain"
+
+
+_FROM = __import__("re").compile(r'from (\S+?) \(sha256 ([0-9a-f]{64})\)|"source": "([^"]*)",\s*"source_sha256": "([0-9a-f]{64})"')
+
+
+def refuse_other_robot(out: str, files: dict, d) -> None:
+    """Default output names are the robot's name, which several files may share (a vendor's
+    URDFs all named 'robot'): refuse to overwrite files generated from another source file
+    (another name and another SHA-256); the same file, edited, is regenerated in place."""
+    from pathlib import Path
+
+    from ..errors import OutputError
+
+    src = d.source.replace("\\", "/").split("/")[-1]
+    for name in files:
+        p = Path(out) / name
+        if not p.is_file():
+            continue
+        m = _FROM.search(p.read_text(errors="replace")[:100000])
+        if m is None:
+            continue
+        old_src, old_hash = (m.group(1), m.group(2)) if m.group(1) else (m.group(3), m.group(4))
+        if old_hash != d.source_hash and old_src != src:
+            raise OutputError(str(p), f"holds the model of another robot ({old_src}, sha256 {old_hash[:16]}...), not of {src}: "
+                                      "choose the folder with -o (and --prefix)")
 
 
 def cmd_export_c(args) -> int:
@@ -167,7 +212,7 @@ def cmd_export_c(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan)):
+    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan, payload=args.payload)):
         print(f"wrote {path}")
     return 0
 
@@ -186,7 +231,7 @@ def cmd_export_numpy(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan)):
+    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan, payload=args.payload)):
         print(f"wrote {path}")
     return 0
 
@@ -203,15 +248,34 @@ def cmd_verify(args) -> int:
     # checks then FAIL on their non-finite errors, which the table says; no RuntimeWarnings.
     with np.errstate(over="ignore", invalid="ignore"):
         report = verify(m, samples=args.samples, seed=args.seed, tol=args.tol, identities=args.identities)
+    # an MJCF source already has MuJoCo's rows (its own file compiled, verify() adds them);
+    # --reference mujoco adds the URDF-compiled reference for the other descriptions
+    if "mujoco" in (args.reference or ()) and not d.source.endswith((".xml", ".mjcf")):
+        from dataclasses import replace
+
+        from ..prove.mujoco import compare_mujoco
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            report = replace(report, checks=report.checks + tuple(compare_mujoco(m, samples=args.samples, seed=args.seed, tol=args.tol)))
     if args.generated:
         from dataclasses import replace
 
         from ..prove.generated import check_generated
 
-        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed)))
+        identified = None
+        if args.beta:
+            from ..measure.identify import read_estimates, with_base_values
+
+            identified = with_base_values(m, read_estimates(args.beta, m))
+        report = replace(report, checks=report.checks + tuple(check_generated(m, args.generated, samples=args.samples, seed=args.seed,
+                                                                              identified=identified, beta_file=args.beta)))
+    elif args.beta:
+        from ..codegen.c import OptionError
+
+        raise OptionError("--beta", "only with --generated DIR (the code built with those estimates)")
     if args.json:
         print_json({"robot": report.robot, "checks": [{"name": c.name, "passed": bool(c.passed), "max_abs_err": c.max_abs, "max_rel_err": c.max_rel,
-                                                        "tolerance": c.tol, "detail": c.detail} for c in report.checks],
+                                                        "tolerance": c.tol, "method": None if c.tol is not None else c.method, "detail": c.detail} for c in report.checks],
                      "passed": report.passed, "passed_checks": sum(c.passed for c in report.checks), "total_checks": len(report.checks)})
     else:
         print(report.table())

@@ -20,7 +20,7 @@ from ..errors import GravsymError
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from ..derivation.base import grouping
-from .routine import Routine, routines
+from .routine import Routine, model_fingerprint, routines
 
 REALS = {"double": float64, "float": float32}
 
@@ -123,7 +123,7 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     names = {}
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
-            names[s] = f"{arg}[{k}]"
+            names[s] = arg if arg in r.scalars else f"{arg}[{k}]"
     pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
     by_arg: dict = {}
     for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
@@ -319,8 +319,30 @@ def _c_string(s: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def run_time_routines(model: GravityModel, rs: dict, *, payload: str | None = None, gravity_g: bool = True) -> tuple[dict, str | None]:
+    """``gravity_g`` and ``gravity_payload`` for the C header and the NumPy module (issue 19):
+    both for a derived robot with numeric parameters (``gravity`` in ``rs``); ``gravity_g``
+    only with the description's own parameters (``gravity_g=False`` for identified ones);
+    ``gravity_payload`` at ``payload`` or :func:`~gravsym.derivation.payload.default_payload_link`
+    (none when the branches part at the base and no link is named). Returns ``(routines, link)``."""
+    from ..derivation.payload import default_payload_link
+    from .routine import gravity_g_routine, is_derived, payload_routine
+
+    out = {}
+    if "gravity" not in rs or not is_derived(model):
+        if payload is not None:
+            raise OptionError("--payload", "a payload function needs a derived model with numeric parameters")
+        return out, None
+    if gravity_g:
+        out["gravity_g"] = gravity_g_routine(model)
+    link = payload if payload is not None else default_payload_link(model.description)
+    if link is not None:
+        out["gravity_payload"] = payload_routine(model, link)
+    return out, link
+
+
 def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
-             plan=None, trust=None) -> dict[str, str]:
+             plan=None, trust=None, payload: str | None = None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
 
     Parameters
@@ -339,6 +361,11 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         A learned model's training box (per-joint ranges, rad or m): also write ``<P>_Q_LO``,
         ``<P>_Q_HI`` and ``int <prefix>_inside(q)``, 1 when every joint is within its range
         (a controller falls back to a safe mode outside it).
+    payload : str, keyword-only
+        The link of ``<prefix>_gravity_payload(q, m, c, tau)`` (default: the last link of the
+        chain, :func:`gravsym.derivation.payload.default_payload_link`). With the description's
+        parameters built in the header also has ``<prefix>_gravity_g(q, g, tau)``, gravity
+        given at run time (not with identified ones, ``parameters_note``).
     """
     if real not in REALS:
         raise OptionError("--real", f"unknown real type {real!r} (double or float)")
@@ -351,6 +378,8 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         from .routine import measured_routine
 
         rs["gravity_measured"] = measured_routine(model, plan)
+    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=parameters_note is None)
+    rs.update(extra)
     d = model.description
     N, B = model.dof, model.base.count
     rtype = f"{prefix}_real"
@@ -364,13 +393,19 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f" * Sign convention: {SIGN_CONVENTION}.",
         " * Units: SI. Joint order (q[i], tau[i]):",
     ]
+    if d.chain is not None:
+        out.insert(-2, f" * Sub-chain {c_comment(d.chain.base)} -> {c_comment(d.chain.tip)}: gravity in the base frame, "
+                       "bodies hanging off the chain lumped in (their joints frozen at 0).")
     for i, (j, u, tu) in enumerate(zip(d.independent_joints, units, tunits)):
         out.append(f" *   [{i}] {c_comment(j.name)}: q in {u}, tau in {tu}")
+    out.append(f" * Gravity of the built-in functions, base frame: ({', '.join(repr(float(v)) for v in d.gravity)}) m/s^2"
+               + (f"; {prefix}_gravity_g takes it at run time." if "gravity_g" in rs else "."))
     if parameters_note:
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
     groups = [sp.sstr(grouping(model, k)) for k in range(model.base.count)]
     regrouped = [g != n for g, n in zip(groups, model.base.names)]  # a learned model's coefficients never are
-    out.append(" * Base parameters beta[k]" + (" and their exact grouping (parameters in the body frames):" if any(regrouped) else ":"))
+    kind = "exact grouping" if model.base.exact else f"numeric grouping ({c_comment(model.base.reason)})"
+    out.append(" * Base parameters beta[k]" + (f" and their {kind} (parameters in the body frames):" if any(regrouped) else ":"))
     for k, (name, beta) in enumerate(zip(model.base.names, model.base.beta)):
         val = f" = {float(beta):.17g}" if sp.sympify(beta).is_number else ""
         out.append(f" *   beta[{k}] {c_comment(name)}" + (f" = {c_comment(groups[k])}" if regrouped[k] else "") + val)
@@ -387,9 +422,11 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         f"#define {P}_B {B}",
         f'#define {P}_GRAVSYM_VERSION "{__version__}"',
         f'#define {P}_SOURCE_SHA256 "{d.source_hash}"',
+        f'#define {P}_MODEL_SHA256 "{model_fingerprint(model)}"',
         f"#define {P}_JOINT_NAMES {{{', '.join(_c_string(n) for n in d.joint_names)}}}",
         f"#define {P}_BETA_NAMES {{{', '.join(_c_string(n) for n in model.base.names)}}}",
         *([f"#define {P}_K {len(plan)}"] if plan is not None else []),
+        *([f"#define {P}_PAYLOAD_LINK {_c_string(link)}"] if "gravity_payload" in rs else []),
     ]
     if "gravity" in rs:
         out.append(f"#define {P}_BETA_DEFAULT {{{', '.join(printer._lit(float(b)) for b in model.base.beta)}}}")
@@ -422,6 +459,15 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
         "base_regressor": (f"void {prefix}_base_regressor(const {rtype} q[{P}_N], {rtype} Y[{P}_N * {P}_B])",
                            "the base regressor Y_b(q), row-major."),
     }
+    if "gravity_g" in rs:
+        sigs["gravity_g"] = (f"void {prefix}_gravity_g(const {rtype} q[{P}_N], const {rtype} g[3], {rtype} tau[{P}_N])",
+                             "tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or\n"
+                             "   moving base, an IMU's reading), the description's parameters built in; linear in g.")
+    if "gravity_payload" in rs:
+        sigs["gravity_payload"] = (
+            f"void {prefix}_gravity_payload(const {rtype} q[{P}_N], {rtype} m, const {rtype} c[3], {rtype} tau[{P}_N])",
+            f"tau_g(q) of the robot (the parameters of {prefix}_gravity) carrying a payload of mass m (kg) with its centre\n"
+            f"   of mass at c (m) in the frame of link {c_comment(link)} ({P}_PAYLOAD_LINK); m = 0 gives {prefix}_gravity.")
     if plan is not None:
         names = model.joint_names
         sigs["gravity_measured"] = (
@@ -447,7 +493,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
                 "    return 1;",
                 "}",
                 ""]
-    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured"):
+    for key in ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload"):
         if key not in rs:
             continue
         sig, doc = sigs[key]

@@ -84,7 +84,25 @@ def pinocchio_model(description: RobotDescription, *, values: dict | None = None
             params = np.array([float(v) for v in body.inertial.params()], dtype=float)
             pm.inertias[jid] = pinocchio_inertia(params)
     pm.gravity.linear = np.array([float(v) for v in desc.gravity], dtype=float)
+    if desc.chain is not None and from_source and src.endswith(".urdf"):
+        pm = reduced_to_chain(pm, desc)
     return pm
+
+
+def reduced_to_chain(pm, description: RobotDescription):
+    """Pinocchio's model of the whole URDF with every joint off the sub-chain locked
+    (``pinocchio.buildReducedModel``, which merges their bodies' inertias), and its gravity
+    the source's, in the source's root frame (not the chain's, rotated into the ``base``
+    frame by gravsym). Locked joints sit at zero (a locked mimic joint too, where gravsym
+    freezes it at its offset: a non-zero offset then shows as a disagreement)."""
+    import pinocchio as pin
+
+    keep = {j.name for j in description.joints}
+    qref = pin.neutral(pm)
+    lock = [jid for jid in range(1, pm.njoints) if pm.names[jid] not in keep]
+    reduced = pin.buildReducedModel(pm, lock, qref)
+    reduced.gravity.linear = np.array([float(v) for v in description.chain.source_gravity], dtype=float)
+    return reduced
 
 
 def pinocchio_inertia(params: np.ndarray):
@@ -134,10 +152,12 @@ def _pin_configuration(pm, description, theta_tree: np.ndarray):
     return qp
 
 
-def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = None, *, regressor: bool = False):
+def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = None, *, regressor: bool = False,
+                 gravity: np.ndarray | None = None):
     """Pinocchio's gravity (and, with ``regressor``, its torque regressor restricted to the
     model's bodies) at the configurations ``Q`` of ``model``, projected on the independent
-    coordinates with ``J^T``. Returns ``(tau, Y or None)``."""
+    coordinates with ``J^T``. Returns ``(tau, Y or None)``. ``gravity`` (``len(Q) x 3``, m/s^2,
+    base frame) sets ``pm.gravity`` for each configuration (restored after)."""
     import pinocchio as pin
 
     desc = model.description
@@ -158,7 +178,10 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
     tau = np.empty((len(Q), model.dof))
     Y = np.empty((len(Q), model.dof, len(cols))) if regressor else None
     zero = np.zeros(pm.nv)
+    g_before = np.array(pm.gravity.linear)
     for s, q in enumerate(Q):
+        if gravity is not None:
+            pm.gravity.linear = np.asarray(gravity[s], dtype=float)
         th = np.array(np.broadcast_arrays(*theta(list(q), vals)), dtype=float).ravel()
         if Jf is not None:
             J = np.array(Jf(list(q)), dtype=float)
@@ -167,7 +190,25 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
         if regressor:
             Yr = np.asarray(pin.computeJointTorqueRegressor(pm, data, qp, zero, zero)).reshape(pm.nv, -1)
             Y[s] = J.T @ Yr[np.ix_(vidx, cols)]
+    pm.gravity.linear = g_before
     return tau, Y
+
+
+def with_payload(pm, link: str, mass: float, com, inertia=None):
+    """A copy of Pinocchio model ``pm`` with a payload body of ``mass`` (kg) whose centre of mass
+    is ``com`` (m) in the frame of ``link`` (a link of the URDF ``pm`` was built from: Pinocchio's
+    own frame placement, ``appendBodyToJoint``), rotational inertia ``inertia`` about it (3x3)."""
+    import pinocchio as pin
+
+    out = pin.Model(pm)
+    fid = out.getFrameId(link)
+    if fid >= len(out.frames):
+        raise KeyError(link)
+    frame = out.frames[fid]
+    placement = frame.placement * pin.SE3(np.eye(3), np.asarray(com, dtype=float))
+    body = pin.Inertia(float(mass), np.zeros(3), np.eye(3) * 1e-3 if inertia is None else np.asarray(inertia, dtype=float))
+    out.appendBodyToJoint(frame.parentJoint, body, placement)
+    return out
 
 
 def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0, tol: float = DEFAULT_TOL) -> list[Check]:
@@ -195,7 +236,7 @@ def compare_pinocchio(model: GravityModel, *, samples: int = 1000, seed: int = 0
         tau_b = f_Yb(Q, vals) @ beta
         check = numeric_check("Y_b beta vs Pinocchio gravity", tau_b, tau_p, tol, samples)
         if not model.base.exact:  # then there is no exact identity to prove; say so here
-            check = replace(check, detail=check.detail + "; grouping numeric, not exact")
+            check = replace(check, detail=check.detail + f"; grouping numeric, not exact: {model.base.reason}")
         checks.append(check)
     return checks
 
@@ -238,4 +279,4 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
     return out
 
 
-__all__ = ["compare_pinocchio", "pinocchio_at", "pinocchio_inertia", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]
+__all__ = ["compare_pinocchio", "pinocchio_at", "with_payload", "pinocchio_inertia", "pinocchio_model", "numeric_values", "DEFAULT_TOL"]

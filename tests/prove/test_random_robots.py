@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import gravsym
+from gravsym.errors import DescriptionError
 from gravsym.codegen.c import c_header
 from gravsym.codegen.numpy import numpy_module
 
@@ -80,7 +81,7 @@ def _origin(draw) -> str:
 
 
 def _link(draw, name: str) -> str:
-    if draw(st.integers(0, 4)) == 0:  # massless: zero mass, inertial or not
+    if draw(st.integers(0, 4)) == 4:  # massless (1 in 5; not the minimal draw, which starts every run): zero mass, inertial or not
         return f'<link name="{name}"><inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>' \
             if draw(st.booleans()) else f'<link name="{name}"/>'
     mass = draw(st.integers(1, 50)) / 10
@@ -154,7 +155,14 @@ def _check_batch(tmp_path_factory, batch):
     for i, (text, moving) in enumerate(batch):
         path = tmp / f"r{i}.urdf"
         path.write_text(text)
-        model = gravsym.derive(gravsym.load(str(path), allow_massless=True))
+        try:
+            desc = gravsym.load(str(path), allow_massless=True)
+        except DescriptionError as exc:  # every moving link massless: refused (tau_g = 0), issue 19
+            assert "no moving link has mass" in str(exc)
+            free = [nm for nm, _, m in moving if m is None]  # and Pinocchio agrees: no gravity torque anywhere
+            assert np.abs(_reference(text, moving, free, rng.uniform(-1.5, 1.5, (5, len(free))))).max() == 0
+            continue
+        model = gravsym.derive(desc)
         names = list(model.joint_names)
         assert sorted(names) == sorted(nm for nm, _, m in moving if m is None)
         Q = rng.uniform(-1.5, 1.5, (20, model.dof)) * np.array([0.3 if model.description.joint(nm).kind.value == "prismatic" else 1
@@ -174,6 +182,8 @@ def _check_batch(tmp_path_factory, batch):
                     f"void w{i}(const double *q, double *t) {{ r{i}_gravity(q, t); }}\n"
                     f"void wb{i}(const double *q, const double *b, double *t) {{ r{i}_gravity_beta(q, b, t); }}\n")
         cases.append((text, model, Q, ref, beta))
+    if not cases:  # every robot of the batch refused as massless (checked above)
+        return
     (tmp / "shim.c").write_text("".join(shim))
     lib = tmp / "lib.so"
     res = subprocess.run([GCC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O0", "-fPIC", "-shared",
