@@ -4,7 +4,6 @@ gravsym reads MuJoCo's MJCF of it)."""
 
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from pathlib import Path
 

@@ -5,11 +5,9 @@ output names, and the note when the reference is the snapped geometry."""
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 
-import numpy as np
 import pytest
 
 from gravsym.cli import main
