@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from math import ceil
 
 import numpy as np
-import scipy.linalg
 import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
@@ -131,7 +130,7 @@ def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
     nz = [i for i in range(P) if norms[i] > 1e-12 * scale]
     base, dep = [], []
     if nz:
-        r = scipy.linalg.qr(W[:, nz], mode="r")[0]
+        r = np.linalg.qr(W[:, nz], mode="r")  # LAPACK geqrf, as SciPy's; NumPy's saves importing SciPy
         for k, i in enumerate(nz):
             (base if abs(r[k, k]) > RANK_TOL * norms[i] else dep).append(cols[i])
     return base, dep, zero

@@ -77,7 +77,10 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
         a sub-chain can name it.
     """
     from lxml import etree
-    import yourdfpy
+
+    from ._yourdfpy import import_yourdfpy
+
+    yourdfpy = import_yourdfpy()
 
     where = str(path)
     if not os.path.isfile(path):

@@ -34,12 +34,14 @@ import os
 
 import numpy as np
 import sympy as sp
-import yourdfpy
 from lxml import etree
 
 from ..errors import DescriptionError, UnsupportedError
 from ..model import JointKind, RobotDescription
+from ._yourdfpy import import_yourdfpy
 from .files import write_file
+
+yourdfpy = import_yourdfpy()
 
 log = logging.getLogger(__name__)
 

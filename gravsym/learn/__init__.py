@@ -12,6 +12,14 @@ derived or to compare with the HomeRehab paper's learned models.
 - :mod:`.data`: measurement files for learning.
 """
 
-from .structured import StructuredGravity
-
 __all__ = ["StructuredGravity"]
+
+
+def __getattr__(name):
+    # scikit-learn is imported by the learners only, not by the command line's parser (the
+    # choices of --model live in .compare, which imports NumPy alone)
+    if name == "StructuredGravity":
+        from .structured import StructuredGravity
+
+        return StructuredGravity
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

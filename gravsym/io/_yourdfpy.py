@@ -1,0 +1,106 @@
+"""yourdfpy, imported without the mesh library it imports at the top of its module.
+
+yourdfpy's module begins with ``import trimesh``, and trimesh imports its whole mesh stack
+(networkx, SciPy's spatial, sparse and image modules, ...): 0.8-1.3 s on the 2-core machine,
+more than half of ``gravsym export-c``. Reading a URDF uses one function of it,
+``trimesh.transformations.compose_matrix`` (yourdfpy's ``_parse_origin``); the rest is for
+meshes and scenes. So, when neither package is imported yet:
+
+- ``trimesh`` is put in ``sys.modules`` as the real package object, its ``__init__`` not run
+  yet: the first use of anything in it other than already-imported submodules (a mesh loaded
+  by :mod:`gravsym.io.geometry`, a scene a user asks yourdfpy for) runs ``__init__`` into the
+  same object, which then is an ordinary module;
+- ``trimesh.transformations`` is imported as usual (it needs only NumPy and two small trimesh
+  modules);
+- ``yourdfpy/urdf.py`` is compiled from its own source with postponed evaluation of
+  annotations (PEP 563), so that ``def f(geom: trimesh.Trimesh)`` does not reach into trimesh
+  at import: nothing else of yourdfpy's code changes meaning.
+
+When trimesh or yourdfpy is already imported, or anything here fails, yourdfpy is imported the
+ordinary way: the cost is time, never a different result.
+"""
+
+from __future__ import annotations
+
+import __future__
+import importlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
+import sys
+import threading
+import types
+
+_lock = threading.RLock()
+
+
+class _DeferredPackage(types.ModuleType):
+    """A package whose ``__init__`` runs at the first attribute it does not have yet."""
+
+    def __getattr__(self, name):
+        if name.startswith("__"):  # import machinery probing (__path__ is set, __all__ is not)
+            raise AttributeError(name)
+        with _lock:
+            if type(self) is _DeferredPackage and not self.__dict__.get("_gravsym_running", False):
+                self.__dict__["_gravsym_running"] = True
+                try:
+                    self.__spec__.loader.exec_module(self)
+                finally:
+                    self.__dict__.pop("_gravsym_running", None)
+                    self.__class__ = types.ModuleType  # an ordinary module from now on
+        try:
+            return self.__dict__[name]
+        except KeyError:
+            raise AttributeError(f"module {self.__name__!r} has no attribute {name!r}") from None
+
+
+class _PostponedAnnotations(importlib.machinery.SourceFileLoader):
+    """``yourdfpy.urdf`` compiled from source with ``from __future__ import annotations``
+    (not from its cached bytecode, which evaluates them)."""
+
+    def get_code(self, fullname):
+        source = self.get_data(self.get_filename(fullname))
+        return compile(source, self.get_filename(fullname), "exec", flags=__future__.annotations.compiler_flag, dont_inherit=True)
+
+
+class _Finder(importlib.abc.MetaPathFinder):
+    def find_spec(self, fullname, path, target=None):
+        if fullname != "yourdfpy.urdf":
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or not isinstance(spec.loader, importlib.machinery.SourceFileLoader):
+            return None
+        spec.loader = _PostponedAnnotations(fullname, spec.origin)
+        return spec
+
+
+def import_yourdfpy():
+    """The ``yourdfpy`` module, trimesh's mesh stack not imported (see the module's text)."""
+    with _lock:
+        if "yourdfpy" in sys.modules or "trimesh" in sys.modules:
+            return importlib.import_module("yourdfpy")
+        try:
+            spec = importlib.util.find_spec("trimesh")
+            ok = spec is not None and spec.submodule_search_locations is not None \
+                and isinstance(spec.loader, importlib.machinery.SourceFileLoader)
+        except (ImportError, ValueError):
+            ok = False
+        if not ok:
+            return importlib.import_module("yourdfpy")
+        package = importlib.util.module_from_spec(spec)
+        package.__class__ = _DeferredPackage
+        sys.modules["trimesh"] = package
+        finder = _Finder()
+        sys.meta_path.insert(0, finder)
+        try:
+            importlib.import_module("trimesh.transformations")
+            return importlib.import_module("yourdfpy")
+        except Exception:  # noqa: BLE001 - fall back to the ordinary import, whatever went wrong
+            for name in [n for n in sys.modules if n in ("yourdfpy", "trimesh") or n.startswith(("yourdfpy.", "trimesh."))]:
+                sys.modules.pop(name, None)
+            sys.meta_path.remove(finder)
+            finder = None
+            return importlib.import_module("yourdfpy")
+        finally:
+            if finder is not None:
+                sys.meta_path.remove(finder)

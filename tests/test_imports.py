@@ -1,0 +1,52 @@
+"""Commands import only what they use (issue 22): each check runs a fresh interpreter."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("sklearn", "scipy", "matplotlib", "pinocchio", "mujoco", "clarabel", "networkx", "trimesh.base")
+
+
+def _run(code: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _modules_after(argv: list[str]) -> list[str]:
+    code = ("import contextlib, io, json, sys\nfrom gravsym.cli import main\n"
+            f"with contextlib.redirect_stdout(io.StringIO()):\n    rc = main({argv!r})\n"
+            f"print(json.dumps([rc, sorted(m for m in {HEAVY!r} if m in sys.modules)]))")
+    rc, heavy = _run(code)
+    assert rc == 0
+    return heavy
+
+
+def test_export_and_generate_import_no_learning_plotting_or_mesh_stack(tmp_path):
+    # export-c of a downloaded URDF (example-robot-data's ur5) and generate of a bundled robot
+    assert _modules_after(["export-c", "ur5", "-o", str(tmp_path / "c")]) == []
+    assert _modules_after(["generate", "elbow3", "-o", str(tmp_path / "g")]) == []
+
+
+def test_yourdfpy_without_trimesh_reads_the_same_and_trimesh_still_works(tmp_path):
+    """The URDF read with trimesh's __init__ deferred equals the URDF read after an ordinary
+    ``import trimesh``; trimesh and yourdfpy's mesh functions work afterwards."""
+    probe = ("import json, sys\n{pre}from gravsym.io import load\nd = load('panda')\n"
+             "from gravsym.derivation import derive\nfrom gravsym.derivation.gravity import model_fingerprint\n"
+             "fp = model_fingerprint(derive(d))\n"
+             "deferred = type(sys.modules['trimesh']).__name__ != 'module' and 'trimesh.base' not in sys.modules\n"
+             "{post}print(json.dumps([fp, deferred{extra}]))")
+    fp_plain, deferred_plain = _run(probe.format(pre="import trimesh\n", post="", extra=""))
+    post = ("import trimesh, yourdfpy\nbox = trimesh.creation.box((1, 2, 3))\n"
+            "s = yourdfpy.URDF(robot=yourdfpy.Robot(name='r', links=[yourdfpy.Link(name='a')]), build_scene_graph=True).scene\n"
+            "ok = abs(box.volume - 6) < 1e-12 and type(trimesh).__name__ == 'module' and isinstance(s, trimesh.Scene)\n")
+    fp_lazy, deferred_lazy, ok = _run(probe.format(pre="", post=post, extra=", ok"))
+    assert deferred_plain is False and deferred_lazy is True
+    assert fp_lazy == fp_plain
+    assert ok is True
