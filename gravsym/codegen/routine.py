@@ -76,6 +76,14 @@ def beta_symbols(model: GravityModel) -> tuple[sp.Symbol, ...]:
     return tuple(sp.Symbol(f"beta{k}", real=True) for k in range(model.base.count))
 
 
+@functools.lru_cache(maxsize=1 << 16)
+def _unsigned(e):
+    """``(e, 1)``, or ``(-e, -1)`` when SymPy would extract a minus sign from ``e`` (memoised:
+    the routines of one model share most definitions, and the test is costly on sums)."""
+    return (-e, -1) if e.could_extract_minus_sign() else (e, 1)
+
+
+@functools.lru_cache(maxsize=1 << 16)
 def _fold_constants(e):
     """Each irrational constant subexpression (``-73*sqrt(2)/20000 + 7735484874/10**12``,
     ``sin(3927/2500)``) as one 30-digit Float: one literal in the generated code, correctly
@@ -116,9 +124,7 @@ def _dag_cse(model: GravityModel, exprs, symbols):
             continue
         e = _fold_constants(e)
         e = e.xreplace(alias) if alias else e
-        sign = 1
-        if e.could_extract_minus_sign():  # keep -x as a sign in its users: negations cancel there
-            e, sign = -e, -1
+        e, sign = _unsigned(e)  # keep -x as a sign in its users: negations cancel there
         if e.is_Atom or not e.free_symbols:
             alias[s] = sign * e
         elif e in seen:

@@ -111,6 +111,19 @@ def closed_form_closure(model: GravityModel) -> bool:
     return any(j.passive and j.coordinate is not None and is_closed_form(j.coordinate) for j in model.description.joints)
 
 
+_Y_FUNCTION: list = [None, None, None]
+
+
+def _y_function(model: GravityModel, geo):
+    """``compile_matrix`` of the whole ``Y`` (with ``geo`` as run-time symbols), compiled once
+    for the rank test and the numeric coefficients of one model (lambdify is most of their
+    time)."""
+    geo = tuple(geo)
+    if _Y_FUNCTION[0] is not model or _Y_FUNCTION[1] != geo:
+        _Y_FUNCTION[:] = [model, geo, compile_matrix(model.definitions, model.Y, model.q, geo)]
+    return _Y_FUNCTION[2]
+
+
 def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
     """``(base, dependent, zero)`` indices among ``columns`` of ``Y`` (all by default), from a
     numeric rank test scanning the columns in order."""
@@ -121,9 +134,8 @@ def numeric_rank_split(model: GravityModel, *, seed: int = 0, columns=None):
     cols = list(range(model.Y.shape[1])) if columns is None else list(columns)
     P = len(cols)
     count = max(12, 3 * ceil(P / max(N, 1)))
-    Ysub = model.Y.extract(list(range(N)), cols)
-    f = compile_matrix(model.definitions, Ysub, model.q, geo)
-    W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), geo_vals).reshape(count * N, P)
+    f = _y_function(model, geo)
+    W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), geo_vals)[..., cols].reshape(count * N, P)
     norms = np.linalg.norm(W, axis=0)
     scale = norms.max() if norms.size and norms.max() > 0 else 1.0
     zero = [cols[i] for i in range(P) if norms[i] <= 1e-12 * scale]
@@ -447,7 +459,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
     rng = np.random.default_rng(seed + 2)
     geo = sorted(model.description.geometry_symbols(), key=lambda s: s.name)
     if geo and trial:
-        f = compile_matrix(model.definitions, model.Y, model.q, geo)
+        f = _y_function(model, geo)
         count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
         gv = rng.uniform(0.3, 1.2, len(geo))
         W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model)), gv).reshape(count * model.dof, -1)
@@ -461,7 +473,7 @@ def _numeric_coefficients(model: GravityModel, base, dep, *, seed: int, trial: b
             "the grouping of the base parameters could not be solved exactly with symbolic geometry "
             f"({', '.join(s.name for s in geo)}); give those symbols values in [constants]",
         )
-    f = compile_matrix(model.definitions, model.Y, model.q)
+    f = _y_function(model, geo)
     count = max(12, 3 * ceil(model.Y.shape[1] / max(model.dof, 1)))
     W = f(random_configurations(model, count, rng, within_limits=closed_form_closure(model))).reshape(count * model.dof, -1)
     X = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0]

@@ -43,6 +43,7 @@ from ..errors import DescriptionError, UnsupportedError
 from ..io.exact import exact_angle
 from .kinematics import local_transform
 from ..model import LoopClosure, RobotDescription
+from .numeric import numpy_lambdify
 
 __all__ = ["solve", "spanning_tree", "closure_residual", "check_closures", "ClosureCheck"]
 
@@ -349,7 +350,7 @@ def _linearise(desc: RobotDescription, solved: dict[int, sp.Expr], theta) -> dic
     geo_vals = {s: float(rng.uniform(0.3, 0.6)) for s in geo}
     lin = {}
     for k, e in solved.items():
-        f = sp.lambdify([q, geo], e, modules="numpy")
+        f = numpy_lambdify([q, geo], e)
         grads = []
         for _ in range(3):
             q0 = rng.uniform(-0.3, 0.3, len(q))

@@ -99,6 +99,20 @@ class GravityModel:
         return f"<GravityModel {self.description.name}: {self.dof} dof, {len(self.pi)} parameters, {b} base>"
 
 
+def _mul(A, B) -> sp.Matrix:
+    """``A * B`` of small symbolic matrices, the same expressions as SymPy's product (a sum of
+    the products, zeros left out) without its conversion of both to a domain matrix and back,
+    which is most of the derivation's time."""
+    n, m, k = A.shape[0], A.shape[1], B.shape[1]
+    a, b = A.tolist(), B.tolist()
+    out = []
+    for i in range(n):
+        ai = a[i]
+        for c in range(k):
+            out.append(sp.Add(*[ai[j] * b[j][c] for j in range(m) if ai[j] != 0 and b[j][c] != 0]))
+    return sp.Matrix(n, k, out)
+
+
 class _Definitions:
     """Collects intermediate definitions; keeps atoms and zeros as they are."""
 
@@ -322,7 +336,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
     g: list[sp.Matrix] = []
     for k in range(n):
         gp = g0 if parents[k] < 0 else g[parents[k]]
-        g.append(d.vector(R[k].T * gp))
+        g.append(d.vector(_mul(R[k].T, gp)))
     axes = [sp.Matrix(j.axis) for j in desc.joints]
 
     # tau by the subtree first moments (backward recursion), with the parameters.
@@ -335,7 +349,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
         hk = sp.Matrix(inert.first_moment)
         for c in children[k]:
             mk = mk + M[c]
-            hk = hk + M[c] * p[c] + R[c] * H[c]
+            hk = hk + M[c] * p[c] + _mul(R[c], H[c])
         M[k] = d(mk)
         H[k] = d.vector(hk)
     # tau_k = -a_k . (H_k x g_k) (revolute), -M_k g_k . a_k (prismatic). A revolute child c about
@@ -347,7 +361,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
     direct = [-M[k] * g[k].dot(axes[k]) if j.kind is JointKind.PRISMATIC else -axes[k].dot(H[k].cross(g[k]))
               for k, j in enumerate(desc.joints)]
     par = {k: [c for c in children[k] if desc.joints[c].kind is not JointKind.PRISMATIC
-               and all(sp.expand(e) == 0 for e in R[c].T * axes[k] - axes[c])]
+               and all(sp.expand(e) == 0 for e in _mul(R[c].T, axes[k]) - axes[c])]
            for k, j in enumerate(desc.joints) if j.kind is not JointKind.PRISMATIC}
     short, need_h = [False] * n, [False] * n  # need_h[k]: an ancestor's vector contains H_k
     for k in range(n):
@@ -361,7 +375,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
         if short[k]:
             u = sp.Matrix(bodies[k].inertial.first_moment)
             for c in children[k]:
-                u = u + M[c] * p[c] + (sp.zeros(3, 1) if c in par[k] else R[c] * H[c])
+                u = u + M[c] * p[c] + (sp.zeros(3, 1) if c in par[k] else _mul(R[c], H[c]))
             tau_tree[k] = d(-axes[k].dot(d.vector(u).cross(g[k])) + sp.Add(*(tau_tree[c] for c in par[k])))
 
     # Regressor: w and s carried down each joint's subtree.
@@ -382,7 +396,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
         while stack:
             k = stack.pop()
             wp, sp_ = w[parents[k]], s[parents[k]]
-            w[k] = d.vector(R[k].T * wp)
+            w[k] = d.vector(_mul(R[k].T, wp))
             s[k] = d(sp_ + p[k].dot(wp))
             stack.extend(children[k])
         for k in w:
@@ -391,8 +405,8 @@ def derive_tree(description: RobotDescription) -> GravityModel:
                 Ytree[jj, 10 * k + 1 + i] = -w[k][i]
 
     J = coordinate_jacobian(desc)
-    tau = sp.ImmutableMatrix(J.T * sp.Matrix(tau_tree))
-    Y = sp.ImmutableMatrix(J.T * Ytree)
+    tau = sp.ImmutableMatrix(_mul(J.T, sp.Matrix(tau_tree)))
+    Y = sp.ImmutableMatrix(_mul(J.T, Ytree))
     model = GravityModel(
         description=desc,
         q=desc.coordinates(),

@@ -12,6 +12,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
 
 
 def needed_definitions(definitions, exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
@@ -36,6 +37,14 @@ def _float_constants(e):
     return e.xreplace(consts) if consts else e
 
 
+def numpy_lambdify(args, expr, *, cse=False) -> Callable:
+    """``sympy.lambdify(args, expr, modules="numpy")``, with NumPy itself as the namespace:
+    ``modules="numpy"`` runs ``from numpy import *``, which imports numpy.f2py, numpy.testing,
+    ... (a third of a second of every command)."""
+    printer = NumPyPrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": True})
+    return sp.lambdify(args, expr, modules=[{"numpy": np}], printer=printer, cse=cse)
+
+
 def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequence[sp.Symbol] = ()) -> Callable:
     """``f(q, values=()) -> array (..., rows, cols)`` evaluating ``matrix`` at a batch of ``q``.
 
@@ -46,7 +55,7 @@ def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequenc
     flat = list(m)
     defs = [(s, _float_constants(e)) for s, e in needed_definitions(list(definitions), flat)]
     flat = [_float_constants(e) for e in flat]
-    fn = sp.lambdify([list(q), list(symbols)], flat, modules="numpy", cse=lambda exprs: (defs, list(exprs)))
+    fn = numpy_lambdify([list(q), list(symbols)], flat, cse=lambda exprs: (defs, list(exprs)))
     n = len(q)
 
     def evaluate(qv, values=()):

@@ -54,6 +54,7 @@ from ..derivation.kinematics import coordinate_jacobian
 from ..errors import GravsymError
 from ..model import RobotDescription, substitute
 from .check import Check, numeric_check
+from ..derivation.numeric import numpy_lambdify
 
 __all__ = ["MujocoError", "mujoco_spec", "mujoco_model", "tree_addresses", "mujoco_gravity", "compare_mujoco", "mjcf_gravity",
            "compare_mjcf", "COMPILER"]
@@ -200,14 +201,14 @@ def joint_maps(model: GravityModel, values: dict | None = None):
     values = values or {}
     syms = list(values)
     vals = [float(values[s]) for s in syms]
-    f = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    f = numpy_lambdify([list(model.q), syms], list(desc.joint_coordinates()))
 
     def theta(q):
         return np.array(np.broadcast_arrays(*f(list(q), vals)), dtype=float).ravel()
 
     Jsym = coordinate_jacobian(desc).subs(values)
     if Jsym.free_symbols:  # a nonlinear closure: the Jacobian depends on q
-        fJ = sp.lambdify([list(model.q)], Jsym, modules="numpy")
+        fJ = numpy_lambdify([list(model.q)], Jsym)
         return theta, lambda q: np.array(fJ(list(q)), dtype=float)
     J = np.array(Jsym.evalf(), dtype=float)
     return theta, lambda q: J

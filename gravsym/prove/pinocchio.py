@@ -27,6 +27,7 @@ from ..derivation.kinematics import coordinate_jacobian
 from ..model import RobotDescription, substitute
 from ..derivation.numeric import compile_matrix
 from .check import Check, numeric_check
+from ..derivation.numeric import numpy_lambdify
 
 DEFAULT_TOL = 1e-9
 
@@ -165,10 +166,10 @@ def pinocchio_at(model: GravityModel, pm, Q: np.ndarray, values: dict | None = N
     syms = list(values)
     vals = [float(values[s]) for s in syms]
     data = pm.createData()
-    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    theta = numpy_lambdify([list(model.q), syms], list(desc.joint_coordinates()))
     Jsym = coordinate_jacobian(desc).subs(values)
     if Jsym.free_symbols:  # a nonlinear closure: the Jacobian depends on q
-        Jf = sp.lambdify([list(model.q)], Jsym, modules="numpy")
+        Jf = numpy_lambdify([list(model.q)], Jsym)
     else:
         J = np.array(Jsym.evalf(), dtype=float)
         Jf = None
@@ -255,7 +256,7 @@ def _closure_checks(model: GravityModel, pm, Q: np.ndarray, values: dict) -> lis
                          None, 1e-40 if c.method == "numeric" else None, c.detail))
     syms = list(values)
     vals = [float(values[s]) for s in syms]
-    theta = sp.lambdify([list(model.q), syms], list(desc.joint_coordinates()), modules="numpy")
+    theta = numpy_lambdify([list(model.q), syms], list(desc.joint_coordinates()))
     data = pm.createData()
     frames = {}
     for c in desc.closures:
