@@ -21,7 +21,7 @@ def nonnegative_float(text: str) -> float:
 
 
 def add_parsers(add) -> None:
-    from ..learn.compare import MODEL_NAMES
+    from ..learn.names import MODEL_NAMES
 
     robot_help = "the robot (description): x, y, z columns through its inverse kinematics; the structured learner on its base regressor"
     s = add("learn", help="learn a gravity model from measured static torques (CSV) and save it (JSON, safe to load)")

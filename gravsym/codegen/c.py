@@ -117,6 +117,21 @@ class _Printer(C99CodePrinter):
 
     _print_sin = _print_cos = _print_Function
 
+    def _print_re(self, expr):  # printed as without this method; noted for expression()
+        self._saw_re = True
+        parent = getattr(super(), "_print_re", None)
+        return parent(expr) if parent is not None else self._print_Function(expr)
+
+    def expression(self, expr) -> str:
+        """``doprint(expr)`` of one expression, without its passes over the whole tree (the
+        ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
+        expression holds ``re``, a number symbol or anything not supported."""
+        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+            return self.doprint(expr)
+        return "\n".join(self._format_code([text]))
+
 
 def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     lines = []
@@ -124,7 +139,8 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = arg if arg in r.scalars else f"{arg}[{k}]"
-    pr = lambda e: printer.doprint(e.xreplace({k: sp.Symbol(v) for k, v in names.items()}))  # noqa: E731
+    sub = {k: sp.Symbol(v) for k, v in names.items()}
+    pr = lambda e: printer.expression(e.xreplace(sub))  # noqa: E731
     by_arg: dict = {}
     for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s

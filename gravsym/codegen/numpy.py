@@ -49,13 +49,27 @@ class _Printer(NumPyPrinter):
 
     _print_sin = _print_cos = _print_Function
 
+    def _print_re(self, expr):  # printed as without this method; noted for expression()
+        self._saw_re = True
+        parent = getattr(super(), "_print_re", None)
+        return parent(expr) if parent is not None else self._print_Function(expr)
+
+    def expression(self, expr) -> str:
+        """``doprint(expr)`` of one expression, without its passes over the whole tree when
+        nothing needs them (see :meth:`gravsym.codegen.c._Printer.expression`)."""
+        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+            return self.doprint(expr)
+        return "\n".join(self._format_code([text]))
+
 
 def _body(r: Routine, printer: _Printer) -> list[str]:
     names = {}
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = sp.Symbol(arg if arg in r.scalars else f"{arg}[..., {k}]")
-    pr = lambda e: printer.doprint(e.xreplace(names))  # noqa: E731
+    pr = lambda e: printer.expression(e.xreplace(names))  # noqa: E731
     lines = []
     for s, e in r.trig:
         lines.append(f"    {s} = numpy.{e.func.__name__}({pr(e.args[0])})")

@@ -218,11 +218,16 @@ def evaluate_exact(model: GravityModel, exprs, point: dict, *, expand: bool = Fa
     rep = replacements or {}
     symbolic_rep = any(v.free_symbols for v in rep.values())
     norm = (sp.cancel if symbolic_rep else sp.expand) if expand else (lambda v: v)
+
+    def value(e):  # a number is its own expansion; an empty xreplace still walks the tree
+        v = (e.xreplace(rep) if rep else e).xreplace(vals)
+        return v if v.is_Rational else norm(v)
+
     for s, e in defs:
         if s in trig_syms:
             continue
-        vals[s] = norm(e.xreplace(rep).xreplace(vals))
-    return [norm(sp.sympify(e).xreplace(rep).xreplace(vals)) for e in exprs]
+        vals[s] = value(e)
+    return [value(sp.sympify(e)) for e in exprs]
 
 
 def structural_grouping(model: GravityModel) -> dict[int, dict[int, sp.Expr]]:

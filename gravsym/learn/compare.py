@@ -25,18 +25,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .names import MODEL_NAMES, TABLE3
+
 __all__ = ["TABLE3", "PAPER_TABLE2", "PAPER_TABLE3", "MODEL_NAMES", "table3_estimator", "split", "table2", "table3",
            "region_holdout", "markdown", "csv_text", "Row", "RegionRow"]
 
 SEED = 12345
 QUERY_REPEATS = 200
 
-TABLE3 = ("extra_trees", "knn", "linear", "ridge", "lasso", "random_forest", "decision_tree", "gradient_boosting")
 LABELS = {"extra_trees": "Extra Trees", "knn": "K-Nearest Neighbors", "linear": "Linear Regression", "ridge": "Ridge Regression",
           "lasso": "Lasso", "random_forest": "Random Forest", "decision_tree": "Decision Trees",
           "gradient_boosting": "Multi-output Gradient Boosting", "structured": "gravsym structured",
           "structured_energy": "gravsym structured (energy, no description)", "structured+residual": "gravsym structured + residual"}
-MODEL_NAMES = TABLE3 + ("structured",)
 
 PAPER_TABLE2 = {0.8: 0.958, 0.4: 0.943, 0.2: 0.931, 0.05: 0.899}
 """Extra Trees' R2 by training share (paper, Table II)."""

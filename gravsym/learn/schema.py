@@ -380,7 +380,7 @@ def validate(doc, where: str) -> dict:
         skops archive (learn the model again).
     """
     from ..version import __version__
-    from .compare import MODEL_NAMES
+    from .names import MODEL_NAMES
 
     if type(doc) is not dict or doc.get("format") != FORMAT:
         raise ModelFileError(where, f"not a gravsym model file (no \"format\": \"{FORMAT}\")")
