@@ -4,7 +4,7 @@ A :class:`Routine` holds, for one function, the assignments to emit in order (th
 cosine of each joint first, each computed once; then the common subexpressions: the
 recursion's own definitions, kept as the DAG they are, plus what SymPy's ``cse`` finds
 among them, see :func:`_dag_cse`) and the output expressions. Small integer powers are rewritten as
-products (SymPy's ``create_expand_pow_optimization``), so printers never emit ``pow``.
+products (as SymPy's ``create_expand_pow_optimization`` does, :func:`_expand_pow`), so printers never emit ``pow``.
 """
 
 from __future__ import annotations
@@ -14,13 +14,19 @@ import re
 from dataclasses import dataclass
 
 import sympy as sp
-from sympy.codegen.rewriting import create_expand_pow_optimization
 
 from ..derivation.gravity import GravityModel, model_fingerprint  # noqa: F401 (re-exported for the printers)
 from ..derivation.numeric import needed_definitions
 from ..progress import progress
 
-_expand_pow = create_expand_pow_optimization(4)
+def _expand_pow(e, limit: int = 4):
+    """``x**k`` for a symbol ``x`` and ``|k| <= 4`` as the unevaluated product ``x*x*...``:
+    SymPy's ``create_expand_pow_optimization(4)(e)``, whose module (sympy.codegen.rewriting)
+    imports SymPy's C-function, NumPy and SciPy node classes the generator never uses."""
+    return e.replace(
+        lambda x: x.is_Pow and x.base.is_symbol and x.exp.is_Integer and abs(x.exp) <= limit,
+        lambda p: (sp.UnevaluatedExpr(sp.Mul(*([p.base] * +p.exp), evaluate=False)) if p.exp > 0
+                   else 1 / sp.UnevaluatedExpr(sp.Mul(*([p.base] * -p.exp), evaluate=False))))
 
 
 @dataclass(frozen=True)
