@@ -1,0 +1,625 @@
+"""gravsym against the tools users would pick instead: time, agreement, generation, code size.
+
+For each robot (example-robot-data ur5 and panda by default), over the same M seeded random
+configurations inside the joint limits, in one run:
+
+* **C/C++, ns per gravity call** (each its own compiled harness, gcc/g++ -O2, one process each):
+  gravsym's header (``gravsym export-c``); ``pinocchio::computeGeneralizedGravity`` (the harness
+  and build of ``bench/codegen.py``); C that CasADi generates from the URDF through
+  adam-robotics (``gravity_term_fun``, base pose fixed to the identity) and urdf2casadi
+  (``get_gravity_rnea`` on one root-to-tip chain), compiled with ``bench/harness/casadi_gravity.c``;
+  MuJoCo's C API (``bench/harness/mujoco_gravity.c``: copy qpos, ``mj_kinematics``,
+  ``mj_comPos``, ``mj_rne(m, d, 0, tau)`` at zero velocity; the cheapest path to the gravity
+  term, as the harness says).
+* **Python, us per single call** (this process): every module ``gravsym export-numpy`` writes
+  (``*_gravity*.py`` and ``*_gravity*<EXT_SUFFIX>``, rows named after the files; for
+  ``<prefix>_gravity.py`` also a batch row, us per configuration), Pinocchio's binding (model
+  data reused), MuJoCo's binding (the same calls as the C harness), the Robotics Toolbox's
+  ``gravload``.
+* **Agreement**: every row's max ``|tau - tau_pinocchio|`` over the configurations (N m), with a
+  verdict (:func:`agreement`); a mismatch is a row like any other, never dropped.
+* **Code generation**: wall time of producing the code, each end to end in a fresh process
+  (imports included): ``gravsym export-c`` / ``export-numpy``, and for CasADi building the
+  graph from the URDF plus ``Function.generate`` (both also printed apart); source bytes and
+  the compiled object's ``.text`` bytes (``size -A``).
+
+The ratio column is Pinocchio's time over the row's, measured in the same run in the same
+language (C rows against Pinocchio C++, Python rows against Pinocchio's binding): above 1 is
+faster than Pinocchio. A peer that is not installed or fails prints one ``Skip`` line with the
+reason, and the rest runs.
+
+    python bench/peers.py                          # ur5 and panda, Markdown table
+    python bench/peers.py --robots ur5 --seconds 1
+    python bench/peers.py --json > peers.json
+
+Peers: ``pip install -e '.[bench]'`` (casadi, adam-robotics, liecasadi, urdf2casadi,
+roboticstoolbox-python, the Pinocchio harness's headers). Binaries are cached in bench/.build/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib.machinery
+import importlib.util
+import json
+import os
+import platform
+import subprocess
+import sys
+import sysconfig
+import time
+from pathlib import Path
+
+import numpy as np
+
+BENCH = Path(__file__).resolve().parent
+ROOT = BENCH.parent
+HARNESS = BENCH / "harness"
+
+RTOL = 1e-8
+"""A row agrees with Pinocchio when max |tau - tau_pin| <= RTOL * max |tau_pin| (no unit fixed)."""
+
+
+def agreement(tau, ref, *, rtol: float = RTOL) -> dict:
+    """Max ``|tau - ref|`` over all configurations and joints, and whether it is within
+    ``rtol`` times ``max |ref|``. A shape mismatch or a NaN is a disagreement."""
+    tau, ref = np.asarray(tau, dtype=float), np.asarray(ref, dtype=float)
+    scale = float(np.abs(ref).max()) if ref.size else 0.0
+    if tau.shape != ref.shape:
+        return {"max_abs": float("inf"), "rel": float("inf"), "ok": False, "why": f"shape {tau.shape}, expected {ref.shape}"}
+    d = np.abs(tau - ref)
+    m = float("inf") if np.isnan(d).any() else float(d.max(initial=0.0))
+    return {"max_abs": m, "rel": m / scale if scale > 0 else m, "ok": bool(m <= rtol * scale)}
+
+
+# ----------------------------------------------------------------------------- CasADi generation (child process)
+
+def casadi_generate(tool: str, urdf: str, out: str, joints: list[str], gravity: list[float], chain: list[str]) -> dict:
+    """Build the CasADi graph of the gravity torques from ``urdf`` with ``tool`` and write its C
+    (``Function.generate``, with header) into ``out``. Runs in a child process of its own, so
+    that its wall time includes the imports, as gravsym's ``export-c`` does."""
+    t0 = time.perf_counter()
+    import casadi as cs
+
+    if tool == "adam":
+        from adam.casadi import KinDynComputations
+    else:
+        from urdf2casadi import urdfparser
+    t1 = time.perf_counter()
+    if tool == "adam":
+        kd = KinDynComputations(urdf, joints, gravity=np.array([*gravity, 0.0, 0.0, 0.0]))
+        G = kd.gravity_term_fun()  # floating base: 6 base rows, then the joints
+        q = cs.SX.sym("q", len(joints))
+        fun = cs.Function("adam_gravity", [q], [G(cs.SX.eye(4), q)[6:]])
+        names = list(joints)
+    else:
+        p = urdfparser.URDFparser()
+        p.from_file(urdf)
+        root, tip = chain
+        names = list(p.get_joint_info(root, tip)[1])
+        g = p.get_gravity_rnea(root, tip, list(gravity))
+        q = cs.SX.sym("q", g.size1_in(0))
+        fun = cs.Function("u2c_gravity", [q], [g(q)])
+    t2 = time.perf_counter()
+    os.chdir(out)
+    fun.generate(f"{fun.name()}.c", {"with_header": True})
+    t3 = time.perf_counter()
+    return {"fun": fun.name(), "c": f"{fun.name()}.c", "h": f"{fun.name()}.h", "joints": names, "n_in": fun.size1_in(0),
+            "n_out": fun.size1_out(0), "import_s": t1 - t0, "graph_s": t2 - t1, "generate_s": t3 - t2,
+            "casadi": cs.__version__}
+
+
+# ----------------------------------------------------------------------------- helpers
+
+class Context:
+    """What every part shares: arguments, the build folder, the Skip list and the rows."""
+
+    def __init__(self, args):
+        self.args = args
+        self.rows: list[dict] = []
+        self.skips: list[tuple[str, str, str]] = []
+
+    def skip(self, robot: str, what: str, why: str) -> None:
+        why = " ".join(str(why).split())
+        self.skips.append((robot, what, why))
+        print(f"Skip: {robot} {what}: {why}", file=sys.stderr)
+
+    def row(self, robot, name, lang, seconds, agree, **extra) -> dict:
+        r = {"robot": robot, "row": name, "language": lang, "s_per_call": seconds, **agree, **extra}
+        self.rows.append(r)
+        return r
+
+
+def write_matrix(path: Path, A: np.ndarray) -> Path:
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    with path.open("wb") as f:
+        np.array(A.shape, dtype=np.int32).tofile(f)
+        A.tofile(f)
+    return path
+
+
+def read_matrix(path: Path) -> np.ndarray:
+    rows, cols = np.fromfile(path, dtype=np.int32, count=2)
+    return np.fromfile(path, dtype=np.float64, offset=8).reshape(rows, cols)
+
+
+def text_bytes(path: Path) -> int | None:
+    """The ``.text`` section of an object or shared library (``size -A``), or None."""
+    try:
+        res = subprocess.run(["size", "-A", str(path)], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    for line in res.stdout.splitlines():
+        parts = line.split()
+        if parts and parts[0] == ".text":
+            return int(parts[1])
+    return None
+
+
+def compile_object(source: Path, flags: list[str], cc: str = "gcc") -> int | None:
+    """``.text`` bytes of ``source`` compiled with ``cc -O2 -c``."""
+    obj = source.with_suffix(".o")
+    res = subprocess.run([cc, "-O2", "-c", str(source), "-o", str(obj), *flags], capture_output=True, text=True)
+    return text_bytes(obj) if res.returncode == 0 else None
+
+
+def per_call(fn, inputs: list, seconds: float) -> float:
+    """Seconds per ``fn(x)``, cycling over ``inputs``: best of 5 repetitions of about
+    ``seconds / 5`` each (the Python ``for`` loop included, the same for every row)."""
+    t = time.perf_counter()
+    k = 0
+    while k < len(inputs) and (k < 3 or time.perf_counter() - t < 0.02):
+        fn(inputs[k])
+        k += 1
+    est = (time.perf_counter() - t) / k
+    count = max(1, int(seconds / 5 / est))
+    seq = (inputs * (count // len(inputs) + 1))[:count]
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        for x in seq:
+            fn(x)
+        best = min(best, time.perf_counter() - t)
+    return best / count
+
+
+def timed_run(cmd: list[str], **kw) -> tuple[subprocess.CompletedProcess, float]:
+    t = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    return res, time.perf_counter() - t
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def _urdf_tree(urdf: str):
+    """``(root link, {child link: (joint name, joint type, parent link)})`` of a URDF, read
+    without entities or network."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
+    root = etree.parse(urdf, parser).getroot()
+    joints = {}
+    for j in root.findall("joint"):
+        joints[j.find("child").get("link")] = (j.get("name"), j.get("type"), j.find("parent").get("link"))
+    links = [lk.get("name") for lk in root.findall("link")]
+    roots = [lk for lk in links if lk not in joints]
+    return root, roots[0], joints
+
+
+def longest_chain(urdf: str) -> tuple[str, str, int]:
+    """The root link, the leaf link whose path from the root has the most moving joints, and
+    that count (urdf2casadi takes one root-to-tip chain)."""
+    _, root, joints = _urdf_tree(urdf)
+    parents = {p for (_, _, p) in joints.values()}
+    best = (root, -1)
+    for leaf in joints:
+        if leaf in parents:
+            continue
+        n, link = 0, leaf
+        while link in joints:
+            n += joints[link][1] != "fixed"
+            link = joints[link][2]
+        if n > best[1]:
+            best = (leaf, n)
+    return root, best[0], best[1]
+
+
+def stripped_urdf(urdf: str, out: Path) -> Path:
+    """The URDF without ``<visual>`` and ``<collision>`` (the Robotics Toolbox resolves their
+    ``package://`` meshes through xacro, and gravity needs none of them)."""
+    from lxml import etree
+
+    root, _, _ = _urdf_tree(urdf)
+    for el in root.xpath("//visual | //collision"):
+        el.getparent().remove(el)
+    out.write_bytes(etree.tostring(root, xml_declaration=True, encoding="utf-8"))
+    return out
+
+
+# ----------------------------------------------------------------------------- the robot
+
+class Peers:
+    """One robot's configurations in every coordinate set, the reference, and the maps back."""
+
+    def __init__(self, name: str, ctx: Context):
+        import codegen
+        from gravsym.prove.mujoco import joint_maps
+
+        args = ctx.args
+        self.ctx = ctx
+        self.robot = codegen.Robot(name, args.configs, args.seed)
+        self.name, self.urdf = name, self.robot.urdf
+        self.desc = self.robot.model.description
+        self.tree = [j.name for j in self.desc.joints]  # tree joints (theta), mimic ones included
+        theta, J = joint_maps(self.robot.model)
+        self.TH = np.array([theta(q) for q in self.robot.Q])
+        self.J = np.array([J(q) for q in self.robot.Q])  # M x n_tree x N
+        self.ref = self.robot.pinocchio_tau(self.robot.Qp)  # Python Pinocchio, gravsym's coordinates
+        self.work = codegen.BUILD / "peers" / name
+        self.work.mkdir(parents=True, exist_ok=True)
+        self.q_bin, self.qp_bin = self.robot.write_inputs(self.work)
+        self.ref_bin = write_matrix(self.work / f"{name}_ref_tau.bin", self.ref)
+        self.gravity = [float(g) for g in self.desc.gravity]
+        self.pin_c = None  # s per call, Pinocchio C++
+        self.pin_py = None
+
+    def project(self, Y: np.ndarray, names: list[str]) -> np.ndarray:
+        """Torques on the tree joints ``names`` (M x len(names)) to gravsym's coordinates; a
+        tree joint missing from ``names`` contributes nothing (so its absence shows)."""
+        idx = [self.tree.index(n) for n in names]
+        return np.einsum("mk,mkn->mn", Y, self.J[:, idx, :])
+
+    def inputs(self, names: list[str]) -> np.ndarray:
+        missing = [n for n in names if n not in self.tree]
+        if missing:
+            raise KeyError(f"joint {missing[0]!r} is not a moving joint of gravsym's description")
+        return self.TH[:, [self.tree.index(n) for n in names]]
+
+
+# ----------------------------------------------------------------------------- C / C++ rows
+
+def c_rows(p: Peers) -> None:
+    import codegen
+
+    ctx, args, per_rep = p.ctx, p.ctx.args, p.ctx.args.seconds / 5
+    # Pinocchio C++ first: every C row's ratio is against it
+    try:
+        pin_bin = codegen.pin_harness(False, False, args.rebuild)
+        out_bin = p.work / "pin_cpp_tau.bin"
+        out = codegen.run(pin_bin, p.urdf, p.qp_bin, out_bin, per_rep)
+        p.pin_c = out["double_ns_per_call"] * 1e-9
+        ctx.row(p.name, "Pinocchio computeGeneralizedGravity", "C++", p.pin_c, agreement(read_matrix(out_bin), p.ref),
+                lib_text=text_bytes(codegen.cmeel_prefix() / "lib" / "libpinocchio_default.so"))
+    except codegen.Skip as e:
+        ctx.skip(p.name, "Pinocchio C++", e)
+
+    # gravsym's header, from export-c in a fresh process
+    out_dir = p.work / "gravsym_c"
+    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-c", p.name, "-o", str(out_dir), "-q"], env=_child_env())
+    if res.returncode != 0:
+        ctx.skip(p.name, "gravsym export-c", (res.stderr.strip().splitlines() or ["?"])[-1])
+    else:
+        header = out_dir / f"{p.robot.prefix}_gravity.h"
+        wrapper = p.work / "gravsym_text.c"
+        wrapper.write_text(f'#include "{header}"\nvoid bench_gravity(const double *q, double *tau) '
+                           f"{{ {p.robot.prefix}_gravity(q, tau); }}\n")
+        try:
+            binary = codegen.gen_harness(header, p.robot.prefix, "double", args.rebuild)
+            out = codegen.run(binary, p.q_bin, p.ref_bin, per_rep)
+            scale = float(np.abs(p.ref).max())
+            agree = {"max_abs": out["max_abs_diff"], "rel": out["max_rel_diff"], "ok": out["max_abs_diff"] <= RTOL * scale}
+            ctx.row(p.name, f"gravsym {header.name}", "C", out["ns_per_call"] * 1e-9, agree, generate_s=wall,
+                    source_bytes=header.stat().st_size, text=compile_object(wrapper, ["-std=c99"]),
+                    text_note="the gravity function alone")
+        except codegen.Skip as e:
+            ctx.skip(p.name, "gravsym C header", e)
+
+    for tool, label in (("adam", "adam-robotics"), ("urdf2casadi", "urdf2casadi")):
+        try:
+            casadi_row(p, tool, label)
+        except codegen.Skip as e:
+            ctx.skip(p.name, f"{label} CasADi C", e)
+
+    try:
+        mujoco_c_row(p)
+    except codegen.Skip as e:
+        ctx.skip(p.name, "MuJoCo C API", e)
+
+
+def casadi_row(p: Peers, tool: str, label: str) -> None:
+    import codegen
+
+    ctx, args = p.ctx, p.ctx.args
+    mod = {"adam": "adam", "urdf2casadi": "urdf2casadi"}[tool]
+    if importlib.util.find_spec(mod) is None or importlib.util.find_spec("casadi") is None:
+        raise codegen.Skip(f"{label} is not installed (pip install -e '.[bench]')")
+    out_dir = p.work / tool
+    out_dir.mkdir(exist_ok=True)
+    note = None
+    chain = ["", ""]
+    if tool == "urdf2casadi":
+        root, tip, n = longest_chain(p.urdf)
+        chain = [root, tip]
+        if n < len(p.tree):
+            note = f"one chain {root} -> {tip}: {n} of the {len(p.tree)} moving joints"
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--casadi-generate", tool, p.urdf, str(out_dir),
+           json.dumps(p.tree), json.dumps(p.gravity), json.dumps(chain)]
+    res, wall = timed_run(cmd, env=_child_env(), timeout=1200)
+    if res.returncode != 0:
+        last = [ln for ln in res.stderr.strip().splitlines() if ln.strip()][-1:] or ["?"]
+        raise codegen.Skip(f"{label} fails on {p.name}: {last[0]}")
+    info = json.loads(res.stdout.strip().splitlines()[-1])
+    src, hdr = out_dir / info["c"], out_dir / info["h"]
+    try:
+        X = p.inputs(info["joints"])
+    except KeyError as e:
+        raise codegen.Skip(f"{label}: {e}") from None
+    x_bin = write_matrix(p.work / f"{tool}_q.bin", X)
+    y_bin = p.work / f"{tool}_tau.bin"
+    flags = ["-O2", "-std=gnu99", str(src), f"-I{HARNESS}", f'-DCASADI_HEADER="{hdr}"', f"-DCASADI_FUN={info['fun']}", "-lm"]
+    binary = codegen.build(f"casadi_{tool}_{p.name}", "gcc", HARNESS / "casadi_gravity.c", flags,
+                           [src, hdr, HARNESS / "io_matrix.h"], rebuild=args.rebuild)
+    out = codegen.run(binary, x_bin, y_bin, args.seconds / 5)
+    tau = p.project(read_matrix(y_bin), info["joints"])
+    ctx.row(p.name, f"{label} {info['c']} (CasADi {info['casadi']})", "C", out["ns_per_call"] * 1e-9, agreement(tau, p.ref),
+            generate_s=wall, graph_s=info["graph_s"], codegen_s=info["generate_s"], import_s=info["import_s"],
+            source_bytes=src.stat().st_size + hdr.stat().st_size, text=compile_object(src, []), note=note)
+
+
+def _mujoco_lib() -> tuple[Path, Path]:
+    import codegen
+
+    try:
+        import mujoco
+    except ImportError:
+        raise codegen.Skip("mujoco is not installed") from None
+    d = Path(mujoco.__file__).resolve().parent
+    libs = sorted(d.glob("libmujoco.so*"))
+    if not libs or not (d / "include" / "mujoco" / "mujoco.h").is_file():
+        raise codegen.Skip(f"no libmujoco.so and include/mujoco/mujoco.h in {d}")
+    return d, libs[0]
+
+
+def mujoco_setup(p: Peers):
+    """MuJoCo's model as gravsym's MuJoCo reference compiles it (no meshes, inertias as written),
+    its MJCF file for the C harness, and the tree joints' qpos and dof addresses."""
+    if getattr(p, "mj", None) is None:
+        from gravsym.prove.mujoco import compile_spec, mujoco_spec, tree_addresses
+
+        spec = mujoco_spec(p.desc)
+        mm = compile_spec(spec, p.urdf)
+        import mujoco
+
+        xml = p.work / "mujoco.mjb"  # the compiled model itself, for the C harness
+        mujoco.mj_saveModel(mm, str(xml), None)
+        qadr, vadr = tree_addresses(mm, p.desc)
+        X = np.tile(mm.qpos0, (len(p.TH), 1))
+        X[:, qadr] = p.TH
+        p.mj = (mm, xml, vadr, X)
+    return p.mj
+
+
+def mujoco_c_row(p: Peers) -> None:
+    import codegen
+
+    d, lib = _mujoco_lib()
+    mm, xml, vadr, X = mujoco_setup(p)
+    flags = ["-O2", "-std=c99", f"-I{HARNESS}", f"-I{d / 'include'}", str(lib), f"-Wl,-rpath,{d}", "-lm"]
+    binary = codegen.build("mujoco_gravity", "gcc", HARNESS / "mujoco_gravity.c", flags, [HARNESS / "io_matrix.h"],
+                           rebuild=p.ctx.args.rebuild)
+    x_bin = write_matrix(p.work / "mujoco_qpos.bin", X)
+    y_bin = p.work / "mujoco_tau.bin"
+    out = codegen.run(binary, xml, x_bin, y_bin, p.ctx.args.seconds / 5)
+    tau = p.project(read_matrix(y_bin)[:, vadr], p.tree)
+    import mujoco
+
+    p.ctx.row(p.name, f"MuJoCo {mujoco.__version__} mj_kinematics + mj_comPos + mj_rne", "C", out["ns_per_call"] * 1e-9,
+              agreement(tau, p.ref), lib_text=text_bytes(lib))
+
+
+# ----------------------------------------------------------------------------- Python rows
+
+def python_rows(p: Peers) -> None:
+    import pinocchio as pin
+
+    ctx, S = p.ctx, p.ctx.args.seconds
+    rb = p.robot
+    qp_list = list(rb.Qp)
+    p.pin_py = per_call(functools.partial(pin.computeGeneralizedGravity, rb.pm, rb.pdata), qp_list, S)
+    ctx.row(p.name, f"Pinocchio {pin.__version__} computeGeneralizedGravity", "Python", p.pin_py,
+            agreement(p.ref, p.ref), note="the reference")
+
+    # every module export-numpy writes
+    out_dir = p.work / "gravsym_numpy"
+    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-numpy", p.name, "-o", str(out_dir), "-q"], env=_child_env())
+    if res.returncode != 0:
+        ctx.skip(p.name, "gravsym export-numpy", (res.stderr.strip().splitlines() or ["?"])[-1])
+    else:
+        ext = sysconfig.get_config_var("EXT_SUFFIX")
+        files = sorted(out_dir.glob("*_gravity*.py")) + sorted(out_dir.glob(f"*_gravity*{ext}"))
+        q_list = list(rb.Q)
+        for k, path in enumerate(files):
+            stem = path.name[: -len(ext)] if path.name.endswith(ext) else path.stem
+            try:
+                if path.name.endswith(ext):
+                    loader = importlib.machinery.ExtensionFileLoader(stem, str(path))
+                    spec = importlib.util.spec_from_file_location(stem, path, loader=loader)
+                else:
+                    spec = importlib.util.spec_from_file_location(stem, path)
+                mod = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(mod)
+                grav = mod.gravity
+                tau = np.array([grav(q) for q in q_list])
+            except Exception as e:  # noqa: BLE001 - a module that cannot be loaded or called is a Skip line
+                ctx.skip(p.name, path.name, f"{type(e).__name__}: {e}")
+                continue
+            extra = {"generate_s": wall if k == 0 else None, "source_bytes": path.stat().st_size if path.suffix == ".py" else None,
+                     "text": text_bytes(path) if path.name.endswith(ext) else None}
+            ctx.row(p.name, f"gravsym {path.name} gravity(q)", "Python", per_call(grav, q_list, S), agreement(tau, p.ref),
+                    **extra)
+            if path.name == f"{rb.prefix}_gravity.py":
+                Qb = np.ascontiguousarray(rb.Q)
+                best = float("inf")
+                for _ in range(5):
+                    t = time.perf_counter()
+                    tau_b = grav(Qb)
+                    best = min(best, time.perf_counter() - t)
+                ctx.row(p.name, f"gravsym {path.name} gravity(Q), batch of {len(Qb)}", "Python", best / len(Qb),
+                        agreement(tau_b, p.ref), note="per configuration")
+
+    try:
+        import mujoco
+    except ImportError:
+        ctx.skip(p.name, "MuJoCo binding", "mujoco is not installed")
+    else:
+        mm, _, vadr, X = mujoco_setup(p)
+        md = mujoco.MjData(mm)
+        out = np.zeros(mm.nv)
+
+        def mj_gravity(x):
+            md.qpos[:] = x
+            mujoco.mj_kinematics(mm, md)
+            mujoco.mj_comPos(mm, md)
+            mujoco.mj_rne(mm, md, 0, out)
+            return out
+
+        Y = np.array([mj_gravity(x)[vadr] for x in X])
+        ctx.row(p.name, f"MuJoCo {mujoco.__version__} mj_kinematics + mj_comPos + mj_rne", "Python",
+                per_call(mj_gravity, list(X), S), agreement(p.project(Y, p.tree), p.ref))
+
+    rtb_row(p)
+
+
+def rtb_row(p: Peers) -> None:
+    ctx = p.ctx
+    if importlib.util.find_spec("roboticstoolbox") is None:
+        ctx.skip(p.name, "Robotics Toolbox", "roboticstoolbox-python is not installed (pip install -e '.[bench]')")
+        return
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import roboticstoolbox as rtb
+
+            robot = rtb.Robot.URDF(str(stripped_urdf(p.urdf, p.work / "rtb.urdf")))
+        robot.gravity = p.gravity
+        _, _, joints = _urdf_tree(p.urdf)
+        names = [None] * robot.n
+        for link in robot.links:
+            if link.isjoint:
+                names[link.jindex] = joints[link.name][0]
+        X = p.inputs(names)
+        tau = p.project(np.array([robot.gravload(x) for x in X]), names)
+    except Exception as e:  # noqa: BLE001 - the peer's own failure is a Skip line
+        ctx.skip(p.name, "Robotics Toolbox gravload", f"{type(e).__name__}: {e}")
+        return
+    ctx.row(p.name, f"Robotics Toolbox {rtb.__version__} gravload", "Python", per_call(robot.gravload, list(X), ctx.args.seconds),
+            agreement(tau, p.ref))
+
+
+# ----------------------------------------------------------------------------- output
+
+def _time(s: float | None) -> str:
+    if s is None:
+        return "-"
+    return f"{s * 1e9:.1f} ns" if s < 1e-6 else f"{s * 1e6:.2f} us"
+
+
+def _int(v) -> str:
+    return "-" if v is None else f"{v:,}"
+
+
+def markdown(ctx: Context, pins: dict) -> str:
+    lines = ["| robot | implementation | lang | per call | Pinocchio / this | max \\|tau - tau_pin\\| N m | agrees "
+             "| generate s | source bytes | .text bytes |",
+             "| --- | --- | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: |"]
+    for r in ctx.rows:
+        pin = pins.get((r["robot"], "Python" if r["language"] == "Python" else "C"))
+        ratio = f"{pin / r['s_per_call']:.2f}x" if pin and r["s_per_call"] else "-"
+        gen = "-" if r.get("generate_s") is None else f"{r['generate_s']:.2f}"
+        if r.get("graph_s") is not None:
+            gen += f" (graph {r['graph_s']:.2f}, C {r['codegen_s']:.3f})"
+        agrees = "yes" if r["ok"] else "**NO**"
+        if r.get("note"):
+            agrees += f" ({r['note']})"
+        text = _int(r.get("text")) if r.get("text") is not None else (f"lib {r['lib_text']:,}" if r.get("lib_text") else "-")
+        lines.append(f"| {r['robot']} | {r['row']} | {r['language']} | {_time(r['s_per_call'])} | {ratio} | "
+                     f"{r['max_abs']:.1e} | {agrees} | {gen} | {_int(r.get('source_bytes'))} | {text} |")
+    return "\n".join(lines)
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for pkg in ("numpy", "pin", "mujoco", "casadi", "adam-robotics", "urdf2casadi", "roboticstoolbox-python"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = None
+    try:
+        out["gcc"] = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    except (OSError, IndexError):
+        out["gcc"] = None
+    return out
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--casadi-generate"]:  # the child process of casadi_row
+        tool, urdf, out, joints, gravity, chain = argv[1:7]
+        print(json.dumps(casadi_generate(tool, urdf, out, json.loads(joints), json.loads(gravity), json.loads(chain))))
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["ur5", "panda"])
+    ap.add_argument("--seconds", type=float, default=0.5, help="timed seconds per measurement, over 5 repetitions (default 0.5)")
+    ap.add_argument("--configs", type=int, default=10000, help="M configurations (default 10000)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
+    ap.add_argument("--json", action="store_true", help="print the rows, Skip lines and versions as JSON instead")
+    args = ap.parse_args(argv)
+    if args.configs < 1 or args.seconds <= 0:
+        ap.error("--configs must be at least 1 and --seconds positive")
+    sys.path.insert(0, str(BENCH))
+    sys.path.insert(0, str(ROOT))
+    import codegen
+
+    ctx = Context(args)
+    pins = {}
+    for name in args.robots:
+        print(f"{name}: deriving, generating, building, timing ...", file=sys.stderr)
+        try:
+            p = Peers(name, ctx)
+        except (codegen.Skip, Exception) as e:  # noqa: BLE001 - one robot's failure does not stop the others
+            ctx.skip(name, "all rows", f"{type(e).__name__}: {e}")
+            continue
+        c_rows(p)
+        python_rows(p)
+        pins[(name, "C")], pins[(name, "Python")] = p.pin_c, p.pin_py
+    load = os.getloadavg()
+    head = (f"M = {args.configs} seeded configurations inside the joint limits (seed {args.seed}), best of 5 x "
+            f"{args.seconds / 5:g} s; load average {load[0]:.2f}")
+    if args.json:
+        print(json.dumps({"header": head, "versions": _versions(), "rows": ctx.rows,
+                          "skips": [{"robot": r, "what": w, "why": y} for r, w, y in ctx.skips]}, indent=1))
+        return 0
+    v = _versions()
+    print(head)
+    print("; ".join(f"{k} {val}" for k, val in v.items() if val))
+    print()
+    print(markdown(ctx, pins))
+    if ctx.skips:
+        print()
+        for r, w, y in ctx.skips:
+            print(f"Skip: {r} {w}: {y}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
