@@ -352,7 +352,11 @@ def casadi_row(p: Peers, tool: str, label: str) -> None:
     res, wall = timed_run(cmd, env=_child_env(), timeout=1200)
     if res.returncode != 0:
         last = [ln for ln in res.stderr.strip().splitlines() if ln.strip()][-1:] or ["?"]
-        raise codegen.Skip(f"{label} fails on {p.name}: {last[0]}")
+        why = f"{label} fails on {p.name}: {last[0]}"
+        prismatic = [j.name for j in p.desc.joints if not j.kind.is_revolute]
+        if tool == "adam" and prismatic:  # checked by hand: with them made fixed, adam 0.5.0 builds panda's gravity
+            why += f" (adam-robotics 0.5.0 fails on prismatic joints: {', '.join(prismatic)})"
+        raise codegen.Skip(why)
     info = json.loads(res.stdout.strip().splitlines()[-1])
     src, hdr = out_dir / info["c"], out_dir / info["h"]
     try:
