@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'
 	$(PY) bench/derive.py
 	$(PY) bench/codegen.py
+	$(PY) bench/peers.py
 
 # The long fuzz profile (bench/fuzz.py): mutated inputs through every subcommand, in-process
 # and as subprocesses; fails on any traceback, hang, stray file or non-compiling output.

@@ -30,7 +30,8 @@ reason, and the rest runs.
 
     python bench/peers.py                          # ur5 and panda, Markdown table
     python bench/peers.py --robots ur5 --seconds 1
-    python bench/peers.py --json > peers.json
+    python bench/peers.py --json > peers.json       # JSON instead of the table
+    python bench/peers.py --json peers.json         # the table, and the JSON in a file
 
 Peers: ``pip install -e '.[bench]'`` (casadi, adam-robotics, liecasadi, urdf2casadi,
 roboticstoolbox-python, the Pinocchio harness's headers). Binaries are cached in bench/.build/.
@@ -157,11 +158,27 @@ def text_bytes(path: Path) -> int | None:
     return None
 
 
-def compile_object(source: Path, flags: list[str], cc: str = "gcc") -> int | None:
-    """``.text`` bytes of ``source`` compiled with ``cc -O2 -c``."""
+def symbol_bytes(path: Path, symbol: str) -> int | None:
+    """The size of one function in an object (``nm -S``), or None."""
+    try:
+        res = subprocess.run(["nm", "-S", str(path)], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    for line in res.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[3] == symbol and parts[2] in "tT":
+            return int(parts[1], 16)
+    return None
+
+
+def compile_object(source: Path, flags: list[str], symbol: str, cc: str = "gcc") -> dict:
+    """``source`` compiled with ``cc -O2 -c``: the bytes of the function ``symbol`` (everything
+    it inlined included) and of the whole ``.text`` section."""
     obj = source.with_suffix(".o")
     res = subprocess.run([cc, "-O2", "-c", str(source), "-o", str(obj), *flags], capture_output=True, text=True)
-    return text_bytes(obj) if res.returncode == 0 else None
+    if res.returncode != 0:
+        return {"text": None, "object_text": None}
+    return {"text": symbol_bytes(obj, symbol), "object_text": text_bytes(obj)}
 
 
 def per_call(fn, inputs: list, seconds: float) -> float:
@@ -184,10 +201,18 @@ def per_call(fn, inputs: list, seconds: float) -> float:
     return best / count
 
 
-def timed_run(cmd: list[str], **kw) -> tuple[subprocess.CompletedProcess, float]:
-    t = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
-    return res, time.perf_counter() - t
+def timed_run(cmd: list[str], runs: int = 1, **kw) -> tuple[subprocess.CompletedProcess, float]:
+    """Runs ``cmd`` ``runs`` times (stopping at a failure); the fastest run's result and wall time."""
+    best = None
+    for _ in range(runs):
+        t = time.perf_counter()
+        res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+        wall = time.perf_counter() - t
+        if res.returncode != 0:
+            return res, wall
+        if best is None or wall < best[1]:
+            best = (res, wall)
+    return best
 
 
 def _child_env() -> dict:
@@ -293,14 +318,17 @@ def c_rows(p: Peers) -> None:
         out_bin = p.work / "pin_cpp_tau.bin"
         out = codegen.run(pin_bin, p.urdf, p.qp_bin, out_bin, per_rep)
         p.pin_c = out["double_ns_per_call"] * 1e-9
-        ctx.row(p.name, "Pinocchio computeGeneralizedGravity", "C++", p.pin_c, agreement(read_matrix(out_bin), p.ref),
+        import pinocchio
+
+        ctx.row(p.name, f"Pinocchio {pinocchio.__version__} computeGeneralizedGravity", "C++", p.pin_c, agreement(read_matrix(out_bin), p.ref),
                 lib_text=text_bytes(codegen.cmeel_prefix() / "lib" / "libpinocchio_default.so"))
     except codegen.Skip as e:
         ctx.skip(p.name, "Pinocchio C++", e)
 
     # gravsym's header, from export-c in a fresh process
     out_dir = p.work / "gravsym_c"
-    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-c", p.name, "-o", str(out_dir), "-q"], env=_child_env())
+    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-c", p.name, "-o", str(out_dir), "-q"], args.gen_runs,
+                          env=_child_env())
     if res.returncode != 0:
         ctx.skip(p.name, "gravsym export-c", (res.stderr.strip().splitlines() or ["?"])[-1])
     else:
@@ -314,8 +342,7 @@ def c_rows(p: Peers) -> None:
             scale = float(np.abs(p.ref).max())
             agree = {"max_abs": out["max_abs_diff"], "rel": out["max_rel_diff"], "ok": out["max_abs_diff"] <= RTOL * scale}
             ctx.row(p.name, f"gravsym {header.name}", "C", out["ns_per_call"] * 1e-9, agree, generate_s=wall,
-                    source_bytes=header.stat().st_size, text=compile_object(wrapper, ["-std=c99"]),
-                    text_note="the gravity function alone")
+                    source_bytes=header.stat().st_size, **compile_object(wrapper, ["-std=c99"], "bench_gravity"))
         except codegen.Skip as e:
             ctx.skip(p.name, "gravsym C header", e)
 
@@ -349,7 +376,7 @@ def casadi_row(p: Peers, tool: str, label: str) -> None:
             note = f"one chain {root} -> {tip}: {n} of the {len(p.tree)} moving joints"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--casadi-generate", tool, p.urdf, str(out_dir),
            json.dumps(p.tree), json.dumps(p.gravity), json.dumps(chain)]
-    res, wall = timed_run(cmd, env=_child_env(), timeout=1200)
+    res, wall = timed_run(cmd, args.gen_runs, env=_child_env(), timeout=1200)
     if res.returncode != 0:
         last = [ln for ln in res.stderr.strip().splitlines() if ln.strip()][-1:] or ["?"]
         why = f"{label} fails on {p.name}: {last[0]}"
@@ -372,7 +399,7 @@ def casadi_row(p: Peers, tool: str, label: str) -> None:
     tau = p.project(read_matrix(y_bin), info["joints"])
     ctx.row(p.name, f"{label} {info['c']} (CasADi {info['casadi']})", "C", out["ns_per_call"] * 1e-9, agreement(tau, p.ref),
             generate_s=wall, graph_s=info["graph_s"], codegen_s=info["generate_s"], import_s=info["import_s"],
-            source_bytes=src.stat().st_size + hdr.stat().st_size, text=compile_object(src, []), note=note)
+            source_bytes=src.stat().st_size + hdr.stat().st_size, **compile_object(src, [], info["fun"]), note=note)
 
 
 def _mujoco_lib() -> tuple[Path, Path]:
@@ -440,7 +467,8 @@ def python_rows(p: Peers) -> None:
 
     # every module export-numpy writes
     out_dir = p.work / "gravsym_numpy"
-    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-numpy", p.name, "-o", str(out_dir), "-q"], env=_child_env())
+    res, wall = timed_run([sys.executable, "-m", "gravsym", "export-numpy", p.name, "-o", str(out_dir), "-q"],
+                          ctx.args.gen_runs, env=_child_env())
     if res.returncode != 0:
         ctx.skip(p.name, "gravsym export-numpy", (res.stderr.strip().splitlines() or ["?"])[-1])
     else:
@@ -463,7 +491,7 @@ def python_rows(p: Peers) -> None:
                 ctx.skip(p.name, path.name, f"{type(e).__name__}: {e}")
                 continue
             extra = {"generate_s": wall if k == 0 else None, "source_bytes": path.stat().st_size if path.suffix == ".py" else None,
-                     "text": text_bytes(path) if path.name.endswith(ext) else None}
+                     "object_text": text_bytes(path) if path.name.endswith(ext) else None}
             ctx.row(p.name, f"gravsym {path.name} gravity(q)", "Python", per_call(grav, q_list, S), agreement(tau, p.ref),
                     **extra)
             if path.name == f"{rb.prefix}_gravity.py":
@@ -532,7 +560,13 @@ def rtb_row(p: Peers) -> None:
 def _time(s: float | None) -> str:
     if s is None:
         return "-"
-    return f"{s * 1e9:.1f} ns" if s < 1e-6 else f"{s * 1e6:.2f} us"
+    if s < 1e-6:
+        return f"{s * 1e9:.1f} ns"
+    return f"{s * 1e6:.2f} us" if s < 1e-3 else f"{s * 1e3:.2f} ms"
+
+
+def _ratio(x: float) -> str:
+    return f"{x:.1f}x" if x >= 10 else f"{x:.2f}x" if x >= 0.1 else f"{x:.2g}x"
 
 
 def _int(v) -> str:
@@ -541,20 +575,31 @@ def _int(v) -> str:
 
 def markdown(ctx: Context, pins: dict) -> str:
     lines = ["| robot | implementation | lang | per call | Pinocchio / this | max \\|tau - tau_pin\\| N m | agrees "
-             "| generate s | source bytes | .text bytes |",
+             "| generate s | source bytes | code bytes |",
              "| --- | --- | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: |"]
     for r in ctx.rows:
         pin = pins.get((r["robot"], "Python" if r["language"] == "Python" else "C"))
-        ratio = f"{pin / r['s_per_call']:.2f}x" if pin and r["s_per_call"] else "-"
+        ratio = _ratio(pin / r["s_per_call"]) if pin and r["s_per_call"] else "-"
         gen = "-" if r.get("generate_s") is None else f"{r['generate_s']:.2f}"
         if r.get("graph_s") is not None:
             gen += f" (graph {r['graph_s']:.2f}, C {r['codegen_s']:.3f})"
         agrees = "yes" if r["ok"] else "**NO**"
         if r.get("note"):
             agrees += f" ({r['note']})"
-        text = _int(r.get("text")) if r.get("text") is not None else (f"lib {r['lib_text']:,}" if r.get("lib_text") else "-")
+        text = (_int(r["text"]) if r.get("text") is not None else f".so {r['object_text']:,}" if r.get("object_text")
+                else f"lib {r['lib_text']:,}" if r.get("lib_text") else "-")
         lines.append(f"| {r['robot']} | {r['row']} | {r['language']} | {_time(r['s_per_call'])} | {ratio} | "
                      f"{r['max_abs']:.1e} | {agrees} | {gen} | {_int(r.get('source_bytes'))} | {text} |")
+    a = ctx.args
+    lines += ["",
+              "Pinocchio / this: Pinocchio's time per call over the row's, in the same run and language (C rows against "
+              "Pinocchio C++, Python rows against its binding); above 1 is faster than Pinocchio. A batch row is per configuration.",
+              f"agrees: max |tau - tau_pin| <= {RTOL:g} max |tau_pin| over all {a.configs} configurations and joints "
+              "(Pinocchio's binding on the same URDF is the reference; mimic joints projected on gravsym's coordinates).",
+              f"generate s: the fastest of {a.gen_runs} fresh processes, imports included (gravsym export-c / export-numpy; "
+              "CasADi: the imports, the graph from the URDF, Function.generate; in parentheses the graph and the C alone).",
+              "code bytes: the compiled gravity function (gcc -O2 -c, its nm -S size, everything it inlined included); "
+              ".so: the extension's .text; lib: the library's .text."]
     return "\n".join(lines)
 
 
@@ -585,11 +630,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=0.5, help="timed seconds per measurement, over 5 repetitions (default 0.5)")
     ap.add_argument("--configs", type=int, default=10000, help="M configurations (default 10000)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gen-runs", type=int, default=3,
+                    help="code generation: the fastest of K fresh processes (default 3)")
     ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
-    ap.add_argument("--json", action="store_true", help="print the rows, Skip lines and versions as JSON instead")
+    ap.add_argument("--json", nargs="?", const="-", metavar="FILE",
+                    help="the rows, Skip lines and versions as JSON: printed instead of the table, or written to FILE")
     args = ap.parse_args(argv)
-    if args.configs < 1 or args.seconds <= 0:
-        ap.error("--configs must be at least 1 and --seconds positive")
+    if args.configs < 1 or args.seconds <= 0 or args.gen_runs < 1:
+        ap.error("--configs and --gen-runs must be at least 1, --seconds positive")
     sys.path.insert(0, str(BENCH))
     sys.path.insert(0, str(ROOT))
     import codegen
@@ -607,13 +655,18 @@ def main(argv=None) -> int:
         python_rows(p)
         pins[(name, "C")], pins[(name, "Python")] = p.pin_c, p.pin_py
     load = os.getloadavg()
-    head = (f"M = {args.configs} seeded configurations inside the joint limits (seed {args.seed}), best of 5 x "
-            f"{args.seconds / 5:g} s; load average {load[0]:.2f}")
-    if args.json:
-        print(json.dumps({"header": head, "versions": _versions(), "rows": ctx.rows,
-                          "skips": [{"robot": r, "what": w, "why": y} for r, w, y in ctx.skips]}, indent=1))
-        return 0
+    head = (f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: M = {args.configs} seeded configurations inside the "
+            f"joint limits (seed {args.seed}), per call the best of 5 x {args.seconds / 5:g} s, generation the fastest of "
+            f"{args.gen_runs} fresh processes; {os.cpu_count()} cores, load average {load[0]:.2f} at the end")
     v = _versions()
+    if args.json:
+        rows = [{k: (str(x) if isinstance(x, float) and not np.isfinite(x) else x) for k, x in r.items()} for r in ctx.rows]
+        text = json.dumps({"header": head, "versions": v, "rows": rows,
+                           "skips": [{"robot": r, "what": w, "why": y} for r, w, y in ctx.skips]}, indent=1)
+        if args.json == "-":
+            print(text)
+            return 0
+        Path(args.json).write_text(text + "\n")
     print(head)
     print("; ".join(f"{k} {val}" for k, val in v.items() if val))
     print()
