@@ -120,16 +120,26 @@ class Context:
         self.args = args
         self.rows: list[dict] = []
         self.skips: list[tuple[str, str, str]] = []
+        self._timers: list = []
 
     def skip(self, robot: str, what: str, why: str) -> None:
         why = " ".join(str(why).split())
         self.skips.append((robot, what, why))
         print(f"Skip: {robot} {what}: {why}", file=sys.stderr)
 
-    def row(self, robot, name, lang, seconds, agree, **extra) -> dict:
-        r = {"robot": robot, "row": name, "language": lang, "s_per_call": seconds, **agree, **extra}
+    def row(self, robot, name, lang, timer, agree, **extra) -> dict:
+        """A row: ``timer()`` measures seconds per call (again for every ``--runs``)."""
+        t = timer()
+        r = {"robot": robot, "row": name, "language": lang, "s_per_call": t, "runs_s": [t], **agree, **extra}
+        self._timers.append((r, timer))
         self.rows.append(r)
         return r
+
+    def rerun(self) -> None:
+        """Every row's timer once more, in the order of the rows; each keeps its fastest run."""
+        for r, timer in self._timers:
+            r["runs_s"].append(timer())
+            r["s_per_call"] = min(r["runs_s"])
 
 
 def write_matrix(path: Path, A: np.ndarray) -> Path:
@@ -199,6 +209,22 @@ def per_call(fn, inputs: list, seconds: float) -> float:
             fn(x)
         best = min(best, time.perf_counter() - t)
     return best / count
+
+
+def per_batch(fn, Q: np.ndarray) -> float:
+    """Seconds per configuration of ``fn(Q)`` on the whole batch, best of 5."""
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        fn(Q)
+        best = min(best, time.perf_counter() - t)
+    return best / len(Q)
+
+
+def _first_then(first: float, timer):
+    """A timer whose first call returns ``first`` (a measurement already taken) and then times."""
+    pending = [first]
+    return lambda: pending.pop() if pending else timer()
 
 
 def timed_run(cmd: list[str], runs: int = 1, **kw) -> tuple[subprocess.CompletedProcess, float]:
@@ -290,8 +316,6 @@ class Peers:
         self.q_bin, self.qp_bin = self.robot.write_inputs(self.work)
         self.ref_bin = write_matrix(self.work / f"{name}_ref_tau.bin", self.ref)
         self.gravity = [float(g) for g in self.desc.gravity]
-        self.pin_c = None  # s per call, Pinocchio C++
-        self.pin_py = None
 
     def project(self, Y: np.ndarray, names: list[str]) -> np.ndarray:
         """Torques on the tree joints ``names`` (M x len(names)) to gravsym's coordinates; a
@@ -316,11 +340,15 @@ def c_rows(p: Peers) -> None:
     try:
         pin_bin = codegen.pin_harness(False, False, args.rebuild)
         out_bin = p.work / "pin_cpp_tau.bin"
-        out = codegen.run(pin_bin, p.urdf, p.qp_bin, out_bin, per_rep)
-        p.pin_c = out["double_ns_per_call"] * 1e-9
         import pinocchio
 
-        ctx.row(p.name, f"Pinocchio {pinocchio.__version__} computeGeneralizedGravity", "C++", p.pin_c, agreement(read_matrix(out_bin), p.ref),
+        def timer():
+            return codegen.run(pin_bin, p.urdf, p.qp_bin, out_bin, per_rep)["double_ns_per_call"] * 1e-9
+
+        out_bin.unlink(missing_ok=True)
+        timer = _first_then(timer(), timer)  # writes out_bin
+        ctx.row(p.name, f"Pinocchio {pinocchio.__version__} computeGeneralizedGravity", "C++", timer,
+                agreement(read_matrix(out_bin), p.ref), anchor="C",
                 lib_text=text_bytes(codegen.cmeel_prefix() / "lib" / "libpinocchio_default.so"))
     except codegen.Skip as e:
         ctx.skip(p.name, "Pinocchio C++", e)
@@ -341,7 +369,8 @@ def c_rows(p: Peers) -> None:
             out = codegen.run(binary, p.q_bin, p.ref_bin, per_rep)
             scale = float(np.abs(p.ref).max())
             agree = {"max_abs": out["max_abs_diff"], "rel": out["max_rel_diff"], "ok": out["max_abs_diff"] <= RTOL * scale}
-            ctx.row(p.name, f"gravsym {header.name}", "C", out["ns_per_call"] * 1e-9, agree, generate_s=wall,
+            timer = _first_then(out["ns_per_call"] * 1e-9, lambda: codegen.run(binary, p.q_bin, "-", per_rep)["ns_per_call"] * 1e-9)
+            ctx.row(p.name, f"gravsym {header.name}", "C", timer, agree, generate_s=wall,
                     source_bytes=header.stat().st_size, **compile_object(wrapper, ["-std=c99"], "bench_gravity"))
         except codegen.Skip as e:
             ctx.skip(p.name, "gravsym C header", e)
@@ -395,9 +424,11 @@ def casadi_row(p: Peers, tool: str, label: str) -> None:
     flags = ["-O2", "-std=gnu99", str(src), f"-I{HARNESS}", f'-DCASADI_HEADER="{hdr}"', f"-DCASADI_FUN={info['fun']}", "-lm"]
     binary = codegen.build(f"casadi_{tool}_{p.name}", "gcc", HARNESS / "casadi_gravity.c", flags,
                            [src, hdr, HARNESS / "io_matrix.h"], rebuild=args.rebuild)
-    out = codegen.run(binary, x_bin, y_bin, args.seconds / 5)
+    y_bin.unlink(missing_ok=True)
+    first = codegen.run(binary, x_bin, y_bin, args.seconds / 5)["ns_per_call"] * 1e-9
     tau = p.project(read_matrix(y_bin), info["joints"])
-    ctx.row(p.name, f"{label} {info['c']} (CasADi {info['casadi']})", "C", out["ns_per_call"] * 1e-9, agreement(tau, p.ref),
+    timer = _first_then(first, lambda: codegen.run(binary, x_bin, y_bin, args.seconds / 5)["ns_per_call"] * 1e-9)
+    ctx.row(p.name, f"{label} {info['c']} (CasADi {info['casadi']})", "C", timer, agreement(tau, p.ref),
             generate_s=wall, graph_s=info["graph_s"], codegen_s=info["generate_s"], import_s=info["import_s"],
             source_bytes=src.stat().st_size + hdr.stat().st_size, **compile_object(src, [], info["fun"]), note=note)
 
@@ -445,11 +476,13 @@ def mujoco_c_row(p: Peers) -> None:
                            rebuild=p.ctx.args.rebuild)
     x_bin = write_matrix(p.work / "mujoco_qpos.bin", X)
     y_bin = p.work / "mujoco_tau.bin"
-    out = codegen.run(binary, xml, x_bin, y_bin, p.ctx.args.seconds / 5)
+    y_bin.unlink(missing_ok=True)
+    first = codegen.run(binary, xml, x_bin, y_bin, p.ctx.args.seconds / 5)["ns_per_call"] * 1e-9
     tau = p.project(read_matrix(y_bin)[:, vadr], p.tree)
     import mujoco
 
-    p.ctx.row(p.name, f"MuJoCo {mujoco.__version__} mj_kinematics + mj_comPos + mj_rne", "C", out["ns_per_call"] * 1e-9,
+    timer = _first_then(first, lambda: codegen.run(binary, xml, x_bin, y_bin, p.ctx.args.seconds / 5)["ns_per_call"] * 1e-9)
+    p.ctx.row(p.name, f"MuJoCo {mujoco.__version__} mj_kinematics + mj_comPos + mj_rne", "C", timer,
               agreement(tau, p.ref), lib_text=text_bytes(lib))
 
 
@@ -461,9 +494,9 @@ def python_rows(p: Peers) -> None:
     ctx, S = p.ctx, p.ctx.args.seconds
     rb = p.robot
     qp_list = list(rb.Qp)
-    p.pin_py = per_call(functools.partial(pin.computeGeneralizedGravity, rb.pm, rb.pdata), qp_list, S)
-    ctx.row(p.name, f"Pinocchio {pin.__version__} computeGeneralizedGravity", "Python", p.pin_py,
-            agreement(p.ref, p.ref), note="the reference")
+    pin_g = functools.partial(pin.computeGeneralizedGravity, rb.pm, rb.pdata)
+    ctx.row(p.name, f"Pinocchio {pin.__version__} computeGeneralizedGravity", "Python", lambda: per_call(pin_g, qp_list, S),
+            agreement(p.ref, p.ref), anchor="Python", note="the reference")
 
     # every module export-numpy writes
     out_dir = p.work / "gravsym_numpy"
@@ -492,17 +525,12 @@ def python_rows(p: Peers) -> None:
                 continue
             extra = {"generate_s": wall if k == 0 else None, "source_bytes": path.stat().st_size if path.suffix == ".py" else None,
                      "object_text": text_bytes(path) if path.name.endswith(ext) else None}
-            ctx.row(p.name, f"gravsym {path.name} gravity(q)", "Python", per_call(grav, q_list, S), agreement(tau, p.ref),
-                    **extra)
+            ctx.row(p.name, f"gravsym {path.name} gravity(q)", "Python", functools.partial(per_call, grav, q_list, S),
+                    agreement(tau, p.ref), **extra)
             if path.name == f"{rb.prefix}_gravity.py":
                 Qb = np.ascontiguousarray(rb.Q)
-                best = float("inf")
-                for _ in range(5):
-                    t = time.perf_counter()
-                    tau_b = grav(Qb)
-                    best = min(best, time.perf_counter() - t)
-                ctx.row(p.name, f"gravsym {path.name} gravity(Q), batch of {len(Qb)}", "Python", best / len(Qb),
-                        agreement(tau_b, p.ref), note="per configuration")
+                ctx.row(p.name, f"gravsym {path.name} gravity(Q), batch of {len(Qb)}", "Python",
+                        functools.partial(per_batch, grav, Qb), agreement(grav(Qb), p.ref), note="per configuration")
 
     try:
         import mujoco
@@ -522,7 +550,7 @@ def python_rows(p: Peers) -> None:
 
         Y = np.array([mj_gravity(x)[vadr] for x in X])
         ctx.row(p.name, f"MuJoCo {mujoco.__version__} mj_kinematics + mj_comPos + mj_rne", "Python",
-                per_call(mj_gravity, list(X), S), agreement(p.project(Y, p.tree), p.ref))
+                functools.partial(per_call, mj_gravity, list(X), S), agreement(p.project(Y, p.tree), p.ref))
 
     rtb_row(p)
 
@@ -551,8 +579,8 @@ def rtb_row(p: Peers) -> None:
     except Exception as e:  # noqa: BLE001 - the peer's own failure is a Skip line
         ctx.skip(p.name, "Robotics Toolbox gravload", f"{type(e).__name__}: {e}")
         return
-    ctx.row(p.name, f"Robotics Toolbox {rtb.__version__} gravload", "Python", per_call(robot.gravload, list(X), ctx.args.seconds),
-            agreement(tau, p.ref))
+    ctx.row(p.name, f"Robotics Toolbox {rtb.__version__} gravload", "Python",
+            functools.partial(per_call, robot.gravload, list(X), ctx.args.seconds), agreement(tau, p.ref))
 
 
 # ----------------------------------------------------------------------------- output
@@ -632,18 +660,19 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gen-runs", type=int, default=3,
                     help="code generation: the fastest of K fresh processes (default 3)")
+    ap.add_argument("--runs", type=int, default=3,
+                    help="time every row K times, all rows in turn, and keep each row's fastest run (default 3)")
     ap.add_argument("--rebuild", action="store_true", help="ignore cached binaries in bench/.build/")
     ap.add_argument("--json", nargs="?", const="-", metavar="FILE",
                     help="the rows, Skip lines and versions as JSON: printed instead of the table, or written to FILE")
     args = ap.parse_args(argv)
-    if args.configs < 1 or args.seconds <= 0 or args.gen_runs < 1:
+    if args.configs < 1 or args.seconds <= 0 or args.gen_runs < 1 or args.runs < 1:
         ap.error("--configs and --gen-runs must be at least 1, --seconds positive")
     sys.path.insert(0, str(BENCH))
     sys.path.insert(0, str(ROOT))
     import codegen
 
     ctx = Context(args)
-    pins = {}
     for name in args.robots:
         print(f"{name}: deriving, generating, building, timing ...", file=sys.stderr)
         try:
@@ -653,10 +682,14 @@ def main(argv=None) -> int:
             continue
         c_rows(p)
         python_rows(p)
-        pins[(name, "C")], pins[(name, "Python")] = p.pin_c, p.pin_py
+    for k in range(1, args.runs):
+        print(f"timing run {k + 1} of {args.runs} ...", file=sys.stderr)
+        ctx.rerun()
+    pins = {(r["robot"], r["anchor"]): r["s_per_call"] for r in ctx.rows if r.get("anchor")}
     load = os.getloadavg()
     head = (f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: M = {args.configs} seeded configurations inside the "
-            f"joint limits (seed {args.seed}), per call the best of 5 x {args.seconds / 5:g} s, generation the fastest of "
+            f"joint limits (seed {args.seed}), per call the fastest of {args.runs} runs (all rows in turn) of the best of 5 x "
+            f"{args.seconds / 5:g} s, generation the fastest of "
             f"{args.gen_runs} fresh processes; {os.cpu_count()} cores, load average {load[0]:.2f} at the end")
     v = _versions()
     if args.json:
