@@ -95,7 +95,7 @@ def casadi_generate(tool: str, urdf: str, out: str, joints: list[str], gravity: 
         fun = cs.Function("adam_gravity", [q], [G(cs.SX.eye(4), q)[6:]])
         names = list(joints)
     else:
-        p = urdfparser.URDFparser()
+        p = urdfparser.URDFparser(func_opts={"jit": False})  # its default JIT-compiles every function with gcc
         p.from_file(urdf)
         root, tip = chain
         names = list(p.get_joint_info(root, tip)[1])
@@ -185,7 +185,10 @@ def compile_object(source: Path, flags: list[str], symbol: str, cc: str = "gcc")
     """``source`` compiled with ``cc -O2 -c``: the bytes of the function ``symbol`` (everything
     it inlined included) and of the whole ``.text`` section."""
     obj = source.with_suffix(".o")
-    res = subprocess.run([cc, "-O2", "-c", str(source), "-o", str(obj), *flags], capture_output=True, text=True)
+    try:
+        res = subprocess.run([cc, "-O2", "-c", str(source), "-o", str(obj), *flags], capture_output=True, text=True)
+    except OSError:  # no compiler: the timing rows say so
+        return {"text": None, "object_text": None}
     if res.returncode != 0:
         return {"text": None, "object_text": None}
     return {"text": symbol_bytes(obj, symbol), "object_text": text_bytes(obj)}
