@@ -32,3 +32,11 @@ def pinocchio_loads():
     """``pinocchio_loads(path) -> bool``: whether Pinocchio's URDF parser takes the file (the
     independent reference for what a URDF reader should accept)."""
     return _pinocchio_loads
+
+
+# Generating code builds the compiled extension by default (a C compile per robot): the suite
+# opts out (as --no-compile), and the tests of the compiled path opt in with
+# monkeypatch.delenv("GRAVSYM_NO_COMPILE"). Subprocesses inherit it.
+import os  # noqa: E402
+
+os.environ.setdefault("GRAVSYM_NO_COMPILE", "1")

@@ -23,6 +23,7 @@ def add_parsers(add) -> None:
     s.add_argument("--data", help="measured static torques (CSV): if the description cannot be derived, learn the model from them")
     s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
+    _no_compile(s)
 
     s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
     robot_args(s)
@@ -42,6 +43,7 @@ def add_parsers(add) -> None:
     s.add_argument("--plan", metavar="PLAN", help="also write gravity_measured(q, c): the model in measurement form")
     s.add_argument("--payload", metavar="LINK", help="link of gravity_payload(q, m, c), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
+    _no_compile(s)
 
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
@@ -55,6 +57,39 @@ def add_parsers(add) -> None:
                    help="references beside the exact identities (repeatable; default pinocchio; mujoco adds MuJoCo's "
                         "inverse dynamics at zero velocity and acceleration, compared with tau_g and with Pinocchio; an MJCF file always has its own qfrc_bias rows)")
     s.add_argument("--beta", metavar="ESTIMATES", help="with --generated: code built with 'export-c --beta ESTIMATES' is checked against those estimates")
+
+
+def _no_compile(s) -> None:
+    s.add_argument("--no-compile", action="store_true",
+                   help="do not build the compiled extension <prefix>_gravity_ext (single calls then use <prefix>_gravity_scalar.py); "
+                        f"also when the environment variable {NO_COMPILE_ENV} is set")
+
+
+NO_COMPILE_ENV = "GRAVSYM_NO_COMPILE"
+"""Set (non-empty, not ``0``): as ``--no-compile`` (CI jobs, test suites)."""
+
+
+def add_extension(files: dict, m, args, *, prefix: str | None, plan=None, header: str | None = None) -> None:
+    """Add the compiled extension (:mod:`gravsym.codegen.extension`) to ``files``, built
+    from the same routines as the NumPy module, unless ``--no-compile``; when this machine
+    cannot build it, print one line saying why (the scalar module serves single calls). A
+    compile failure of the generated code itself raises (exit 2, nothing written)."""
+    import os
+
+    if getattr(args, "no_compile", False) or os.environ.get(NO_COMPILE_ENV, "") not in ("", "0"):
+        return
+    from ..codegen.c import default_prefix
+    from ..codegen.extension import NotBuilt, build_extension, extension_filename, extension_source
+
+    pfx = prefix if prefix is not None else default_prefix(m)
+    t = time.perf_counter()
+    source = extension_source(m, prefix=pfx, plan=plan, payload=args.payload, header=header)
+    try:
+        files[extension_filename(pfx)] = build_extension(source, pfx)
+    except NotBuilt as exc:
+        print(f"compiled extension not built: {exc}; single calls use {pfx}_gravity_scalar.py")
+        return
+    log.info("compiled %s in %.2f s", extension_filename(pfx), time.perf_counter() - t)
 
 
 def cmd_info(args) -> int:
@@ -148,8 +183,13 @@ def cmd_generate(args) -> int:
     except UnsupportedError as exc:
         skipped = str(exc)
     if skipped is None:
-        files.update(c_header(m, real=args.real, prefix=prefix, payload=args.payload))
+        from ..codegen.scalar import scalar_module
+
+        header = c_header(m, real=args.real, prefix=prefix, payload=args.payload)
+        files.update(header)
         files.update(numpy_module(m, prefix=prefix, payload=args.payload))
+        files.update(scalar_module(m, prefix=prefix, payload=args.payload))
+        add_extension(files, m, args, prefix=prefix, header=next(iter(header.values())) if args.real == "double" else None)
     if args.output is None:
         refuse_other_robot(out, files, d)
     for path in write(out, files):
@@ -231,7 +271,12 @@ def cmd_export_numpy(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, numpy_module(m, prefix=args.prefix, plan=plan, payload=args.payload)):
+    from ..codegen.scalar import scalar_module
+
+    files = {**numpy_module(m, prefix=args.prefix, plan=plan, payload=args.payload),
+             **scalar_module(m, prefix=args.prefix, plan=plan, payload=args.payload)}
+    add_extension(files, m, args, prefix=args.prefix, plan=plan)
+    for path in write(args.output, files):
         print(f"wrote {path}")
     return 0
 

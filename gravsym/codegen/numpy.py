@@ -1,5 +1,15 @@
-"""The NumPy module: the same three functions as the C header, vectorised over ``q`` of shape
-``(..., N)``, importable with only NumPy."""
+"""The NumPy module: the same functions as the C header, vectorised over ``q`` of shape
+``(..., N)``, importable with only NumPy.
+
+A single configuration (``q`` of shape ``(N,)``, the other arguments unbatched) is served by a
+faster module beside it when one is there: the compiled extension
+``<prefix>_gravity_ext<EXT_SUFFIX>`` (:mod:`.extension`), else the pure-Python scalar module
+``<prefix>_gravity_scalar.py`` (:mod:`.scalar`). Either is loaded from the module's own folder
+only (never from ``sys.path``) and only if it records the module's ``MODEL_SHA256`` and
+``ROUTINES_SHA256`` (a stale file of another build is ignored); ``SINGLE_CALL`` names the file
+that serves single calls (``None``: the vectorised code does), ``SINGLE_CALL_SKIPPED`` the files
+found and not used, with the reason. Batches always take the vectorised code.
+"""
 
 from __future__ import annotations
 
@@ -70,6 +80,60 @@ def _body(r: Routine, printer: _Printer) -> list[str]:
     return lines
 
 
+def _single_call(prefix: str) -> list[str]:
+    """The loader of the module serving single calls (see the module docstring)."""
+    return [
+        "",
+        "",
+        "def _single_call():",
+        '    """(module, file name, skipped): the compiled extension beside this file, else the scalar module',
+        '    beside it, the first that records this module\'s MODEL_SHA256 and ROUTINES_SHA256."""',
+        "    import importlib.machinery",
+        "    import importlib.util",
+        "    import os",
+        "",
+        "    skipped = []",
+        "    try:",
+        "        here = os.path.dirname(os.path.abspath(__file__))",
+        "    except NameError:  # not loaded from a file",
+        "        return None, None, ()",
+        f'    for stem, suffix in (("{prefix}_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("{prefix}_gravity_scalar", ".py")):',
+        "        path = os.path.join(here, stem + suffix)",
+        "        if not os.path.isfile(path):",
+        "            continue",
+        "        try:",
+        "            spec = importlib.util.spec_from_file_location(stem, path)",
+        "            mod = importlib.util.module_from_spec(spec)",
+        "            spec.loader.exec_module(mod)",
+        "        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used",
+        '            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))',
+        "            continue",
+        '        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:',
+        '            skipped.append((stem + suffix, "built from another model or with other options (stale)"))',
+        "            continue",
+        "        return mod, stem + suffix, tuple(skipped)",
+        "    return None, None, tuple(skipped)",
+        "",
+        "",
+        "_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()",
+        f'_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("{prefix}_gravity_ext.") else None',
+        "_SCALAR = _SINGLE if _EXT is None else None",
+    ]
+
+
+def _scalar_call(r: Routine) -> list[str]:
+    """One configuration through the scalar module (pure Python), lists in and out; math's
+    domain errors (sin of an infinite angle) leave it to the vectorised code (NaN)."""
+    args = []
+    for arg, _ in r.inputs:
+        args.append(f"float({arg})" if arg in r.scalars else f"{arg}.tolist()")
+    return ["    if _SCALAR is not None and not batch:",
+            "        try:",
+            f"            return numpy.array(_SCALAR.{r.name}({', '.join(args)}))",
+            "        except (ArithmeticError, ValueError):",
+            "            pass"]
+
+
 def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, trust=None, payload: str | None = None,
                  gravity_g: bool = True) -> dict[str, str]:
     """``{"<prefix>_gravity.py": source}`` for ``model``; with ``plan`` (gravsym.measure.plan
@@ -80,6 +144,7 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
     the chain) and, unless ``gravity_g`` is false (identified parameters), ``gravity_g(q, g)``
     (see :func:`gravsym.codegen.c.run_time_routines`)."""
     from .c import run_time_routines
+    from .scalar import routines_sha256
 
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     check_constants(model)
@@ -112,6 +177,7 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
         f'GRAVSYM_VERSION = "{__version__}"',
         f'SOURCE_SHA256 = "{d.source_hash}"',
         f'MODEL_SHA256 = "{model_fingerprint(model)}"',
+        f'ROUTINES_SHA256 = "{routines_sha256(model, plan=plan, payload=payload, gravity_g=gravity_g)}"',
         f"JOINT_NAMES = {tuple(d.joint_names)!r}",
         f"BETA_NAMES = {tuple(model.base.names)!r}",
     ]
@@ -122,6 +188,7 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
         out.append(f"K = {len(plan)}")
     if "gravity" in rs:
         out.append(f"BETA_DEFAULT = ({', '.join(_lit(b) for b in model.base.beta)}{',' if B == 1 else ''})")
+    out += _single_call(prefix)
     out += ["", "", "def _q(q):", "    q = numpy.asarray(q, dtype=float)", "    if q.shape[-1:] != (N,):",
             '        raise ValueError(f"q must have shape (..., {N}), got {q.shape}")', "    return q, q.shape[:-1]", ""]
     docs = {
@@ -144,7 +211,13 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
         if key not in rs:
             continue
         sig, doc = docs[key]
-        out += ["", sig, f'    """{doc}"""', "    q, batch = _q(q)"]
+        args = [a for a, _ in rs[key].inputs]
+        out += ["", sig, f'    """{doc}"""',
+                "    if _EXT is not None:",
+                f"        out = _EXT._{key}({', '.join(args)})",
+                "        if out is not None:",
+                "            return out",
+                "    q, batch = _q(q)"]
         if key == "gravity_beta":
             out += ["    beta = numpy.asarray(beta, dtype=float)", "    if beta.shape[-1:] != (B,):",
                     '        raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")',
@@ -161,6 +234,7 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
             out += ["    c = numpy.asarray(c, dtype=float)", "    if c.shape[-1:] != (K,):",
                     '        raise ValueError(f"c must have shape (..., {K}), got {c.shape}")',
                     "    batch = numpy.broadcast_shapes(batch, c.shape[:-1])"]
+        out += _scalar_call(rs[key])
         out += _body(rs[key], printer)
         out.append("")
     if trust is not None:

@@ -1,0 +1,383 @@
+"""The compiled extension: the C header's functions as a small CPython extension module.
+
+``<prefix>_gravity_ext<EXT_SUFFIX>`` (e.g. ``ur5_gravity_ext.cpython-311-x86_64-linux-gnu.so``)
+is built at export time from the double C header (:func:`gravsym.codegen.c.c_header`, the
+same text, pasted into one translation unit) and a wrapper per function: plain C API,
+``METH_FASTCALL``, NumPy's C API for the output array. A call on one configuration costs the
+argument conversion, one array allocation and the header's function (tens of ns), where the
+NumPy module pays a dozen array operations per temporary.
+
+Every function of the NumPy module (``gravity``, ``gravity_beta``, ``base_regressor``,
+``gravity_measured``, ``gravity_g``, ``gravity_payload``, where it has them) is there for ONE
+configuration: each vector argument is a sequence or 1-D array of its numbers (a contiguous
+or strided float64 array is copied directly), ``m`` a number; the result is a new float64
+array of shape ``(N,)`` (``(N, B)`` for the regressor). A wrong length, a 2-D array or a
+non-number raises :class:`ValueError` or :class:`TypeError`. Non-finite inputs compute what
+the header computes (NaN). ``_<name>`` (leading underscore) is the NumPy module's entry: it
+returns ``None`` instead of raising for anything but one configuration given as a float64
+1-D array or a list/tuple of floats, and the NumPy module then computes the vectorised way
+(its own checks and messages).
+
+The module records ``N``, ``B``, ``GRAVSYM_VERSION``, ``SOURCE_SHA256``, ``MODEL_SHA256`` and
+``ROUTINES_SHA256`` (:func:`gravsym.codegen.scalar.routines_sha256`), and ``PAYLOAD_LINK`` /
+``K`` where the NumPy module has them.
+
+Building needs a C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang`` on ``PATH``) and
+Python's headers; :func:`build_extension` says in :class:`NotBuilt` why it cannot, and raises
+:class:`ExtensionError` when the toolchain works but the generated code does not compile (a
+bug of gravsym).
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+from ..derivation.gravity import GravityModel
+from ..errors import GravsymError
+from .c import _c_string, c_header, check_prefix, default_prefix
+from .scalar import all_routines, routines_sha256
+
+COMPILE_TIMEOUT = 300.0
+"""Seconds a compile may take before the extension is given up (not built)."""
+
+CFLAGS = ["-O2", "-fPIC"]
+
+
+class ExtensionError(GravsymError):
+    """The generated extension source does not compile although the toolchain works."""
+
+
+class NotBuilt(Exception):
+    """The extension cannot be built here (no compiler, no Python headers, ...): ``str`` says why."""
+
+
+def extension_name(prefix: str) -> str:
+    """The extension module's name, ``<prefix>_gravity_ext``."""
+    return f"{prefix}_gravity_ext"
+
+
+def extension_filename(prefix: str) -> str:
+    """``<prefix>_gravity_ext`` + this Python's ``EXT_SUFFIX`` (its ABI tag and platform)."""
+    return extension_name(prefix) + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
+
+
+# one C function per routine: (argument names of the header function, kinds), in order
+def _wrapper(prefix: str, r) -> list[str]:
+    P = prefix.upper()
+    name = r.name
+    decl, read, call = [], [], []
+    for arg, syms in r.inputs:
+        if arg in r.scalars:
+            decl.append(f"    double {arg};")
+            read.append(f"    if ((r = {prefix}_py_num_(args[{len(read)}], &{arg}, strict, \"{arg}\")) <= 0) return {prefix}_py_done_(r);")
+            call.append(arg)
+        else:
+            decl.append(f"    double {arg}[{len(syms)}];")
+            read.append(f"    if ((r = {prefix}_py_vec_(args[{len(read)}], {len(syms)}, {arg}, strict, \"{arg}\")) <= 0) "
+                        f"return {prefix}_py_done_(r);")
+            call.append(arg)
+    nargs = len(r.inputs)
+    dims = ", ".join(str(n) for n in r.shape)
+    out = [
+        f"static PyObject *{prefix}_py_{name}_impl_(PyObject *const *args, Py_ssize_t nargs, int strict)",
+        "{",
+        *decl,
+        "    int r;",
+        "    PyObject *out;",
+        f"    npy_intp dims[{len(r.shape)}] = {{{dims}}};",
+        f"    if (nargs != {nargs}) {{",
+        f'        PyErr_Format(PyExc_TypeError, "{name}() takes {nargs} argument{"s" if nargs > 1 else ""} (%zd given)", nargs);',
+        "        return NULL;",
+        "    }",
+        *read,
+        f"    out = PyArray_SimpleNew({len(r.shape)}, dims, NPY_DOUBLE);",
+        "    if (out == NULL) return NULL;",
+        f"    {prefix}_{name}({', '.join(call)}, (double *)PyArray_DATA((PyArrayObject *)out));",
+        "    return out;",
+        "}",
+        f"static PyObject *{prefix}_py_{name}(PyObject *self, PyObject *const *args, Py_ssize_t nargs)",
+        f"{{ (void)self; return {prefix}_py_{name}_impl_(args, nargs, 1); }}",
+        f"static PyObject *{prefix}_py__{name}(PyObject *self, PyObject *const *args, Py_ssize_t nargs)",
+        f"{{ (void)self; return {prefix}_py_{name}_impl_(args, nargs, 0); }}",
+        "",
+    ]
+    del P
+    return out
+
+
+_DOCS = {
+    "gravity": "gravity(q): tau_g(q), shape (N,), the description's parameters built in.",
+    "gravity_beta": "gravity_beta(q, beta): tau_g(q) = Y_b(q) beta, shape (N,).",
+    "base_regressor": "base_regressor(q): Y_b(q), shape (N, B).",
+    "gravity_measured": "gravity_measured(q, c): tau_g(q) = W(q) c, c the K measured torques, shape (N,).",
+    "gravity_g": "gravity_g(q, g): tau_g(q) for gravity g (m/s^2, base frame), shape (N,).",
+    "gravity_payload": "gravity_payload(q, m, c): tau_g(q) with a payload of mass m (kg) at c (m) in PAYLOAD_LINK's frame, shape (N,).",
+}
+
+
+def extension_source(model: GravityModel, *, prefix: str | None = None, plan=None, payload: str | None = None,
+                     gravity_g: bool = True, header: str | None = None) -> str:
+    """The C source of the extension for the NumPy module of the same options
+    (:func:`gravsym.codegen.numpy.numpy_module`): the double header's text (``header``, if
+    the caller already has it, else :func:`~gravsym.codegen.c.c_header`) and the wrappers."""
+    from ..version import __version__
+
+    prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
+    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=gravity_g)
+    if header is None:
+        header = c_header(model, real="double", prefix=prefix, plan=plan, payload=payload,
+                          parameters_note=None if gravity_g else "identified")[f"{prefix}_gravity.h"]
+    name = extension_name(prefix)
+    d = model.description
+    consts = [
+        f'    if (PyModule_AddIntConstant(m, "N", {model.dof}) < 0) return -1;',
+        f'    if (PyModule_AddIntConstant(m, "B", {model.base.count}) < 0) return -1;',
+        f'    if (PyModule_AddStringConstant(m, "GRAVSYM_VERSION", {_c_string(__version__)}) < 0) return -1;',
+        f'    if (PyModule_AddStringConstant(m, "SOURCE_SHA256", "{d.source_hash}") < 0) return -1;',
+        f'    if (PyModule_AddStringConstant(m, "MODEL_SHA256", "{_fingerprint(model)}") < 0) return -1;',
+        f'    if (PyModule_AddStringConstant(m, "ROUTINES_SHA256", '
+        f'"{routines_sha256(model, plan=plan, payload=payload, gravity_g=gravity_g)}") < 0) return -1;',
+    ]
+    if link is not None:
+        consts.append(f'    if (PyModule_AddStringConstant(m, "PAYLOAD_LINK", {_c_string(link)}) < 0) return -1;')
+    if plan is not None:
+        consts.append(f'    if (PyModule_AddIntConstant(m, "K", {len(plan)}) < 0) return -1;')
+    methods = []
+    for key in rs:
+        methods.append(f'    {{"{key}", (PyCFunction)(void (*)(void)){prefix}_py_{key}, METH_FASTCALL, {_c_string(_DOCS[key])}}},')
+        methods.append(f'    {{"_{key}", (PyCFunction)(void (*)(void)){prefix}_py__{key}, METH_FASTCALL, '
+                       f'"the same for one configuration, None for anything else (the NumPy module\'s entry)"}},')
+    p = prefix
+    out = [
+        f"/* {name}.c -- generated by gravsym {__version__}; do not edit. The C header's functions as a",
+        "   CPython extension (one configuration per call); built by gravsym export-numpy / generate. */",
+        "#define PY_SSIZE_T_CLEAN",
+        "#include <Python.h>",
+        "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION",
+        "#include <numpy/arrayobject.h>",
+        "#include <string.h>",
+        "",
+        header.rstrip("\n"),
+        "",
+        "/* The numbers of one vector argument into buf: 1 done, 0 not one vector of n numbers in the",
+        "   fast forms (strict = 0: the caller returns None), -1 an exception is set (strict = 1). */",
+        f"static int {p}_py_vec_(PyObject *o, Py_ssize_t n, double *buf, int strict, const char *name)",
+        "{",
+        "    Py_ssize_t i, size;",
+        "    if (PyArray_Check(o)) {",
+        "        PyArrayObject *a = (PyArrayObject *)o;",
+        "        if (PyArray_NDIM(a) == 1 && PyArray_DIM(a, 0) == n && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a)) {",
+        "            const char *p = PyArray_BYTES(a);",
+        "            const npy_intp st = PyArray_STRIDE(a, 0);",
+        "            if (st == (npy_intp)sizeof(double)) memcpy(buf, p, (size_t)n * sizeof(double));",
+        "            else for (i = 0; i < n; ++i) memcpy(buf + i, p + i * st, sizeof(double));",
+        "            return 1;",
+        "        }",
+        "        if (!strict) return 0;",
+        "        if (PyArray_NDIM(a) != 1) {",
+        "            PyErr_Format(PyExc_ValueError, \"%s must be one vector of %zd numbers, got an array of %d dimensions\",",
+        "                         name, n, PyArray_NDIM(a));",
+        "            return -1;",
+        "        }",
+        "    } else if (!strict) {",
+        "        if (!PyList_CheckExact(o) && !PyTuple_CheckExact(o)) return 0;",
+        "        if (PySequence_Fast_GET_SIZE(o) != n) return 0;",
+        "        for (i = 0; i < n; ++i) {",
+        "            PyObject *x = PySequence_Fast_GET_ITEM(o, i);",
+        "            if (PyFloat_Check(x)) buf[i] = PyFloat_AS_DOUBLE(x);",
+        "            else if (PyLong_CheckExact(x)) {",
+        "                buf[i] = PyLong_AsDouble(x);",
+        "                if (buf[i] == -1.0 && PyErr_Occurred()) { PyErr_Clear(); return 0; }",
+        "            } else return 0;",
+        "        }",
+        "        return 1;",
+        "    }",
+        "    if (!PySequence_Check(o) || PyUnicode_Check(o) || PyBytes_Check(o) || PyByteArray_Check(o)) {",
+        "        PyErr_Format(PyExc_TypeError, \"%s must be a sequence of %zd numbers, not %.100s\", name, n, Py_TYPE(o)->tp_name);",
+        "        return -1;",
+        "    }",
+        "    size = PySequence_Size(o);",
+        "    if (size < 0) return -1;",
+        "    if (size != n) {",
+        "        PyErr_Format(PyExc_ValueError, \"%s must hold %zd numbers, got %zd\", name, n, size);",
+        "        return -1;",
+        "    }",
+        "    for (i = 0; i < n; ++i) {",
+        "        PyObject *x = PySequence_GetItem(o, i);",
+        "        if (x == NULL) return -1;",
+        "        buf[i] = PyFloat_AsDouble(x);",
+        "        Py_DECREF(x);",
+        "        if (buf[i] == -1.0 && PyErr_Occurred()) {",
+        "            if (PyErr_ExceptionMatches(PyExc_TypeError)) {",
+        "                PyErr_Clear();",
+        "                PyErr_Format(PyExc_TypeError, \"%s[%zd] is not a number\", name, i);",
+        "            }",
+        "            return -1;",
+        "        }",
+        "    }",
+        "    return 1;",
+        "}",
+        "",
+        "/* One number (the payload mass): 1 done, 0 not a float or int (strict = 0), -1 an exception is set. */",
+        f"static int {p}_py_num_(PyObject *o, double *v, int strict, const char *name)",
+        "{",
+        "    if (PyFloat_Check(o)) { *v = PyFloat_AS_DOUBLE(o); return 1; }",
+        "    if (!strict && !PyLong_CheckExact(o)) return 0;",
+        "    *v = PyFloat_AsDouble(o);",
+        "    if (*v == -1.0 && PyErr_Occurred()) {",
+        "        if (!strict) { PyErr_Clear(); return 0; }",
+        "        if (PyErr_ExceptionMatches(PyExc_TypeError)) {",
+        "            PyErr_Clear();",
+        "            PyErr_Format(PyExc_TypeError, \"%s must be a number, not %.100s\", name, Py_TYPE(o)->tp_name);",
+        "        }",
+        "        return -1;",
+        "    }",
+        "    return 1;",
+        "}",
+        "",
+        f"static PyObject *{p}_py_done_(int r)",
+        "{",
+        "    if (r < 0) return NULL;",
+        "    Py_RETURN_NONE;",
+        "}",
+        "",
+    ]
+    for r in rs.values():
+        out += _wrapper(prefix, r)
+    out += [
+        f"static PyMethodDef {p}_py_methods_[] = {{",
+        *methods,
+        "    {NULL, NULL, 0, NULL}",
+        "};",
+        "",
+        f"static int {p}_py_exec_(PyObject *m)",
+        "{",
+        "    import_array1(-1);",
+        *consts,
+        "    return 0;",
+        "}",
+        "",
+        f"static PyModuleDef_Slot {p}_py_slots_[] = {{",
+        f"    {{Py_mod_exec, (void *){p}_py_exec_}},",
+        "    {0, NULL}",
+        "};",
+        "",
+        f"static struct PyModuleDef {p}_py_module_ = {{",
+        f"    PyModuleDef_HEAD_INIT, \"{name}\",",
+        f"    {_c_string(f'{name}: tau_g(q) of {d.name} for one configuration per call (generated by gravsym; see {prefix}_gravity.py).')},",
+        f"    0, {p}_py_methods_, {p}_py_slots_, NULL, NULL, NULL",
+        "};",
+        "",
+        f"PyMODINIT_FUNC PyInit_{name}(void)",
+        "{",
+        f"    return PyModuleDef_Init(&{p}_py_module_);",
+        "}",
+    ]
+    return "\n".join(out) + "\n"
+
+
+def _fingerprint(model: GravityModel) -> str:
+    from .routine import model_fingerprint
+
+    return model_fingerprint(model)
+
+
+# -- building -------------------------------------------------------------------------------------
+
+def compiler() -> list[str]:
+    """The C compiler command: ``$CC`` (split as a shell would), else ``cc``, ``gcc`` or
+    ``clang`` on ``PATH``; :class:`NotBuilt` if there is none."""
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        try:
+            cmd = shlex.split(cc)
+        except ValueError:
+            raise NotBuilt(f"CC={cc!r} cannot be split into a command") from None
+        if shutil.which(cmd[0]) is None:
+            raise NotBuilt(f"the compiler CC={cc!r} is not found")
+        return cmd
+    for name in ("cc", "gcc", "clang"):
+        path = shutil.which(name)
+        if path is not None:
+            return [path]
+    raise NotBuilt("no C compiler (cc, gcc or clang) on PATH")
+
+
+def _includes() -> list[str]:
+    inc = sysconfig.get_paths().get("include") or sysconfig.get_config_var("INCLUDEPY")
+    if not inc or not (Path(inc) / "Python.h").is_file():
+        raise NotBuilt(f"no Python.h in {inc} (install Python's development headers, e.g. python3-dev)")
+    try:
+        import numpy
+
+        npinc = numpy.get_include()
+    except Exception as exc:  # noqa: BLE001 - any failure means: no NumPy headers
+        raise NotBuilt(f"NumPy's C headers are not found ({type(exc).__name__})") from None
+    return [f"-I{inc}", f"-I{npinc}"]
+
+
+def _link_flags() -> list[str]:
+    if sys.platform == "darwin":
+        return ["-bundle", "-undefined", "dynamic_lookup"]
+    return ["-shared"]
+
+
+def _compile(cmd: list[str], src: Path, out: Path, timeout: float) -> subprocess.CompletedProcess:
+    return subprocess.run([*cmd, *CFLAGS, *_includes(), str(src), "-o", str(out), *_link_flags(), "-lm"],
+                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+_PROBE = ("#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION\n"
+          "#include <numpy/arrayobject.h>\n#include <math.h>\nPyMODINIT_FUNC PyInit_gravsym_probe(void) { return NULL; }\n")
+
+
+def _first_line(res: subprocess.CompletedProcess) -> str:
+    lines = [ln for ln in (res.stderr or res.stdout or "").splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    return (errors or lines or [f"exit status {res.returncode}"])[0].strip()
+
+
+def build_extension(source: str, prefix: str, *, timeout: float = COMPILE_TIMEOUT) -> bytes:
+    """Compile ``source`` (:func:`extension_source`) in a temporary folder; the shared
+    object's bytes, to be written as :func:`extension_filename` with the other files.
+
+    Raises :class:`NotBuilt` when this machine cannot build a Python extension (no compiler,
+    no ``Python.h``, not POSIX, a compiler that fails on a trivial extension too, a compile
+    that exceeds ``timeout`` seconds) and :class:`ExtensionError` with the compiler's first
+    error line when only the generated source fails (a bug: please report it).
+    """
+    if os.name != "posix":
+        raise NotBuilt(f"building the extension is supported on POSIX systems only (this is {os.name})")
+    cmd = compiler()
+    _includes()
+    name = extension_name(check_prefix(prefix))
+    with tempfile.TemporaryDirectory(prefix="gravsym-ext-") as tmp:
+        src, out = Path(tmp) / f"{name}.c", Path(tmp) / extension_filename(prefix)
+        src.write_text(source)
+        try:
+            res = _compile(cmd, src, out, timeout)
+        except subprocess.TimeoutExpired:
+            raise NotBuilt(f"{' '.join(cmd)} took more than {timeout:g} s") from None
+        except OSError as exc:
+            raise NotBuilt(f"{' '.join(cmd)} cannot be run ({exc.strerror or exc})") from None
+        if res.returncode == 0 and out.is_file():
+            return out.read_bytes()
+        # our code, or the toolchain? A trivial extension tells
+        probe = Path(tmp) / "probe.c"
+        probe.write_text(_PROBE)
+        try:
+            pres = _compile(cmd, probe, Path(tmp) / "probe.so", timeout)
+        except (subprocess.TimeoutExpired, OSError):
+            pres = None
+        if pres is None or pres.returncode != 0:
+            why = "does not run" if pres is None else _first_line(pres)
+            raise NotBuilt(f"{' '.join(cmd)} cannot build a Python extension here ({why})")
+        raise ExtensionError(f"{name}.c", f"the generated extension does not compile with {' '.join(cmd)} "
+                                          f"(a gravsym bug, please report it): {_first_line(res)}")

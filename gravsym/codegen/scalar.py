@@ -1,0 +1,211 @@
+"""The pure-Python scalar module: one configuration per call, straight-line code.
+
+``<prefix>_gravity_scalar.py`` holds the same functions as the NumPy module
+(:mod:`gravsym.codegen.numpy`), printed from the same :class:`~.routine.Routine` with SymPy's
+Python printer: plain floats, ``math.sin`` and ``math.cos`` of each joint once, no NumPy.
+A NumPy call on one configuration pays for a dozen array operations of one element per
+temporary; this module pays one float operation per temporary, so it serves the single calls
+of ``<prefix>_gravity.gravity(q)`` when no compiled extension (:mod:`.extension`) is built.
+
+Its ``ROUTINES_SHA256`` (the SHA-256 of its function text) is recorded by the NumPy module
+and the extension built from the same routines: the NumPy module uses a scalar module or an
+extension beside it only if both its ``MODEL_SHA256`` and its ``ROUTINES_SHA256`` match.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+from ..version import __version__
+from ..derivation.gravity import GravityModel
+from ..model import SIGN_CONVENTION
+from .c import check_constants, check_prefix, default_prefix, finite_constant
+from .routine import Routine, model_fingerprint, routines
+
+ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload")
+"""The routines in the order every generated file lists them."""
+
+
+def _lit(v) -> str:
+    return repr(finite_constant(float(v)))
+
+
+class _Printer(PythonCodePrinter):
+    """Python's printer (``math.`` functions) with every number as one float literal."""
+
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": True, "inline": True})
+
+    def _print_Rational(self, expr):
+        return _lit(expr)
+
+    def _print_Integer(self, expr):
+        return _lit(expr)
+
+    def _print_Float(self, expr):
+        return _lit(expr)
+
+    def _print_NumberSymbol(self, expr):
+        return _lit(expr)
+
+    def _print_Pow(self, expr, rational=False):
+        if expr.is_number:
+            return _lit(expr)
+        return super()._print_Pow(expr, rational=rational)
+
+    def _print_Function(self, expr):
+        if expr.is_number:
+            return _lit(expr)
+        return super()._print_Function(expr)
+
+    _print_sin = _print_cos = _print_Function
+
+
+def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[dict[str, Routine], str | None]:
+    """Every routine of the generated modules, as :func:`gravsym.codegen.numpy.numpy_module`
+    makes them: ``gravity`` (numeric parameters), ``gravity_beta``, ``base_regressor``, with
+    ``plan`` ``gravity_measured``, and the run-time ``gravity_g`` / ``gravity_payload``
+    (:func:`gravsym.codegen.c.run_time_routines`)."""
+    from .c import run_time_routines
+
+    rs = routines(model)
+    if plan is not None:
+        from .routine import measured_routine
+
+        rs["gravity_measured"] = measured_routine(model, plan)
+    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
+    rs.update(extra)
+    return {k: rs[k] for k in ORDER if k in rs}, link
+
+
+def _function(r: Routine, printer: _Printer) -> list[str]:
+    names = {}
+    for arg, syms in r.inputs:
+        for k, s in enumerate(syms):
+            names[s] = sp.Symbol(arg if arg in r.scalars else f"{arg}[{k}]")
+    pr = lambda e: printer.doprint(e.xreplace(names))  # noqa: E731
+    args = [a for a, _ in r.inputs]
+    lines = [f"def {r.name}({', '.join(args)}):"]
+    lines.append(f'    """{_DOCS[r.name]}"""')
+    for arg, syms in r.inputs:
+        if arg in r.scalars:
+            continue
+        lines += [f"    if len({arg}) != {len(syms)}:",
+                  f'        raise ValueError(f"{arg} must hold {len(syms)} numbers, got {{len({arg})}}")']
+    for s, e in r.trig:
+        lines.append(f"    {s} = _{e.func.__name__}({pr(e.args[0])})")
+    for s, e in r.assignments:
+        lines.append(f"    {s} = {pr(e)}")
+    outs = [pr(e) for e in r.outputs]
+    if len(r.shape) == 1:
+        lines.append("    return [" + ", ".join(outs) + "]")
+    else:
+        n, b = r.shape
+        lines.append("    return [")
+        lines += [f"        [{', '.join(outs[i * b:(i + 1) * b])}]," for i in range(n)]
+        lines.append("    ]")
+    return lines
+
+
+_DOCS = {
+    "gravity": "tau_g(q), a list of N floats, with the description's parameters built in.",
+    "gravity_beta": "tau_g(q) = Y_b(q) beta for the B base parameters beta, a list of N floats.",
+    "base_regressor": "Y_b(q), a list of N rows of B floats.",
+    "gravity_measured": "tau_g(q) = W(q) c in measurement form, c the K measured torques; a list of N floats.",
+    "gravity_g": "tau_g(q) for the gravity vector g (m/s^2, 3 numbers, base frame), the parameters of gravity() built in.",
+    "gravity_payload": "tau_g(q) of the robot carrying a payload of mass m (kg) with its centre of mass at c (m, 3 numbers)\n"
+                       "    in the frame of PAYLOAD_LINK.",
+}
+
+
+_MEMO: dict = {}
+
+
+def scalar_functions(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[str, str | None]:
+    """``(text, link)``: the function definitions of the scalar module and the payload link.
+    A small memo (the NumPy module records the text's SHA-256, the scalar module holds it)."""
+    try:
+        key = (model, None if plan is None else tuple(plan), payload, gravity_g)
+        hash(key)
+    except TypeError:
+        key = None
+    if key is not None and key in _MEMO:
+        return _MEMO[key]
+    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=gravity_g)
+    printer = _Printer()
+    blocks = ["\n".join(_function(r, printer)) for r in rs.values()]
+    out = ("\n\n\n".join(blocks) + "\n", link)
+    if key is not None:
+        if len(_MEMO) >= 4:
+            _MEMO.pop(next(iter(_MEMO)))
+        _MEMO[key] = out
+    return out
+
+
+def routines_sha256(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> str:
+    """The SHA-256 of the scalar module's function text: what the routines compute, printed
+    once, recorded by every file built from them (``ROUTINES_SHA256``)."""
+    text, _ = scalar_functions(model, plan=plan, payload=payload, gravity_g=gravity_g)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def scalar_module(model: GravityModel, *, prefix: str | None = None, plan=None, payload: str | None = None,
+                  gravity_g: bool = True) -> dict[str, str]:
+    """``{"<prefix>_gravity_scalar.py": source}``: the functions of
+    :func:`gravsym.codegen.numpy.numpy_module` (same options) for one configuration each, in
+    pure Python.
+
+    Every function takes sequences (fastest: lists or tuples of floats) and returns a list of
+    N floats (``base_regressor``: N rows of B floats); a sequence of the wrong length raises
+    :class:`ValueError`. Python's ``math`` raises :class:`ValueError` for ``sin`` of an
+    infinite angle (NumPy and the C header give NaN); the NumPy module's single call then
+    computes the vectorised way.
+
+    Notes
+    -----
+    The same :class:`~gravsym.codegen.routine.Routine` as the NumPy module and the C header,
+    printed by SymPy's Python printer:
+
+    .. math:: \\tau_g(q) = \\partial V / \\partial q
+    """
+    from .numpy import doc_text
+
+    prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
+    check_constants(model)
+    text, link = scalar_functions(model, plan=plan, payload=payload, gravity_g=gravity_g)
+    d = model.description
+    src = d.source.replace("\\", "/").split("/")[-1]
+    out = [
+        f'"""{prefix}_gravity_scalar: generated by gravsym {__version__}; do not edit.',
+        "",
+        f"Robot {doc_text(d.name)}, from {doc_text(src)} (sha256 {d.source_hash}).",
+        f"Sign convention: {SIGN_CONVENTION}.",
+        "Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.",
+        "One configuration per call in pure Python (floats, math.sin and math.cos): sequences in (lists or",
+        "tuples of floats are fastest), lists out. The single-call path of " f"{prefix}_gravity when no compiled",
+        "extension is built beside it.",
+        '"""',
+        "",
+        "import math",
+        "from math import cos as _cos, sin as _sin",
+        "",
+        f"N = {model.dof}",
+        f"B = {model.base.count}",
+        f'GRAVSYM_VERSION = "{__version__}"',
+        f'SOURCE_SHA256 = "{d.source_hash}"',
+        f'MODEL_SHA256 = "{model_fingerprint(model)}"',
+        f'ROUTINES_SHA256 = "{hashlib.sha256(text.encode("utf-8")).hexdigest()}"',
+        f"JOINT_NAMES = {tuple(d.joint_names)!r}",
+    ]
+    if link is not None:
+        out.append(f"PAYLOAD_LINK = {link!r}")
+    if plan is not None:
+        out.append(f"K = {len(plan)}")
+    out += ["", "", text.rstrip("\n"), ""]
+    body = "\n".join(out)
+    if "math." not in text:  # no sqrt, atan2, ...: the import would be unused
+        body = body.replace("import math\nfrom math", "from math", 1)
+    return {f"{prefix}_gravity_scalar.py": body}
