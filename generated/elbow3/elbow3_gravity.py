@@ -3,7 +3,9 @@
 Robot elbow3, from elbow3.urdf (sha256 3d24f9ff30451e3a68fd6d01e721e46b11c919688f267ae578579656482c23b2).
 Sign convention: tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq (the same quantity as pinocchio.computeGeneralizedGravity).
 Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
-Every function takes q of shape (..., N) and returns matching shapes.
+Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
+shape (N,)) is computed by elbow3_gravity_ext (compiled) or elbow3_gravity_scalar.py beside this
+file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
 """
 
 import numpy
@@ -13,11 +15,47 @@ B = 4
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "3d24f9ff30451e3a68fd6d01e721e46b11c919688f267ae578579656482c23b2"
 MODEL_SHA256 = "086d529c38bd14522f93be8193c48b0f3835a062d487b3c0358b7974283244aa"
+ROUTINES_SHA256 = "7507b038be4f09978310d5acd9d740a0b811966f11e480790446d0c0d8564553"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 BETA_NAMES = ('mx_link2R', 'mz_link2', 'mx_link3', 'mz_link3')
 GRAVITY = (0.0, 0.0, -9.81)
 PAYLOAD_LINK = 'link3'
 BETA_DEFAULT = (1.0, 0.03, 0.225, 0.015)
+
+
+def _single_call():
+    """(module, file name, skipped): the compiled extension beside this file, else the scalar module
+    beside it, the first that records this module's MODEL_SHA256 and ROUTINES_SHA256."""
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    skipped = []
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+    except NameError:  # not loaded from a file
+        return None, None, ()
+    for stem, suffix in (("elbow3_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("elbow3_gravity_scalar", ".py")):
+        path = os.path.join(here, stem + suffix)
+        if not os.path.isfile(path):
+            continue
+        try:
+            spec = importlib.util.spec_from_file_location(stem, path)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used
+            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))
+            continue
+        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:
+            skipped.append((stem + suffix, "built from another model or with other options (stale)"))
+            continue
+        return mod, stem + suffix, tuple(skipped)
+    return None, None, tuple(skipped)
+
+
+_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
+_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("elbow3_gravity_ext.") else None
+_SCALAR = _SINGLE if _EXT is None else None
 
 
 def _q(q):
@@ -29,7 +67,16 @@ def _q(q):
 
 def gravity(q):
     """tau_g(q), shape (..., N), with the description's parameters built in."""
+    if _EXT is not None:
+        out = _EXT._gravity(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -44,11 +91,20 @@ def gravity(q):
 
 def gravity_beta(q, beta):
     """tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."""
+    if _EXT is not None:
+        out = _EXT._gravity_beta(q, beta)
+        if out is not None:
+            return out
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
         raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -67,7 +123,16 @@ def gravity_beta(q, beta):
 
 def base_regressor(q):
     """Y_b(q), shape (..., N, B)."""
+    if _EXT is not None:
+        out = _EXT._base_regressor(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -96,11 +161,20 @@ def base_regressor(q):
 def gravity_g(q, g):
     """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
     built in; GRAVITY is the vector gravity() uses."""
+    if _EXT is not None:
+        out = _EXT._gravity_g(q, g)
+        if out is not None:
+            return out
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
         raise ValueError(f"g must have shape (..., 3), got {g.shape}")
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -127,12 +201,21 @@ def gravity_payload(q, m, c):
     """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
     shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link link3
     (PAYLOAD_LINK)."""
+    if _EXT is not None:
+        out = _EXT._gravity_payload(q, m, c)
+        if out is not None:
+            return out
     q, batch = _q(q)
     m = numpy.asarray(m, dtype=float)
     c = numpy.asarray(c, dtype=float)
     if c.shape[-1:] != (3,):
         raise ValueError(f"c must have shape (..., 3), got {c.shape}")
     batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_payload(q.tolist(), float(m), c.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])

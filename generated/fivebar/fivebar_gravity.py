@@ -3,7 +3,9 @@
 Robot fivebar, from fivebar.toml (sha256 c4439a83a14cb1352bc0819d235cf459004df0cfbc1a8fed801115bafceac139).
 Sign convention: tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq (the same quantity as pinocchio.computeGeneralizedGravity).
 Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
-Every function takes q of shape (..., N) and returns matching shapes.
+Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
+shape (N,)) is computed by fivebar_gravity_ext (compiled) or fivebar_gravity_scalar.py beside this
+file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
 """
 
 import numpy
@@ -13,10 +15,46 @@ B = 6
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "c4439a83a14cb1352bc0819d235cf459004df0cfbc1a8fed801115bafceac139"
 MODEL_SHA256 = "64230a6137329187fb3b2f2328b792e67cb271f619e5467a7839f9cad50a980e"
+ROUTINES_SHA256 = "11415f87822553c25c7a2a903404c6b52ab6e61681d6b131f28af68aaa19b1d5"
 JOINT_NAMES = ('motor1', 'motor2')
 BETA_NAMES = ('mx_proximal1R', 'my_proximal1R', 'mx_proximal2R', 'my_proximal2R', 'mx_distal1R', 'my_distal1R')
 GRAVITY = (0.0, -9.81, 0.0)
 BETA_DEFAULT = (0.23, -0.002, 0.09, 0.0045, 0.28, -0.004)
+
+
+def _single_call():
+    """(module, file name, skipped): the compiled extension beside this file, else the scalar module
+    beside it, the first that records this module's MODEL_SHA256 and ROUTINES_SHA256."""
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    skipped = []
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+    except NameError:  # not loaded from a file
+        return None, None, ()
+    for stem, suffix in (("fivebar_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("fivebar_gravity_scalar", ".py")):
+        path = os.path.join(here, stem + suffix)
+        if not os.path.isfile(path):
+            continue
+        try:
+            spec = importlib.util.spec_from_file_location(stem, path)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used
+            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))
+            continue
+        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:
+            skipped.append((stem + suffix, "built from another model or with other options (stale)"))
+            continue
+        return mod, stem + suffix, tuple(skipped)
+    return None, None, tuple(skipped)
+
+
+_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
+_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("fivebar_gravity_ext.") else None
+_SCALAR = _SINGLE if _EXT is None else None
 
 
 def _q(q):
@@ -28,7 +66,16 @@ def _q(q):
 
 def gravity(q):
     """tau_g(q), shape (..., N), with the description's parameters built in."""
+    if _EXT is not None:
+        out = _EXT._gravity(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -137,11 +184,20 @@ def gravity(q):
 
 def gravity_beta(q, beta):
     """tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."""
+    if _EXT is not None:
+        out = _EXT._gravity_beta(q, beta)
+        if out is not None:
+            return out
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
         raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -224,7 +280,16 @@ def gravity_beta(q, beta):
 
 def base_regressor(q):
     """Y_b(q), shape (..., N, B)."""
+    if _EXT is not None:
+        out = _EXT._base_regressor(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -318,11 +383,20 @@ def base_regressor(q):
 def gravity_g(q, g):
     """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
     built in; GRAVITY is the vector gravity() uses."""
+    if _EXT is not None:
+        out = _EXT._gravity_g(q, g)
+        if out is not None:
+            return out
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
         raise ValueError(f"g must have shape (..., 3), got {g.shape}")
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])

@@ -3,7 +3,9 @@
 Robot homerehab_numeric, from homerehab_numeric.toml (sha256 69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68).
 Sign convention: tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq (the same quantity as pinocchio.computeGeneralizedGravity).
 Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
-Every function takes q of shape (..., N) and returns matching shapes.
+Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
+shape (N,)) is computed by homerehab_numeric_gravity_ext (compiled) or homerehab_numeric_gravity_scalar.py beside this
+file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
 """
 
 import numpy
@@ -13,11 +15,47 @@ B = 5
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68"
 MODEL_SHA256 = "03f1e6cf39be1576e8c4da3921fa519b6f0d35343cbf98857594543d2e5977b2"
+ROUTINES_SHA256 = "63c885ab297188254a53d7367e19e74999e9f290c8eeec8c5745023427c45c93"
 JOINT_NAMES = ('theta1', 'theta2', 'theta3')
 BETA_NAMES = ('mx_frame_F', 'my_frame_FR', 'mx_link_ER', 'mx_link_DR', 'my_link_B')
 GRAVITY = (0.0, 0.0, -9.81)
 PAYLOAD_LINK = 'frame_F'
 BETA_DEFAULT = (-0.2089704383282365, 0.3394495412844037, 0.40468909276248727, 0.4057084607543323, 0.07849133537206932)
+
+
+def _single_call():
+    """(module, file name, skipped): the compiled extension beside this file, else the scalar module
+    beside it, the first that records this module's MODEL_SHA256 and ROUTINES_SHA256."""
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    skipped = []
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+    except NameError:  # not loaded from a file
+        return None, None, ()
+    for stem, suffix in (("homerehab_numeric_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("homerehab_numeric_gravity_scalar", ".py")):
+        path = os.path.join(here, stem + suffix)
+        if not os.path.isfile(path):
+            continue
+        try:
+            spec = importlib.util.spec_from_file_location(stem, path)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used
+            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))
+            continue
+        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:
+            skipped.append((stem + suffix, "built from another model or with other options (stale)"))
+            continue
+        return mod, stem + suffix, tuple(skipped)
+    return None, None, tuple(skipped)
+
+
+_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
+_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("homerehab_numeric_gravity_ext.") else None
+_SCALAR = _SINGLE if _EXT is None else None
 
 
 def _q(q):
@@ -29,7 +67,16 @@ def _q(q):
 
 def gravity(q):
     """tau_g(q), shape (..., N), with the description's parameters built in."""
+    if _EXT is not None:
+        out = _EXT._gravity(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -62,11 +109,20 @@ def gravity(q):
 
 def gravity_beta(q, beta):
     """tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."""
+    if _EXT is not None:
+        out = _EXT._gravity_beta(q, beta)
+        if out is not None:
+            return out
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
         raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -88,7 +144,16 @@ def gravity_beta(q, beta):
 
 def base_regressor(q):
     """Y_b(q), shape (..., N, B)."""
+    if _EXT is not None:
+        out = _EXT._base_regressor(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -123,11 +188,20 @@ def base_regressor(q):
 def gravity_g(q, g):
     """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
     built in; GRAVITY is the vector gravity() uses."""
+    if _EXT is not None:
+        out = _EXT._gravity_g(q, g)
+        if out is not None:
+            return out
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
         raise ValueError(f"g must have shape (..., 3), got {g.shape}")
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -162,12 +236,21 @@ def gravity_payload(q, m, c):
     """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
     shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link frame_F
     (PAYLOAD_LINK)."""
+    if _EXT is not None:
+        out = _EXT._gravity_payload(q, m, c)
+        if out is not None:
+            return out
     q, batch = _q(q)
     m = numpy.asarray(m, dtype=float)
     c = numpy.asarray(c, dtype=float)
     if c.shape[-1:] != (3,):
         raise ValueError(f"c must have shape (..., 3), got {c.shape}")
     batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_payload(q.tolist(), float(m), c.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])

@@ -3,7 +3,9 @@
 Robot moubarak_exo_numeric, from moubarak_exo_numeric.toml (sha256 37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21).
 Sign convention: tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq (the same quantity as pinocchio.computeGeneralizedGravity).
 Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
-Every function takes q of shape (..., N) and returns matching shapes.
+Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
+shape (N,)) is computed by moubarak_exo_numeric_gravity_ext (compiled) or moubarak_exo_numeric_gravity_scalar.py beside this
+file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
 """
 
 import numpy
@@ -13,11 +15,47 @@ B = 8
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21"
 MODEL_SHA256 = "a72e747b7164bf2430ea6392dda4992e0d75ac54daa4af6c2d9597299f9242bb"
+ROUTINES_SHA256 = "026acfc3b0301fdf6f56a15aa1fafab3d27f4c9d3c2b54995d490d0d58634622"
 JOINT_NAMES = ('q1_abduction', 'q2_flexion', 'q3_rotation', 'q4_elbow')
 BETA_NAMES = ('mx_link1', 'my_link1R', 'mx_link2', 'my_link2R', 'mx_upper_arm', 'my_upper_armR', 'mx_forearm', 'my_forearm')
 GRAVITY = (-9.81, 0.0, 0.0)
 PAYLOAD_LINK = 'forearm'
 BETA_DEFAULT = (0.048, 0.022, 0.03, 0.895, 0.05, 0.057, -0.234, 0.036)
+
+
+def _single_call():
+    """(module, file name, skipped): the compiled extension beside this file, else the scalar module
+    beside it, the first that records this module's MODEL_SHA256 and ROUTINES_SHA256."""
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    skipped = []
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+    except NameError:  # not loaded from a file
+        return None, None, ()
+    for stem, suffix in (("moubarak_exo_numeric_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("moubarak_exo_numeric_gravity_scalar", ".py")):
+        path = os.path.join(here, stem + suffix)
+        if not os.path.isfile(path):
+            continue
+        try:
+            spec = importlib.util.spec_from_file_location(stem, path)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used
+            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))
+            continue
+        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:
+            skipped.append((stem + suffix, "built from another model or with other options (stale)"))
+            continue
+        return mod, stem + suffix, tuple(skipped)
+    return None, None, tuple(skipped)
+
+
+_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
+_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("moubarak_exo_numeric_gravity_ext.") else None
+_SCALAR = _SINGLE if _EXT is None else None
 
 
 def _q(q):
@@ -29,7 +67,16 @@ def _q(q):
 
 def gravity(q):
     """tau_g(q), shape (..., N), with the description's parameters built in."""
+    if _EXT is not None:
+        out = _EXT._gravity(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -59,11 +106,20 @@ def gravity(q):
 
 def gravity_beta(q, beta):
     """tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."""
+    if _EXT is not None:
+        out = _EXT._gravity_beta(q, beta)
+        if out is not None:
+            return out
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
         raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -92,7 +148,16 @@ def gravity_beta(q, beta):
 
 def base_regressor(q):
     """Y_b(q), shape (..., N, B)."""
+    if _EXT is not None:
+        out = _EXT._base_regressor(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -150,11 +215,20 @@ def base_regressor(q):
 def gravity_g(q, g):
     """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
     built in; GRAVITY is the vector gravity() uses."""
+    if _EXT is not None:
+        out = _EXT._gravity_g(q, g)
+        if out is not None:
+            return out
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
         raise ValueError(f"g must have shape (..., 3), got {g.shape}")
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -186,12 +260,21 @@ def gravity_payload(q, m, c):
     """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
     shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link forearm
     (PAYLOAD_LINK)."""
+    if _EXT is not None:
+        out = _EXT._gravity_payload(q, m, c)
+        if out is not None:
+            return out
     q, batch = _q(q)
     m = numpy.asarray(m, dtype=float)
     c = numpy.asarray(c, dtype=float)
     if c.shape[-1:] != (3,):
         raise ValueError(f"c must have shape (..., 3), got {c.shape}")
     batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_payload(q.tolist(), float(m), c.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])

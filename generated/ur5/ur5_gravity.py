@@ -3,7 +3,9 @@
 Robot ur5, from ur5_robot.urdf (sha256 cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb).
 Sign convention: tau_g(q) is the torque the actuators apply to hold the robot static, dV/dq (the same quantity as pinocchio.computeGeneralizedGravity).
 Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
-Every function takes q of shape (..., N) and returns matching shapes.
+Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
+shape (N,)) is computed by ur5_gravity_ext (compiled) or ur5_gravity_scalar.py beside this
+file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
 """
 
 import numpy
@@ -13,11 +15,47 @@ B = 10
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb"
 MODEL_SHA256 = "201049ed052698ae3362c4583b3a66ef3e2d20b738ec30156c32dd75ce5d6f87"
+ROUTINES_SHA256 = "d47076e946c70c7386fc0e659afcb95c6b8a2dd0fa704ef1058b49a577430460"
 JOINT_NAMES = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
 BETA_NAMES = ('mx_upper_arm_link', 'mz_upper_arm_linkR', 'mx_forearm_link', 'mz_forearm_linkR', 'mx_wrist_1_link', 'mz_wrist_1_linkR', 'mx_wrist_2_link', 'my_wrist_2_linkR', 'mx_wrist_3_link', 'mz_wrist_3_link')
 GRAVITY = (0.0, 0.0, -9.81)
 PAYLOAD_LINK = 'wrist_3_link'
 BETA_DEFAULT = (0.0, 4.4329225, 0.0, 1.598759275, 0.0, 0.017784735, 0.0, 0.0, 0.0, 0.0)
+
+
+def _single_call():
+    """(module, file name, skipped): the compiled extension beside this file, else the scalar module
+    beside it, the first that records this module's MODEL_SHA256 and ROUTINES_SHA256."""
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    skipped = []
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+    except NameError:  # not loaded from a file
+        return None, None, ()
+    for stem, suffix in (("ur5_gravity_ext", importlib.machinery.EXTENSION_SUFFIXES[0]), ("ur5_gravity_scalar", ".py")):
+        path = os.path.join(here, stem + suffix)
+        if not os.path.isfile(path):
+            continue
+        try:
+            spec = importlib.util.spec_from_file_location(stem, path)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        except Exception as exc:  # noqa: BLE001 - a file that cannot be loaded is not used
+            skipped.append((stem + suffix, f"cannot be loaded ({type(exc).__name__}: {exc})"))
+            continue
+        if getattr(mod, "MODEL_SHA256", None) != MODEL_SHA256 or getattr(mod, "ROUTINES_SHA256", None) != ROUTINES_SHA256:
+            skipped.append((stem + suffix, "built from another model or with other options (stale)"))
+            continue
+        return mod, stem + suffix, tuple(skipped)
+    return None, None, tuple(skipped)
+
+
+_SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
+_EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("ur5_gravity_ext.") else None
+_SCALAR = _SINGLE if _EXT is None else None
 
 
 def _q(q):
@@ -29,7 +67,16 @@ def _q(q):
 
 def gravity(q):
     """tau_g(q), shape (..., N), with the description's parameters built in."""
+    if _EXT is not None:
+        out = _EXT._gravity(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -54,11 +101,20 @@ def gravity(q):
 
 def gravity_beta(q, beta):
     """tau_g(q) = Y_b(q) beta, beta of shape (B,) or (..., B)."""
+    if _EXT is not None:
+        out = _EXT._gravity_beta(q, beta)
+        if out is not None:
+            return out
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
         raise ValueError(f"beta must have shape (..., {B}), got {beta.shape}")
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -95,7 +151,16 @@ def gravity_beta(q, beta):
 
 def base_regressor(q):
     """Y_b(q), shape (..., N, B)."""
+    if _EXT is not None:
+        out = _EXT._base_regressor(q)
+        if out is not None:
+            return out
     q, batch = _q(q)
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
@@ -187,11 +252,20 @@ def base_regressor(q):
 def gravity_g(q, g):
     """tau_g(q) for gravity g (m/s^2, base frame) of shape (3,) or (..., 3), the parameters of gravity()
     built in; GRAVITY is the vector gravity() uses."""
+    if _EXT is not None:
+        out = _EXT._gravity_g(q, g)
+        if out is not None:
+            return out
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
         raise ValueError(f"g must have shape (..., 3), got {g.shape}")
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s1 = numpy.sin(q[..., 0])
     c1 = numpy.cos(q[..., 0])
     s2 = numpy.sin(q[..., 1])
@@ -225,12 +299,21 @@ def gravity_payload(q, m, c):
     """tau_g(q) of the robot (the parameters of gravity()) carrying a payload of mass m (kg),
     shape () or (...), centre of mass c (m) of shape (3,) or (..., 3) in the frame of link wrist_3_link
     (PAYLOAD_LINK)."""
+    if _EXT is not None:
+        out = _EXT._gravity_payload(q, m, c)
+        if out is not None:
+            return out
     q, batch = _q(q)
     m = numpy.asarray(m, dtype=float)
     c = numpy.asarray(c, dtype=float)
     if c.shape[-1:] != (3,):
         raise ValueError(f"c must have shape (..., 3), got {c.shape}")
     batch = numpy.broadcast_shapes(batch, m.shape, c.shape[:-1])
+    if _SCALAR is not None and not batch:
+        try:
+            return numpy.array(_SCALAR.gravity_payload(q.tolist(), float(m), c.tolist()))
+        except (ArithmeticError, ValueError):
+            pass
     s2 = numpy.sin(q[..., 1])
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])

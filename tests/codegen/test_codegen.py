@@ -108,9 +108,15 @@ def regenerate(target: Path) -> None:
         assert main(["generate", r, "-o", str(target / r)]) == 0
 
 
+def _text_files(root: Path) -> list[str]:
+    """The golden files: text only. Compiled extensions (``*.so``, ``*.pyd``) are built per
+    machine and never committed; ``__pycache__`` comes from importing the modules."""
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                  if p.is_file() and p.suffix not in (".so", ".pyd") and "__pycache__" not in p.parts)
+
+
 def diff_trees(a: Path, b: Path) -> list[str]:
-    files_a = sorted(p.relative_to(a).as_posix() for p in a.rglob("*") if p.is_file())
-    files_b = sorted(p.relative_to(b).as_posix() for p in b.rglob("*") if p.is_file())
+    files_a, files_b = _text_files(a), _text_files(b)
     out = sorted(set(files_a) ^ set(files_b))
     out += [f for f in files_a if f in files_b and not filecmp.cmp(a / f, b / f, shallow=False)]
     return out
