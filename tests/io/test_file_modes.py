@@ -38,5 +38,6 @@ def test_write_respects_umask(tmp_path, umask):
 def test_generated_code_is_readable_by_the_group(tmp_path, capsys, umask):
     assert main(["export-numpy", "elbow3", "-o", str(tmp_path / "gen")]) == 0
     capsys.readouterr()
-    (f,) = (tmp_path / "gen").iterdir()
-    assert _mode(f) == 0o666 & ~umask
+    files = sorted((tmp_path / "gen").iterdir())
+    assert [f.name for f in files] == ["elbow3_gravity.py", "elbow3_gravity_scalar.py"]
+    assert all(_mode(f) == 0o666 & ~umask for f in files)

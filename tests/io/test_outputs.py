@@ -187,4 +187,4 @@ def test_closed_stdout_does_not_lose_the_files(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "stdout", _ClosedPipe())
     out = tmp_path / "gen"
     assert main(["export-numpy", "elbow3", "-o", str(out)]) == 0
-    assert [p.name for p in out.iterdir()] == ["elbow3_gravity.py"]
+    assert sorted(p.name for p in out.iterdir()) == ["elbow3_gravity.py", "elbow3_gravity_scalar.py"]
