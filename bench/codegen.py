@@ -11,6 +11,13 @@ For each robot, in one run on this machine:
 2. Operation counts of the generated gravity routine.
 3. The generated NumPy module's ``gravity(Q)`` on a batch against a Python loop over
    ``pinocchio.computeGeneralizedGravity``, configurations per second.
+4. One configuration per call from Python, us per call (best of 5 over the same configurations):
+   the NumPy module's vectorised code on a 1-D ``q`` (the path before issue 22), the scalar
+   module ``<prefix>_gravity_scalar.gravity(list)``, the compiled extension
+   ``<prefix>_gravity_ext.gravity(q)``, the default ``<prefix>_gravity.gravity(q)`` (dispatching to
+   the extension; and without it, to the scalar module), and Pinocchio's binding
+   ``computeGeneralizedGravity(model, data, q)`` with ``data`` reused, the anchor: ratios are
+   Pinocchio's time over each row's.
 
     .venv/bin/python bench/codegen.py                      # panda and ur5
     .venv/bin/python bench/codegen.py --robots ur5
@@ -318,6 +325,78 @@ def numpy_part(robot: Robot, work: Path, args) -> dict:
     return res
 
 
+def _per_call(fn, items, reps: int = 5) -> float:
+    """us per call of ``fn(x)`` over ``items``, best of ``reps`` passes (the loop is the same
+    for every row, the anchor included)."""
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        for x in items:
+            fn(x)
+        best = min(best, time.perf_counter() - t)
+    return best / len(items) * 1e6
+
+
+def single_part(robot: Robot, work: Path, args) -> dict:
+    """us per single-configuration call from Python: the NumPy module's vectorised code, the
+    scalar module, the compiled extension, the default dispatch (with and without the
+    extension) and Pinocchio's binding."""
+    import pinocchio as pin
+
+    res: dict = {"notes": []}
+    try:
+        from gravsym.codegen.extension import NotBuilt, build_extension, extension_filename, extension_source
+        from gravsym.codegen.numpy import numpy_module
+        from gravsym.codegen.scalar import scalar_module
+    except ImportError as e:
+        res["notes"].append(f"single calls skipped: {e}")
+        return res
+    p = robot.prefix
+    dirs = {k: work / f"single_{k}" for k in ("numpy", "scalar", "ext")}
+    for k, d in dirs.items():
+        d.mkdir(exist_ok=True)
+        files = dict(numpy_module(robot.model, prefix=p))
+        if k != "numpy":
+            files.update(scalar_module(robot.model, prefix=p))
+        for fname, text in files.items():
+            (d / fname).write_text(text)
+    try:
+        t = time.perf_counter()
+        so = build_extension(extension_source(robot.model, prefix=p), p)
+        res["ext_build_s"] = time.perf_counter() - t
+        (dirs["ext"] / extension_filename(p)).write_bytes(so)
+    except NotBuilt as e:
+        res["notes"].append(f"compiled extension not built: {e}")
+
+    def load(path: Path, name: str):
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+
+    mods = {k: load(d / f"{p}_gravity.py", f"_bench_single_{k}_{p}") for k, d in dirs.items()}
+    n = min(args.single, len(robot.Q))
+    Q = [np.ascontiguousarray(q) for q in robot.Q[:n]]
+    QL = [q.tolist() for q in Q]
+    Qp = [np.ascontiguousarray(q) for q in robot.Qp[:n]]
+    res["single_pin"] = _per_call(lambda q: pin.computeGeneralizedGravity(robot.pm, robot.pdata, q), Qp)
+    assert mods["numpy"].SINGLE_CALL is None
+    res["single_numpy"] = _per_call(mods["numpy"].gravity, Q)
+    scalar = load(dirs["scalar"] / f"{p}_gravity_scalar.py", f"_bench_scalar_{p}")
+    res["single_scalar"] = _per_call(scalar.gravity, QL)
+    res["single_default_scalar"] = _per_call(mods["scalar"].gravity, Q)
+    res["single_default_scalar_via"] = mods["scalar"].SINGLE_CALL
+    if mods["ext"].SINGLE_CALL == extension_filename(p):
+        ext = mods["ext"]._SINGLE
+        res["single_ext"] = _per_call(ext.gravity, Q)
+        res["single_default"] = _per_call(mods["ext"].gravity, Q)
+        ref = np.array([robot.P @ pin.computeGeneralizedGravity(robot.pm, robot.pdata, q) for q in Qp])
+        res["single_diff"] = float(np.abs(np.array([mods["ext"].gravity(q) for q in Q]) - ref).max())
+    else:
+        res["notes"].append(f"the default single call is served by {mods['ext'].SINGLE_CALL}, not the extension")
+    return res
+
+
 # ----------------------------------------------------------------------------- table
 
 def _f(v, fmt: str, width: int) -> str:
@@ -342,6 +421,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=0.5, help="timed seconds per measurement, over 5 repetitions (default 0.5)")
     ap.add_argument("--batch", type=int, default=100000, help="NumPy batch size (default 10^5)")
     ap.add_argument("--pin-loop", type=int, default=10000, help="configurations in the Python Pinocchio loop (default 10^4)")
+    ap.add_argument("--single", type=int, default=2000, help="configurations of the single-call timing (default 2000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-pinocchio", action="store_true", help="skip the C++ Pinocchio harness")
     ap.add_argument("--no-pin-float", action="store_true", help="build the Pinocchio harness for double only")
@@ -375,6 +455,9 @@ def main(argv=None) -> int:
             except ImportError:
                 ops = None
             npy = numpy_part(robot, work, args)
+            single = single_part(robot, work, args)
+            npy["notes"] += single.pop("notes")
+            npy.update(single)
             rows.append((name, robot, nat, npy, ops))
         for k in range(1, args.runs):  # robots in turn, so that a slow spell of the machine hits all of them
             for name, robot, nat, _, _ in rows:
@@ -447,6 +530,25 @@ def main(argv=None) -> int:
             continue
         print(f"{name:<6} {_f(npy.get('numpy_batch'), ',.0f', 12)} {_f(npy.get('pin_loop'), ',.0f', 12)} "
               f"{_ratio(npy.get('numpy_batch'), npy.get('pin_loop'), 10)} {_f(npy.get('numpy_diff'), '.1e', 9)}")
+
+    print(f"\nus per call from Python, one configuration per call, best of 5 over {args.single} configurations; "
+          "pin/x: Pinocchio's binding over the row (same run)")
+    cols = [("numpy1d", "single_numpy"), ("scalar", "single_scalar"), ("dflt-sc", "single_default_scalar"),
+            ("ext", "single_ext"), ("default", "single_default"), ("pin", "single_pin")]
+    print(f"{'robot':<6} " + " ".join(f"{c:>10}" for c, _ in cols) + " | " + " ".join(f"{'pin/' + c:>11}" for c, _ in cols[:-1])
+          + f" | {'|diff|':>8} {'build s':>8}")
+    for name, robot, _, npy, _ in rows:
+        if robot is None:
+            continue
+        pin_us = npy.get("single_pin")
+        print(f"{name:<6} " + " ".join(_f(npy.get(k), '.3f', 10) for _, k in cols) + " | "
+              + " ".join(_ratio(pin_us, npy.get(k), 11) for _, k in cols[:-1])
+              + f" | {_f(npy.get('single_diff'), '.1e', 8)} {_f(npy.get('ext_build_s'), '.2f', 8)}")
+    print("  numpy1d: the NumPy module's vectorised code on q of shape (N,) (no single-call file beside it); scalar:\n"
+          "  <prefix>_gravity_scalar.gravity(list); dflt-sc: <prefix>_gravity.gravity(q) with only the scalar module beside\n"
+          "  it (no compiler); ext: <prefix>_gravity_ext.gravity(q); default: <prefix>_gravity.gravity(q) with the extension\n"
+          "  beside it (what export-numpy / generate write); pin: pinocchio.computeGeneralizedGravity(model, data, q), data\n"
+          "  reused; |diff|: default vs Pinocchio on the URDF's decimals, N m; build s: compiling the extension.")
 
     notes = [(name, n) for name, _, nat, npy, _ in rows for n in nat["notes"] + npy["notes"]]
     if notes:
