@@ -30,7 +30,7 @@ test-long: $(STAMP)
 GOLDEN := $(sort $(basename $(notdir $(wildcard robots/*.urdf robots/*.toml)))) panda ur5
 golden: $(STAMP)
 	rm -rf generated
-	for r in $(GOLDEN); do $(VENV)/bin/gravsym generate $$r -o generated/$$r || exit 1; done
+	for r in $(GOLDEN); do $(VENV)/bin/gravsym generate $$r -o generated/$$r --no-compile || exit 1; done
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'
