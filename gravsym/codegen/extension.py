@@ -330,8 +330,23 @@ def _link_flags() -> list[str]:
 
 
 def _compile(cmd: list[str], src: Path, out: Path, timeout: float) -> subprocess.CompletedProcess:
-    return subprocess.run([*cmd, *CFLAGS, *_includes(), str(src), "-o", str(out), *_link_flags(), "-lm"],
-                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    """Run the compiler in its own process group: on a timeout the whole group is killed (the
+    driver's ``cc1`` and ``as`` too, which would otherwise keep the pipes open)."""
+    import signal
+
+    argv = [*cmd, *CFLAGS, *_includes(), str(src), "-o", str(out), *_link_flags(), "-lm"]
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+                          start_new_session=True) as proc:
+        try:
+            stdout, stderr = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except OSError:
+                proc.kill()
+            proc.communicate()
+            raise
+    return subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr)
 
 
 _PROBE = ("#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION\n"

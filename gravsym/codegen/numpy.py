@@ -21,13 +21,7 @@ from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from .c import check_constants, check_prefix, default_prefix, finite_constant
 from .routine import Routine, model_fingerprint, routines
-
-
-def doc_text(text) -> str:
-    """``text`` safe inside a (non-raw) triple-quoted docstring, reading back as itself:
-    backslashes, non-ASCII and control characters escaped (``\\N`` or a newline in a robot's
-    name would end or break the string), quotes escaped."""
-    return str(text).encode("unicode_escape").decode("ascii").replace('"', '\\"')
+from .scalar import doc_text  # noqa: F401 (re-exported: the docstring escape of both modules)
 
 
 def _lit(v) -> str:

@@ -29,6 +29,13 @@ ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravi
 """The routines in the order every generated file lists them."""
 
 
+def doc_text(text) -> str:
+    """``text`` safe inside a (non-raw) triple-quoted docstring, reading back as itself:
+    backslashes, non-ASCII and control characters escaped (``\\N`` or a newline in a robot's
+    name would end or break the string), quotes escaped."""
+    return str(text).encode("unicode_escape").decode("ascii").replace('"', '\\"')
+
+
 def _lit(v) -> str:
     return repr(finite_constant(float(v)))
 
@@ -171,8 +178,6 @@ def scalar_module(model: GravityModel, *, prefix: str | None = None, plan=None, 
 
     .. math:: \\tau_g(q) = \\partial V / \\partial q
     """
-    from .numpy import doc_text
-
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     check_constants(model)
     text, link = scalar_functions(model, plan=plan, payload=payload, gravity_g=gravity_g)

@@ -249,7 +249,7 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
             out.append(_noted(numeric_check(f"{path.name} base_regressor", Yb @ beta, ref, tol, samples), note))
         return out
 
-    def dispatch_check(py: Path, mod) -> Check:
+    def dispatch_check(py: Path, mod) -> Check | None:
         """The NumPy module's single calls: served by the file beside it that should serve them
         (the compiled extension of its prefix if it is there and was built with it, else the
         scalar module), identical to that file's own results, and right against Pinocchio."""
@@ -264,10 +264,8 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
                     break
         used = mod.SINGLE_CALL
         name = f"{py.name} single calls via {used}"
-        if expected is None:
-            ok = used is None
-            return Check(name, ok, detail="no compiled extension or scalar module of this build beside it: the vectorised code serves them"
-                         if ok else f"uses {used} although no file of this build is there")
+        if expected is None:  # nothing to dispatch to: no row (a module written alone), unless it claims one
+            return None if used is None else Check(name, False, detail=f"uses {used} although no file of this build is there")
         cand, other = expected
         if used != cand.name:
             skipped = "; ".join(f"{f}: {why}" for f, why in getattr(mod, "SINGLE_CALL_SKIPPED", ()))
@@ -328,8 +326,8 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
         if beta is not None:
             checks.append(_noted(numeric_check(f"{py.name} gravity_beta", mod.gravity_beta(Q, beta), ref, tol, samples), note))
             checks.append(_noted(numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples), note))
-        if hasattr(mod, "SINGLE_CALL"):
-            checks.append(dispatch_check(py, mod))
+        if hasattr(mod, "SINGLE_CALL") and (row := dispatch_check(py, mod)) is not None:
+            checks.append(row)
     return checks
 
 

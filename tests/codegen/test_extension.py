@@ -251,3 +251,24 @@ def test_hostile_names_compile_and_read_back(tmp_path, monkeypatch, capsys):
     ref = gravsym.derive(desc)
     Q = np.random.default_rng(4).uniform(-2, 2, (10, 3))
     assert np.allclose([ext.gravity(q) for q in Q], reference_gravity(ref, Q), rtol=0, atol=1e-12)
+
+
+def test_no_python_headers_or_a_hanging_compiler_is_not_built(tmp_path, monkeypatch):
+    """No Python.h, or a compiler that exceeds the timeout: NotBuilt, with the reason."""
+    import sysconfig as sc
+
+    from gravsym.codegen import extension
+
+    real = sc.get_paths
+    monkeypatch.setattr(sc, "get_paths", lambda *a, **k: {**real(*a, **k), "include": str(tmp_path)})
+    with pytest.raises(extension.NotBuilt, match="no Python.h"):
+        extension.build_extension("int x;\n", "x")
+    monkeypatch.setattr(sc, "get_paths", real)
+    slow = tmp_path / "slowcc"
+    slow.write_text("#!/bin/sh\nsleep 30\n")
+    slow.chmod(0o755)
+    monkeypatch.setenv("CC", str(slow))
+    if not PY_H:
+        pytest.skip("no Python.h")
+    with pytest.raises(extension.NotBuilt, match="took more than"):
+        extension.build_extension("int x;\n", "x", timeout=0.5)

@@ -147,6 +147,6 @@ def test_cli_generate_and_verify_generated_with_hostile_urdf_names(tmp_path, cap
     path.write_bytes(etree.tostring(root, xml_declaration=True, encoding="UTF-8"))
     out = tmp_path / "gen"
     assert main(["generate", str(path), "-o", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(f"a__b____c_____N_x__{s}" for s in ("gravity.h", "gravity.py", "model.json", "model.md"))
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"a__b____c_____N_x__{s}" for s in ("gravity.h", "gravity.py", "gravity_scalar.py", "model.json", "model.md"))
     assert main(["verify", str(path), "--samples", "30", "--generated", str(out)]) == 0
     assert "overall: PASS" in capsys.readouterr().out
