@@ -114,15 +114,31 @@ def _build(cc: str, d: Path, real: str, flags: list[str], tag: str) -> ctypes.CD
     src.write_text("\n".join(lines) + "\n")
     lib = src.with_suffix(".so")
     _compile(cc, [*flags, str(src)], lib)
-    return ctypes.CDLL(str(lib))
+    out = ctypes.CDLL(str(lib))
+    _assert_subnormals()
+    return out
+
+
+def _assert_subnormals() -> None:
+    """Loading a library built here left this process's floating-point state alone."""
+    tiny = np.array([2.2250738585072014e-308])  # the smallest normal double
+    assert (tiny / 2)[0] != 0.0, "a fast-math library turned on flush-to-zero in the test process"
 
 
 def _compile(cc: str, args: list[str], lib: Path) -> None:
-    """A shared library, failing on an error or on any warning about a source file."""
-    cmd = [cc, *STRICT, *args, "-fPIC", "-shared", "-o", str(lib), "-lm"]
+    """A shared library, failing on an error or on any warning about a source file.
+
+    Compiled with the flags, linked without them: linked with -ffast-math or -Ofast, GCC adds
+    crtfastmath.o, whose constructor turns on flush-to-zero for the whole process that loads
+    the library (this test's pytest worker), and later tests in it then see no subnormals."""
+    obj = lib.with_suffix(".o")
+    cmd = [cc, *STRICT, *args, "-fPIC", "-c", "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, f"{' '.join(cmd)}\n{res.stderr[-2000:]}"
     assert ".h:" not in res.stderr and ".c:" not in res.stderr, f"{' '.join(cmd)}\n{res.stderr[-2000:]}"
+    link = [cc, "-shared", str(obj), "-o", str(lib), "-lm"]
+    res = subprocess.run(link, capture_output=True, text=True)
+    assert res.returncode == 0, f"{' '.join(link)}\n{res.stderr[-2000:]}"
 
 
 def _run(lib, name: str, Q: np.ndarray) -> np.ndarray:
@@ -223,6 +239,7 @@ def test_double_sincos_accurate_under_fast_math(tmp_path, compiler):
         lib = tmp_path / f"s{len(flags)}.so"
         _compile(cc, [*flags, str(src)], lib)
         so = ctypes.CDLL(str(lib))
+        _assert_subnormals()
         for fn in ("w2", "w1", "w0"):
             s, c = np.empty_like(x), np.empty_like(x)
             getattr(so, fn)(x.ctypes.data_as(P), s.ctypes.data_as(P), c.ctypes.data_as(P), ctypes.c_long(len(x)))
