@@ -336,7 +336,7 @@ def gravity_g_routine(model: GravityModel) -> Routine:
 
     check_numeric_geometry(model)
     g = gravity_vector_symbols()
-    mg = derive_tree(replace(model.description, gravity=g))
+    mg = derive_tree(replace(model.description, gravity=g), regressor=False)
     return _routine(mg, "gravity_g", [("q", tuple(mg.q)), ("g", g)], "tau", list(mg.tau), (model.dof,))
 
 

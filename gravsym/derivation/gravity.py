@@ -288,7 +288,7 @@ def _linear_trig(th, base_trig: dict):
     return tuple(out)
 
 
-def derive_tree(description: RobotDescription) -> GravityModel:
+def derive_tree(description: RobotDescription, *, regressor: bool = True) -> GravityModel:
     """Derive ``tau_g(q)`` and ``Y(q)`` recursively (without the base parameters: see
     :func:`gravsym.derivation.derive`).
 
@@ -298,6 +298,11 @@ def derive_tree(description: RobotDescription) -> GravityModel:
         An open tree, or a closed chain: its passive joints are solved from the loops first
         (:func:`gravsym.derivation.closed_chain.solve`) and gravity is projected to the actuated joints
         by virtual work.
+
+    regressor : bool
+        ``False``: ``tau_g`` only, ``Y`` left empty (``0 x 0``): the run-time gravity routine
+        (:func:`gravsym.codegen.routine.gravity_g_routine`) needs no regressor, and with a
+        symbolic gravity vector it is most of the work.
 
     Returns
     -------
@@ -381,7 +386,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
     # Regressor: w and s carried down each joint's subtree.
     P = 10 * n
     Ytree = sp.zeros(n, P)
-    for jj, jnt in enumerate(desc.joints):
+    for jj, jnt in enumerate(desc.joints if regressor else ()):
         if jnt.kind is JointKind.PRISMATIC:
             ga = d(-g[jj].dot(axes[jj]))
             stack = [jj]
@@ -406,7 +411,7 @@ def derive_tree(description: RobotDescription) -> GravityModel:
 
     J = coordinate_jacobian(desc)
     tau = sp.ImmutableMatrix(_mul(J.T, sp.Matrix(tau_tree)))
-    Y = sp.ImmutableMatrix(_mul(J.T, Ytree))
+    Y = sp.ImmutableMatrix(_mul(J.T, Ytree)) if regressor else sp.ImmutableMatrix(0, 0, [])
     model = GravityModel(
         description=desc,
         q=desc.coordinates(),
