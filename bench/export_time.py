@@ -3,7 +3,9 @@
 For each robot, in one run on this machine, each command is a fresh process (Python start-up,
 imports, URDF, derivation, base parameters, code generation, writing), repeated; printed: the
 best and the median wall time, the process's CPU time, and the anchor measured in the same run,
-``python -c "import sympy"`` (the floor every SymPy-based generator pays), as a ratio. Then,
+``python -c "import sympy; sympy.Symbol('x') + 1"`` (the floor every SymPy-based generator pays:
+importing SymPy, and its first sum, which imports ``sympy.tensor`` and ``sympy.combinatorics``),
+as a ratio. Then,
 from ``python -X importtime``, what the command imports: its top-level packages by cumulative
 import time, and whether any of scikit-learn, SciPy, Matplotlib, Pinocchio, MuJoCo, trimesh's
 mesh stack or networkx was imported (none should be: commands import only what they use).
@@ -24,6 +26,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+ANCHOR = "import sympy; sympy.Symbol('x') + 1"
 HEAVY = ("sklearn", "scipy", "matplotlib", "pinocchio", "mujoco", "clarabel", "networkx", "trimesh.base")
 
 
@@ -73,12 +76,12 @@ def main() -> int:
     ap.add_argument("--command", default="export-c", choices=["export-c", "export-numpy", "generate"])
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        anchor = [timed([sys.executable, "-c", "import sympy"], tmp) for _ in range(args.runs)]
+        anchor = [timed([sys.executable, "-c", ANCHOR], tmp) for _ in range(args.runs)]
         a_wall = min(w for w, _ in anchor)
         print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start; {args.runs} runs each, "
               f"best and median wall time")
-        print(f"anchor: python -c 'import sympy': best {a_wall:.3f} s, median {statistics.median(w for w, _ in anchor):.3f} s\n")
-        print(f"| robot | gravsym {args.command}: best (s) | median (s) | CPU, best (s) | best / import sympy |")
+        print(f"anchor: python -c \"{ANCHOR}\": best {a_wall:.3f} s, median {statistics.median(w for w, _ in anchor):.3f} s\n")
+        print(f"| robot | gravsym {args.command}: best (s) | median (s) | CPU, best (s) | best / anchor |")
         print("|---|---:|---:|---:|---:|")
         details = []
         for robot in args.robots:
