@@ -19,53 +19,14 @@ from sympy.printing.numpy import NumPyPrinter
 from ..version import __version__
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
-from .c import check_constants, check_prefix, default_prefix, finite_constant
+from .c import check_constants, check_prefix, default_prefix
 from .routine import Routine, model_fingerprint, routines
-from .scalar import doc_text  # noqa: F401 (re-exported: the docstring escape of both modules)
+from .scalar import FloatLiterals, _lit, doc_text  # noqa: F401 (doc_text re-exported: the docstring escape of both modules)
 
 
-def _lit(v) -> str:
-    return repr(finite_constant(float(v)))
-
-
-class _Printer(NumPyPrinter):
+class _Printer(FloatLiterals, NumPyPrinter):
     def __init__(self):
         super().__init__({"fully_qualified_modules": True, "inline": True})
-
-    def _print_Rational(self, expr):
-        return _lit(expr)
-
-    def _print_Integer(self, expr):
-        return _lit(expr)
-
-    def _print_Float(self, expr):
-        return _lit(expr)
-
-    def _print_Pow(self, expr, rational=False):
-        if expr.is_number:
-            return _lit(expr)
-        return super()._print_Pow(expr, rational=rational)
-
-    def _print_Function(self, expr):
-        if expr.is_number:
-            return _lit(expr)
-        return super()._print_Function(expr)
-
-    _print_sin = _print_cos = _print_Function
-
-    def _print_re(self, expr):  # printed as without this method; noted for expression()
-        self._saw_re = True
-        parent = getattr(super(), "_print_re", None)
-        return parent(expr) if parent is not None else self._print_Function(expr)
-
-    def expression(self, expr) -> str:
-        """``doprint(expr)`` of one expression, without its passes over the whole tree when
-        nothing needs them (see :meth:`gravsym.codegen.c._Printer.expression`)."""
-        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
-        text = self._print(expr)
-        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
-            return self.doprint(expr)
-        return "\n".join(self._format_code([text]))
 
 
 def _body(r: Routine, printer: _Printer) -> list[str]:

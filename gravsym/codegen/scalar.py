@@ -40,11 +40,9 @@ def _lit(v) -> str:
     return repr(finite_constant(float(v)))
 
 
-class _Printer(PythonCodePrinter):
-    """Python's printer (``math.`` functions) with every number as one float literal."""
-
-    def __init__(self):
-        super().__init__({"fully_qualified_modules": True, "inline": True})
+class FloatLiterals:
+    """Printer methods shared by the Python modules' printers: every number one float literal,
+    and :meth:`expression`, ``doprint`` of one expression without its whole-tree passes."""
 
     def _print_Rational(self, expr):
         return _lit(expr)
@@ -53,9 +51,6 @@ class _Printer(PythonCodePrinter):
         return _lit(expr)
 
     def _print_Float(self, expr):
-        return _lit(expr)
-
-    def _print_NumberSymbol(self, expr):
         return _lit(expr)
 
     def _print_Pow(self, expr, rational=False):
@@ -69,6 +64,30 @@ class _Printer(PythonCodePrinter):
         return super()._print_Function(expr)
 
     _print_sin = _print_cos = _print_Function
+
+    def _print_re(self, expr):  # printed as without this method; noted for expression()
+        self._saw_re = True
+        parent = getattr(super(), "_print_re", None)
+        return parent(expr) if parent is not None else self._print_Function(expr)
+
+    def expression(self, expr) -> str:
+        """``doprint(expr)`` of one expression, without its passes over the whole tree when
+        nothing needs them (see :meth:`gravsym.codegen.c._Printer.expression`)."""
+        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+            return self.doprint(expr)
+        return "\n".join(self._format_code([text]))
+
+
+class _Printer(FloatLiterals, PythonCodePrinter):
+    """Python's printer (``math.`` functions) with every number as one float literal."""
+
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": True, "inline": True})
+
+    def _print_NumberSymbol(self, expr):
+        return _lit(expr)
 
 
 def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[dict[str, Routine], str | None]:
@@ -93,7 +112,7 @@ def _function(r: Routine, printer: _Printer) -> list[str]:
     for arg, syms in r.inputs:
         for k, s in enumerate(syms):
             names[s] = sp.Symbol(arg if arg in r.scalars else f"{arg}[{k}]")
-    pr = lambda e: printer.doprint(e.xreplace(names))  # noqa: E731
+    pr = lambda e: printer.expression(e.xreplace(names))  # noqa: E731
     args = [a for a, _ in r.inputs]
     lines = [f"def {r.name}({', '.join(args)}):"]
     lines.append(f'    """{_DOCS[r.name]}"""')
