@@ -80,7 +80,26 @@ def default_prefix(model: GravityModel) -> str:
     return p if re.fullmatch(r"[A-Za-z_]\w*", p) else f"robot_{p}"
 
 
-class _Printer(C99CodePrinter):
+class OneExpression:
+    """Printer mixin (before the SymPy printer in the bases): :meth:`expression`."""
+
+    def _print_re(self, expr):  # printed as without this method; noted for expression()
+        self._saw_re = True
+        parent = getattr(super(), "_print_re", None)
+        return parent(expr) if parent is not None else self._print_Function(expr)
+
+    def expression(self, expr) -> str:
+        """``doprint(expr)`` of one expression, without its passes over the whole tree (the
+        ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
+        expression holds ``re``, a number symbol or anything not supported."""
+        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+            return self.doprint(expr)
+        return "\n".join(self._format_code([text]))
+
+
+class _Printer(OneExpression, C99CodePrinter):
     """C99 printer: rationals and floats as literals of the chosen real type."""
 
     def __init__(self, real_type):
@@ -116,21 +135,6 @@ class _Printer(C99CodePrinter):
         return super()._print_Function(expr)
 
     _print_sin = _print_cos = _print_Function
-
-    def _print_re(self, expr):  # printed as without this method; noted for expression()
-        self._saw_re = True
-        parent = getattr(super(), "_print_re", None)
-        return parent(expr) if parent is not None else self._print_Function(expr)
-
-    def expression(self, expr) -> str:
-        """``doprint(expr)`` of one expression, without its passes over the whole tree (the
-        ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
-        expression holds ``re``, a number symbol or anything not supported."""
-        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
-        text = self._print(expr)
-        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
-            return self.doprint(expr)
-        return "\n".join(self._format_code([text]))
 
 
 def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
@@ -357,6 +361,25 @@ def run_time_routines(model: GravityModel, rs: dict, *, payload: str | None = No
     return out, link
 
 
+ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload")
+"""The routines in the order every generated file lists them."""
+
+
+def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[dict, str | None]:
+    """Every routine of the generated files, in :data:`ORDER`: ``gravity`` (numeric
+    parameters), ``gravity_beta``, ``base_regressor``, with ``plan`` ``gravity_measured``, and
+    the run-time ``gravity_g`` / ``gravity_payload`` (:func:`run_time_routines`). Returns
+    ``(routines, payload link)``."""
+    rs = routines(model)
+    if plan is not None:
+        from .routine import measured_routine
+
+        rs["gravity_measured"] = measured_routine(model, plan)
+    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
+    rs.update(extra)
+    return {k: rs[k] for k in ORDER if k in rs}, link
+
+
 def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = None, parameters_note: str | None = None,
              plan=None, trust=None, payload: str | None = None) -> dict[str, str]:
     """``{"<prefix>_gravity.h": source}`` for ``model``.
@@ -389,13 +412,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     P = prefix.upper()
     check_constants(model, real=real)
     printer = _Printer(REALS[real])
-    rs = routines(model)
-    if plan is not None:
-        from .routine import measured_routine
-
-        rs["gravity_measured"] = measured_routine(model, plan)
-    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=parameters_note is None)
-    rs.update(extra)
+    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=parameters_note is None)
     d = model.description
     N, B = model.dof, model.base.count
     rtype = f"{prefix}_real"

@@ -41,8 +41,9 @@ from pathlib import Path
 
 from ..derivation.gravity import GravityModel
 from ..errors import GravsymError
-from .c import _c_string, c_header, check_prefix, default_prefix
-from .scalar import all_routines, routines_sha256
+from .c import _c_string, all_routines, c_header, check_prefix, default_prefix
+from .routine import model_fingerprint
+from .scalar import routines_sha256
 
 COMPILE_TIMEOUT = 300.0
 """Seconds a compile may take before the extension is given up (not built)."""
@@ -70,7 +71,6 @@ def extension_filename(prefix: str) -> str:
 
 # one C function per routine: (argument names of the header function, kinds), in order
 def _wrapper(prefix: str, r) -> list[str]:
-    P = prefix.upper()
     name = r.name
     decl, read, call = [], [], []
     for arg, syms in r.inputs:
@@ -108,7 +108,6 @@ def _wrapper(prefix: str, r) -> list[str]:
         f"{{ (void)self; return {prefix}_py_{name}_impl_(args, nargs, 0); }}",
         "",
     ]
-    del P
     return out
 
 
@@ -141,7 +140,7 @@ def extension_source(model: GravityModel, *, prefix: str | None = None, plan=Non
         f'    if (PyModule_AddIntConstant(m, "B", {model.base.count}) < 0) return -1;',
         f'    if (PyModule_AddStringConstant(m, "GRAVSYM_VERSION", {_c_string(__version__)}) < 0) return -1;',
         f'    if (PyModule_AddStringConstant(m, "SOURCE_SHA256", "{d.source_hash}") < 0) return -1;',
-        f'    if (PyModule_AddStringConstant(m, "MODEL_SHA256", "{_fingerprint(model)}") < 0) return -1;',
+        f'    if (PyModule_AddStringConstant(m, "MODEL_SHA256", "{model_fingerprint(model)}") < 0) return -1;',
         f'    if (PyModule_AddStringConstant(m, "ROUTINES_SHA256", '
         f'"{routines_sha256(model, plan=plan, payload=payload, gravity_g=gravity_g)}") < 0) return -1;',
     ]
@@ -281,12 +280,6 @@ def extension_source(model: GravityModel, *, prefix: str | None = None, plan=Non
         "}",
     ]
     return "\n".join(out) + "\n"
-
-
-def _fingerprint(model: GravityModel) -> str:
-    from .routine import model_fingerprint
-
-    return model_fingerprint(model)
 
 
 # -- building -------------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ from ..version import __version__
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from .c import check_constants, check_prefix, default_prefix
-from .routine import Routine, model_fingerprint, routines
+from .routine import Routine, model_fingerprint
 from .scalar import FloatLiterals, _lit, doc_text  # noqa: F401 (doc_text re-exported: the docstring escape of both modules)
 
 
@@ -112,19 +112,13 @@ def numpy_module(model: GravityModel, *, prefix: str | None = None, plan=None, t
     parameters also ``gravity_payload(q, m, c)`` at link ``payload`` (default: the last link of
     the chain) and, unless ``gravity_g`` is false (identified parameters), ``gravity_g(q, g)``
     (see :func:`gravsym.codegen.c.run_time_routines`)."""
-    from .c import run_time_routines
+    from .c import all_routines
     from .scalar import routines_sha256
 
     prefix = check_prefix(prefix if prefix is not None else default_prefix(model))
     check_constants(model)
     printer = _Printer()
-    rs = routines(model)
-    if plan is not None:
-        from .routine import measured_routine
-
-        rs["gravity_measured"] = measured_routine(model, plan)
-    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
-    rs.update(extra)
+    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=gravity_g)
     d = model.description
     N, B = model.dof, model.base.count
     src = d.source.replace("\\", "/").split("/")[-1]

@@ -22,12 +22,8 @@ from sympy.printing.pycode import PythonCodePrinter
 from ..version import __version__
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
-from .c import check_constants, check_prefix, default_prefix, finite_constant
-from .routine import Routine, model_fingerprint, routines
-
-ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload")
-"""The routines in the order every generated file lists them."""
-
+from .c import OneExpression, all_routines, check_constants, check_prefix, default_prefix, finite_constant
+from .routine import Routine, model_fingerprint
 
 def doc_text(text) -> str:
     """``text`` safe inside a (non-raw) triple-quoted docstring, reading back as itself:
@@ -40,9 +36,9 @@ def _lit(v) -> str:
     return repr(finite_constant(float(v)))
 
 
-class FloatLiterals:
+class FloatLiterals(OneExpression):
     """Printer methods shared by the Python modules' printers: every number one float literal,
-    and :meth:`expression`, ``doprint`` of one expression without its whole-tree passes."""
+    and :meth:`~gravsym.codegen.c.OneExpression.expression`."""
 
     def _print_Rational(self, expr):
         return _lit(expr)
@@ -65,20 +61,6 @@ class FloatLiterals:
 
     _print_sin = _print_cos = _print_Function
 
-    def _print_re(self, expr):  # printed as without this method; noted for expression()
-        self._saw_re = True
-        parent = getattr(super(), "_print_re", None)
-        return parent(expr) if parent is not None else self._print_Function(expr)
-
-    def expression(self, expr) -> str:
-        """``doprint(expr)`` of one expression, without its passes over the whole tree when
-        nothing needs them (see :meth:`gravsym.codegen.c._Printer.expression`)."""
-        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
-        text = self._print(expr)
-        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
-            return self.doprint(expr)
-        return "\n".join(self._format_code([text]))
-
 
 class _Printer(FloatLiterals, PythonCodePrinter):
     """Python's printer (``math.`` functions) with every number as one float literal."""
@@ -88,23 +70,6 @@ class _Printer(FloatLiterals, PythonCodePrinter):
 
     def _print_NumberSymbol(self, expr):
         return _lit(expr)
-
-
-def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[dict[str, Routine], str | None]:
-    """Every routine of the generated modules, as :func:`gravsym.codegen.numpy.numpy_module`
-    makes them: ``gravity`` (numeric parameters), ``gravity_beta``, ``base_regressor``, with
-    ``plan`` ``gravity_measured``, and the run-time ``gravity_g`` / ``gravity_payload``
-    (:func:`gravsym.codegen.c.run_time_routines`)."""
-    from .c import run_time_routines
-
-    rs = routines(model)
-    if plan is not None:
-        from .routine import measured_routine
-
-        rs["gravity_measured"] = measured_routine(model, plan)
-    extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
-    rs.update(extra)
-    return {k: rs[k] for k in ORDER if k in rs}, link
 
 
 def _function(r: Routine, printer: _Printer) -> list[str]:
@@ -174,7 +139,10 @@ def scalar_functions(model: GravityModel, *, plan=None, payload: str | None = No
 def routines_sha256(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> str:
     """The SHA-256 of the scalar module's function text: what the routines compute, printed
     once, recorded by every file built from them (``ROUTINES_SHA256``)."""
-    text, _ = scalar_functions(model, plan=plan, payload=payload, gravity_g=gravity_g)
+    return _sha256(scalar_functions(model, plan=plan, payload=payload, gravity_g=gravity_g)[0])
+
+
+def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
@@ -221,7 +189,7 @@ def scalar_module(model: GravityModel, *, prefix: str | None = None, plan=None, 
         f'GRAVSYM_VERSION = "{__version__}"',
         f'SOURCE_SHA256 = "{d.source_hash}"',
         f'MODEL_SHA256 = "{model_fingerprint(model)}"',
-        f'ROUTINES_SHA256 = "{hashlib.sha256(text.encode("utf-8")).hexdigest()}"',
+        f'ROUTINES_SHA256 = "{_sha256(text)}"',
         f"JOINT_NAMES = {tuple(d.joint_names)!r}",
     ]
     if link is not None:

@@ -270,10 +270,10 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
         if used != cand.name:
             skipped = "; ".join(f"{f}: {why}" for f, why in getattr(mod, "SINGLE_CALL_SKIPPED", ()))
             return Check(name, False, detail=f"{cand.name} is there and built with this module, but not used" + (f" ({skipped})" if skipped else ""))
-        own = (lambda f, *a: f(*a)) if cand.suffix != ".py" else (lambda f, *a: np.array(f(*(np.asarray(x).tolist() for x in a)), dtype=float))
+        own = _call_lists if cand.suffix == ".py" else _call_arrays
         same, names = True, []
         for fn in SINGLE_FUNCTIONS:
-            a = _single_calls(mod, fn, lambda f, *x: f(*x), Q, beta, G, M, C, getattr(mod, "K", None))
+            a = _single_calls(mod, fn, _call_arrays, Q, beta, G, M, C, getattr(mod, "K", None))
             b = _single_calls(other, fn, own, Q, beta, G, M, C, getattr(mod, "K", None))
             if a is None or b is None:
                 continue
@@ -311,9 +311,9 @@ def check_generated(model: GravityModel, directory, *, samples: int = 1000, seed
                 checks.append(_noted(numeric_check(f"{h.name} base_regressor ({real})", Yb @ beta, ref, t, samples), note))
     for py in scalars:  # one configuration per call, lists in and out
         mod = _import(py, f"_gravsym_generated_{py.stem}")
-        checks += single_checks(py, mod, lambda f, *a: np.array(f(*(np.asarray(x).tolist() for x in a)), dtype=float))
+        checks += single_checks(py, mod, _call_lists)
     for so, mod in loaded.items():
-        checks += single_checks(so, mod, lambda f, *a: f(*a))
+        checks += single_checks(so, mod, _call_arrays)
     for py in modules:
         mod = _import(py, f"_gravsym_generated_{py.stem}")
         if hasattr(mod, "gravity"):
@@ -345,6 +345,16 @@ def _import(path: Path, name: str):
     except Exception as exc:  # noqa: BLE001 - any error in a generated file is reported
         raise GeneratedError(str(path), f"cannot be imported ({type(exc).__name__}: {exc})") from None
     return mod
+
+
+def _call_arrays(f, *args):
+    """One call of a function that takes arrays (the extension, the NumPy module)."""
+    return f(*args)
+
+
+def _call_lists(f, *args):
+    """One call of a scalar-module function: lists in, a list out, as an array."""
+    return np.array(f(*(np.asarray(x).tolist() for x in args)), dtype=float)
 
 
 SINGLE_FUNCTIONS = ("gravity", "gravity_beta", "base_regressor", "gravity_g", "gravity_payload", "gravity_measured")
