@@ -34,6 +34,30 @@ def pinocchio_loads():
     return _pinocchio_loads
 
 
+def _text_files(root: Path) -> list[str]:
+    """Generated files as committed: text only. Compiled extensions (``*.so``, ``*.pyd``) are
+    built per machine and never committed (``make run`` leaves one in generated/elbow3);
+    ``__pycache__`` comes from importing the modules."""
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                  if p.is_file() and p.suffix not in (".so", ".pyd") and "__pycache__" not in p.parts)
+
+
+def _diff_trees(a: Path, b: Path) -> list[str]:
+    import filecmp
+
+    files_a, files_b = _text_files(a), _text_files(b)
+    out = sorted(set(files_a) ^ set(files_b))
+    out += [f for f in files_a if f in files_b and not filecmp.cmp(a / f, b / f, shallow=False)]
+    return out
+
+
+@pytest.fixture(scope="session")
+def diff_trees():
+    """``diff_trees(a, b) -> list``: the generated text files that are in one folder only or
+    differ between the two (relative paths; empty when the trees are the same)."""
+    return _diff_trees
+
+
 # Generating code builds the compiled extension by default (a C compile per robot): the suite
 # opts out (as --no-compile), and the tests of the compiled path opt in with
 # monkeypatch.delenv("GRAVSYM_NO_COMPILE"). Subprocesses inherit it.

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ctypes
-import filecmp
 import importlib.util
 import shutil
 import subprocess
@@ -108,28 +107,14 @@ def regenerate(target: Path) -> None:
         assert main(["generate", r, "-o", str(target / r)]) == 0
 
 
-def _text_files(root: Path) -> list[str]:
-    """The golden files: text only. Compiled extensions (``*.so``, ``*.pyd``) are built per
-    machine and never committed; ``__pycache__`` comes from importing the modules."""
-    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
-                  if p.is_file() and p.suffix not in (".so", ".pyd") and "__pycache__" not in p.parts)
-
-
-def diff_trees(a: Path, b: Path) -> list[str]:
-    files_a, files_b = _text_files(a), _text_files(b)
-    out = sorted(set(files_a) ^ set(files_b))
-    out += [f for f in files_a if f in files_b and not filecmp.cmp(a / f, b / f, shallow=False)]
-    return out
-
-
-def test_golden_generated_matches_committed(tmp_path, capsys):
+def test_golden_generated_matches_committed(tmp_path, capsys, diff_trees):
     regenerate(tmp_path / "gen")
     capsys.readouterr()
     committed = ROOT / "generated"
     assert diff_trees(committed, tmp_path / "gen") == [], "regenerate with `make golden` and review the diff"
 
 
-def test_golden_detects_hand_edits(tmp_path, capsys):
+def test_golden_detects_hand_edits(tmp_path, capsys, diff_trees):
     regenerate(tmp_path / "a")
     shutil.copytree(tmp_path / "a", tmp_path / "b")
     header = next((tmp_path / "b").rglob("*_gravity.h"))

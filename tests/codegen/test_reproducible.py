@@ -3,7 +3,6 @@ PYTHONHASHSEED=0 and =12345), and equal to the committed golden files."""
 
 from __future__ import annotations
 
-import filecmp
 import os
 import subprocess
 import sys
@@ -30,22 +29,18 @@ def _generate(robot: str, out: Path, seed: str) -> None:
     assert res.returncode == 0, res.stderr
 
 
-def _same(a: Path, b: Path) -> list[str]:
-    names = sorted(p.name for p in a.iterdir())
-    assert names == sorted(p.name for p in b.iterdir()) and names
-    return [n for n in names if not filecmp.cmp(a / n, b / n, shallow=False)]
-
-
-def test_same_bytes_across_hash_seeds_and_golden(tmp_path):
+def test_same_bytes_across_hash_seeds_and_golden(tmp_path, diff_trees):
     for seed in ("0", "12345"):
         _generate("elbow3", tmp_path / seed, seed)
-    assert _same(tmp_path / "0", tmp_path / "12345") == []
-    assert _same(tmp_path / "0", ROOT / "generated" / "elbow3") == []
+    assert any((tmp_path / "0").iterdir())
+    assert diff_trees(tmp_path / "0", tmp_path / "12345") == []
+    assert diff_trees(tmp_path / "0", ROOT / "generated" / "elbow3") == []
 
 
-def test_mimic_robot_same_bytes_across_hash_seeds(tmp_path):
+def test_mimic_robot_same_bytes_across_hash_seeds(tmp_path, diff_trees):
     src = tmp_path / "mimic_seed.urdf"
     src.write_text(MIMIC)
     for seed in ("0", "12345"):
         _generate(str(src), tmp_path / seed, seed)
-    assert _same(tmp_path / "0", tmp_path / "12345") == []
+    assert any((tmp_path / "0").iterdir())
+    assert diff_trees(tmp_path / "0", tmp_path / "12345") == []
