@@ -5,7 +5,11 @@ imports, URDF, derivation, base parameters, code generation, writing), repeated;
 best and the median wall time, the process's CPU time, and the anchor measured in the same run,
 ``python -c "import sympy; sympy.Symbol('x') + 1"`` (the floor every SymPy-based generator pays:
 importing SymPy, and its first sum, which imports ``sympy.tensor`` and ``sympy.combinatorics``),
-as a ratio. Then,
+as a ratio. The runs are interleaved (anchor, then each robot, round after round), so the
+machine's drift from minute to minute reaches all of them alike. Bytecode is cached as on a
+user's machine (``PYTHONDONTWRITEBYTECODE`` is dropped from the children's environment, and a
+first, untimed run of each command writes the ``.pyc`` files): a sandbox that sets it compiles
+every gravsym module from source in every process. Then,
 from ``python -X importtime``, what the command imports: its top-level packages by cumulative
 import time, and whether any of scikit-learn, SciPy, Matplotlib, Pinocchio, MuJoCo, trimesh's
 mesh stack or networkx was imported (none should be: commands import only what they use).
@@ -31,7 +35,9 @@ HEAVY = ("sklearn", "scipy", "matplotlib", "pinocchio", "mujoco", "clarabel", "n
 
 
 def _env() -> dict:
-    return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # bytecode cached, as a user's installation has it
+    return env
 
 
 def timed(argv: list[str], cwd: str) -> tuple[float, float]:
@@ -76,17 +82,26 @@ def main() -> int:
     ap.add_argument("--command", default="export-c", choices=["export-c", "export-numpy", "generate"])
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        anchor = [timed([sys.executable, "-c", ANCHOR], tmp) for _ in range(args.runs)]
-        a_wall = min(w for w, _ in anchor)
-        print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start; {args.runs} runs each, "
-              f"best and median wall time")
-        print(f"anchor: python -c \"{ANCHOR}\": best {a_wall:.3f} s, median {statistics.median(w for w, _ in anchor):.3f} s\n")
+        anchor_argv = [sys.executable, "-c", ANCHOR]
+        argvs = {robot: [sys.executable, "-m", "gravsym", args.command, robot, "-o", str(Path(tmp) / f"out_{robot}")]
+                 for robot in args.robots}
+        for argv in [anchor_argv, *argvs.values()]:
+            timed(argv, tmp)  # untimed: writes the bytecode caches
+        times: dict = {name: [] for name in ["anchor", *args.robots]}
+        load = os.getloadavg()[0]
+        for _ in range(args.runs):
+            times["anchor"].append(timed(anchor_argv, tmp))
+            for robot, argv in argvs.items():
+                times[robot].append(timed(argv, tmp))
+        a_wall = min(w for w, _ in times["anchor"])
+        print(f"machine: {os.cpu_count()} cores, load average {load:.2f} at start; {args.runs} runs each, interleaved; "
+              f"bytecode cached; best and median wall time")
+        print(f"anchor: python -c \"{ANCHOR}\": best {a_wall:.3f} s, median {statistics.median(w for w, _ in times['anchor']):.3f} s\n")
         print(f"| robot | gravsym {args.command}: best (s) | median (s) | CPU, best (s) | best / anchor |")
         print("|---|---:|---:|---:|---:|")
         details = []
-        for robot in args.robots:
-            argv = [sys.executable, "-m", "gravsym", args.command, robot, "-o", str(Path(tmp) / f"out_{robot}")]
-            runs = [timed(argv, tmp) for _ in range(args.runs)]
+        for robot, argv in argvs.items():
+            runs = times[robot]
             walls = [w for w, _ in runs]
             print(f"| {robot} | {min(walls):.3f} | {statistics.median(walls):.3f} | {min(c for _, c in runs):.3f} | "
                   f"{min(walls) / a_wall:.2f} |")
