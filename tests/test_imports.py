@@ -50,3 +50,39 @@ def test_yourdfpy_without_trimesh_reads_the_same_and_trimesh_still_works(tmp_pat
     assert deferred_plain is False and deferred_lazy is True
     assert fp_lazy == fp_plain
     assert ok is True
+
+
+def test_postponed_annotation_code_is_cached_beside_the_source_and_checked(tmp_path, monkeypatch):
+    """yourdfpy's module compiled with postponed annotations is cached as an
+    ``opt-gravsym563`` .pyc (never read by Python's own imports), used only while the source's
+    mtime and size match, and not written when Python would not write bytecode."""
+    import importlib.util
+
+    from gravsym.io import _yourdfpy
+
+    src = tmp_path / "m.py"
+    src.write_text("def f(x: not_defined_anywhere) -> None:\n    return 1\nVALUE = 42\n")
+    cache = Path(importlib.util.cache_from_source(str(src), optimization="gravsym563"))
+
+    def run(code):
+        ns: dict = {}
+        exec(code, ns)
+        return ns["VALUE"], ns["f"].__annotations__
+
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    loader = _yourdfpy._PostponedAnnotations("m", str(src))
+    assert run(loader.get_code("m")) == (42, {"x": "not_defined_anywhere", "return": "None"})
+    assert not cache.exists()
+    monkeypatch.setattr(sys, "dont_write_bytecode", False)
+    loader.get_code("m")
+    assert cache.is_file() and cache.name.endswith(".opt-gravsym563.pyc")
+
+    compiled = []
+    real_compile = compile
+    monkeypatch.setattr(_yourdfpy, "compile", lambda *a, **k: compiled.append(1) or real_compile(*a, **k), raising=False)
+    assert run(loader.get_code("m"))[0] == 42 and compiled == []  # from the cache
+    src.write_text("def f(x: not_defined_anywhere) -> None:\n    return 1\nVALUE = 4242\n")  # size changed
+    assert run(loader.get_code("m"))[0] == 4242 and compiled == [1]
+    cache.write_bytes(cache.read_bytes()[:16] + b"\x00garbage")  # a valid header, broken code
+    assert run(loader.get_code("m"))[0] == 4242 and compiled == [1, 1]
+    assert run(loader.get_code("m"))[0] == 4242 and compiled == [1, 1]  # rewritten, read again

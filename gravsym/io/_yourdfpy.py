@@ -14,7 +14,11 @@ meshes and scenes. So, when neither package is imported yet:
   modules);
 - ``yourdfpy/urdf.py`` is compiled from its own source with postponed evaluation of
   annotations (PEP 563), so that ``def f(geom: trimesh.Trimesh)`` does not reach into trimesh
-  at import: nothing else of yourdfpy's code changes meaning.
+  at import: nothing else of yourdfpy's code changes meaning. That code is cached next to
+  yourdfpy's own bytecode, as ``urdf.<tag>.opt-gravsym563.pyc`` (a name Python's own imports
+  never read), checked against the source's modification time and size as Python checks its
+  ``.pyc`` files; it is written only where Python would write bytecode
+  (``sys.dont_write_bytecode`` unset, the folder writable).
 
 When trimesh or yourdfpy is already imported, or anything here fails, yourdfpy is imported the
 ordinary way: the cost is time, never a different result.
@@ -27,6 +31,9 @@ import importlib
 import importlib.abc
 import importlib.machinery
 import importlib.util
+import marshal
+import os
+import struct
 import sys
 import threading
 import types
@@ -56,11 +63,36 @@ class _DeferredPackage(types.ModuleType):
 
 class _PostponedAnnotations(importlib.machinery.SourceFileLoader):
     """``yourdfpy.urdf`` compiled from source with ``from __future__ import annotations``
-    (not from its cached bytecode, which evaluates them)."""
+    (not from its cached bytecode, which evaluates them), and that code cached."""
+
+    OPTIMIZATION = "gravsym563"
 
     def get_code(self, fullname):
-        source = self.get_data(self.get_filename(fullname))
-        return compile(source, self.get_filename(fullname), "exec", flags=__future__.annotations.compiler_flag, dont_inherit=True)
+        path = self.get_filename(fullname)
+        try:
+            st = os.stat(path)
+            cache = importlib.util.cache_from_source(path, optimization=self.OPTIMIZATION)
+        except (OSError, NotImplementedError, ValueError):
+            st = cache = None
+        header = None
+        if cache is not None:
+            # Python's own timestamp .pyc header: magic, flags 0, source mtime and size (mod 2**32)
+            header = importlib.util.MAGIC_NUMBER + struct.pack("<III", 0, int(st.st_mtime) & 0xFFFFFFFF, st.st_size & 0xFFFFFFFF)
+            try:
+                with open(cache, "rb") as f:
+                    data = f.read()
+                if data[:16] == header:
+                    return marshal.loads(data[16:])
+            except (OSError, EOFError, ValueError, TypeError):
+                pass
+        source = self.get_data(path)
+        code = compile(source, path, "exec", flags=__future__.annotations.compiler_flag, dont_inherit=True)
+        if header is not None and not sys.dont_write_bytecode:
+            try:
+                self.set_data(cache, header + marshal.dumps(code))  # atomic; silent where not writable
+            except (OSError, NotImplementedError):
+                pass
+        return code
 
 
 class _Finder(importlib.abc.MetaPathFinder):
