@@ -20,6 +20,7 @@ from ..errors import GravsymError
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from ..derivation.base import grouping
+from ..derivation.numeric import OneExpression
 from .routine import Routine, model_fingerprint, routines
 
 REALS = {"double": float64, "float": float32}
@@ -78,25 +79,6 @@ def check_prefix(prefix: str, where: str = "--prefix") -> str:
 def default_prefix(model: GravityModel) -> str:
     p = re.sub(r"[^A-Za-z0-9_]", "_", model.description.name)
     return p if re.fullmatch(r"[A-Za-z_]\w*", p) else f"robot_{p}"
-
-
-class OneExpression:
-    """Printer mixin (before the SymPy printer in the bases): :meth:`expression`."""
-
-    def _print_re(self, expr):  # printed as without this method; noted for expression()
-        self._saw_re = True
-        parent = getattr(super(), "_print_re", None)
-        return parent(expr) if parent is not None else self._print_Function(expr)
-
-    def expression(self, expr) -> str:
-        """``doprint(expr)`` of one expression, without its passes over the whole tree (the
-        ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
-        expression holds ``re``, a number symbol or anything not supported."""
-        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
-        text = self._print(expr)
-        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
-            return self.doprint(expr)
-        return "\n".join(self._format_code([text]))
 
 
 class _Printer(OneExpression, C99CodePrinter):

@@ -1,18 +1,47 @@
 """Fast numeric evaluation of a :class:`~gravsym.derivation.gravity.GravityModel`'s expressions.
 
-SymPy's ``lambdify`` prints the code; the model's own definitions are handed to it as the
-common subexpressions (its ``cse`` hook), pruned to those the requested expressions need.
+The model's own definitions are the common subexpressions, pruned to those the requested
+expressions need. :func:`compile_matrix` prints the function itself, one expression at a time
+(:class:`OneExpression`, the text ``lambdify`` prints, without its passes over every
+expression); SymPy's ``lambdify`` prints it where a symbol's name is not a plain identifier.
 Used by the rank test, ``verify`` and the benchmarks; generated code for users comes from
 :mod:`gravsym.codegen`.
 """
 
 from __future__ import annotations
 
+import keyword
 from typing import Callable, Sequence
 
 import numpy as np
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
+
+
+class OneExpression:
+    """Printer mixin (before the SymPy printer in the bases): :meth:`expression`."""
+
+    def _print_re(self, expr):  # printed as without this method; noted for expression()
+        self._saw_re = True
+        parent = getattr(super(), "_print_re", None)
+        return parent(expr) if parent is not None else self._print_Function(expr)
+
+    def expression(self, expr) -> str:
+        """``doprint(expr)`` of one expression, without its passes over the whole tree (the
+        ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
+        expression holds ``re``, a number symbol or anything not supported."""
+        self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
+        text = self._print(expr)
+        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+            return self.doprint(expr)
+        return "\n".join(self._format_code([text]))
+
+
+class _NumPyPrinter(OneExpression, NumPyPrinter):
+    pass
+
+
+_SETTINGS = {"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": True}
 
 
 def needed_definitions(definitions, exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
@@ -41,8 +70,33 @@ def numpy_lambdify(args, expr, *, cse=False) -> Callable:
     """``sympy.lambdify(args, expr, modules="numpy")``, with NumPy itself as the namespace:
     ``modules="numpy"`` runs ``from numpy import *``, which imports numpy.f2py, numpy.testing,
     ... (a third of a second of every command)."""
-    printer = NumPyPrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": True})
-    return sp.lambdify(args, expr, modules=[{"numpy": np}], printer=printer, cse=cse)
+    return sp.lambdify(args, expr, modules=[{"numpy": np}], printer=NumPyPrinter(dict(_SETTINGS)), cse=cse)
+
+
+def _plain_names(symbols) -> bool:
+    names = [s.name for s in symbols]
+    return len(set(names)) == len(names) and all(
+        n.isidentifier() and n.isascii() and not keyword.iskeyword(n) and n not in ("numpy", "_args", "_values") for n in names)
+
+
+def _compiled(q, symbols, defs, flat):
+    """``f(q_columns, values) -> list`` of ``flat``, printed here one expression at a time (the
+    text ``lambdify`` prints for each), or ``None`` where a name needs ``lambdify``'s dummies."""
+    syms = list(q) + list(symbols) + [s for s, _ in defs]
+    if not _plain_names(syms):
+        return None
+    known = set(syms)
+    if any(x not in known for e in [e for _, e in defs] + flat for x in sp.sympify(e).free_symbols):
+        return None
+    printer = _NumPyPrinter(dict(_SETTINGS))
+    lines = ["def _compiled(_args, _values):",
+             f"    [{', '.join(s.name for s in q)}] = _args",
+             f"    [{', '.join(s.name for s in symbols)}] = _values"]
+    lines += [f"    {s.name} = {printer.expression(e)}" for s, e in defs]
+    lines.append(f"    return [{', '.join(printer.expression(e) for e in flat)}]")
+    namespace = {"numpy": np}
+    exec(compile("\n".join(lines) + "\n", "<gravsym.derivation.numeric>", "exec"), namespace)  # noqa: S102 - our own printed code
+    return namespace["_compiled"]
 
 
 def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequence[sp.Symbol] = ()) -> Callable:
@@ -55,7 +109,9 @@ def compile_matrix(definitions, matrix, q: Sequence[sp.Symbol], symbols: Sequenc
     flat = list(m)
     defs = [(s, _float_constants(e)) for s, e in needed_definitions(list(definitions), flat)]
     flat = [_float_constants(e) for e in flat]
-    fn = numpy_lambdify([list(q), list(symbols)], flat, cse=lambda exprs: (defs, list(exprs)))
+    fn = _compiled(q, symbols, defs, flat)
+    if fn is None:
+        fn = numpy_lambdify([list(q), list(symbols)], flat, cse=lambda exprs: (defs, list(exprs)))
     n = len(q)
 
     def evaluate(qv, values=()):

@@ -7,6 +7,7 @@ from sympy.codegen.ast import float32, float64
 from gravsym.codegen.c import _Printer as CPrinter
 from gravsym.codegen.numpy import _Printer as NumPyPrinter
 from gravsym.codegen.scalar import _Printer as ScalarPrinter
+from gravsym.derivation.numeric import _SETTINGS, _NumPyPrinter as NumericPrinter
 
 
 def _out(f, e):
@@ -16,7 +17,8 @@ def _out(f, e):
         return type(exc)
 
 
-@pytest.mark.parametrize("printer", [CPrinter(float64), CPrinter(float32), NumPyPrinter(), ScalarPrinter()], ids=["c", "cf", "numpy", "scalar"])
+@pytest.mark.parametrize("printer", [CPrinter(float64), CPrinter(float32), NumPyPrinter(), ScalarPrinter(), NumericPrinter(dict(_SETTINGS))],
+                         ids=["c", "cf", "numpy", "scalar", "numeric"])
 def test_expression_equals_doprint(printer):
     x, y = sp.symbols("x y", real=True)
     z = sp.Symbol("z")
