@@ -40,12 +40,15 @@ def test_yourdfpy_without_trimesh_reads_the_same_and_trimesh_still_works(tmp_pat
     probe = ("import json, sys\n{pre}from gravsym.io import load\nd = load('panda')\n"
              "from gravsym.derivation import derive\nfrom gravsym.derivation.gravity import model_fingerprint\n"
              "fp = model_fingerprint(derive(d))\n"
-             "deferred = type(sys.modules['trimesh']).__name__ != 'module' and 'trimesh.base' not in sys.modules\n"
+             "deferred = all(type(sys.modules[n]).__name__ != 'module' for n in ('trimesh', 'yourdfpy')) \\\n"
+             "    and 'trimesh.base' not in sys.modules and 'importlib.metadata' not in sys.modules\n"
              "{post}print(json.dumps([fp, deferred{extra}]))")
     fp_plain, deferred_plain = _run(probe.format(pre="import trimesh\n", post="", extra=""))
     post = ("import trimesh, yourdfpy\nbox = trimesh.creation.box((1, 2, 3))\n"
             "s = yourdfpy.URDF(robot=yourdfpy.Robot(name='r', links=[yourdfpy.Link(name='a')]), build_scene_graph=True).scene\n"
-            "ok = abs(box.volume - 6) < 1e-12 and type(trimesh).__name__ == 'module' and isinstance(s, trimesh.Scene)\n")
+            "from importlib.metadata import version\n"
+            "ok = abs(box.volume - 6) < 1e-12 and type(trimesh).__name__ == 'module' and isinstance(s, trimesh.Scene) \\\n"
+            "    and yourdfpy.__version__ == version('yourdfpy') and type(yourdfpy).__name__ == 'module'\n")
     fp_lazy, deferred_lazy, ok = _run(probe.format(pre="", post=post, extra=", ok"))
     assert deferred_plain is False and deferred_lazy is True
     assert fp_lazy == fp_plain

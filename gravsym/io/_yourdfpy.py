@@ -20,7 +20,8 @@ meshes and scenes. So, when neither package is imported yet:
   ``.pyc`` files; it is written only where Python would write bytecode
   (``sys.dont_write_bytecode`` unset, the folder writable).
 
-When trimesh or yourdfpy is already imported, or anything here fails, yourdfpy is imported the
+yourdfpy's package ``__init__`` is deferred the same way (it re-exports ``urdf``'s names after an
+``importlib.metadata`` version lookup). When trimesh or yourdfpy is already imported, or anything here fails, yourdfpy is imported the
 ordinary way: the cost is time, never a different result.
 """
 
@@ -45,8 +46,8 @@ class _DeferredPackage(types.ModuleType):
     """A package whose ``__init__`` runs at the first attribute it does not have yet."""
 
     def __getattr__(self, name):
-        if name.startswith("__"):  # import machinery probing (__path__ is set, __all__ is not)
-            raise AttributeError(name)
+        if name.startswith("__") and name not in ("__version__", "__all__"):
+            raise AttributeError(name)  # import machinery probing (__path__, __spec__ are set)
         with _lock:
             if type(self) is _DeferredPackage and not self.__dict__.get("_gravsym_running", False):
                 self.__dict__["_gravsym_running"] = True
@@ -106,27 +107,36 @@ class _Finder(importlib.abc.MetaPathFinder):
         return spec
 
 
+def _deferred(name: str):
+    """``name``'s package object in ``sys.modules``, its ``__init__`` not run yet, or ``None``."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.submodule_search_locations is None or not isinstance(spec.loader, importlib.machinery.SourceFileLoader):
+        return None
+    package = importlib.util.module_from_spec(spec)
+    package.__class__ = _DeferredPackage
+    return package
+
+
 def import_yourdfpy():
-    """The ``yourdfpy`` module, trimesh's mesh stack not imported (see the module's text)."""
+    """yourdfpy's ``urdf`` module (every name yourdfpy exports), trimesh's mesh stack not
+    imported (see the module's text). yourdfpy's own ``__init__`` is deferred too: it only
+    re-exports ``urdf``'s names, after looking its version up in the installed distributions
+    (``importlib.metadata``, 20 ms)."""
     with _lock:
         if "yourdfpy" in sys.modules or "trimesh" in sys.modules:
             return importlib.import_module("yourdfpy")
         try:
-            spec = importlib.util.find_spec("trimesh")
-            ok = spec is not None and spec.submodule_search_locations is not None \
-                and isinstance(spec.loader, importlib.machinery.SourceFileLoader)
+            packages = {name: _deferred(name) for name in ("trimesh", "yourdfpy")}
         except (ImportError, ValueError):
-            ok = False
-        if not ok:
+            packages = {}
+        if len(packages) != 2 or None in packages.values():
             return importlib.import_module("yourdfpy")
-        package = importlib.util.module_from_spec(spec)
-        package.__class__ = _DeferredPackage
-        sys.modules["trimesh"] = package
+        sys.modules.update(packages)
         finder = _Finder()
         sys.meta_path.insert(0, finder)
         try:
             importlib.import_module("trimesh.transformations")
-            return importlib.import_module("yourdfpy")
+            return importlib.import_module("yourdfpy.urdf")
         except Exception:  # noqa: BLE001 - fall back to the ordinary import, whatever went wrong
             for name in [n for n in sys.modules if n in ("yourdfpy", "trimesh") or n.startswith(("yourdfpy.", "trimesh."))]:
                 sys.modules.pop(name, None)
