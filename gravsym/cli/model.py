@@ -92,6 +92,16 @@ def add_extension(files: dict, m, args, *, prefix: str | None, plan=None, header
     log.info("compiled %s in %.2f s", extension_filename(pfx), time.perf_counter() - t)
 
 
+def _start_run_time(args):
+    """``derive``'s ``after_recursion``: the run-time routines (``gravity_g``, ``gravity_payload``)
+    started on a second core while the base parameters are computed."""
+    def start(tree):
+        from ..codegen.c import start_run_time_routines
+
+        start_run_time_routines(tree, payload=args.payload)
+    return start
+
+
 def cmd_info(args) -> int:
     from ..derivation import derive
     from ..model import is_closed_form
@@ -161,7 +171,7 @@ def cmd_generate(args) -> int:
     from ..errors import UnsupportedError
 
     try:
-        m = derive(d)
+        m = derive(d, after_recursion=_start_run_time(args))
     except UnsupportedError as exc:
         if not args.data:
             raise
@@ -240,7 +250,7 @@ def cmd_export_c(args) -> int:
 
     if args.prefix is not None:
         check_prefix(args.prefix)  # before any derivation work
-    m = derive(load(args))
+    m = derive(load(args), after_recursion=None if args.beta else _start_run_time(args))
     note = None
     if args.beta:
         from ..measure.identify import read_estimates, with_base_values
@@ -265,7 +275,7 @@ def cmd_export_numpy(args) -> int:
 
     if args.prefix is not None:
         check_prefix(args.prefix)
-    m = derive(load(args))
+    m = derive(load(args), after_recursion=_start_run_time(args))
     plan = None
     if args.plan:
         from ..measure.plan import read_plan

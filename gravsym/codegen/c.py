@@ -21,7 +21,7 @@ from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from ..derivation.base import grouping
 from ..derivation.numeric import OneExpression
-from .routine import Routine, model_fingerprint, routines
+from .routine import Routine, _routines as _routines_memo, model_fingerprint, routines
 
 REALS = {"double": float64, "float": float32}
 
@@ -327,20 +327,46 @@ def run_time_routines(model: GravityModel, rs: dict, *, payload: str | None = No
     only with the description's own parameters (``gravity_g=False`` for identified ones);
     ``gravity_payload`` at ``payload`` or :func:`~gravsym.derivation.payload.default_payload_link`
     (none when the branches part at the base and no link is named). Returns ``(routines, link)``."""
-    from ..derivation.payload import default_payload_link
-    from .routine import gravity_g_routine, is_derived, payload_routine
-
     out = {}
-    if "gravity" not in rs or not is_derived(model):
+    jobs, link = _run_time_jobs(model, payload=payload, gravity_g=gravity_g, numeric="gravity" in rs)
+    for name, (builder, args) in jobs.items():
+        out[name] = builder(*args)
+    return out, link
+
+
+def _run_time_jobs(model: GravityModel, *, payload, gravity_g: bool, numeric: bool) -> tuple[dict, str | None]:
+    """``({name: (builder, args)}, link)`` of :func:`run_time_routines`."""
+    from ..derivation.payload import default_payload_link
+    from .routine import gravity_g_routine, is_derived, payload_routine, without_base
+
+    if not numeric or not is_derived(model):
         if payload is not None:
             raise OptionError("--payload", "a payload function needs a derived model with numeric parameters")
-        return out, None
+        return {}, None
+    jobs = {}
+    tree = without_base(model)  # neither uses the base parameters
     if gravity_g:
-        out["gravity_g"] = gravity_g_routine(model)
+        jobs["gravity_g"] = (gravity_g_routine, (tree,))
     link = payload if payload is not None else default_payload_link(model.description)
     if link is not None:
-        out["gravity_payload"] = payload_routine(model, link)
-    return out, link
+        jobs["gravity_payload"] = (payload_routine, (tree, link))
+    return jobs, link
+
+
+def start_run_time_routines(model: GravityModel, *, payload: str | None = None, gravity_g: bool = True) -> None:
+    """Start computing ``model``'s run-time routines (:func:`run_time_routines`) in a forked
+    child (:mod:`gravsym.codegen.parallel`), e.g. right after the recursion, while this process
+    computes the base parameters and the other routines; the routines' first use collects them.
+    Nothing is started where it would not be used (a symbolic parameter, no second CPU, ...)."""
+    from .parallel import start
+
+    if model.description.geometry_symbols() or not all(sp.sympify(p).is_number for p in model.pi):
+        return
+    try:
+        jobs, _ = _run_time_jobs(model, payload=payload, gravity_g=gravity_g, numeric=True)
+    except GravsymError:
+        return  # reported where the routines are needed
+    start(list(jobs.values()))
 
 
 ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload")
@@ -352,11 +378,23 @@ def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, 
     parameters), ``gravity_beta``, ``base_regressor``, with ``plan`` ``gravity_measured``, and
     the run-time ``gravity_g`` / ``gravity_payload`` (:func:`run_time_routines`). Returns
     ``(routines, payload link)``."""
-    rs = routines(model)
-    if plan is not None:
-        from .routine import measured_routine
+    from .routine import has_numeric_parameters
 
-        rs["gravity_measured"] = measured_routine(model, plan)
+    def base():
+        rs = routines(model)
+        if plan is not None:
+            from .routine import measured_routine
+
+            rs["gravity_measured"] = measured_routine(model, plan)
+        return rs
+
+    # the run-time routines need no base parameters: on a second core while these are computed
+    jobs, _ = _run_time_jobs(model, payload=payload, gravity_g=gravity_g, numeric=has_numeric_parameters(model))
+    if not _routines_memo.has(model):
+        from .parallel import start
+
+        start(list(jobs.values()))
+    rs = base()
     extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
     rs.update(extra)
     return {k: rs[k] for k in ORDER if k in rs}, link

@@ -78,6 +78,48 @@ class Routine:
         return {"mul": mul, "add": add, "trig": len(self.trig)}
 
 
+PENDING: dict = {}
+"""``(memo, args) -> child``: routines being computed in a forked child (:mod:`gravsym.codegen.parallel`)."""
+
+
+class _Memo:
+    """``functools.lru_cache`` of a routine builder that can also be given a result computed
+    elsewhere (:mod:`gravsym.codegen.parallel`): :meth:`put`, :meth:`has`; a call waits for a
+    child computing its result."""
+
+    def __init__(self, fn, maxsize: int):
+        from collections import OrderedDict
+
+        functools.update_wrapper(self, fn)
+        self.fn, self.maxsize, self._d = fn, maxsize, OrderedDict()
+
+    def __call__(self, *args):
+        if args not in self._d and (self, args) in PENDING:
+            PENDING[self, args].collect()  # computed in a forked child (gravsym.codegen.parallel)
+        if args in self._d:
+            self._d.move_to_end(args)
+            return self._d[args]
+        value = self.fn(*args)
+        self.put(args, value)
+        return value
+
+    def has(self, *args) -> bool:
+        return args in self._d or (self, args) in PENDING
+
+    def put(self, args: tuple, value) -> None:
+        self._d[args] = value
+        self._d.move_to_end(args)
+        while len(self._d) > self.maxsize:
+            self._d.popitem(last=False)
+
+    def cache_clear(self) -> None:
+        self._d.clear()
+
+
+def memo(maxsize: int):
+    return lambda fn: _Memo(fn, maxsize)
+
+
 def beta_symbols(model: GravityModel) -> tuple[sp.Symbol, ...]:
     return tuple(sp.Symbol(f"beta{k}", real=True) for k in range(model.base.count))
 
@@ -256,7 +298,12 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     return dict(_routines(model))
 
 
-@functools.lru_cache(maxsize=4)
+def has_numeric_parameters(model: GravityModel) -> bool:
+    """Whether every base parameter is a number: then the routines include ``gravity``."""
+    return all(sp.sympify(v).is_number for v in model.base.beta)
+
+
+@memo(maxsize=4)
 def _routines(model: GravityModel) -> dict[str, Routine]:
     if model.base is None:
         raise ValueError("code generation needs the base parameters (derive(..., base=True))")
@@ -267,7 +314,7 @@ def _routines(model: GravityModel) -> dict[str, Routine]:
     Yb = sp.Matrix(model.Yb)
     out = {}
     todo = []
-    if all(sp.sympify(v).is_number for v in model.base.beta):
+    if has_numeric_parameters(model):
         todo.append(("gravity", [("q", q)], "tau", lambda: list(model.tau), (N,)))
     todo.append(("gravity_beta", [("q", q), ("beta", beta)], "tau",
                  lambda: [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)], (N,)))
@@ -309,13 +356,24 @@ def payload_symbols() -> tuple[sp.Symbol, tuple[sp.Symbol, sp.Symbol, sp.Symbol]
     return sp.Symbol("_payload_m", real=True), tuple(sp.Symbol(f"_payload_c{k}", real=True) for k in range(3))
 
 
+def without_base(model: GravityModel) -> GravityModel:
+    """``model`` without its base parameters: the key of the routines that do not use them
+    (``gravity_g``, ``gravity_payload``), the same for the model before and after
+    :func:`gravsym.derivation.with_base`."""
+    if model.base is None:
+        return model
+    from dataclasses import replace
+
+    return replace(model, base=None)
+
+
 def is_derived(model: GravityModel) -> bool:
     """Whether ``model``'s regressor is its description's (a learned model's is not): the
     payload and run-time gravity forms exist only then."""
     return tuple(model.parameter_names) == tuple(model.description.parameter_names())
 
 
-@functools.lru_cache(maxsize=4)
+@memo(maxsize=4)
 def gravity_g_routine(model: GravityModel) -> Routine:
     """``gravity_g``: ``tau_g(q, g)`` with the gravity vector ``g`` (m/s^2, base frame) given at
     run time and the description's parameters built in.
@@ -340,7 +398,7 @@ def gravity_g_routine(model: GravityModel) -> Routine:
     return _routine(mg, "gravity_g", [("q", tuple(mg.q)), ("g", g)], "tau", list(mg.tau), (model.dof,))
 
 
-@functools.lru_cache(maxsize=8)
+@memo(maxsize=8)
 def payload_routine(model: GravityModel, link: str) -> Routine:
     """``gravity_payload``: ``tau_g(q)`` of the robot (its built-in parameters, as ``gravity``)
     carrying a payload of mass ``m`` (kg) with its centre of mass at ``c`` (m, in ``link``'s

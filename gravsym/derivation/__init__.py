@@ -24,7 +24,7 @@ from .gravity import GravityModel, derive_tree
 __all__ = ["derive", "GravityModel", "BaseParameters"]
 
 
-def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -> GravityModel:
+def derive(description: RobotDescription, *, base: bool = True, seed: int = 0, after_recursion=None) -> GravityModel:
     """Derive ``tau_g(q)``, ``Y(q)`` and (by default) the base parameters of ``description``.
 
     Parameters
@@ -37,6 +37,10 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
         Also compute the base parameters (:func:`gravsym.derivation.base.base_parameters`).
     seed : int, keyword-only
         Seed of the random configurations used by the numeric rank test.
+    after_recursion : callable, keyword-only
+        Called with the model of the recursion (no base parameters yet) before the base
+        parameters are computed: the CLI starts the code generation that does not need them
+        (:func:`gravsym.codegen.c.start_run_time_routines`).
 
     Returns
     -------
@@ -53,6 +57,8 @@ def derive(description: RobotDescription, *, base: bool = True, seed: int = 0) -
 
     step("derive %s: kinematics and the gravity recursion", description.name)
     model = derive_tree(description)
+    if after_recursion is not None:
+        after_recursion(model)
     if base:
         step("derive %s: base parameters (%d parameters)", description.name, len(model.pi))
         model = replace(model, base=base_parameters(model, seed=seed))
