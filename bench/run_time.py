@@ -56,7 +56,7 @@ int main(void) {
 
 
 def export_seconds(model, *, run_time: bool) -> float:
-    routine_module._routines.cache_clear()
+    routine_module.base_routine.cache_clear()
     routine_module.gravity_g_routine.cache_clear()
     routine_module.payload_routine.cache_clear()
     t0 = time.perf_counter()

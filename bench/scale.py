@@ -112,7 +112,7 @@ def run_one(label: str, path: str | None, *, name: str | None = None, opts=None,
         return r
 
     _routine_module._routine = timed
-    _routine_module._routines.cache_clear()  # export-c from scratch: CSE and printing
+    _routine_module.base_routine.cache_clear()  # export-c from scratch: CSE and printing
     try:
         t0 = time.perf_counter()
         files = c_header(model)

@@ -98,7 +98,8 @@ def _start_run_time(args):
     def start(tree):
         from ..codegen.c import start_run_time_routines
 
-        start_run_time_routines(tree, payload=args.payload)
+        real = getattr(args, "real", "double")
+        start_run_time_routines(tree, payload=args.payload, header=(real, getattr(args, "prefix", None)))
     return start
 
 

@@ -21,7 +21,7 @@ from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
 from ..derivation.base import grouping
 from ..derivation.numeric import OneExpression
-from .routine import Routine, _routines as _routines_memo, model_fingerprint, routines
+from .routine import Routine, check_numeric_geometry, model_fingerprint, routines
 
 REALS = {"double": float64, "float": float32}
 
@@ -119,7 +119,38 @@ class _Printer(OneExpression, C99CodePrinter):
     _print_sin = _print_cos = _print_Function
 
 
+_BODIES: dict = {}
+"""``(routine, real, rtype, P) -> lines``: C bodies printed in a forked child (:func:`_print_there`)."""
+
+
+def _print_there(real: str, prefix: str):
+    """``also`` for :func:`gravsym.codegen.parallel.start`: the child prints the C bodies of
+    its routines too (the header's ``real`` and ``prefix``), and they are used here."""
+    rtype, P = f"{prefix}_real", prefix.upper()
+
+    def make(routines):
+        printer = _Printer(REALS[real])
+        return [_print_body(r, printer, rtype, P) for r in routines]
+
+    def take(routines, bodies):
+        if not (isinstance(bodies, list) and len(bodies) == len(routines)
+                and all(isinstance(b, list) and all(isinstance(x, str) for x in b) for b in bodies)):
+            raise ValueError("C bodies from the child unreadable")
+        while len(_BODIES) > 64:
+            del _BODIES[next(iter(_BODIES))]
+        for r, lines in zip(routines, bodies):
+            _BODIES[r, real, rtype, P] = lines
+    return make, take
+
+
 def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
+    real = "float" if printer._float else "double"
+    if (r, real, rtype, P) in _BODIES:
+        return list(_BODIES[r, real, rtype, P])
+    return _print_body(r, printer, rtype, P)
+
+
+def _print_body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     lines = []
     names = {}
     for arg, syms in r.inputs:
@@ -353,11 +384,14 @@ def _run_time_jobs(model: GravityModel, *, payload, gravity_g: bool, numeric: bo
     return jobs, link
 
 
-def start_run_time_routines(model: GravityModel, *, payload: str | None = None, gravity_g: bool = True) -> None:
+def start_run_time_routines(model: GravityModel, *, payload: str | None = None, gravity_g: bool = True,
+                            header: tuple[str, str | None] | None = None) -> None:
     """Start computing ``model``'s run-time routines (:func:`run_time_routines`) in a forked
     child (:mod:`gravsym.codegen.parallel`), e.g. right after the recursion, while this process
     computes the base parameters and the other routines; the routines' first use collects them.
-    Nothing is started where it would not be used (a symbolic parameter, no second CPU, ...)."""
+    Nothing is started where it would not be used (a symbolic parameter, no second CPU, ...).
+    With ``header=(real, prefix)`` (prefix ``None``: the robot's) the child prints their C
+    bodies for that header too."""
     from .parallel import start
 
     if model.description.geometry_symbols() or not all(sp.sympify(p).is_number for p in model.pi):
@@ -366,35 +400,39 @@ def start_run_time_routines(model: GravityModel, *, payload: str | None = None, 
         jobs, _ = _run_time_jobs(model, payload=payload, gravity_g=gravity_g, numeric=True)
     except GravsymError:
         return  # reported where the routines are needed
-    start(list(jobs.values()))
+    also = None
+    if header is not None and header[0] in REALS:
+        also = _print_there(header[0], header[1] if header[1] is not None else default_prefix(model))
+    start(list(jobs.values()), also)
 
 
 ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravity_g", "gravity_payload")
 """The routines in the order every generated file lists them."""
 
 
-def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True) -> tuple[dict, str | None]:
+def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, gravity_g: bool = True,
+                 header: tuple[str, str] | None = None) -> tuple[dict, str | None]:
     """Every routine of the generated files, in :data:`ORDER`: ``gravity`` (numeric
     parameters), ``gravity_beta``, ``base_regressor``, with ``plan`` ``gravity_measured``, and
     the run-time ``gravity_g`` / ``gravity_payload`` (:func:`run_time_routines`). Returns
-    ``(routines, payload link)``."""
-    from .routine import has_numeric_parameters
+    ``(routines, payload link)``. With ``header=(real, prefix)`` a forked child computing some
+    of them (:mod:`gravsym.codegen.parallel`) prints their C bodies for that header too."""
+    from .routine import base_routine, has_numeric_parameters
 
-    def base():
-        rs = routines(model)
-        if plan is not None:
-            from .routine import measured_routine
-
-            rs["gravity_measured"] = measured_routine(model, plan)
-        return rs
-
-    # the run-time routines need no base parameters: on a second core while these are computed
+    # on a second core while this process computes the others (gravsym.codegen.parallel): the
+    # run-time routines, unless started after the recursion already, and gravity_beta (the
+    # costliest base routine, CSE over Y_b beta)
     jobs, _ = _run_time_jobs(model, payload=payload, gravity_g=gravity_g, numeric=has_numeric_parameters(model))
-    if not _routines_memo.has(model):
+    if not base_routine.has(model, "gravity_beta"):
         from .parallel import start
 
-        start(list(jobs.values()))
-    rs = base()
+        check_numeric_geometry(model)
+        start([*jobs.values(), (base_routine, (model, "gravity_beta"))], None if header is None else _print_there(*header))
+    rs = routines(model)
+    if plan is not None:
+        from .routine import measured_routine
+
+        rs["gravity_measured"] = measured_routine(model, plan)
     extra, link = run_time_routines(model, rs, payload=payload, gravity_g=gravity_g)
     rs.update(extra)
     return {k: rs[k] for k in ORDER if k in rs}, link
@@ -432,7 +470,7 @@ def c_header(model: GravityModel, *, real: str = "double", prefix: str | None = 
     P = prefix.upper()
     check_constants(model, real=real)
     printer = _Printer(REALS[real])
-    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=parameters_note is None)
+    rs, link = all_routines(model, plan=plan, payload=payload, gravity_g=parameters_note is None, header=(real, prefix))
     d = model.description
     N, B = model.dof, model.base.count
     rtype = f"{prefix}_real"

@@ -29,12 +29,15 @@ import warnings
 import sympy as sp
 from mpmath.libmp import from_man_exp
 
-from .routine import PENDING, Routine
+from .routine import PENDING, Routine, without_base
 
 log = logging.getLogger(__name__)
 
 JOBS_ENV = "GRAVSYM_JOBS"
 """``GRAVSYM_JOBS=1`` computes every routine in this process (no fork)."""
+
+MAX_CHILDREN = 2
+"""Children computing at once; more jobs are computed here when needed."""
 
 STATS = {"forked": 0, "fallback": 0}
 """How often a child's routines were used, and how often they had to be computed here instead."""
@@ -58,7 +61,7 @@ def enabled() -> bool:
         return (os.cpu_count() or 1) >= 2
 
 
-def encode(routines: list[Routine]) -> bytes:
+def encode(routines: list[Routine], extra=None) -> bytes:
     """``routines`` as JSON: one table of expression nodes (shared subtrees once), each node
     ``[kind, ...]`` with its arguments as indices of earlier nodes."""
     nodes: list = []
@@ -87,7 +90,7 @@ def encode(routines: list[Routine]) -> bytes:
             "assignments": [[node(s), node(e)] for s, e in r.assignments],
             "outputs": [node(e) for e in r.outputs],
         })
-    return json.dumps({"nodes": nodes, "routines": out}, separators=(",", ":")).encode()
+    return json.dumps({"nodes": nodes, "routines": out, "extra": extra}, separators=(",", ":")).encode()
 
 
 def _node(x, index) -> list:
@@ -119,8 +122,9 @@ def _node(x, index) -> list:
     raise _Unsupported(t.__name__)
 
 
-def decode(data: bytes) -> list[Routine]:
-    """The routines :func:`encode` wrote, each expression rebuilt node for node."""
+def decode(data: bytes, *, extra: bool = False):
+    """The routines :func:`encode` wrote, each expression rebuilt node for node (with
+    ``extra``: ``(routines, extra data)``)."""
     msg = json.loads(data)
     built: list = []
     for n in msg["nodes"]:
@@ -150,20 +154,21 @@ def decode(data: bytes) -> list[Routine]:
                 built.append(_FUNCTIONS[n[1]](*args, evaluate=False))
         else:
             raise ValueError(f"unknown node kind {kind!r}")
-    return [Routine(name=r["name"], output=r["output"], shape=tuple(r["shape"]), scalars=tuple(r["scalars"]),
-                    inputs=tuple((n, tuple(built[i] for i in syms)) for n, syms in r["inputs"]),
-                    trig=tuple((built[s], built[e]) for s, e in r["trig"]),
-                    assignments=tuple((built[s], built[e]) for s, e in r["assignments"]),
-                    outputs=tuple(built[e] for e in r["outputs"]))
-            for r in msg["routines"]]
+    routines = [Routine(name=r["name"], output=r["output"], shape=tuple(r["shape"]), scalars=tuple(r["scalars"]),
+                        inputs=tuple((n, tuple(built[i] for i in syms)) for n, syms in r["inputs"]),
+                        trig=tuple((built[s], built[e]) for s, e in r["trig"]),
+                        assignments=tuple((built[s], built[e]) for s, e in r["assignments"]),
+                        outputs=tuple(built[e] for e in r["outputs"]))
+                for r in msg["routines"]]
+    return (routines, msg.get("extra")) if extra else routines
 
 
 class _Child:
     """A forked process computing ``jobs`` (``(memo, args)`` pairs of routine builders); its
     results go into the memos when the first of them is needed (:meth:`collect`)."""
 
-    def __init__(self, jobs: list):
-        self.jobs, self.pid, self.fd = jobs, None, None
+    def __init__(self, jobs: list, also=None):
+        self.jobs, self.also, self.pid, self.fd = jobs, also, None, None
         r, w = os.pipe()
         try:
             with warnings.catch_warnings():  # Python 3.12+: fork of a process with (BLAS) threads
@@ -185,7 +190,9 @@ class _Child:
         try:
             os.close(r)
             PENDING.clear()  # this process's copy: the jobs are computed here, not waited for
-            data = encode([memo(*args) for memo, args in self.jobs])  # all computed before the first byte is sent
+            routines = [memo(*args) for memo, args in self.jobs]
+            extra = None if self.also is None else self.also[0](routines)
+            data = encode(routines, extra)  # all computed before the first byte is sent
             view = memoryview(data)
             while view:
                 view = view[os.write(w, view):]
@@ -217,7 +224,12 @@ class _Child:
             _, status = os.waitpid(self.pid, 0)
             self.pid = None
             if os.waitstatus_to_exitcode(status) == 0:
-                for (memo, args), r in zip(self.jobs, decode(b"".join(parts)), strict=True):
+                routines, extra = decode(b"".join(parts), extra=True)
+                if len(routines) != len(self.jobs):
+                    raise ValueError(f"{len(routines)} routines for {len(self.jobs)} jobs")
+                if self.also is not None:
+                    self.also[1](routines, extra)
+                for (memo, args), r in zip(self.jobs, routines):
                     memo.put(args, r)
                 ok = True
         except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:  # unreadable: computed here
@@ -242,14 +254,22 @@ class _Child:
             self.pid = None
 
 
-def start(jobs: list) -> None:
+def start(jobs: list, also=None) -> None:
     """Compute ``jobs`` (``(memo, args)`` of routine builders) in a forked child where that
-    is enabled (:func:`enabled`) and they are neither computed nor being computed yet."""
+    is enabled (:func:`enabled`) and they are neither computed nor being computed yet.
+
+    ``also``, ``(make, take)``: ``make(routines)`` runs in the child after the routines and
+    returns more data (JSON: lists, strings, numbers), which ``take(routines, data)`` receives
+    here when they are collected (:mod:`gravsym.codegen.c` prints the C bodies there)."""
     jobs = [(memo, args) for memo, args in jobs if not memo.has(*args)]
-    if jobs and enabled():
-        for child in {id(c): c for c in PENDING.values()}.values():
-            child.cancel()  # one child at a time: an earlier model's are no longer wanted
-        _Child(jobs)
+    if not jobs or not enabled():
+        return
+    models = {without_base(args[0]) for _, args in jobs}
+    children = {id(c): c for c in PENDING.values()}.values()
+    for child in [c for c in children if not any(without_base(args[0]) in models for _, args in c.jobs)]:
+        child.cancel()  # another model's: no longer wanted
+    if len({id(c) for c in PENDING.values()}) < MAX_CHILDREN:
+        _Child(jobs, also)
 
 
 @atexit.register

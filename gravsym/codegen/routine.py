@@ -293,9 +293,17 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     compute ``tau_g = dV/dq``, the torque that holds the robot static.
 
     A pure function of the (immutable) model: the C header, the NumPy module and the
-    operation counts of one model share one computation (a small memo of recent models).
+    operation counts of one model share one computation (a small memo of recent models,
+    :func:`base_routine`).
     """
-    return dict(_routines(model))
+    if model.base is None:
+        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
+    check_numeric_geometry(model)
+    names = base_routine_names(model)
+    forked = [n for n in names if (base_routine, (model, n)) in PENDING]  # collected last: computed meanwhile
+    here = [n for n in names if n not in forked and not base_routine.has(model, n)]
+    done = {n: base_routine(model, n) for n in progress(here, desc=f"code generation for {model.description.name} (CSE per routine)")} if here else {}
+    return {n: done[n] if n in done else base_routine(model, n) for n in names}
 
 
 def has_numeric_parameters(model: GravityModel) -> bool:
@@ -303,25 +311,28 @@ def has_numeric_parameters(model: GravityModel) -> bool:
     return all(sp.sympify(v).is_number for v in model.base.beta)
 
 
-@memo(maxsize=4)
-def _routines(model: GravityModel) -> dict[str, Routine]:
+def base_routine_names(model: GravityModel) -> tuple[str, ...]:
+    """The routines of :func:`routines`, in order."""
+    return (("gravity",) if has_numeric_parameters(model) else ()) + ("gravity_beta", "base_regressor")
+
+
+@memo(maxsize=12)
+def base_routine(model: GravityModel, name: str) -> Routine:
+    """One of :func:`routines`: ``gravity``, ``gravity_beta`` or ``base_regressor``."""
     if model.base is None:
         raise ValueError("code generation needs the base parameters (derive(..., base=True))")
     check_numeric_geometry(model)
     q = tuple(model.q)
-    beta = beta_symbols(model)
     N, B = model.dof, model.base.count
+    if name == "gravity" and has_numeric_parameters(model):
+        return _routine(model, name, [("q", q)], "tau", list(model.tau), (N,))
     Yb = sp.Matrix(model.Yb)
-    out = {}
-    todo = []
-    if has_numeric_parameters(model):
-        todo.append(("gravity", [("q", q)], "tau", lambda: list(model.tau), (N,)))
-    todo.append(("gravity_beta", [("q", q), ("beta", beta)], "tau",
-                 lambda: [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)], (N,)))
-    todo.append(("base_regressor", [("q", q)], "Y", lambda: list(Yb), (N, B)))
-    for name, inputs, output, exprs, shape in progress(todo, desc=f"code generation for {model.description.name} (CSE per routine)"):
-        out[name] = _routine(model, name, inputs, output, exprs(), shape)
-    return out
+    if name == "gravity_beta":
+        beta = beta_symbols(model)
+        return _routine(model, name, [("q", q), ("beta", beta)], "tau", [sp.Add(*(Yb[i, k] * beta[k] for k in range(B))) for i in range(N)], (N,))
+    if name == "base_regressor":
+        return _routine(model, name, [("q", q)], "Y", list(Yb), (N, B))
+    raise ValueError(f"no base routine {name!r} for {model.description.name}")
 
 
 def measured_routine(model: GravityModel, plan) -> Routine:

@@ -18,7 +18,7 @@ needs_fork = pytest.mark.skipif(not (sys.platform.startswith("linux") and len(os
 
 
 def _clear():
-    for memo in (rt._routines, rt.gravity_g_routine, rt.payload_routine):
+    for memo in (rt.base_routine, rt.gravity_g_routine, rt.payload_routine):
         memo.cache_clear()
 
 
@@ -91,8 +91,33 @@ def _header_counted(model, monkeypatch, counted: str):
 
 
 @needs_fork
-def test_forked_header_is_the_serial_header(fresh, monkeypatch):
-    _header_counted(derive(load("ur5")), monkeypatch, "forked")
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_forked_header_is_the_serial_header(fresh, monkeypatch, real):
+    cgen._BODIES.clear()
+    m = derive(load("ur5"))
+    before = parallel.STATS["forked"]
+    forked = cgen.c_header(m, real=real, prefix="arm")
+    assert parallel.STATS["forked"] == before + 1
+    # the child printed the C of its routines (gravity_beta, gravity_g, gravity_payload) for this header
+    printed = {(r.name, real_, rtype, P) for r, real_, rtype, P in cgen._BODIES}
+    assert printed == {(n, real, "arm_real", "ARM") for n in ("gravity_beta", "gravity_g", "gravity_payload")}
+    assert forked == _serial_header(monkeypatch, m, real=real, prefix="arm")
+
+
+@needs_fork
+def test_forked_routines_are_the_serial_routines(fresh, monkeypatch):
+    m = derive(load("panda"))
+    before = parallel.STATS["forked"]
+    forked, link = cgen.all_routines(m)  # no header: routines only
+    assert parallel.STATS["forked"] == before + 1
+    with monkeypatch.context() as mp:
+        mp.setenv(parallel.JOBS_ENV, "1")
+        _clear()
+        serial, link_serial = cgen.all_routines(m)
+    assert link == link_serial and list(forked) == list(serial)
+    for name in serial:
+        assert [sp.srepr(e) for e in forked[name].outputs] == [sp.srepr(e) for e in serial[name].outputs]
+        assert forked[name] == serial[name]
 
 
 @needs_fork
@@ -101,7 +126,8 @@ def test_started_after_the_recursion_and_collected_by_the_header(fresh, monkeypa
     m = derive(load("ur5"), after_recursion=lambda tree: cgen.start_run_time_routines(tree))
     assert len(rt.PENDING) == 2  # gravity_g and gravity_payload, one child, still to be collected
     text = cgen.c_header(m)
-    assert not rt.PENDING and parallel.STATS["forked"] == before["forked"] + 1
+    # that child, and one for gravity_beta started by the header while it computes the others
+    assert not rt.PENDING and parallel.STATS["forked"] == before["forked"] + 2
     assert text == _serial_header(monkeypatch, m)
 
 
