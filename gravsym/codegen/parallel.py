@@ -11,7 +11,8 @@ as the child's, same arguments in the same order; nothing is evaluated as code, 
 unpickled). The output is byte for byte the serial one (tested).
 
 Used only where ``os.fork`` is safe and useful: Linux, two or more CPUs available to the
-process, and ``GRAVSYM_JOBS`` not ``1``. Anything unexpected in the child (an error, an
+process, ``GRAVSYM_JOBS`` not ``1``, and a recursion large enough to pay for the fork
+(:data:`MIN_NODES`). Anything unexpected in the child (an error, an
 expression type :func:`encode` does not know, a signal) makes the parent compute those
 routines itself, so the result and the errors are the serial ones; only the time differs.
 """
@@ -35,6 +36,11 @@ log = logging.getLogger(__name__)
 
 JOBS_ENV = "GRAVSYM_JOBS"
 """``GRAVSYM_JOBS=1`` computes every routine in this process (no fork)."""
+
+MIN_NODES = 500
+"""The size of a recursion (nodes of its definitions' trees) from which a child pays: below it
+(ur5, 275 nodes) the child's routines take about what forking and copy-on-write cost here, so
+they are computed in this process; panda (1,068 nodes) gains 0.25-0.35 s of its 1.5-2 s."""
 
 MAX_CHILDREN = 2
 """Children computing at once; more jobs are computed here when needed."""
@@ -254,6 +260,17 @@ class _Child:
             self.pid = None
 
 
+def worth_forking(model) -> bool:
+    """Whether ``model``'s recursion is large enough for a child to pay (:data:`MIN_NODES`)."""
+    count = 0
+    for _, e in model.definitions:
+        for _ in sp.preorder_traversal(e):
+            count += 1
+            if count >= MIN_NODES:
+                return True
+    return False
+
+
 def start(jobs: list, also=None) -> None:
     """Compute ``jobs`` (``(memo, args)`` of routine builders) in a forked child where that
     is enabled (:func:`enabled`) and they are neither computed nor being computed yet.
@@ -262,7 +279,7 @@ def start(jobs: list, also=None) -> None:
     returns more data (JSON: lists, strings, numbers), which ``take(routines, data)`` receives
     here when they are collected (:mod:`gravsym.codegen.c` prints the C bodies there)."""
     jobs = [(memo, args) for memo, args in jobs if not memo.has(*args)]
-    if not jobs or not enabled():
+    if not jobs or not enabled() or not any(worth_forking(args[0]) for _, args in jobs):
         return
     models = {without_base(args[0]) for _, args in jobs}
     children = {id(c): c for c in PENDING.values()}.values()

@@ -25,6 +25,7 @@ def _clear():
 @pytest.fixture
 def fresh(monkeypatch):
     monkeypatch.delenv(parallel.JOBS_ENV, raising=False)
+    monkeypatch.setattr(parallel, "MIN_NODES", 0)  # ur5 (quick to derive) through the child too
     _clear()
     yield
     for child in {id(c): c for c in rt.PENDING.values()}.values():
@@ -153,3 +154,20 @@ def test_jobs_env_turns_the_child_off(fresh, monkeypatch):
     assert not parallel.enabled()
     m = derive(load("ur5"), after_recursion=lambda tree: cgen.start_run_time_routines(tree))
     assert not rt.PENDING
+
+
+def test_only_a_large_recursion_is_worth_a_child():
+    assert parallel.MIN_NODES == 500
+    assert not parallel.worth_forking(derive(load("ur5"), base=False))  # 275 nodes
+    assert parallel.worth_forking(derive(load("panda"), base=False))  # 1,068 nodes
+
+
+@needs_fork
+def test_a_small_robot_is_computed_here(monkeypatch):
+    monkeypatch.delenv(parallel.JOBS_ENV, raising=False)
+    _clear()
+    m = derive(load("ur5"), after_recursion=lambda tree: cgen.start_run_time_routines(tree))
+    before = dict(parallel.STATS)
+    cgen.c_header(m)
+    assert not rt.PENDING and parallel.STATS == before
+    _clear()
