@@ -419,6 +419,8 @@ def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, 
     of them (:mod:`gravsym.codegen.parallel`) prints their C bodies for that header too."""
     from .routine import base_routine, has_numeric_parameters
 
+    if model.base is None:
+        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
     # on a second core while this process computes the others (gravsym.codegen.parallel): the
     # run-time routines, unless started after the recursion already, and gravity_beta (the
     # costliest base routine, CSE over Y_b beta)
