@@ -297,3 +297,26 @@ def test_quiet_prints_only_errors(capsys, tmp_path):
     assert _strict_json(est.read_text())["rows"] == 200  # quiet, not idle
     code, out, err = run(capsys, "-q", "identify", "elbow3", str(tmp_path / "missing.csv"))
     assert code == 2 and out == "" and err.startswith("gravsym: error: ") and err.count("\n") == 1
+
+
+def test_the_command_skips_teardown_but_runs_exit_handlers_and_flushes(tmp_path):
+    """``gravsym`` (``cli.run``) ends with ``os._exit`` after ``main``: exit handlers still run,
+    buffered output is not lost, files are written, and the exit code is main's."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = tmp_path / "c"
+    code = ("import atexit, sys\natexit.register(lambda: print('exit handler ran', file=sys.stderr))\n"
+            f"sys.argv = ['gravsym', 'export-c', 'elbow3', '-o', {str(out)!r}]\n"
+            "print('buffered', end='')\nfrom gravsym.cli import run\nrun()\nprint('never here')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("buffered") and "wrote " in p.stdout and "never here" not in p.stdout
+    assert p.stderr.strip() == "exit handler ran"
+    assert (out / "elbow3_gravity.h").read_text().endswith("#endif /* ELBOW3_GRAVITY_H */\n")
+    bad = subprocess.run([sys.executable, "-m", "gravsym", "export-c", "no_such_robot_here", "-o", str(tmp_path / "x")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and bad.stderr.startswith("gravsym: error: ")
+    assert not (tmp_path / "x").exists()

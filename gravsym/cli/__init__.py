@@ -20,7 +20,7 @@ from ..version import __version__
 from ..errors import GravsymError
 from . import learn, measure, model
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "run", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -127,3 +127,30 @@ def main(argv=None) -> int:
         set_enabled(True)
 
 
+
+
+def run() -> None:
+    """The ``gravsym`` command (console script and ``python -m gravsym``): :func:`main`, then
+    the process ends without tearing the interpreter down.
+
+    Freeing a derivation's SymPy objects and the modules one by one at exit took 0.13-0.27 s
+    of ``gravsym export-c panda`` (of 1.2-1.5 s). So once :func:`main` has returned (every file
+    written or none, see :func:`gravsym.io.files.all_or_none`), the exit handlers run as at any
+    exit (logging's flush, a forked child's reaping, temporary files' finalizers), the standard
+    streams are flushed, and the process exits with :func:`os._exit`. An exception out of
+    :func:`main` (argparse's ``SystemExit`` included) takes the ordinary way out.
+    """
+    import atexit
+    import os
+
+    code = main()
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    if run_exit_handlers is None:  # pragma: no cover - another Python: the ordinary exit
+        sys.exit(code)
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):  # closed or replaced; a closed pipe is the reader's choice
+            pass
+    os._exit(code if isinstance(code, int) else 1)
