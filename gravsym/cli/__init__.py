@@ -127,8 +127,6 @@ def main(argv=None) -> int:
         set_enabled(True)
 
 
-
-
 def run() -> None:
     """The ``gravsym`` command (console script and ``python -m gravsym``): :func:`main`, then
     the process ends without tearing the interpreter down.

@@ -136,10 +136,10 @@ def _print_there(real: str, prefix: str):
         if not (isinstance(bodies, list) and len(bodies) == len(routines)
                 and all(isinstance(b, list) and all(isinstance(x, str) for x in b) for b in bodies)):
             raise ValueError("C bodies from the child unreadable")
-        while len(_BODIES) > 64:
-            del _BODIES[next(iter(_BODIES))]
         for r, lines in zip(routines, bodies):
             _BODIES[r, real, rtype, P] = lines
+        while len(_BODIES) > 64:  # the oldest first
+            del _BODIES[next(iter(_BODIES))]
     return make, take
 
 
@@ -417,10 +417,9 @@ def all_routines(model: GravityModel, *, plan=None, payload: str | None = None, 
     the run-time ``gravity_g`` / ``gravity_payload`` (:func:`run_time_routines`). Returns
     ``(routines, payload link)``. With ``header=(real, prefix)`` a forked child computing some
     of them (:mod:`gravsym.codegen.parallel`) prints their C bodies for that header too."""
-    from .routine import base_routine, has_numeric_parameters
+    from .routine import base_routine, has_numeric_parameters, require_base
 
-    if model.base is None:
-        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
+    require_base(model)
     # on a second core while this process computes the others (gravsym.codegen.parallel): the
     # run-time routines, unless started after the recursion already, and gravity_beta (the
     # costliest base routine, CSE over Y_b beta)

@@ -282,14 +282,18 @@ def start(jobs: list, also=None) -> None:
     if not jobs or not enabled() or not any(worth_forking(args[0]) for _, args in jobs):
         return
     models = {without_base(args[0]) for _, args in jobs}
-    children = {id(c): c for c in PENDING.values()}.values()
-    for child in [c for c in children if not any(without_base(args[0]) in models for _, args in c.jobs)]:
+    for child in [c for c in _children() if not any(without_base(args[0]) in models for _, args in c.jobs)]:
         child.cancel()  # another model's: no longer wanted
-    if len({id(c) for c in PENDING.values()}) < MAX_CHILDREN:
+    if len(_children()) < MAX_CHILDREN:
         _Child(jobs, also)
+
+
+def _children() -> list[_Child]:
+    """The children still computing (each once, whatever the number of its jobs)."""
+    return list({id(c): c for c in PENDING.values()}.values())
 
 
 @atexit.register
 def _stop_children() -> None:
-    for child in {id(c): c for c in PENDING.values()}.values():
+    for child in _children():
         child.cancel()

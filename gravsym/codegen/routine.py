@@ -296,14 +296,19 @@ def routines(model: GravityModel) -> dict[str, Routine]:
     operation counts of one model share one computation (a small memo of recent models,
     :func:`base_routine`).
     """
-    if model.base is None:
-        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
+    require_base(model)
     check_numeric_geometry(model)
     names = base_routine_names(model)
     forked = [n for n in names if (base_routine, (model, n)) in PENDING]  # collected last: computed meanwhile
     here = [n for n in names if n not in forked and not base_routine.has(model, n)]
     done = {n: base_routine(model, n) for n in progress(here, desc=f"code generation for {model.description.name} (CSE per routine)")} if here else {}
     return {n: done[n] if n in done else base_routine(model, n) for n in names}
+
+
+def require_base(model: GravityModel) -> None:
+    """Code generation needs the base parameters: ``ValueError`` without them."""
+    if model.base is None:
+        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
 
 
 def has_numeric_parameters(model: GravityModel) -> bool:
@@ -319,8 +324,7 @@ def base_routine_names(model: GravityModel) -> tuple[str, ...]:
 @memo(maxsize=12)
 def base_routine(model: GravityModel, name: str) -> Routine:
     """One of :func:`routines`: ``gravity``, ``gravity_beta`` or ``base_regressor``."""
-    if model.base is None:
-        raise ValueError("code generation needs the base parameters (derive(..., base=True))")
+    require_base(model)
     check_numeric_geometry(model)
     q = tuple(model.q)
     N, B = model.dof, model.base.count
@@ -369,8 +373,8 @@ def payload_symbols() -> tuple[sp.Symbol, tuple[sp.Symbol, sp.Symbol, sp.Symbol]
 
 def without_base(model: GravityModel) -> GravityModel:
     """``model`` without its base parameters: the key of the routines that do not use them
-    (``gravity_g``, ``gravity_payload``), the same for the model before and after
-    :func:`gravsym.derivation.with_base`."""
+    (``gravity_g``, ``gravity_payload``), the same for the recursion's model (``derive``'s
+    ``after_recursion``) and for the model with base parameters that ``derive`` returns."""
     if model.base is None:
         return model
     from dataclasses import replace

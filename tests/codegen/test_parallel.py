@@ -28,7 +28,7 @@ def fresh(monkeypatch):
     monkeypatch.setattr(parallel, "MIN_NODES", 0)  # ur5 (quick to derive) through the child too
     _clear()
     yield
-    for child in {id(c): c for c in rt.PENDING.values()}.values():
+    for child in parallel._children():
         child.cancel()
     _clear()
 
