@@ -61,10 +61,14 @@ def test_closure_is_solved_linearly_and_closes(model):
 def test_eq1_with_eq2_exactly(model):
     diff = model.tau_expanded() - eq1(model.q, P)
     assert [sp.simplify(sp.expand_trig(sp.expand(e))) for e in diff] == [0, 0, 0]
-    # and the identity is not vacuous: a wrong sign in eq. (2) is detected
+    # and the identity is not vacuous: a wrong sign in eq. (2) is detected. A nonzero value at
+    # one point proves the difference is not identically zero (simplify() of a nonzero
+    # expression in 12 symbols can run for half an hour, depending on the hash seed)
     wrong = list(P)
     wrong[3] = -wrong[3]
-    assert sp.simplify(sp.expand(model.tau_expanded()[0] - eq1(model.q, wrong)[0])) != 0
+    bad = sp.expand(model.tau_expanded()[0] - eq1(model.q, wrong)[0])
+    point = {x: sp.Rational(k + 3, 7) for k, x in enumerate(sorted(bad.free_symbols, key=lambda x: x.name))}
+    assert abs(sp.N(bad.xreplace(point), 30)) > 1e-6
 
 
 def test_five_base_parameters_are_p1_to_p5(model):
