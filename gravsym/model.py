@@ -158,18 +158,49 @@ def _inertia_tuple(io: sp.Matrix):
 
 
 @dataclass(frozen=True)
+class Shape:
+    """One collision or visual shape of a link, as the description writes it: recorded at load,
+    no file read (a mesh is read only by :func:`gravsym.io.geometry.body_extent`, where its box
+    changes a number).
+
+    ``kind`` is ``"box"`` (``size`` = the three edge lengths), ``"cylinder"`` (radius, length,
+    along the shape's z), ``"sphere"`` (radius,), ``"mesh"`` (``size`` = the scale (sx, sy, sz),
+    ``mesh`` = the file name as written, relative to ``folder``, the description's folder) or
+    ``"none"`` (a shape gravsym cannot size). ``pose`` is ``T_body_shape``, 4 x 4 floats (rows),
+    in the frame of the body that carries the link. Lengths in m, floats.
+    """
+
+    kind: str
+    size: tuple = ()
+    pose: tuple = ()
+    mesh: str | None = None
+    folder: str | None = None
+
+
+@dataclass(frozen=True)
+class LinkGeometry:
+    """The shapes of one link merged into a body: its collision shapes, and its visual shapes,
+    used where the collision shapes give no box."""
+
+    link: str
+    collisions: tuple = ()
+    visuals: tuple = ()
+
+
+@dataclass(frozen=True)
 class Body:
     """A rigid body. ``inertial`` is in the body frame (the frame of its parent joint).
 
-    ``extent``, when the description gives geometry (URDF collision or visual shapes), is the
-    body's axis-aligned bounding box in the body frame, ``((x_lo, y_lo, z_lo), (x_hi, y_hi,
-    z_hi))`` in m (floats): the region its centre of mass must lie in
+    ``geometry``, when the description gives shapes (URDF collision or visual elements), holds
+    a :class:`LinkGeometry` for every link merged into the body that has any: shapes as written,
+    no file read. Their axis-aligned bounding box in the body frame,
+    :func:`gravsym.io.geometry.body_extent`, is the region the centre of mass must lie in
     (:mod:`gravsym.measure.physical`). It takes no part in the gravity model.
     """
 
     name: str
     inertial: Inertial
-    extent: tuple | None = field(default=None, compare=False)
+    geometry: tuple = field(default=(), compare=False)
 
 
 @dataclass(frozen=True)
@@ -428,7 +459,7 @@ class RobotDescription:
         bodies = [self.bodies[0]]
         for k, b in enumerate(self.moving_bodies, start=1):
             s = [sp.Symbol(f"{stem}{k}", real=True) for stem in KHALIL_NAMES]
-            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:])), b.extent))
+            bodies.append(Body(b.name, Inertial(s[0], tuple(s[1:4]), tuple(s[4:])), b.geometry))
         return replace(self, bodies=tuple(bodies), name=self.name)
 
     @property
@@ -499,7 +530,7 @@ def substitute(description: RobotDescription, values: dict) -> RobotDescription:
         for c in description.closures
     )
     bodies = tuple(
-        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)), b.extent)
+        Body(b.name, Inertial(x(b.inertial.mass), tuple(x(v) for v in b.inertial.first_moment), tuple(x(v) for v in b.inertial.inertia)), b.geometry)
         for b in description.bodies
     )
     tips = tuple((n, b, sp.ImmutableMatrix(t.xreplace(values))) for n, b, t in description.tip_frames)

@@ -1,30 +1,56 @@
-"""Bounding boxes of URDF links from their collision (or, lacking it, visual) geometry.
+"""Bounding boxes of bodies from their URDF collision (or, lacking it, visual) shapes, computed
+only where a box is used (:func:`gravsym.measure.physical.physical_bounds`: ``identify
+--physical``, ``calibrate --physical``, ``check``).
 
-A link's box is the axis-aligned box, in the link frame, that holds every shape of the link:
-boxes, cylinders and spheres from their dimensions (exactly: the eight corners of the shape's
-own box, carried by its ``<origin>``), meshes from the extents of the mesh file when it is
-there (resolved beside the URDF), no larger than :data:`MAX_MESH_BYTES`, and readable by
-trimesh (installed with yourdfpy). A mesh that is missing, too large or unreadable leaves the
-link without a box (logged), and :mod:`gravsym.measure.physical` falls back to the centre of
-mass with a margin. The box is a constraint on the centre of mass, not part of the gravity
-model.
+The URDF loader records each link's shapes (:class:`~gravsym.model.Shape`: sizes, mesh names
+and scales, poses in the body frame) and opens no file; :func:`body_extent` turns them into
+the body's axis-aligned box in its frame. Boxes, cylinders and spheres give their box from
+their dimensions (the eight corners of the shape's own box, carried by its ``<origin>``);
+a mesh gives the box of its vertices, scaled, and is read here only, through
+:mod:`gravsym.io.safe`:
+
+* its name is resolved inside the URDF's folder: relative, ``file://`` stripped, no ``..``
+  or symbolic link out of the folder, no absolute path; ``package://NAME/PATH`` is read as
+  ``PATH`` inside the URDF's folder (there is no ROS package path to resolve ``NAME`` by);
+* its format is ``.stl``, ``.obj`` or ``.ply`` (:data:`URDF_MESH_FORMATS`; no archive such as
+  ``.stl.bz2``, no ``.dae`` or glTF, which name further files);
+* it is a regular file (opened without blocking: a FIFO is never waited on), at most
+  :data:`~gravsym.io.safe.MAX_MESH_BYTES`, its face and vertex counts read before decoding and
+  bounded by :data:`~gravsym.io.safe.MAX_MESH_FACES`;
+* it is decoded from those bytes, never from a path, by trimesh's format loader with no
+  resolver and materials skipped (an OBJ's ``mtllib`` is not opened);
+* its box is finite and within :data:`~gravsym.io.urdf.MAX_MAGNITUDE` (m), scaled.
+
+A mesh that is missing or refused by any of these checks is not an error: it leaves its
+body without a geometry box, with an INFO log naming the file, the link and the reason, and
+:mod:`gravsym.measure.physical` bounds that body's centre of mass by the margin box (its
+``source`` is ``"margin"``, printed in the bounds table). A box is only a constraint that
+tightens the fit, and ROS layouts (``../meshes/``, ``package://``, absolute paths of the
+machine that exported the file) are common: refusing the command would make ``--physical``
+unusable on them, and the refusal of the hostile file itself (a FIFO, a link out of the
+folder, a decompression bomb) is that it is never read. The box is not part of the gravity
+model; no other command reads a mesh.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import math
 import os
-import stat
 
 import numpy as np
 
+from ..errors import DescriptionError
+from .safe import MAX_MESH_BYTES, check_mesh, inside, read_checked
+
 log = logging.getLogger(__name__)
 
-__all__ = ["link_extent", "union", "transformed", "MAX_MESH_BYTES"]
+__all__ = ["body_extent", "shape_extent", "union", "transformed", "URDF_MESH_FORMATS", "MAX_MESH_BYTES"]
 
-MAX_MESH_BYTES = 32 * 2 ** 20
-"""Mesh files larger than this are not read (a stranger's file bounds the work it causes)."""
+URDF_MESH_FORMATS = (".stl", ".obj", ".ply")
+"""Mesh formats read for a URDF link's box (those of :data:`gravsym.io.safe.MESH_FORMATS`
+that trimesh decodes)."""
 
 
 def _corners(lo, hi) -> np.ndarray:
@@ -45,73 +71,144 @@ def union(a, b):
         return b
     if b is None:
         return a
-    return (tuple(np.minimum(a[0], b[0])), tuple(np.maximum(a[1], b[1])))
+    return (tuple(float(v) for v in np.minimum(a[0], b[0])), tuple(float(v) for v in np.maximum(a[1], b[1])))
 
 
-def _mesh_extent(mesh, base_dir: str):
-    name = str(mesh.filename or "")
-    path = name[len("file://"):] if name.startswith("file://") else name
-    if "://" in path or not path:  # package://: no ROS package path to resolve it by
-        log.info("mesh %r not resolved: no box from it", name)
-        return None
-    full = path if os.path.isabs(path) else os.path.join(base_dir, path)
+def _resolve(name: str, folder: str, *, where: str, what: str):
+    """The checked path of a mesh name (see the module notes); raises DescriptionError."""
+    if name.startswith("package://"):
+        _package, _, rest = name[len("package://"):].partition("/")
+        if not rest:
+            raise DescriptionError(where, f"{what}: {name!r} names no file inside its package")
+        return inside(rest, folder, where=where, what=what)  # PATH inside the URDF's folder, or not read
+    return inside(name, folder, where=where, what=what)
+
+
+def _vertices(loaded) -> list:
+    """Every ``vertices`` array in what a trimesh format loader returned (nested dicts)."""
+    out = []
+    if isinstance(loaded, dict):
+        v = loaded.get("vertices")
+        if v is not None:
+            out.append(np.asarray(v, dtype=float).reshape(-1, 3))
+        for k, x in loaded.items():
+            if k != "vertices" and isinstance(x, (dict, list, tuple)):
+                out += _vertices(x)
+    elif isinstance(loaded, (list, tuple)):
+        for x in loaded:
+            out += _vertices(x)
+    return out
+
+
+def _decode(data: bytes, suffix: str) -> np.ndarray:
+    """The vertices (n x 3) of a mesh's bytes, decoded by trimesh's format loader: no path, no
+    resolver (nothing the file names is opened), no processing."""
+    f = io.BytesIO(data)
+    if suffix == ".stl":
+        from trimesh.exchange.stl import load_stl
+
+        loaded = load_stl(f)
+    elif suffix == ".obj":
+        from trimesh.exchange.obj import load_obj
+
+        loaded = load_obj(f, resolver=None, skip_materials=True)
+    elif suffix == ".ply":
+        from trimesh.exchange.ply import load_ply
+
+        loaded = load_ply(f, resolver=None)
+    else:  # never reached: the format is checked first
+        raise ValueError(suffix)
+    vs = [v for v in _vertices(loaded) if len(v)]
+    return np.concatenate(vs) if vs else np.zeros((0, 3))
+
+
+def _mesh_box(shape, *, where: str, what: str):
+    """The box of a mesh shape in the shape's frame (scaled), or a DescriptionError saying why
+    it is not read."""
+    from .urdf import MAX_MAGNITUDE
+
+    name = shape.mesh
+    if not name:
+        raise DescriptionError(where, f"{what}: no filename")
+    suffix = os.path.splitext(name)[1].lower()
+    if suffix not in URDF_MESH_FORMATS:
+        raise DescriptionError(where, f"{what}: mesh format {suffix or '(none)'!r} is not read "
+                                      f"(gravsym reads {', '.join(URDF_MESH_FORMATS)}; no archives)")
+    path = _resolve(name, shape.folder or ".", where=where, what=what)
+    data = read_checked(path, max_bytes=MAX_MESH_BYTES, where=where, what=what)
+    check_mesh(data, suffix, where=where, what=what)
     try:
-        st = os.stat(full)
-    except (OSError, ValueError):
-        log.info("mesh %r not found: no box from it", name)
-        return None
-    if not stat.S_ISREG(st.st_mode):  # /dev/zero, a FIFO: never read
-        log.info("mesh %r is not a regular file: not read", name)
-        return None
-    if st.st_size > MAX_MESH_BYTES:
-        log.info("mesh %r larger than %d bytes: not read", name, MAX_MESH_BYTES)
-        return None
-    try:
-        import trimesh
-
-        m = trimesh.load(full, force="mesh", process=False)
-        b = np.asarray(m.bounds, dtype=float)
-    except Exception as exc:  # trimesh raises many kinds on a bad file
-        log.info("mesh %r unreadable (%s): no box from it", name, type(exc).__name__)
-        return None
-    if b.shape != (2, 3) or not np.isfinite(b).all():
-        return None
-    scale = np.ones(3) if mesh.scale is None else np.broadcast_to(np.asarray(mesh.scale, dtype=float), (3,))
-    c = _corners(b[0], b[1]) * scale
-    return (tuple(float(v) for v in c.min(axis=0)), tuple(float(v) for v in c.max(axis=0)))
+        with np.errstate(all="ignore"):
+            v = _decode(data, suffix)
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many kinds on a malformed file
+        raise DescriptionError(where, f"{what}: not a readable {suffix[1:].upper()} file ({type(exc).__name__})") from None
+    if not len(v):
+        raise DescriptionError(where, f"{what}: no vertices")
+    with np.errstate(all="ignore"):
+        c = _corners(v.min(axis=0), v.max(axis=0)) * np.asarray(shape.size, dtype=float)
+    if not np.isfinite(c).all() or np.abs(c).max() > MAX_MAGNITUDE:
+        raise DescriptionError(where, f"{what}: vertices beyond the bound {MAX_MAGNITUDE:g} m on lengths gravsym reads")
+    return (tuple(float(x) for x in c.min(axis=0)), tuple(float(x) for x in c.max(axis=0)))
 
 
-def _shape_extent(geometry, base_dir: str):
-    if geometry is None:
+def shape_extent(shape, *, where: str, what: str):
+    """The box of one :class:`~gravsym.model.Shape` in its body's frame (m), or ``None`` when
+    it cannot be had (a mesh missing or refused: logged at INFO, naming the file and link)."""
+    if shape.kind == "box":
+        h = np.abs(np.asarray(shape.size, dtype=float)) / 2
+        e = (tuple(-h), tuple(h))
+    elif shape.kind == "cylinder":
+        r, l2 = abs(shape.size[0]), abs(shape.size[1]) / 2
+        e = ((-r, -r, -l2), (r, r, l2))
+    elif shape.kind == "sphere":
+        r = abs(shape.size[0])
+        e = ((-r,) * 3, (r,) * 3)
+    elif shape.kind == "mesh":
+        try:
+            e = _mesh_box(shape, where=where, what=what)
+        except DescriptionError as exc:
+            log.info("%s: not read, no box from it", exc)
+            return None
+    else:
+        log.info("%s: %s: a shape without a size, no box from it", where, what)
         return None
-    if geometry.box is not None:
-        h = np.abs(np.asarray(geometry.box.size, dtype=float)) / 2
-        return (tuple(-h), tuple(h))
-    if geometry.cylinder is not None:
-        r, l2 = abs(float(geometry.cylinder.radius)), abs(float(geometry.cylinder.length)) / 2
-        return ((-r, -r, -l2), (r, r, l2))
-    if geometry.sphere is not None:
-        r = abs(float(geometry.sphere.radius))
-        return ((-r,) * 3, (r,) * 3)
-    if geometry.mesh is not None:
-        return _mesh_extent(geometry.mesh, base_dir)
-    return None
+    return transformed(e, shape.pose)
 
 
-def link_extent(link, base_dir: str):
-    """The bounding box of a yourdfpy ``Link`` in its own frame (m), or ``None``: the union of
-    its collision shapes, or of its visual shapes when it has no collision shape that gives one.
-    A shape whose size cannot be had (an unresolved mesh) makes the whole set unusable, so that
-    the box never leaves out part of the link."""
-    for shapes in (link.collisions, link.visuals):
+def _link_box(lg, *, where: str):
+    """The box of one link's shapes: its collision shapes, else its visual shapes; ``None``
+    when neither set gives a box of every shape."""
+    for kind, shapes in (("collision", lg.collisions), ("visual", lg.visuals)):
         box, complete = None, bool(shapes)
         for s in shapes:
-            e = _shape_extent(s.geometry, base_dir)
+            name = f" <mesh filename={s.mesh!r}>" if s.kind == "mesh" else ""
+            e = shape_extent(s, where=where, what=f"link {lg.link!r} <{kind}>{name}")
             if e is None:
                 complete = False
                 break
-            T = np.eye(4) if s.origin is None else np.asarray(s.origin, dtype=float)
-            box = union(box, transformed(e, T))
-        if complete and box is not None and all(math.isfinite(v) for v in (*box[0], *box[1])):
+            box = union(box, e)
+        if complete and box is not None:
             return box
     return None
+
+
+def body_extent(body, *, where: str = ""):
+    """The axis-aligned bounding box ``((x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi))`` of a
+    :class:`~gravsym.model.Body`'s shapes in its frame (m, floats), or ``None``.
+
+    Each merged link gives the union of its collision shapes, or of its visual shapes when its
+    collision shapes give no box. A link whose box cannot be had (a mesh missing or refused,
+    see the module notes) leaves the whole body without a box, so that the box never leaves
+    out part of the body. ``where`` (the description's file) names the messages. This is the
+    only place a mesh is read."""
+    if not body.geometry:
+        return None
+    box = None
+    for lg in body.geometry:
+        b = _link_box(lg, where=where)
+        if b is None:
+            return None
+        box = union(box, b)
+    if box is None or not all(math.isfinite(v) for v in (*box[0], *box[1])):
+        return None
+    return box

@@ -18,8 +18,8 @@ import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError, UnsupportedError
-from ..model import (Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source, negative_principal_moment,
-                     topological_order)
+from ..model import (Body, Inertial, Joint, JointKind, LinkGeometry, Mimic, RobotDescription, Shape, hash_source,
+                     negative_principal_moment, topological_order)
 from .table import check_name
 from .exact import exact_angle, exact_number, homogeneous, rpy_matrix, unit_axis
 
@@ -44,7 +44,12 @@ _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 # numeric attributes: (element, attribute) -> number of values; those gravsym uses are bounded
 _USED = {("origin", "xyz"): 3, ("origin", "rpy"): 3, ("axis", "xyz"): 3, ("mass", "value"): 1,
          **{("inertia", k): 1 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
-         ("mimic", "multiplier"): 1, ("mimic", "offset"): 1}
+         ("mimic", "multiplier"): 1, ("mimic", "offset"): 1,
+         # shapes (children of <geometry>): lengths bound the physical fit's centre-of-mass boxes
+         ("box", "size"): 3, ("cylinder", "radius"): 1, ("cylinder", "length"): 1, ("sphere", "radius"): 1,
+         ("mesh", "scale"): (3, 1)}  # URDF writes 3 numbers; yourdfpy also takes 1, a uniform scale
+_SIZES = {("box", "size"), ("cylinder", "radius"), ("cylinder", "length"), ("sphere", "radius")}  # non-negative
+_REQUIRED = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",)}
 _OTHER = {("limit", "lower"): 1, ("limit", "upper"): 1, ("limit", "effort"): 1, ("limit", "velocity"): 1, ("dynamics", "damping"): 1, ("dynamics", "friction"): 1,
           ("calibration", "rising"): 1, ("calibration", "falling"): 1,
           **{("safety_controller", k): 1 for k in ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")}}
@@ -171,7 +176,8 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     owner = {root_link: (root_link, sp.eye(4))}
     inertials: dict[str, Inertial] = {root_link: _link_inertial(links[root_link], raw_inertial_origin, where, check_psd=False)}
     lumped_from_inertial = {root_link: links[root_link].inertial is not None}
-    extents = {root_link: _extent(links[root_link], where, sp.eye(4))}  # collision/visual boxes, for gravsym.measure.physical
+    folder = os.path.dirname(os.path.abspath(where))  # mesh names are relative to it; no mesh is read here
+    shapes = {root_link: _geometry(links[root_link], folder, sp.eye(4))}  # collision/visual shapes, for gravsym.measure.physical
     joints: list[Joint] = []
     fixed_frames: list = []
     for edge in order:
@@ -186,10 +192,10 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
             fixed_frames.append((j.child, parent_owner, sp.ImmutableMatrix(t)))  # a tool or payload frame, by link name
             inertials[parent_owner] = inertials[parent_owner] + li.transformed(t)
             lumped_from_inertial[parent_owner] |= links[j.child].inertial is not None
-            extents[parent_owner] = _union_extent(extents[parent_owner], _extent(links[j.child], where, t))
+            shapes[parent_owner] += _geometry(links[j.child], folder, t)
             continue
         owner[j.child] = (j.child, sp.eye(4))
-        extents[j.child] = _extent(links[j.child], where, sp.eye(4))
+        shapes[j.child] = _geometry(links[j.child], folder, sp.eye(4))
         inertials[j.child] = li
         lumped_from_inertial[j.child] = links[j.child].inertial is not None
         joints.append(_joint(j, kinds[j.name], parent_owner, t, where))
@@ -215,8 +221,8 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     if not joints:
         raise DescriptionError(where, "no moving joints: nothing to compensate")
 
-    bodies = [Body(root_link, inertials[root_link], _final_extent(extents[root_link]))] + [
-        Body(j.child, inertials[j.child], _final_extent(extents[j.child])) for j in joints]
+    bodies = [Body(root_link, inertials[root_link], shapes[root_link])] + [
+        Body(j.child, inertials[j.child], shapes[j.child]) for j in joints]
     g = (sp.Integer(0), sp.Integer(0), sp.Rational(-981, 100)) if gravity is None else tuple(
         exact_number(v, where, "gravity") for v in gravity
     )
@@ -232,27 +238,34 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     )
 
 
-_NO_BOX = "none"  # a merged link without a box: the body's box would leave part of it out
-
-
-def _extent(link, where, t):
-    """The link's geometry box in its owner body's frame (``t`` = T_owner_link), or ``_NO_BOX``."""
-    from .geometry import link_extent, transformed
-
+def _geometry(link, folder: str, t) -> tuple:
+    """The link's shapes as :class:`~gravsym.model.Shape` records in its owner body's frame
+    (``t`` = T_owner_link): sizes, mesh names and poses, as written; no file is opened (a mesh
+    is read only where its box is used, :func:`gravsym.io.geometry.body_extent`). ``()`` for a
+    link without shapes, which adds nothing to its body's box."""
     if not link.collisions and not link.visuals:
-        return None  # no geometry at all: adds nothing to the owner's box
-    e = link_extent(link, os.path.dirname(os.path.abspath(where)))
-    return _NO_BOX if e is None else transformed(e, np.array(t.evalf(), dtype=float))
+        return ()
+    T = np.array(sp.Matrix(t).evalf(), dtype=float)
 
+    def record(s):
+        pose = T if s.origin is None else T @ np.asarray(s.origin, dtype=float)
+        pose = tuple(tuple(float(v) for v in row) for row in pose)
+        g = s.geometry
+        if g is None:
+            return Shape("none", pose=pose)
+        if g.box is not None:
+            return Shape("box", tuple(float(v) for v in np.asarray(g.box.size, dtype=float).ravel()), pose)
+        if g.cylinder is not None:
+            return Shape("cylinder", (float(g.cylinder.radius), float(g.cylinder.length)), pose)
+        if g.sphere is not None:
+            return Shape("sphere", (float(g.sphere.radius),), pose)
+        if g.mesh is not None:
+            scale = (1.0, 1.0, 1.0) if g.mesh.scale is None else tuple(
+                float(v) for v in np.broadcast_to(np.asarray(g.mesh.scale, dtype=float), (3,)))
+            return Shape("mesh", scale, pose, mesh=None if g.mesh.filename is None else str(g.mesh.filename), folder=folder)
+        return Shape("none", pose=pose)
 
-def _union_extent(a, b):
-    from .geometry import union
-
-    return _NO_BOX if _NO_BOX in (a, b) else union(a, b)
-
-
-def _final_extent(e):
-    return None if e is _NO_BOX else e
+    return (LinkGeometry(link.name, tuple(record(s) for s in link.collisions), tuple(record(s) for s in link.visuals)),)
 
 
 class _Edge:
@@ -301,6 +314,20 @@ def _check_elements(root, where: str) -> None:
             if inertial.find("mass") is None or inertial.find("mass").get("value") is None:
                 raise DescriptionError(where, f"link {lk.get('name')!r}: <inertial> without <mass value=...>")
             _check_numbers(inertial, where, f"link {lk.get('name')!r} inertial")
+        for kind in ("collision", "visual"):
+            for e in lk.findall(kind):
+                what = f"link {lk.get('name')!r} <{kind}>"
+                _check_numbers(e, where, what)  # its <origin>
+                g = e.find("geometry")
+                if g is None:
+                    continue
+                for shape in g:
+                    if not isinstance(shape.tag, str):
+                        continue
+                    for attr in _REQUIRED.get(shape.tag, ()):
+                        if shape.get(attr) is None:
+                            raise DescriptionError(where, f"{what} <{shape.tag}>: no {attr} (URDF requires it)")
+                _check_numbers(g, where, what)  # the shape's sizes, or a mesh's scale
 
 
 def _check_numbers(elem, where: str, what: str) -> None:
@@ -315,17 +342,19 @@ def _check_numbers(elem, where: str, what: str) -> None:
             count = _USED.get(key) or _OTHER.get(key)
             if count is None:
                 continue
+            counts = count if isinstance(count, tuple) else (count,)
             parts = text.split()
             label = f"{what} <{child.tag} {attr}>"
-            if len(parts) != count:
-                raise DescriptionError(where, f"{label}: expected {count} number{'s' if count > 1 else ''}, got {text!r}")
+            if len(parts) not in counts:
+                alt = "".join(f" (or {c})" for c in counts[1:])
+                raise DescriptionError(where, f"{label}: expected {counts[0]} number{'s' if counts[0] > 1 else ''}{alt}, got {text!r}")
             for p in parts:
                 if not _NUMBER.fullmatch(p):
                     raise DescriptionError(where, f"{label}: {p!r} is not a decimal number")
                 v = float(p)
                 if not math.isfinite(v):
                     raise DescriptionError(where, f"{label}: non-finite number {p!r}")
-                if key in (("limit", "effort"), ("limit", "velocity")) and v < 0:
+                if (key in (("limit", "effort"), ("limit", "velocity")) or key in _SIZES) and v < 0:
                     raise DescriptionError(where, f"{label}: negative {attr} {p}")
                 if key in _USED and abs(v) > MAX_MAGNITUDE:
                     raise DescriptionError(where, f"{label}: {p} is beyond the bound {MAX_MAGNITUDE:g} on values gravsym reads")

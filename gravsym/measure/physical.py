@@ -23,8 +23,10 @@ through the Gram matrix of ``[W, y - W beta_u]`` (``beta_u`` the unconstrained f
 :func:`gravsym.measure.identify.identify_chunks`), one streamed pass.
 
 The boxes come, per body, from a bounds file the user writes (:func:`read_bounds`), else from
-the description's geometry (URDF collision or visual shapes, :mod:`gravsym.io.geometry`; the
-description's own centre of mass is added to it, so that the description is always feasible),
+the description's geometry (URDF collision or visual shapes, :func:`gravsym.io.geometry.body_extent`:
+the only place a mesh is read, through :mod:`gravsym.io.safe`; a mesh missing or refused leaves
+the body to the margin box; the description's own centre of mass is added to the box, so that
+the description is always feasible),
 else from the hull of the body-frame origin, the description's centre of mass and the origins
 of the joints the body carries, grown by ``margin * L``. ``L`` is the largest joint offset or
 centre-of-mass distance of the description: no length is fixed in metres. Masses lie in
@@ -48,6 +50,7 @@ import sympy as sp
 
 from ..derivation.gravity import GravityModel
 from ..errors import DescriptionError
+from ..io.geometry import body_extent
 from .identify import DataError, Identification, identify_chunks
 
 __all__ = ["Bounds", "PhysicalFit", "Feasibility", "physical_bounds", "read_bounds", "identify_physical",
@@ -122,8 +125,11 @@ def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: fl
     for i, b in enumerate(bodies):
         m = cad[4 * i]
         mass[i] = (0.0, mass_factor * m)
-        if b.extent is not None:
-            box = np.array(b.extent, dtype=float)
+        given = user.get(b.name, {})
+        # the box from the shapes (meshes are read here only), unless the bounds file replaces it whole
+        extent = None if "com_min" in given and "com_max" in given else body_extent(b, where=where)
+        if extent is not None:
+            box = np.array(extent, dtype=float)
             lo[i], hi[i] = np.minimum(box[0], coms[i]), np.maximum(box[1], coms[i])
             src.append("geometry")
         else:

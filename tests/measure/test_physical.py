@@ -12,6 +12,7 @@ import pytest
 import gravsym
 from gravsym.derivation.base import random_configurations
 from gravsym.measure.identify import DataError, regressor_stack
+from gravsym.io.geometry import body_extent
 from gravsym.measure import physical as ph
 
 
@@ -79,7 +80,7 @@ def shapes(tmp_path_factory):
 
 
 def test_boxes_from_urdf_geometry(shapes):
-    ext = {b.name: b.extent for b in shapes.bodies}
+    ext = {b.name: body_extent(b) for b in shapes.bodies}
     np.testing.assert_allclose(ext["slider"], [(-0.05, -0.1, -0.1), (0.05, 0.1, 0.2)], atol=1e-12)
     # the cylinder turned about y lies along x; the welded sphere (fixed joint, 0.4 m out) joins the arm's box
     np.testing.assert_allclose(ext["arm"], [(0.0, -0.05, -0.05), (0.45, 0.05, 0.05)], atol=1e-12)
@@ -91,7 +92,7 @@ def test_boxes_from_urdf_geometry(shapes):
 def test_missing_mesh_falls_back_to_the_margin(tmp_path):
     (tmp_path / "s.urdf").write_text(URDF)  # no tip.stl beside it
     d = gravsym.load(str(tmp_path / "s.urdf"))
-    assert {b.name: b.extent for b in d.bodies}["tip"] is None
+    assert {b.name: body_extent(b) for b in d.bodies}["tip"] is None
     assert ph.physical_bounds(d).source[-1] == "margin"
 
 
@@ -210,7 +211,7 @@ def test_scale_invariance(exo):
 def test_mesh_that_is_not_a_regular_file_is_not_read(tmp_path):
     (tmp_path / "s.urdf").write_text(URDF.replace('filename="tip.stl"', 'filename="/dev/zero"'))
     d = gravsym.load(str(tmp_path / "s.urdf"))  # returns: /dev/zero is never read
-    assert {b.name: b.extent for b in d.bodies}["tip"] is None
+    assert {b.name: body_extent(b) for b in d.bodies}["tip"] is None
 
 
 # -- the command line --------------------------------------------------------------------------------
