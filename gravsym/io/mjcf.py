@@ -1,9 +1,9 @@
 """MJCF (MuJoCo's format) to a numeric :class:`~gravsym.model.RobotDescription`.
 
-MuJoCo's own compiler reads the file (``mujoco.MjModel.from_xml_path``): it resolves
-``<default>`` classes, ``<compiler angle eulerseq inertiafromgeom>``, frames given as
-``euler``/``axisangle``/``xyaxes``/``zaxis``, and computes a body's inertia from its geoms
-where it has no ``<inertial>``. gravsym then reads the compiled arrays, not the XML:
+MuJoCo's own compiler reads the model: it resolves ``<default>`` classes, ``<compiler angle
+eulerseq inertiafromgeom>``, frames given as ``euler``/``axisangle``/``xyaxes``/``zaxis``, and
+computes a body's inertia from its geoms where it has no ``<inertial>``. gravsym then reads
+the compiled arrays, not the XML:
 
 * ``body_pos``/``body_quat``: a body's frame in its parent's;
 * ``jnt_pos``/``jnt_axis``: a hinge or slide joint's anchor and axis in its body's frame. In
@@ -17,55 +17,127 @@ where it has no ``<inertial>``. gravsym then reads the compiled arrays, not the 
 * ``<equality joint>`` with a linear ``polycoef`` becomes a mimic joint
   (``q1 = c0 + c1 q2``); other equalities (``connect``, ``weld``: loops) are refused.
 
-Bodies without joints are welded to their parent and lumped in, as URDF fixed joints.
-Values are the compiler's doubles, made exact (:func:`gravsym.io.exact.exact_number`); a
-quaternion whose components are within 1e-9 of ``0, ±1/2, ±sqrt(2)/2, ±sqrt(3)/2, ±1`` is
-snapped to them, and any other gives the rational rotation of its exact components (divided
-by their exact norm squared, so it is orthogonal exactly).
+Bodies without joints are welded to their parent and lumped in, as URDF fixed joints, and
+kept as tip frames (a ``--base``, ``--tip`` or payload can name them). Values are the
+compiler's doubles, made exact (:func:`gravsym.io.exact.exact_number`); a quaternion whose
+components are within 1e-9 of ``0, ±1/2, ±sqrt(2)/2, ±sqrt(3)/2, ±1`` is snapped to them, and
+any other gives the rational rotation of its exact components (divided by their exact norm
+squared, so it is orthogonal exactly).
 
-Untrusted input: the file size, the element counts and the asset files it names are bounded
-before MuJoCo compiles anything, ``<include>`` is refused (every file read is the one named),
-and the compiled model's size is checked again.
+What MuJoCo is given (untrusted input)
+--------------------------------------
+MuJoCo opens every file a model names (meshes, textures and the six faces of a cube texture,
+height fields, skins, ``<include>``\\s, ``<model>`` assets) by itself, follows what those name,
+and decodes images and meshes without a bound. So it is never given a path: gravsym reads the
+model (:func:`checked_model`) and hands MuJoCo the resulting XML text and the bytes of the
+files it needs (``MjModel.from_xml_string(xml, assets)``), after
+
+* **includes**: each ``<include file>`` is resolved inside the main file's folder (MuJoCo's
+  rule: relative to the main file) through :mod:`gravsym.io.safe` (a regular file, opened
+  without blocking, at most :data:`MAX_BYTES`; no path leaving the folder), at most
+  :data:`MAX_INCLUDES` files and :data:`MAX_INCLUDE_DEPTH` levels, none twice, and spliced in;
+* **what gravity never needs is not read**: a texture (with its ``file``, cube faces,
+  ``builtin`` size) becomes a 1 x 1 flat texture of the same name and type, a height field a
+  2 x 2 one of the same name and size (a height field has no mass in MuJoCo), a skin is
+  dropped: none of their files is opened, and no image is decoded;
+* **meshes only where they change a number**: the model is first compiled with every mesh a
+  small cube, and again with a cube of another size; the bodies whose mass, centre of mass or
+  inertia differ take their inertia from their geoms, and only the meshes of their geoms are
+  read (a regular file inside the folder, at most :data:`gravsym.io.safe.MAX_MESH_BYTES`,
+  an STL, OBJ or MSH file whose face count, read before decoding, is at most
+  :data:`gravsym.io.safe.MAX_MESH_FACES`; an OBJ's ``mtllib`` lines are dropped). Every other
+  mesh stays a cube: a robot whose bodies all give ``<inertial>`` loads without its meshes;
+* **refused**: ``<asset><model>`` and ``<attach>`` (a second model, written out by hand),
+  ``<extension>``/``<plugin>``, ``<composite>``, ``<flexcomp>``, ``<flex>``, ``<replicate>``;
+  more than :data:`MAX_ELEMENTS` elements or :data:`MAX_BODIES` bodies or joints (again after
+  compiling); a non-finite number (``nan``, ``inf``, ``1e999``) in any numeric attribute,
+  which MuJoCo would replace by its default without a word (``<inertial pos="nan 0 0">``);
+  and, in the compiled model, a mass, position, inertia, axis or gravity beyond
+  :data:`MAX_MAGNITUDE`.
+
+MuJoCo's warnings are collected (logged at INFO, shown with ``-v``) instead of printed, and its
+log file is never written.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import sympy as sp
 
 from ..errors import DescriptionError, UnsupportedError
 from ..model import Body, Inertial, Joint, JointKind, Mimic, RobotDescription, hash_source
 from .exact import exact_number, homogeneous
+from .safe import MAX_MESH_BYTES, check_mesh, inside, read_checked
 
-__all__ = ["load_mjcf", "is_mjcf", "MAX_BYTES", "MAX_ELEMENTS", "MAX_BODIES", "MAX_ASSET_BYTES"]
+log = logging.getLogger(__name__)
+
+__all__ = ["load_mjcf", "is_mjcf", "checked_model", "compile_checked", "MAX_BYTES", "MAX_ELEMENTS", "MAX_BODIES",
+           "MAX_INCLUDES", "MAX_INCLUDE_DEPTH", "MAX_MAGNITUDE"]
 
 MAX_BYTES = 8 * 2**20
-"""Largest MJCF file read (bytes)."""
+"""Largest MJCF file read (bytes), the main file and each included one; also their sum."""
 MAX_ELEMENTS = 20000
-"""Largest number of XML elements before compiling."""
+"""Largest number of XML elements, includes spliced in, before compiling."""
 MAX_BODIES = 1000
 """Largest number of bodies (and of joints) in the file and in the compiled model."""
-MAX_ASSET_BYTES = 256 * 2**20
-"""Largest total size of the asset files (meshes, textures, height fields) the file names."""
-MAX_ASSET_SIDE = 4096
-"""Largest ``width``/``height``/``nrow``/``ncol`` of a texture or height field (memory)."""
-_REFUSED_TAGS = {"include": "<include>: give the robot's own file (gravsym reads only the file named)",
-                 "composite": "<composite>: not a rigid robot", "flexcomp": "<flexcomp>: not a rigid robot",
-                 "flex": "<flex>: not a rigid robot", "replicate": "<replicate>: write the bodies out"}
+MAX_INCLUDES = 64
+"""Largest number of files ``<include>`` may add."""
+MAX_INCLUDE_DEPTH = 8
+"""Deepest nesting of ``<include>`` (an include in an included file is depth 2)."""
+MAX_MAGNITUDE = 1e6
+"""Largest magnitude of a compiled number gravsym uses (m, kg, kg m^2, m/s^2), as for a URDF
+(:data:`gravsym.io.urdf.MAX_MAGNITUDE`): beyond it a value is a typo or a stand-in for infinity."""
+
+_REFUSED_TAGS = {"composite": "<composite>: not a rigid robot", "flexcomp": "<flexcomp>: not a rigid robot",
+                 "flex": "<flex>: not a rigid robot", "replicate": "<replicate>: write the bodies out",
+                 "model": "<model>: a second model in the assets; write its bodies into this file",
+                 "attach": "<attach>: a second model attached; write its bodies into this file",
+                 "extension": "<extension>: plugins are not read", "plugin": "<plugin>: plugins are not read",
+                 "instance": "<instance>: plugins are not read"}
+# attributes that hold names or keywords, never numbers (the rest are scanned for nan/inf)
+_TEXT_ATTRS = {"name", "class", "childclass", "type", "mesh", "material", "texture", "hfield", "skin", "joint", "joint1",
+               "joint2", "body", "body1", "body2", "site", "site1", "site2", "geom", "geom1", "geom2", "tendon", "tendon1",
+               "tendon2", "actuator", "target", "objname", "refname", "objtype", "reftype", "prefix", "file", "content_type",
+               "camera", "light", "slidersite", "cranksite", "plugin", "instance", "mode", "model", "angle", "eulerseq",
+               "inertiafromgeom", "meshdir", "texturedir", "assetdir", "coordinate", "inertia", "key", "builtin", "mark",
+               "role", "colorspace", "gridlayout", "integrator", "cone", "jacobian", "solver", "filename", "dyntype",
+               "gaintype", "biastype", "trntype", "limited", "ctrllimited", "forcelimited", "actlimited", "actuatorfrclimited",
+               "autolimits", "contype", "align", "fitaabb", "strippath", "discardvisual", "usethread", "fusestatic",
+               "boundmass", "balanceinertia", "convexhull", "smoothnormal", "flip", "shellinertia", "exactmeshinertia",
+               "bvactive", "lengthrange", "fluidshape", "headlight", "offsetx", "offsety", "directional", "castshadow",
+               "fovy", "resolution", "orthographic", "active", "hidden", "inertiagrouprange", "sleep"}
+_NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.I)
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_TEXTURE_FILES = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
+_MUJOCO_MESHES = (".stl", ".obj", ".msh")
+_CUBE = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+
+
+def _parser():
+    from lxml import etree
+
+    return etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False, load_dtd=False)
 
 
 def is_mjcf(path) -> bool:
-    """Whether the file's root element is ``<mujoco>`` (a cheap look at its first 64 KiB)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(65536)
-    except OSError:
-        return False
+    """Whether the file's root element is ``<mujoco>`` (a look at its first 64 KiB, opened
+    without blocking: a FIFO or device is not MJCF)."""
     from lxml import etree
 
+    try:
+        head = read_checked(path, max_bytes=2**62, where=str(path), what="file")[:65536] if os.path.isfile(path) else None
+    except DescriptionError:
+        return False
+    if head is None:
+        return False
     try:
         for _, el in etree.iterparse(__import__("io").BytesIO(head), events=("start",), resolve_entities=False,
                                      no_network=True, recover=True):
@@ -75,54 +147,301 @@ def is_mjcf(path) -> bool:
     return False
 
 
-def _check_xml(path: Path, where: str) -> bytes:
+def _parse(data: bytes, where: str):
     from lxml import etree
 
-    size = path.stat().st_size
-    if size > MAX_BYTES:
-        raise DescriptionError(where, f"{size} bytes, beyond the {MAX_BYTES} bytes gravsym reads from an MJCF file")
-    data = path.read_bytes()
     try:
-        root = etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False))
+        root = etree.fromstring(data, parser=_parser())
     except etree.XMLSyntaxError as exc:
         raise DescriptionError(where, f"malformed XML: {exc}") from None
     if root.tag != "mujoco":
         raise DescriptionError(where, f"root element is <{root.tag}>, expected <mujoco> (MJCF)")
+    return root
+
+
+@dataclass(frozen=True)
+class CheckedModel:
+    """A model as gravsym hands it to MuJoCo: the XML text (includes spliced in, textures,
+    height fields and skins stubbed, meshes named by the keys of ``assets``) and the bytes of
+    the meshes it reads; ``stubbed`` names the meshes left as cubes, ``sources`` the bytes of
+    every file read (the main file first), for the source hash."""
+
+    xml: str
+    assets: dict
+    stubbed: tuple
+    sources: tuple
+    name: str | None
+
+
+def _splice_includes(root, folder: Path, where: str, sources: list) -> None:
+    """Replace every ``<include file>`` by the children of the file it names (module notes)."""
+    seen: set[Path] = set()
+    total = sum(len(s) for s in sources)
+
+    def splice(node, depth):
+        nonlocal total
+        for inc in list(node.iter("include")):
+            name = inc.get("file")
+            what = f"line {inc.sourceline}: <include file={name!r}>"
+            if name is None:
+                raise DescriptionError(where, f"line {inc.sourceline}: <include> without file")
+            if depth > MAX_INCLUDE_DEPTH:
+                raise DescriptionError(where, f"{what}: includes nested deeper than {MAX_INCLUDE_DEPTH}")
+            path = inside(name, folder, where=where, what=what)
+            if path in seen:
+                raise DescriptionError(where, f"{what}: included twice (MuJoCo refuses a repeated include; a cycle?)")
+            seen.add(path)
+            if len(seen) > MAX_INCLUDES:
+                raise DescriptionError(where, f"{what}: more than {MAX_INCLUDES} included files")
+            data = read_checked(path, max_bytes=MAX_BYTES, where=where, what=what)
+            total += len(data)
+            if total > MAX_BYTES:
+                raise DescriptionError(where, f"{what}: the model and its includes exceed {MAX_BYTES} bytes")
+            sources.append(data)
+            sub = _parse(data, f"{where} ({what})")
+            splice(sub, depth + 1)
+            parent = inc.getparent()
+            if parent is None:
+                raise DescriptionError(where, f"{what}: an include as the root")
+            i = parent.index(inc)
+            parent.remove(inc)
+            for k, child in enumerate(list(sub)):
+                parent.insert(i + k, child)
+
+    splice(root, 1)
+
+
+def _scan(root, where: str) -> None:
+    """Counts, refused elements and non-finite numbers (module notes)."""
     n = bodies = joints = 0
     for e in root.iter():
         if not isinstance(e.tag, str):
             continue
         n += 1
-        if e.tag in _REFUSED_TAGS:
+        if e.tag in _REFUSED_TAGS and not (e.tag == "plugin" and e.getparent() is not None and e.getparent().tag == "extension"):
             raise UnsupportedError(where, f"line {e.sourceline}: {_REFUSED_TAGS[e.tag]}")
         bodies += e.tag == "body"
-        joints += e.tag in ("joint", "freejoint")
-        if e.tag in ("texture", "hfield"):
-            for a in ("width", "height", "nrow", "ncol"):
-                v = e.get(a)
-                if v is not None and (not v.strip().isdigit() or int(v) > MAX_ASSET_SIDE):
-                    raise DescriptionError(where, f"line {e.sourceline}: <{e.tag} {a}={v!r}>: at most {MAX_ASSET_SIDE}")
+        joints += e.tag in ("joint", "freejoint") and e.getparent() is not None and e.getparent().tag != "default" \
+            and e.getparent().tag != "equality"
+        for attr, text in e.attrib.items():
+            if attr in _TEXT_ATTRS or attr.startswith("file"):
+                continue
+            for tok in text.split():
+                if _NONFINITE.fullmatch(tok) or (_DECIMAL.fullmatch(tok) and not math.isfinite(float(tok))):
+                    raise DescriptionError(where, f"line {e.sourceline}: <{e.tag} {attr}={text[:60]!r}>: non-finite number {tok!r} "
+                                                  "(MuJoCo would put its default in its place)")
+        if n > MAX_ELEMENTS:
+            break
     if n > MAX_ELEMENTS or bodies > MAX_BODIES or joints > MAX_BODIES:
-        raise DescriptionError(where, f"{n} elements, {bodies} bodies, {joints} joints: beyond the bounds "
-                                      f"({MAX_ELEMENTS} elements, {MAX_BODIES} bodies or joints)")
-    # the asset files MuJoCo would read, relative to <compiler meshdir/texturedir/assetdir>
-    comp = root.find("compiler")
-    base = path.parent
-    dirs = {k: (comp.get(k) if comp is not None else None) for k in ("meshdir", "texturedir", "assetdir")}
-    total = 0
-    for e in root.iter("mesh", "texture", "hfield", "skin"):
+        raise DescriptionError(where, f"{n}{'+' if n > MAX_ELEMENTS else ''} elements, {bodies} bodies, {joints} joints: "
+                                      f"beyond the bounds ({MAX_ELEMENTS} elements, {MAX_BODIES} bodies or joints)")
+
+
+def _stub_assets(root) -> list:
+    """Textures, height fields and skins that need no file (module notes); the ``<mesh>``
+    elements that name a file, their ``file`` removed."""
+    for e in list(root.iter("texture")):
+        keep = {k: e.get(k) for k in ("name", "type") if e.get(k) is not None}
+        e.attrib.clear()
+        e.attrib.update(keep)
+        e.set("builtin", "flat")
+        e.set("width", "1")
+        e.set("height", "1")
+    for e in list(root.iter("hfield")):
+        size = e.get("size")
+        ok = size is not None and len(size.split()) == 4 and all(_DECIMAL.fullmatch(t) and 0 < float(t) <= MAX_MAGNITUDE
+                                                                   for t in size.split())
+        name = e.get("name")
+        e.attrib.clear()
+        if name is not None:
+            e.set("name", name)
+        e.set("nrow", "2")
+        e.set("ncol", "2")
+        e.set("size", size if ok else "1 1 1 1")
+    for e in list(root.iter("skin")):
+        e.getparent().remove(e)
+    meshes = []
+    for e in root.iter("mesh"):
+        if e.getparent() is not None and e.getparent().tag == "default":
+            continue
         f = e.get("file")
         if f is None:
             continue
-        d = dirs["meshdir" if e.tag in ("mesh", "skin") else "texturedir" if e.tag == "texture" else "assetdir"] or dirs["assetdir"] or ""
-        p = base / d / f
+        if e.get("name") is None:  # MuJoCo names a mesh after its file, without folder and extension
+            e.set("name", os.path.splitext(os.path.basename(f.replace("\\", "/")))[0])
+        meshes.append((e, f))
+    return meshes
+
+
+def _cube(e, half: float) -> None:
+    """Make the mesh element ``e`` a cube of half-side ``half`` (no file)."""
+    for k in ("file", "vertex", "normal", "texcoord", "face", "scale", "refpos", "refquat", "inertia", "smoothnormal",
+              "maxhullvert", "content_type"):
+        e.attrib.pop(k, None)
+    e.set("vertex", " ".join(f"{half * x:g} {half * y:g} {half * z:g}" for x, y, z in _CUBE))
+    e.set("scale", "1 1 1")
+
+
+def _warnings():
+    """Collect MuJoCo's warnings (logged at INFO) instead of its printing them and writing its
+    log file."""
+    import mujoco
+
+    @contextlib.contextmanager
+    def collect():
+        seen = []
+        prev = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(seen.append)
         try:
-            total += p.stat().st_size
-        except OSError:
-            raise DescriptionError(where, f"line {e.sourceline}: <{e.tag} file={f!r}>: no such file ({p})") from None
-        if total > MAX_ASSET_BYTES:
-            raise DescriptionError(where, f"the asset files it names exceed {MAX_ASSET_BYTES} bytes")
-    return data
+            yield seen
+        finally:
+            mujoco.set_mju_user_warning(prev)
+            for m in seen:
+                log.info("MuJoCo: %s", str(m).strip())
+
+    return collect()
+
+
+def _compile(xml: str, assets: dict, where: str):
+    import mujoco
+
+    with _warnings():
+        try:
+            return mujoco.MjModel.from_xml_string(xml, assets)
+        except (ValueError, RuntimeError, mujoco.FatalError) as exc:
+            first = (str(exc).strip().splitlines() or ["?"])[0]
+            raise DescriptionError(where, f"MuJoCo's compiler refuses it: {first}") from None
+
+
+def checked_model(path) -> CheckedModel:
+    """The model of the MJCF file ``path`` as gravsym gives it to MuJoCo (module notes): every
+    file it reads checked, the meshes read only where they change a mass property."""
+    from lxml import etree
+
+    path = Path(path)
+    where = str(path)
+    folder = path.parent
+    data = read_checked(path, max_bytes=MAX_BYTES, where=where, what="MJCF file")
+    root = _parse(data, where)
+    sources = [data]
+    _splice_includes(root, folder, where, sources)
+    _scan(root, where)
+    comp = root.findall("compiler")
+    dirs = {}
+    for c in comp:
+        for k in ("meshdir", "texturedir", "assetdir"):
+            if c.get(k) is not None:
+                dirs[k] = c.attrib.pop(k)
+    meshes = _stub_assets(root)
+    if not meshes:
+        return CheckedModel(etree.tostring(root, encoding="unicode"), {}, (), tuple(sources), root.get("model") or None)
+
+    def with_cubes(half, keep=()):
+        for i, (e, f) in enumerate(meshes):
+            if i not in keep:
+                _cube(e, half * (1 + 0.1 * (i % 7)))
+        return etree.tostring(root, encoding="unicode")
+
+    originals = [dict(e.attrib) for e, _ in meshes]
+
+    def restore():
+        for (e, _), a in zip(meshes, originals):
+            e.attrib.clear()
+            e.attrib.update(a)
+
+    a = _compile(with_cubes(0.05), {}, where)
+    restore()
+    b = _compile(with_cubes(0.1), {}, where)
+    restore()
+    differ = set()
+    for k in range(a.nbody):
+        if not (a.body_mass[k] == b.body_mass[k] and np.array_equal(a.body_ipos[k], b.body_ipos[k])
+                and np.array_equal(a.body_inertia[k], b.body_inertia[k]) and np.array_equal(a.body_iquat[k], b.body_iquat[k])):
+            differ.add(k)
+    import mujoco
+
+    needed = set()
+    if a.nmesh != len(meshes):  # pragma: no cover - every <mesh> with a file is one compiled mesh
+        needed = set(range(len(meshes)))
+    else:
+        names = [mujoco.mj_id2name(a, mujoco.mjtObj.mjOBJ_MESH, i) for i in range(a.nmesh)]
+        index = {e.get("name"): i for i, (e, _) in enumerate(meshes)}
+        for g in range(a.ngeom):
+            if a.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and int(a.geom_bodyid[g]) in differ:
+                needed.add(index.get(names[int(a.geom_dataid[g])], -1))
+        needed.discard(-1)
+    meshdir = dirs.get("meshdir", dirs.get("assetdir", ""))
+    assets = {}
+    for i in sorted(needed):
+        e, f = meshes[i]
+        what = f"line {e.sourceline}: <mesh file={f!r}>"
+        p = inside(os.path.join(meshdir, f) if meshdir else f, folder, where=where, what=what)
+        suffix = p.suffix.lower()
+        if suffix not in _MUJOCO_MESHES:
+            raise DescriptionError(where, f"{what}: a {suffix or 'suffix-less'} mesh; gravsym gives MuJoCo "
+                                          f"{', '.join(_MUJOCO_MESHES)} files only")
+        blob = read_checked(p, max_bytes=MAX_MESH_BYTES, where=where, what=what)
+        check_mesh(blob, suffix, where=where, what=what)
+        if suffix == ".obj":  # its material library is a file MuJoCo would open by itself
+            blob = re.sub(rb"(?m)^[ \t]*mtllib\b[^\n]*", b"# mtllib dropped by gravsym", blob)
+        sources.append(blob)
+        key = f"gravsym_mesh_{i}{suffix}"
+        assets[key] = blob
+        e.set("file", key)
+    stubbed = []
+    for i, (e, f) in enumerate(meshes):
+        if i not in needed:
+            _cube(e, 0.05)
+            stubbed.append(e.get("name"))
+    if stubbed:
+        log.info("%s: %d mesh(es) not read, none changes a mass property: %s", where, len(stubbed), ", ".join(stubbed[:12]))
+    return CheckedModel(etree.tostring(root, encoding="unicode"), assets, tuple(stubbed), tuple(sources),
+                        root.get("model") or None)
+
+
+def compile_checked(path, checked: CheckedModel | None = None):
+    """MuJoCo's compiled model (``mujoco.MjModel``) of the MJCF file ``path``, from
+    :func:`checked_model` (module notes), its sizes and numbers checked (:func:`_check_compiled`)."""
+    where = str(path)
+    checked = checked_model(path) if checked is None else checked
+    mj = _compile(checked.xml, checked.assets, where)
+    _check_compiled(mj, where)
+    return mj
+
+
+def _check_compiled(mj, where: str) -> None:
+    """The compiled model's size and every number gravsym reads from it: finite and within
+    :data:`MAX_MAGNITUDE` (an overflow in MuJoCo's compiler gives ``inf``, a ``1e308`` mass
+    passes through), naming the body or joint."""
+    import mujoco
+
+    if mj.nbody > MAX_BODIES + 1 or mj.njnt > MAX_BODIES:
+        raise DescriptionError(where, f"compiled model has {mj.nbody} bodies and {mj.njnt} joints (at most {MAX_BODIES})")
+
+    def name(obj, i, stem):
+        return mujoco.mj_id2name(mj, obj, i) or f"{stem}{i}"
+
+    checks = [("body", mujoco.mjtObj.mjOBJ_BODY, f, getattr(mj, f)) for f in
+              ("body_pos", "body_quat", "body_mass", "body_ipos", "body_iquat", "body_inertia")]
+    checks += [("joint", mujoco.mjtObj.mjOBJ_JOINT, f, getattr(mj, f)) for f in ("jnt_pos", "jnt_axis")]
+    for kind, obj, field, arr in checks:
+        a = np.asarray(arr, dtype=float)
+        if a.size == 0:
+            continue
+        a = a.reshape(len(a), -1)
+        bad = ~(np.isfinite(a) & (np.abs(a) <= MAX_MAGNITUDE))
+        if bad.any():
+            i = int(np.argwhere(bad)[0][0])
+            v = a[i][bad[i]][0]
+            raise DescriptionError(where, f"{kind} {name(obj, i, kind)!r}: compiled {field.split('_', 1)[1]} {v:g} "
+                                          f"is non-finite or beyond the bound {MAX_MAGNITUDE:g} on values gravsym reads")
+    for j in range(mj.njnt):
+        if mj.jnt_limited[j] and not np.isfinite(mj.jnt_range[j]).all():
+            raise DescriptionError(where, f"joint {name(mujoco.mjtObj.mjOBJ_JOINT, j, 'joint')!r}: non-finite range")
+    g = np.asarray(mj.opt.gravity, dtype=float)
+    if not (np.isfinite(g).all() and np.abs(g).max() <= MAX_MAGNITUDE):
+        raise DescriptionError(where, f"<option gravity>: {' '.join(f'{v:g}' for v in g)} is non-finite or beyond the bound "
+                                      f"{MAX_MAGNITUDE:g} m/s^2")
 
 
 _SNAP = (0.0, 0.5, math.sqrt(2) / 2, math.sqrt(3) / 2, 1.0)
@@ -175,14 +494,8 @@ def load_mjcf(path, *, fix_base: bool = False) -> RobotDescription:
     where = str(path)
     if not path.is_file():
         raise DescriptionError(where, "no such file")
-    data = _check_xml(path, where)
-    try:
-        mj = mujoco.MjModel.from_xml_path(os.fspath(path))
-    except (ValueError, RuntimeError) as exc:
-        first = (str(exc).strip().splitlines() or ["?"])[0]
-        raise DescriptionError(where, f"MuJoCo's compiler refuses it: {first}") from None
-    if mj.nbody > MAX_BODIES + 1 or mj.njnt > MAX_BODIES:
-        raise DescriptionError(where, f"compiled model has {mj.nbody} bodies and {mj.njnt} joints (at most {MAX_BODIES})")
+    checked = checked_model(path)
+    mj = compile_checked(path, checked)
     J = mujoco.mjtJoint
 
     def name(obj, i, stem):
@@ -217,6 +530,7 @@ def load_mjcf(path, *, fix_base: bool = False) -> RobotDescription:
     inertial: dict[str, Inertial] = {root: Inertial.zero()}
     order = [root]
     joints: list[Joint] = []
+    welded: list = []  # bodies without joints, lumped into their owner: tip frames
     for b in range(1, mj.nbody):
         what = f"body {bnames[b]!r}"
         parent_owner, t_owner_parent = owner[int(mj.body_parentid[b])]
@@ -255,6 +569,8 @@ def load_mjcf(path, *, fix_base: bool = False) -> RobotDescription:
             order.append(child)
             current, t = child, homogeneous(None, [-v for v in p])
         owner[b] = (current, t)
+        if not jids or all(mj.jnt_type[j] == J.mjJNT_FREE for j in jids):
+            welded.append((bnames[b], current, sp.ImmutableMatrix(t)))
         m = exact_number(float(mj.body_mass[b]), where, f"{what} mass")
         if m != 0:
             ri = _rotation(mj.body_iquat[b], where, f"{what} iquat")
@@ -267,19 +583,16 @@ def load_mjcf(path, *, fix_base: bool = False) -> RobotDescription:
         raise DescriptionError(where, "no moving joints: nothing to compensate")
     if any(j.mimic is not None and j.mimic.joint not in {k.name for k in joints} for j in joints):
         raise UnsupportedError(where, "an equality couples a joint gravsym does not keep")
+    names = {b for b in order}
     return RobotDescription(
-        name=_model_name(data) or path.stem,
+        name=checked.name or path.stem,
         root=root,
         bodies=tuple(Body(n, inertial[n]) for n in order),
         joints=tuple(joints),
         gravity=tuple(exact_number(float(v), where, "option gravity") for v in mj.opt.gravity),
+        tip_frames=tuple(w for w in welded if w[0] not in names),
         source=where,
-        source_hash=hash_source(data),
+        source_hash=hash_source(b"".join(checked.sources)) if len(checked.sources) > 1 else hash_source(checked.sources[0]),
     )
 
 
-def _model_name(data: bytes) -> str | None:
-    from lxml import etree
-
-    root = etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False, no_network=True))
-    return root.get("model") or None

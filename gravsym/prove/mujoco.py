@@ -35,7 +35,8 @@ coordinates with ``J = dtheta/dq``.
 An MJCF description
 -------------------
 :func:`compare_mjcf` (the rows ``verify`` adds by itself for an MJCF source) compiles the
-source file itself, unchanged; at zero velocity its bias force ``qfrc_bias`` is the gravity term
+source file as the loader does (:func:`gravsym.io.mjcf.compile_checked`: MuJoCo is given the
+checked XML and the bytes of the meshes that change a mass property, never a path); at zero velocity its bias force ``qfrc_bias`` is the gravity term
 of ``M qacc + qfrc_bias = tau`` (Coriolis terms vanish): the same quantity, and sign, as
 ``tau_g = dV/dq``. ``qfrc_bias`` rather than ``qfrc_inverse``: the file's joint springs
 (``stiffness``) are passive forces, not gravity. A mimic joint (``<equality joint>``) is
@@ -263,13 +264,11 @@ def mjcf_gravity(model: GravityModel, Q: np.ndarray) -> np.ndarray:
     MJCF source compiled by MuJoCo as written (gravity set from the description: the
     ``--gravity``/``--mount`` one, in the root frame for a sub-chain), projected on the
     independent coordinates (:func:`mujoco_gravity`)."""
-    mujoco = _mujoco()
+    from ..io.mjcf import compile_checked
+
+    _mujoco()
     desc = model.description
-    try:
-        mm = mujoco.MjModel.from_xml_path(desc.source)
-    except Exception as exc:  # noqa: BLE001 - mujoco raises ValueError or its own types
-        first = (str(exc).strip().splitlines() or ["?"])[0]
-        raise MujocoError(desc.source, f"MuJoCo cannot compile this MJCF, which gravsym read ({first})") from None
+    mm = compile_checked(desc.source)  # what the loader compiled: every file it names checked, never its path
     mm.opt.gravity[:] = [float(g) for g in (desc.gravity if desc.chain is None else desc.chain.source_gravity)]
     return mujoco_gravity(model, mm, Q, field="qfrc_bias")
 

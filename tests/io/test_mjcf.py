@@ -101,10 +101,8 @@ SIMPLE = """<mujoco model="m"><worldbody><body name="a"><joint name="j" {joint}/
     (SIMPLE.format(joint='type="free"', extra="", tail=""), "free joint; only fixed-base robots"),
     (SIMPLE.format(joint='', extra='<body name="b"><joint name="k"/><geom size="0.1"/></body>',
                    tail='<equality><connect body1="a" body2="b" anchor="0 0 0"/></equality>'), "connect constraints close loops"),
-    (SIMPLE.format(joint='', extra="", tail='<include file="other.xml"/>'), "<include>"),
-    (SIMPLE.format(joint='', extra="", tail='<asset><texture name="t" type="2d" builtin="checker" width="100000" height="100000"/></asset>'),
-     "at most 4096"),
-    (SIMPLE.format(joint='', extra="", tail='<asset><mesh name="x" file="missing.stl"/></asset>'), "no such file"),
+    (SIMPLE.format(joint='', extra="", tail='<include file="other.xml"/>'), "<include file='other.xml'>: no such file"),
+    (SIMPLE.format(joint='', extra="", tail='<include file="../other.xml"/>'), "leaves the description's folder"),
     ("<mujoco><worldbody><body></mujoco>", "malformed XML"),
     (SIMPLE.format(joint='ref="30"', extra="", tail=""), "ref=0.523599"),  # degrees by default
     ('<mujoco><worldbody><body name="a"><geom size="0.1"/></body></worldbody></mujoco>', "no moving joints"),
