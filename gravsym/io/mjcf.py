@@ -133,10 +133,8 @@ def is_mjcf(path) -> bool:
     from lxml import etree
 
     try:
-        head = read_checked(path, max_bytes=2**62, where=str(path), what="file")[:65536] if os.path.isfile(path) else None
+        head = read_checked(path, max_bytes=65536, where=str(path), what="file", head=True)
     except DescriptionError:
-        return False
-    if head is None:
         return False
     try:
         for _, el in etree.iterparse(__import__("io").BytesIO(head), events=("start",), resolve_entities=False,

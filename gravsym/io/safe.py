@@ -56,10 +56,11 @@ def inside(name: str, folder, *, where: str, what: str) -> Path:
     return Path(full)
 
 
-def read_checked(path, *, max_bytes: int, where: str, what: str) -> bytes:
+def read_checked(path, *, max_bytes: int, where: str, what: str, head: bool = False) -> bytes:
     """The bytes of the regular file ``path``, at most ``max_bytes`` of them, or a
     :class:`DescriptionError` naming ``what``: missing, not a regular file (a FIFO, a device, a
-    folder: never waited on), or too large. The check is made on the open descriptor."""
+    folder: never waited on), or too large. The check is made on the open descriptor. With
+    ``head`` a larger file is not refused: its first ``max_bytes`` bytes are returned."""
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(path, flags)
@@ -71,7 +72,7 @@ def read_checked(path, *, max_bytes: int, where: str, what: str) -> bytes:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise DescriptionError(where, f"{what}: {path} is not a regular file (a FIFO, a device or a folder is never read)")
-        if st.st_size > max_bytes:
+        if st.st_size > max_bytes and not head:
             raise DescriptionError(where, f"{what}: {st.st_size} bytes, beyond the {max_bytes} bytes gravsym reads from such a file")
         chunks, left = [], max_bytes + 1
         while left > 0:
@@ -85,6 +86,8 @@ def read_checked(path, *, max_bytes: int, where: str, what: str) -> bytes:
     finally:
         os.close(fd)
     data = b"".join(chunks)
+    if head:
+        return data[:max_bytes]
     if len(data) > max_bytes:  # it grew while read
         raise DescriptionError(where, f"{what}: beyond the {max_bytes} bytes gravsym reads from such a file")
     return data
