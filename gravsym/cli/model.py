@@ -196,6 +196,8 @@ def cmd_generate(args) -> int:
     if skipped is None:
         from ..codegen.scalar import scalar_module
 
+        _warn_payload(m, args)
+
         header = c_header(m, real=args.real, prefix=prefix, payload=args.payload)
         files.update(header)
         files.update(numpy_module(m, prefix=prefix, payload=args.payload))
@@ -263,9 +265,21 @@ def cmd_export_c(args) -> int:
         from ..measure.plan import read_plan
 
         plan, _ = read_plan(args.plan, m)
-    for path in write(args.output, c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan, payload=args.payload)):
+    files = c_header(m, real=args.real, prefix=args.prefix, parameters_note=note, plan=plan, payload=args.payload)
+    _warn_payload(m, args)
+    for path in write(args.output, files):
         print(f"wrote {path}")
     return 0
+
+
+def _warn_payload(m, args) -> None:
+    """One warning line when the default payload function is missing or loads a body where
+    the robot's chains part (:func:`gravsym.codegen.c.payload_warning`)."""
+    from ..codegen.c import payload_warning
+
+    msg = payload_warning(m, payload=args.payload, prefix=args.prefix)
+    if msg is not None:
+        log.warning("%s", msg)
 
 
 def cmd_export_numpy(args) -> int:
@@ -286,6 +300,7 @@ def cmd_export_numpy(args) -> int:
 
     files = {**numpy_module(m, prefix=args.prefix, plan=plan, payload=args.payload),
              **scalar_module(m, prefix=args.prefix, plan=plan, payload=args.payload)}
+    _warn_payload(m, args)
     add_extension(files, m, args, prefix=args.prefix, plan=plan)
     for path in write(args.output, files):
         print(f"wrote {path}")

@@ -384,6 +384,32 @@ def _run_time_jobs(model: GravityModel, *, payload, gravity_g: bool, numeric: bo
     return jobs, link
 
 
+def payload_warning(model: GravityModel, *, payload: str | None = None, prefix: str | None = None) -> str | None:
+    """The caveat of a default ``<prefix>_gravity_payload`` on a robot with no single tip
+    (:func:`~gravsym.derivation.payload.payload_branches`): none written because the robot
+    branches at its base, or written at the body where its chains part. ``None`` when a link
+    is named (``payload``), the robot has one tip, or no payload function would be written
+    (symbolic parameters). The CLI logs it as a warning."""
+    from ..derivation.payload import payload_branches
+    from .routine import is_derived
+
+    d = model.description
+    if payload is not None or d.geometry_symbols() or not all(sp.sympify(p).is_number for p in model.pi) or not is_derived(model):
+        return None
+    found = payload_branches(d)
+    if found is None:
+        return None
+    body, tips = found
+    fn = f"{prefix if prefix is not None else default_prefix(model)}_gravity_payload"
+    names = ", ".join(repr(t) for t in tips[:8]) + (f" and {len(tips) - 8} more" if len(tips) > 8 else "")
+    what = (f"no {fn}: {d.name!r} branches at its base {body!r} into {len(tips)} chains ({names}), so no link carries "
+            "them all" if body == d.root else
+            f"{fn} is at {body!r}, where {d.name!r} branches into {len(tips)} chains ({names}), not at a tip")
+    if d.is_closed:  # sub-chains of closed chains are refused
+        return f"{what}; pass --payload LINK"
+    return f"{what}; pass --tip LINK (a sub-chain, its payload at LINK) or --payload LINK"
+
+
 def start_run_time_routines(model: GravityModel, *, payload: str | None = None, gravity_g: bool = True,
                             header: tuple[str, str | None] | None = None) -> None:
     """Start computing ``model``'s run-time routines (:func:`run_time_routines`) in a forked
