@@ -222,7 +222,7 @@ def _scan(root, where: str) -> None:
         joints += e.tag in ("joint", "freejoint") and e.getparent() is not None and e.getparent().tag != "default" \
             and e.getparent().tag != "equality"
         for attr, text in e.attrib.items():
-            if attr in _TEXT_ATTRS or attr.startswith("file"):
+            if attr in _TEXT_ATTRS or attr.startswith("file") or e.tag == "text":  # <custom><text data>: words
                 continue
             for tok in text.split():
                 if _NONFINITE.fullmatch(tok) or (_DECIMAL.fullmatch(tok) and not math.isfinite(float(tok))):

@@ -273,3 +273,11 @@ def test_ur10e_without_its_meshes(capsys):
 def test_welded_bodies_are_tip_frames():
     d = gravsym.load(UR10E)
     assert "base" in {t[0] for t in d.tip_frames}
+
+
+def test_welded_base_named_by_its_own_name(capsys):
+    """UR10e's ``base`` body has no joint: it is welded to the world, and ``--base base`` names it
+    (before, only ``world`` did)."""
+    assert main(["verify", str(UR10E), "--base", "base", "--samples", "20", "--identities", "none"]) == 0
+    out = capsys.readouterr().out
+    assert "tau_g vs MuJoCo qfrc_bias" in out and "FAIL" not in out
