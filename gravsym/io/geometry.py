@@ -103,6 +103,9 @@ def _vertices(loaded) -> list:
 def _decode(data: bytes, suffix: str) -> np.ndarray:
     """The vertices (n x 3) of a mesh's bytes, decoded by trimesh's format loader: no path, no
     resolver (nothing the file names is opened), no processing."""
+    import trimesh
+
+    trimesh.Trimesh  # noqa: B018 - runs trimesh's __init__ if deferred (gravsym.io._yourdfpy): its submodules need it first
     f = io.BytesIO(data)
     if suffix == ".stl":
         from trimesh.exchange.stl import load_stl
