@@ -24,6 +24,15 @@ __all__ = ["main", "run", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
+    """One-line errors, and no abbreviated options (``allow_abbrev=False``, on the main parser,
+    every subparser and the shared parent): an abbreviation is taken for whichever option it
+    prefixes (``--base`` for ``--baseline`` of ``validate``, which has no sub-chain option), so a
+    prefix means nothing on one command and something else on the next."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2, like every other error
         self.exit(2, f"gravsym: error: {message} (see 'gravsym {self.prog.split()[-1]} --help')\n" if " " in self.prog else f"gravsym: error: {message}\n")
 
@@ -34,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (the exit code still tells)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    common = argparse.ArgumentParser(add_help=False)  # -q after the subcommand too
+    common = argparse.ArgumentParser(add_help=False, allow_abbrev=False)  # -q after the subcommand too
     common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="print nothing but errors")
 
     def add(name, **kw):
@@ -89,9 +98,18 @@ class _LevelFormatter(logging.Formatter):
         return f"gravsym: {tag}{record.getMessage()}"
 
 
+def _log_warning(message, category, filename, lineno, file=None, line=None):
+    """:func:`warnings.showwarning` during a command: a Python warning (NumPy's RuntimeWarning
+    of an overflow, SciPy's, scikit-learn's, a deprecation) is logged at INFO, shown with
+    ``-v`` only. What the user must know is gravsym's own output: a refusal is the one
+    ``gravsym: error:`` line, a caveat a ``gravsym: warning:`` line of the library's logger."""
+    logging.getLogger("gravsym.warnings").info("%s: %s (%s:%s)", category.__name__, message, filename, lineno)
+
+
 def main(argv=None) -> int:
     import contextlib
     import os
+    import warnings
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -107,7 +125,8 @@ def main(argv=None) -> int:
 
     try:
         with open(os.devnull, "w") if args.quiet else contextlib.nullcontext() as null, \
-                contextlib.redirect_stdout(null if args.quiet else _PipeSafe(sys.stdout)), all_or_none():
+                contextlib.redirect_stdout(null if args.quiet else _PipeSafe(sys.stdout)), warnings.catch_warnings(), all_or_none():
+            warnings.showwarning = _log_warning  # restored by catch_warnings when the command ends
             code = commands[args.command](args)  # every file it writes, or none (an error discards them)
         sys.stdout.flush()
         return code

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["robot_args", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
+__all__ = ["robot_args", "int_in", "float_in", "SEED", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
            "value", "num", "print_json", "gravity_vector"]
 
 
@@ -16,7 +16,7 @@ def robot_args(p):
     # where the robot is mounted (issue 19): gravity in the base frame
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gravity", type=gravity_vector, metavar="GX,GY,GZ",
-                   help="gravity in the base frame, m/s^2 (default: the description's, (0, 0, -9.81) for a URDF)")
+                   help="gravity in the base frame, m/s^2, norm in [1e-6, 1e6] (default: the description's, (0, 0, -9.81) for a URDF)")
     g.add_argument("--mount", choices=list(MOUNT_CHOICES),
                    help="which base axis points up: floor (+z), ceiling (-z, hanging), wall (+x up, z out of the wall), "
                         "or +x, -x, +y, -y, +z, -z; the description's gravity magnitude")
@@ -39,7 +39,58 @@ def gravity_vector(s: str) -> tuple[str, str, str]:
         raise argparse.ArgumentTypeError(f"expected GX,GY,GZ, three decimal numbers in m/s^2 (at most 1e6), got {s!r}")
     if all(float(p) == 0 for p in parts):
         raise argparse.ArgumentTypeError(f"a zero gravity vector {s!r}: tau_g would be 0 at every q")
+    norm = math.hypot(*(float(p) for p in parts))  # components <= 1e6: no overflow; a denormal is 0 or tiny
+    if not (GRAVITY_MIN <= norm <= GRAVITY_MAX):
+        raise argparse.ArgumentTypeError(f"gravity {s!r} of norm {norm:.3g} m/s^2: expected a norm in "
+                                         f"[{GRAVITY_MIN:g}, {GRAVITY_MAX:g}] m/s^2")
     return tuple(parts)
+
+
+GRAVITY_MIN, GRAVITY_MAX = 1e-6, 1e6
+"""The norm bounds of ``--gravity`` (m/s^2): :data:`gravsym.io.MIN_GRAVITY` and
+:data:`gravsym.io.MAX_GRAVITY`, which :func:`gravsym.io.load` applies again on every path."""
+
+
+def int_in(lo: int, hi: int, what: str = "an integer"):
+    """An argparse type: an ASCII decimal integer in ``[lo, hi]`` (argparse names the flag:
+    ``argument --samples: expected an integer in [1, 10000], got '1e9'``). The upper bounds of
+    counts keep one command within about a minute and a few hundred MB on a 2-core machine
+    (measured per flag, README "Bounds of the options")."""
+    import re
+
+    def parse(s: str) -> int:
+        t = s.strip()
+        if not re.fullmatch(r"[+-]?[0-9]{1,30}", t) or not lo <= int(t) <= hi:
+            raise argparse.ArgumentTypeError(f"expected {what} in [{lo}, {hi}], got {s[:40]!r}")
+        return int(t)
+
+    parse.__name__ = "int"
+    return parse
+
+
+def float_in(lo: float, hi: float, *, above: bool = False, unit: str = ""):
+    """An argparse type: a finite decimal number in ``[lo, hi]`` (``(lo, hi]`` with ``above``),
+    ``unit`` said in the message."""
+    import math
+    import re
+
+    left = "(" if above else "["
+    u = f" {unit}" if unit else ""
+
+    def parse(s: str) -> float:
+        t = s.strip()
+        ok = re.fullmatch(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", t) is not None
+        v = float(t) if ok else math.nan
+        if not (math.isfinite(v) and (v > lo if above else v >= lo) and v <= hi):
+            raise argparse.ArgumentTypeError(f"expected a number in {left}{lo:g}, {hi:g}]{u}, got {s[:40]!r}")
+        return v
+
+    parse.__name__ = "float"
+    return parse
+
+
+SEED = int_in(0, 2 ** 32 - 1, "a seed, an integer")
+"""``--seed``: 0 .. 2^32 - 1 (NumPy refuses a negative seed with a traceback)."""
 
 
 def positive_int(s: str) -> int:

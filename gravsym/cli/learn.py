@@ -7,7 +7,15 @@ import argparse
 import math
 import sys
 
-from .common import positive_int, print_json
+from .common import SEED, float_in, int_in, print_json
+
+MAX_ORDER = 16
+"""Largest ``learn --max-order``: beyond 12 every library exceeds the structured learner's 4,096
+terms unless the robot has fewer joints than the order (the order is then the joint count)."""
+MAX_ESTIMATORS = 100
+"""Largest ``--n-estimators``: the largest default (random forest's, gradient boosting's); Extra
+Trees of 100 fully grown trees on the HomeRehab grid (4,920 rows) took 5.9 s and 490 MB, of
+1,000 trees 2.2 GB (and a model file beyond its 2M-node bound)."""
 
 
 def nonnegative_float(text: str) -> float:
@@ -34,9 +42,9 @@ def add_parsers(add) -> None:
                    help="structured learner: the bounded residual (Extra Trees) on or off (default: on where cross-validation says it helps)")
     s.add_argument("--threshold", type=nonnegative_float, metavar="TAU",
                    help="structured learner: STLSQ threshold, N m of RMS contribution (default: chosen by cross-validation, scaled to the noise)")
-    s.add_argument("--max-order", type=positive_int, metavar="K",
-                   help="structured learner: library of terms up to K factors (default: order 1-3 chosen by cross-validation)")
-    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's / scikit-learn's)")
+    s.add_argument("--max-order", type=int_in(1, MAX_ORDER), metavar="K",
+                   help=f"structured learner: library of terms up to K factors, 1..{MAX_ORDER} (default: order 1-3 chosen by cross-validation)")
+    s.add_argument("--n-estimators", type=int_in(1, MAX_ESTIMATORS), help=f"size of the ensembles, 1..{MAX_ESTIMATORS} (default: the paper's / scikit-learn's)")
     s.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (JSON)")
 
     for name, what in (("predict", "write tau1..tauN predicted by a learned model for the rows of a CSV"),
@@ -54,7 +62,7 @@ def add_parsers(add) -> None:
     s.add_argument("data", help="CSV: x, y, z (or joints) and tau1..tauN")
     s.add_argument("--robot", help="adds gravsym's structured learner (on q) and the region hold-out table")
     s.add_argument("-o", "--output", help="CSV of the tables (default <data>_compare.csv)")
-    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
+    s.add_argument("--n-estimators", type=int_in(1, MAX_ESTIMATORS), help=f"size of the ensembles, 1..{MAX_ESTIMATORS} (default: the paper's)")
     s.add_argument("--no-memory", action="store_true", help="skip the peak-memory runs (a second fit per model)")
 
     s = add("validate", help="hold-still: the HomeRehab experiment (120 points, Figs. 6-7) on the virtual device, "
@@ -63,7 +71,7 @@ def add_parsers(add) -> None:
                                  "with --engine mujoco any robot gravsym loads")
     s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
     s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
-    s.add_argument("--n-estimators", type=positive_int, help="size of the ensembles (default: the paper's)")
+    s.add_argument("--n-estimators", type=int_in(1, MAX_ESTIMATORS), help=f"size of the ensembles, 1..{MAX_ESTIMATORS} (default: the paper's)")
     add_engine_arguments(s)
 
 
@@ -292,7 +300,7 @@ def cmd_validate(args) -> int:
 # -- validate --engine mujoco (gravsym.learn.engine) ------------------------------------------
 
 def add_engine_arguments(s) -> None:
-    from .common import nonnegative_float, positive_float
+    from ..learn.engine import MAX_POSTURES
 
     g = s.add_argument_group("physics engine (--engine mujoco; defaults scaled from the robot, see gravsym.learn.engine)")
     g.add_argument("--engine", choices=["virtual", "mujoco"], default="virtual", help="who judges the hold (default virtual: the static band)")
@@ -302,21 +310,24 @@ def add_engine_arguments(s) -> None:
     g.add_argument("--beta", metavar="ESTIMATES", help="the header built with identified base parameters ('gravsym identify -o')")
     g.add_argument("--learned", metavar="MODEL", help="a learned model ('gravsym learn -o') instead of the header")
     g.add_argument("--baseline", action="store_true", help="also run without compensation (friction alone)")
-    g.add_argument("--postures", metavar="N|CSV", help="N seeded postures inside the limits (default 20) or a CSV of them "
-                                                       "(q1..qN, joint names, or x,y,z)")
-    g.add_argument("--seed", type=int, default=0, help="seed of the postures and of the sensor noise (default 0)")
-    g.add_argument("--duration", type=positive_float, default=3.0, help="seconds on the model's torque alone (default 3)")
-    g.add_argument("--hold", type=nonnegative_float, default=0.5, help="seconds of PD hold before the switch (default 0.5)")
-    g.add_argument("--rate", type=positive_float, default=1000.0, help="control rate, Hz (default 1000)")
-    g.add_argument("--substeps", type=positive_int, default=1, help="engine steps per control period (default 1)")
-    g.add_argument("--friction", type=nonnegative_float, default=0.05,
-                   help="static friction, fraction of each joint's holding-torque scale (default 0.05)")
-    g.add_argument("--friction-torque", type=nonnegative_float, metavar="NM", help="static friction of every motor, N m (N) outright")
-    g.add_argument("--damping", type=nonnegative_float, default=0.0, help="viscous damping, fraction of M_ii*omega (default 0)")
-    g.add_argument("--armature", type=nonnegative_float, default=0.1, help="rotor inertia, fraction of the joint's (default 0.1)")
-    g.add_argument("--noise", type=nonnegative_float, help="position sensor noise sigma, rad or m (default joint tolerance / 50)")
-    g.add_argument("--ee-tol", type=positive_float, metavar="MM", help="end-effector drift tolerance, mm (default 1%% of the reach)")
-    g.add_argument("--joint-tol", type=positive_float, help="joint drift tolerance, rad or m (default ee tolerance / reach)")
+    g.add_argument("--postures", metavar="N|CSV", help=f"N seeded postures inside the limits, 1..{MAX_POSTURES} (default 20), or a CSV "
+                                                       "of at most as many (q1..qN, joint names, or x,y,z)")
+    g.add_argument("--seed", type=SEED, default=0, help="seed of the postures and of the sensor noise, 0..2^32-1 (default 0)")
+    g.add_argument("--duration", type=float_in(0, 60, above=True, unit="s"), default=3.0,
+                   help="seconds on the model's torque alone, in (0, 60] (default 3)")
+    g.add_argument("--hold", type=float_in(0, 60, unit="s"), default=0.5, help="seconds of PD hold before the switch, in [0, 60] (default 0.5)")
+    g.add_argument("--rate", type=float_in(1, 1e5, unit="Hz"), default=1000.0, help="control rate, Hz, in [1, 1e5] (default 1000)")
+    g.add_argument("--substeps", type=int_in(1, 100), default=1, help="engine steps per control period, 1..100 (default 1); "
+                   "postures x control periods x substeps (x 2 with --baseline) at most 1.5e6 engine steps, about a minute")
+    g.add_argument("--friction", type=float_in(0, 100), default=0.05,
+                   help="static friction, fraction of each joint's holding-torque scale, at most 100 (default 0.05)")
+    g.add_argument("--friction-torque", type=float_in(0, 1e9, unit="N m"), metavar="NM", help="static friction of every motor, N m (N) outright, at most 1e9")
+    g.add_argument("--damping", type=float_in(0, 1e3), default=0.0, help="viscous damping, fraction of M_ii*omega, at most 1e3 (default 0)")
+    g.add_argument("--armature", type=float_in(0, 1e3), default=0.1, help="rotor inertia, fraction of the joint's, at most 1e3 (default 0.1)")
+    g.add_argument("--noise", type=float_in(0, 1e3), help="position sensor noise sigma, rad or m, at most 1e3 (default joint tolerance / 50)")
+    g.add_argument("--ee-tol", type=float_in(0, 1e9, above=True, unit="mm"), metavar="MM",
+                   help="end-effector drift tolerance, mm, in (0, 1e9] (default 1%% of the reach)")
+    g.add_argument("--joint-tol", type=float_in(0, 1e6, above=True), help="joint drift tolerance, rad or m, in (0, 1e6] (default ee tolerance / reach)")
 
 
 def _engine_options(args):
@@ -341,6 +352,7 @@ def validate_engine(args, model, d) -> int:
     experiment = d.workspace is not None and d.dof == 3 and d.is_closed and not any(
         (args.torque, args.beta, args.learned, args.postures, args.baseline))
     if experiment:  # the HomeRehab paper's 120 points, three models
+        engine.check_budget(options, 120, 3)
         v = engine.homerehab_engine(model, options=options, seed=args.seed, n_estimators=args.n_estimators)
         print(engine.engine_counts_table(v), end="")
         results = list(v.results.values())
@@ -360,12 +372,18 @@ def validate_engine(args, model, d) -> int:
 def _engine_runs(args, model, d, options, engine, np):
     from ..learn.data import read_configurations
 
-    if args.postures is None or args.postures.isdigit():
-        P = engine.sample_postures(model, int(args.postures or 20), np.random.default_rng(args.seed))
+    runs = 2 if args.baseline else 1
+    if args.postures is None or (args.postures.isascii() and args.postures.isdigit()):  # ASCII: int() reads other scripts' digits
+        count = int(args.postures or 20)
+        if not 1 <= count <= engine.MAX_POSTURES:
+            raise engine.EngineError("--postures", f"between 1 and {engine.MAX_POSTURES} postures, got {args.postures[:40]}")
+        engine.check_budget(options, count, runs)  # before any posture is drawn
+        P = engine.sample_postures(model, count, np.random.default_rng(args.seed))
     else:
         P = read_configurations(args.postures, joint_names=d.joint_names, model=model).Q
         if not 1 <= len(P) <= engine.MAX_POSTURES:
             raise engine.EngineError(args.postures, f"between 1 and {engine.MAX_POSTURES} postures, got {len(P)}")
+        engine.check_budget(options, len(P), runs)
     label = args.torque or "header"
     if args.learned:
         from ..learn.persist import load_model
@@ -405,7 +423,10 @@ def generate_learned(args, d, exc) -> int:
 
     print(f"derivation infeasible: {exc.what}")
     files, acc = learn_fallback(d, args.data, why=exc.what, real=args.real, prefix=args.prefix)
-    for path in write(args.output or f"generated/{d.name}", files):
+    from ..codegen.c import short_name
+
+    stem = next(n for n in files if n.endswith("_model.json"))[:-len("_model.json")]
+    for path in write(args.output or f"generated/{short_name(stem)}", files):
         print(f"wrote {path}")
     print(f"LEARNED model from {args.data}: {acc}")
     return 0

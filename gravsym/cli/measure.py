@@ -3,20 +3,39 @@
 from __future__ import annotations
 
 from ..version import __version__
-from .common import fraction, load, nonnegative_float, nonnegative_int, positive_float, positive_int, print_json, robot_args
+from .common import SEED, float_in, fraction, int_in, load, positive_float, print_json, robot_args
+
+MAX_EXTRA = 1000
+"""Most ``plan --extra`` (ur5 10.7 s, panda 14 s at 1,000: 4,000 swaps of a (B + K) x B condition number)."""
+MAX_POSES = 100
+"""Most ``plan --payload --poses`` (a greedy search over 2,000 candidates per pose: ur5 and panda 20 s at 200)."""
+MAX_COUNT = 100_000
+"""Most ``simulate --count`` (ur5 2.0 s and 157 MB at 100,000; 14 s and 760 MB at 1,000,000)."""
+MAX_PLOT_COUNT = 20_000
+"""Most ``identify --plot-count`` points (ten times the default window)."""
+MAX_TORQUE_LEVEL = 1e9
+"""Largest ``simulate --friction`` / ``--noise`` (N m or N): far beyond any actuator (the largest
+industrial arms hold about 1e4 N m); a sanity bound on the option, not a unit that fixes a result."""
+MAX_PRIOR = 1e6
+"""Largest ``--prior`` weight (relative to the data): at 1e6 the fit is the CAD values; beyond it
+(1e308) the QP's cost overflows and Clarabel reports NumericalError."""
+MAX_MASS_FACTOR = 1e6
+"""Largest ``--mass-factor`` (masses within [0, F m_CAD])."""
+MAX_MARGIN = 1e3
+"""Largest ``--margin`` (a fraction of the robot's length; 1000 L is no bound already)."""
 
 
 def add_parsers(add) -> None:
     s = add("plan", help="choose the static torque measurements (posture, joint) that fix the gravity model")
     robot_args(s)
-    s.add_argument("--extra", type=nonnegative_int, default=0, help="measurements beyond the minimum (least squares; default 0)")
+    s.add_argument("--extra", type=int_in(0, MAX_EXTRA), default=0, help=f"measurements beyond the minimum, 0..{MAX_EXTRA} (least squares; default 0)")
     s.add_argument("--limits", action="store_true", help="keep the postures inside the joint limits")
-    s.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
+    s.add_argument("--seed", type=SEED, default=0, help="random seed of the search, 0..2^32-1 (default 0)")
     s.add_argument("--check", metavar="PLAN", help="check a given plan (CSV: q1..qN, joint) instead of proposing one")
     s.add_argument("-o", "--output", metavar="PLAN", help="write the plan as CSV (fill in a 'tau' column to calibrate)")
     s.add_argument("--payload", metavar="LINK", help="instead: poses to hold a payload at LINK in, for 'identify --payload' "
                                                      "(CSV q1..qN, tau1..tauN to fill in)")
-    s.add_argument("--poses", type=positive_int, default=3, help="poses with --payload (default 3; at least 2)")
+    s.add_argument("--poses", type=int_in(2, MAX_POSES), default=3, help=f"poses with --payload, 2..{MAX_POSES} (default 3)")
 
     s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
     robot_args(s)
@@ -29,11 +48,14 @@ def add_parsers(add) -> None:
     s = add("simulate", help="write simulated static torque measurements (CSV) of a robot with known parameters")
     robot_args(s)
     s.add_argument("-o", "--output", help="CSV file (default <name>_measurements.csv)")
-    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    s.add_argument("--friction", type=nonnegative_float, default=0.05, help="static (Coulomb) friction level per joint, N m (default 0.05)")
-    s.add_argument("--noise", type=nonnegative_float, default=0.02, help="torque sensor noise, standard deviation, N m (default 0.02)")
+    s.add_argument("--seed", type=SEED, default=0, help="random seed, 0..2^32-1 (default 0)")
+    s.add_argument("--friction", type=float_in(0, MAX_TORQUE_LEVEL, unit="N m"), default=0.05,
+                   help=f"static (Coulomb) friction level per joint, N m, at most {MAX_TORQUE_LEVEL:g} (default 0.05)")
+    s.add_argument("--noise", type=float_in(0, MAX_TORQUE_LEVEL, unit="N m"), default=0.02,
+                   help=f"torque sensor noise, standard deviation, N m, at most {MAX_TORQUE_LEVEL:g} (default 0.02)")
     s.add_argument("--outliers", type=fraction, default=0.0, help="fraction of points with a gross error (default 0)")
-    s.add_argument("--count", type=positive_int, default=2000, help="random configurations for a robot without a workspace grid (default 2000)")
+    s.add_argument("--count", type=int_in(1, MAX_COUNT), default=2000,
+                   help=f"random configurations for a robot without a workspace grid, 1..{MAX_COUNT} (default 2000)")
     s.add_argument("--spring", action="append", default=[], metavar="J:K:Q0", help="unmodelled torsion spring on joint J (from 1): k (q - q0), N m/rad, rad (repeatable)")
     s.add_argument("--cable", action="append", default=[], metavar="J:TR:QC:W", help="unmodelled cable on joint J: TR tanh((q - QC)/W), N m, rad (repeatable)")
 
@@ -45,8 +67,8 @@ def add_parsers(add) -> None:
     s.add_argument("--loss", choices=["linear", "huber", "soft_l1", "cauchy"], default="linear", help="least-squares loss (default linear; the others are robust to outliers)")
     s.add_argument("--f-scale", type=positive_float, help="residual scale of a robust loss, N m (default 1.4826 MAD of the linear fit)")
     s.add_argument("--plot", metavar="PNG", help="plot measured against model torques (needs matplotlib)")
-    s.add_argument("--plot-start", type=nonnegative_int, default=0, help="first plotted point (default 0)")
-    s.add_argument("--plot-count", type=positive_int, default=2000, help="plotted consecutive points (default 2000)")
+    s.add_argument("--plot-start", type=int_in(0, 10 ** 12), default=0, help="first plotted point (default 0)")
+    s.add_argument("--plot-count", type=int_in(1, MAX_PLOT_COUNT), default=2000, help=f"plotted consecutive points, 1..{MAX_PLOT_COUNT} (default 2000)")
     physical_args(s)
     s.add_argument("--payload", metavar="LINK", help="estimate a payload's mass and centre of mass at LINK (its frame) from held poses, "
                                                      "the robot's own parameters known")
@@ -60,15 +82,18 @@ def add_parsers(add) -> None:
 
 def bounds_args(s) -> None:
     s.add_argument("--bounds", metavar="FILE", help="per-body mass and centre-of-mass bounds (TOML or JSON; README 'Physical identification')")
-    s.add_argument("--mass-factor", type=positive_float, default=2.0, help="masses within [0, F x the description's] (default 2)")
-    s.add_argument("--margin", type=nonnegative_float, default=0.25,
-                   help="box around a body without geometry: its CoM and joints grown by this fraction of the robot's length (default 0.25)")
+    s.add_argument("--mass-factor", type=float_in(0, MAX_MASS_FACTOR, above=True), default=2.0,
+                   help=f"masses within [0, F x the description's], F in (0, {MAX_MASS_FACTOR:g}] (default 2)")
+    s.add_argument("--margin", type=float_in(0, MAX_MARGIN), default=0.25,
+                   help=f"box around a body without geometry: its CoM and joints grown by this fraction of the robot's length, "
+                        f"at most {MAX_MARGIN:g} (default 0.25)")
 
 
 def physical_args(s) -> None:
     s.add_argument("--physical", action="store_true", help="fit over physical robots only (a convex QP: masses in bounds, centres of mass inside their links)")
-    s.add_argument("--prior", type=nonnegative_float, default=0.0, metavar="WEIGHT",
-                   help="with --physical: pull toward the description's (CAD) values, weight relative to the data (default 0)")
+    s.add_argument("--prior", type=float_in(0, MAX_PRIOR), default=0.0, metavar="WEIGHT",
+                   help=f"with --physical: pull toward the description's (CAD) values, weight relative to the data, "
+                        f"at most {MAX_PRIOR:g} (default 0)")
     bounds_args(s)
 
 

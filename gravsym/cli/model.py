@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import time
 
-from .common import load, num, positive_float, positive_int, print_json, robot_args, value
+from .common import SEED, float_in, int_in, load, num, print_json, robot_args, value
 
 log = logging.getLogger("gravsym")
 
@@ -48,15 +48,24 @@ def add_parsers(add) -> None:
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
     s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
-    s.add_argument("--samples", type=positive_int, default=1000, help="random configurations inside the joint limits (default 1000)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the configurations (default 0)")
-    s.add_argument("--tol", type=positive_float, default=1e-9, help="relative tolerance (default 1e-9)")
+    s.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=1000,
+                   help=f"random configurations inside the joint limits, 1..{MAX_SAMPLES} and at most {VERIFY_BUDGET:.0e} / (joints x parameters) "
+                        "(default 1000)")
+    s.add_argument("--seed", type=SEED, default=0, help="seed of the configurations, 0..2^32-1 (default 0)")
+    s.add_argument("--tol", type=float_in(0, 1, above=True), default=1e-9, help="relative tolerance, in (0, 1] (default 1e-9)")
     s.add_argument("--identities", choices=["auto", "proof", "points", "none"], default="auto", help="how the exact identities are checked (default auto)")
     s.add_argument("--generated", metavar="DIR", help="also compile and run the generated code in DIR against Pinocchio")
     s.add_argument("--reference", choices=["pinocchio", "mujoco"], action="append",
                    help="references beside the exact identities (repeatable; default pinocchio; mujoco adds MuJoCo's "
                         "inverse dynamics at zero velocity and acceleration, compared with tau_g and with Pinocchio; an MJCF file always has its own qfrc_bias rows)")
     s.add_argument("--beta", metavar="ESTIMATES", help="with --generated: code built with 'export-c --beta ESTIMATES' is checked against those estimates")
+
+
+MAX_SAMPLES = 10_000
+"""Most ``verify --samples`` (ur5 1.6 s and 250 MB, panda 2.8 s and 370 MB at 10,000)."""
+VERIFY_BUDGET = 1e7
+"""Most ``samples x joints x parameters`` of one ``verify``: the comparisons hold a regressor of
+that many numbers several times (a 29-joint g1 took 415 MB at 1,000 samples, 1.2 GB at 4,000)."""
 
 
 def _no_compile(s) -> None:
@@ -184,7 +193,10 @@ def cmd_generate(args) -> int:
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
     prefix = args.prefix  # None: each builder takes the robot's name
     stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
-    out = args.output or f"generated/{stem}" + ("" if d.chain is None else "_" + default_prefix_of(d.chain.tip))
+    from ..codegen.c import short_name
+
+    # the folder's name within the file system's 255 bytes too (a long tip name; short_name)
+    out = args.output or "generated/" + (stem if d.chain is None else short_name(f"{stem}_{default_prefix_of(d.chain.tip)}"))
     files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
     from ..codegen.routine import check_numeric_geometry
 
@@ -313,6 +325,11 @@ def cmd_verify(args) -> int:
 
     d = load(args)
     m = derive(d)
+    if args.samples * m.dof * len(m.pi) > VERIFY_BUDGET:
+        from ..codegen.c import OptionError
+
+        raise OptionError("--samples", f"{args.samples} samples of {m.dof} joints and {len(m.pi)} parameters: at most "
+                                       f"{int(VERIFY_BUDGET // (m.dof * len(m.pi)))} for this robot (memory grows with samples x joints x parameters)")
     import numpy as np
 
     # Values near the double range (a length of 1e308) overflow in both implementations: the

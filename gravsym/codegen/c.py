@@ -70,15 +70,43 @@ def c_comment(text) -> str:
     return out
 
 
+MAX_PREFIX = 100
+"""Longest prefix (characters): the longest file named after it,
+``<prefix>_gravity_ext.cpython-311-x86_64-linux-gnu.so``, must fit the file system's 255-byte
+limit on one path component."""
+DEFAULT_PREFIX_CHARS = 64
+"""Longest default prefix: a longer robot name (names may have 256 characters) is cut to its first
+55 characters, ``_`` and the first 8 hexadecimal digits of the SHA-256 of the full name
+(:func:`short_name`), deterministic; the files' contents still carry the full name."""
+
+
 def check_prefix(prefix: str, where: str = "--prefix") -> str:
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix or ""):
-        raise OptionError(where, f"{prefix!r} is not a C identifier (letters, digits, underscores; not starting with a digit)")
+        raise OptionError(where, f"{prefix[:80]!r} is not a C identifier (letters, digits, underscores; not starting with a digit)")
+    if len(prefix) > MAX_PREFIX:
+        raise OptionError(where, f"{len(prefix)} characters, at most {MAX_PREFIX} (the file names built from it must fit "
+                                 "the file system's 255 bytes)")
     return prefix
 
 
+def short_name(identifier: str, full: str | None = None, *, limit: int = DEFAULT_PREFIX_CHARS) -> str:
+    """``identifier`` if at most ``limit`` characters, else its first ``limit - 9`` characters,
+    ``_`` and 8 hexadecimal digits of the SHA-256 of ``full`` (default ``identifier``): file and
+    folder names built from a robot's name stay within the file system's component limit."""
+    if len(identifier) <= limit:
+        return identifier
+    import hashlib
+
+    digest = hashlib.sha256((identifier if full is None else full).encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{identifier[:limit - 9]}_{digest}"
+
+
 def default_prefix(model: GravityModel) -> str:
-    p = re.sub(r"[^A-Za-z0-9_]", "_", model.description.name)
-    return p if re.fullmatch(r"[A-Za-z_]\w*", p) else f"robot_{p}"
+    """The robot's name as a C identifier (``[^A-Za-z0-9_]`` as ``_``, ``robot_`` before a
+    leading digit), at most :data:`DEFAULT_PREFIX_CHARS` characters (:func:`short_name`)."""
+    name = model.description.name
+    p = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return short_name(p if re.fullmatch(r"[A-Za-z_]\w*", p) else f"robot_{p}", name)
 
 
 class _Printer(OneExpression, C99CodePrinter):

@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import DescriptionError
 from ..model import RobotDescription
 
-__all__ = ["load", "check_mass", "MOUNTS", "mount_gravity", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
+__all__ = ["load", "check_mass", "check_gravity", "MOUNTS", "mount_gravity", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
 
 _REPO_ROBOTS = Path(__file__).resolve().parents[2] / "robots"
 
@@ -146,10 +146,52 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
 
         desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless)
     desc = _with_gravity(desc, gravity, mount)
+    check_gravity(desc, "--gravity" if gravity is not None else "--mount" if mount is not None else None)
     if symbolic:
         return desc.with_symbolic_inertials()
     check_mass(desc)
     return desc
+
+
+MIN_GRAVITY = 1e-6
+"""Smallest norm of a numeric gravity vector (m/s^2), on every path (tables, URDF, MJCF,
+``--gravity``, ``--mount``). The weakest gravity a mechanism is compensated against is far
+above it (the Moon 1.6, small asteroids 1e-4..1e-3 m/s^2, a space station's residual
+acceleration 1e-6 g = 1e-5 m/s^2); below it every base parameter ``g beta`` vanishes in
+floating point while staying nonzero exactly, and a generated header would write zeros
+(``1e-300`` is a zero typed as a number). Not a unit-fixing threshold: it only refuses a
+vector no robot is held against."""
+MAX_GRAVITY = 1e6
+"""Largest norm of a numeric gravity vector (m/s^2): the bound on every number a description
+gives (:data:`gravsym.io.table.MAX_MAGNITUDE`, the URDF reader's), 1e5 g, beyond any
+centrifuge a robot is tested in; beyond it (``1e300``) products of the model overflow."""
+
+
+def check_gravity(description: RobotDescription, option: str | None = None) -> None:
+    """Refuse a numeric gravity vector that is zero, of norm below :data:`MIN_GRAVITY` or
+    beyond :data:`MAX_GRAVITY` (m/s^2), naming the source (or ``option``, ``--gravity`` /
+    ``--mount``, when it set the vector) and "gravity". A vector with a symbolic component is
+    not judged (its value is the user's)."""
+    import math
+
+    import sympy as sp
+
+    g = [sp.sympify(v) for v in description.gravity]
+    if not all(v.is_number for v in g):
+        return
+    where = option or description.source or description.name
+    try:
+        comps = [abs(float(v)) for v in g]
+    except (TypeError, ValueError):  # a complex or undefined number
+        raise DescriptionError(where, f"gravity ({', '.join(str(v) for v in g)}) is not a real vector") from None
+    big = max(comps)
+    # the norm scaled by the largest component: no overflow (1e300) nor underflow (1e-300)
+    norm = 0.0 if big == 0 else (big * math.sqrt(sum((c / big) ** 2 for c in comps)) if math.isfinite(big) else math.inf)
+    if norm == 0:
+        raise DescriptionError(where, "gravity is the zero vector: tau_g would be 0 at every q")
+    if not (MIN_GRAVITY <= norm <= MAX_GRAVITY):
+        raise DescriptionError(where, f"gravity of norm {norm:.3g} m/s^2 is outside [{MIN_GRAVITY:g}, {MAX_GRAVITY:g}] m/s^2 "
+                                      "(a zero or an infinity typed as a number?)")
 
 
 MAX_QUIET_MASSLESS = 2

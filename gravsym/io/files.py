@@ -279,6 +279,22 @@ def _bounded_int(text: str) -> int:
     return int(text)
 
 
+def json_number(value, key: str, *, bound: float | None = None) -> float:
+    """A number of a parsed JSON document as a float: a JSON number only (``true`` is not 1,
+    the string ``"1_0"`` is not 10, ``"٣"`` is not 3, as ``float()`` would have it), finite,
+    and at most ``bound`` in magnitude if given. Raises :class:`ValueError` naming ``key``
+    (callers add the file)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        shown = json.dumps(value)[:40] if isinstance(value, (str, bool, type(None))) else type(value).__name__
+        raise ValueError(f"{key}: expected a JSON number, got {shown}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{key}: non-finite number")
+    if bound is not None and abs(v) > bound:
+        raise ValueError(f"{key}: {v:g} is beyond {bound:g} in magnitude")
+    return v
+
+
 def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JSON_VALUES):
     """Read a JSON file that gravsym wrote (or a stranger edited), strictly and within bounds.
 

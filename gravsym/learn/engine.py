@@ -65,7 +65,7 @@ import numpy as np
 
 from ..errors import GravsymError
 
-__all__ = ["EngineOptions", "HoldStill", "EngineRobot", "EngineValidation", "homerehab_engine", "engine_counts_table", "engine_robot", "hold_still", "sample_postures",
+__all__ = ["check_budget", "EngineOptions", "HoldStill", "EngineRobot", "EngineValidation", "homerehab_engine", "engine_counts_table", "engine_robot", "hold_still", "sample_postures",
            "header_torque", "numpy_torque", "learned_torque", "zero_torque", "summary", "drift_figure", "map_figure", "drift_csv"]
 
 
@@ -117,19 +117,38 @@ class EngineOptions:
             raise EngineError("--substeps", f"must be an integer in 1..100, got {self.substeps}")
         steps = (self.hold + self.duration) * self.rate * self.substeps
         if steps > MAX_STEPS:
-            raise EngineError("--duration", f"{steps:.3g} engine steps per posture; at most {MAX_STEPS:.0e} "
+            raise EngineError("--duration", f"{steps:.3g} engine steps per posture; at most {MAX_STEPS:.3g} "
                                             "(shorten --duration or --hold, or lower --rate)")
+        if round(self.duration * self.rate) < 1:  # no step on the model's torque alone: every posture would "hold"
+            raise EngineError("--rate", f"{self.duration:g} s at {self.rate:g} Hz is no control period on the model's torque alone; "
+                                        "at least one (raise --rate or --duration)")
         for name in ("noise", "ee_tol", "joint_tol"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= (0 if name == "noise" else 1e-300)):
                 raise EngineError(f"--{name.replace('_', '-')}", f"must be a finite number {'>= 0' if name == 'noise' else '> 0'}, got {v}")
 
 
-MAX_STEPS = 1e7
-"""Most engine steps one posture may take (bounds the work an option can cause)."""
+MAX_STEPS = 1.5e6
+"""Most engine steps of one ``validate --engine mujoco``: postures x runs x control periods x
+substeps (each posture is one MjData stepped once per step: 26-40 us a posture-step on elbow3 and
+panda on this 2-core machine, so about a minute at the bound; the default run, 20 postures x
+3,500 periods, takes 70,000, and the HomeRehab experiment 120 x 3,500 x 3 models, 1.26e6)."""
 
-MAX_POSTURES = 5000
-"""Most postures one run may hold (one MjData each, all in memory)."""
+MAX_POSTURES = 500
+"""Most postures one run may hold (one MjData each, all in memory: about 0.5 MB each for panda,
+so 250 MB at the bound; 5,000 took 2.5 GB and a MuJoCo FatalError)."""
+
+
+def check_budget(options: EngineOptions, postures: int, runs: int = 1) -> None:
+    """Refuse a run of more than :data:`MAX_STEPS` engine steps in all (``postures`` held
+    ``runs`` times, each ``round(hold rate) + round(duration rate)`` control periods of
+    ``substeps`` steps)."""
+    periods = round(options.hold * options.rate) + round(options.duration * options.rate)
+    total = postures * runs * periods * options.substeps
+    if total > MAX_STEPS:
+        raise EngineError("--duration", f"{postures} postures x {runs} run{'s' if runs > 1 else ''} x {periods} control periods x "
+                                        f"{options.substeps} substeps = {total:.3g} engine steps; at most {MAX_STEPS:.3g} (about a minute): "
+                                        "fewer --postures, a shorter --duration or --hold, or a lower --rate")
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,10 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
         "holdout": {"rmse_per_joint": [float(v) for v in rmse], "r2_per_joint": [float(v) for v in r2],
                     "rmse": all_rmse, "r2": all_r2},
     }
-    files[f"{d.name}_model.json"] = json.dumps(finite_json(doc), indent=1, allow_nan=False) + "\n"
+    from ..codegen.c import default_prefix
+
+    stem = default_prefix(gm)  # the name as in every generated file name: sanitised, within the 255-byte limit
+    files[f"{stem}_model.json"] = json.dumps(finite_json(doc), indent=1, allow_nan=False) + "\n"
     md = [f"# {d.name}: LEARNED gravity model", "",
           f"Not derived: {why}", "",
           f"Learned by gravsym {__version__} from `{src}` ({len(meas.Q)} rows): the structured energy model "
@@ -78,7 +81,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
           f"Accuracy, {acc}.", "", "| joint | hold-out RMSE (N m) | R2 |", "| --- | --- | --- |"]
     md += [f"| {n} | {a:.4g} | {_num(b, '.4f')} |" for n, a, b in zip(d.joint_names, rmse, r2)]
     md += ["", "| term phi_k | c_k |", "| --- | --- |"] + [f"| {n} | {c:.8g} |" for n, c in zip(est.names_, est.coef_)]
-    files[f"{d.name}_model.md"] = "\n".join(md) + "\n"
+    files[f"{stem}_model.md"] = "\n".join(md) + "\n"
     return files, acc
 
 

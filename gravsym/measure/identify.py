@@ -343,7 +343,43 @@ def iter_columns(path, choose: Columns, *, chunk_rows: int = CHUNK_ROWS, max_byt
     non-finite value (naming the line or row and the column)."""
     where = str(path)
     reader = _parquet_chunks if Path(path).suffix.lower() in PARQUET_SUFFIXES else _csv_chunks
-    yield from reader(path, choose, where, chunk_rows, max_bytes)
+    chosen = []
+
+    def pick(header, col):
+        key, names = choose(header, col)
+        chosen.append([k for k, n in enumerate(names) if not _TORQUE_COLUMN.fullmatch(n)])
+        chosen.append(names)
+        return key, names
+
+    row = 1
+    for key, A in reader(path, pick, where, chunk_rows, max_bytes):
+        check_configurations(where, A[:, chosen[0]], [chosen[1][k] for k in chosen[0]], first_row=row)
+        row += len(A)
+        yield key, A
+
+
+MAX_CONFIGURATION = 1e6
+"""Largest magnitude of a configuration cell of a measurement file: a joint angle (rad), a
+prismatic joint's position (m) or an ``x, y, z`` point (m); the bound of every number of a
+description (:data:`gravsym.io.table.MAX_MAGNITUDE`). It refuses nothing a sensor reports (1e6 rad
+is 159,155 turns of a continuous joint, still resolved to 1.2e-10 rad by a double) and every
+stand-in for infinity: an angle of 1e40 has no meaningful sine (the spacing of doubles there is
+1e24 rad) and is beyond the float32 range that scikit-learn's trees cast their inputs to. Not a
+unit-fixing threshold; torque columns are not bounded this way (any finite double: the fits
+scale them by a power of two, see the module notes)."""
+_TORQUE_COLUMN = re.compile(r"tau\d*|tau_.+")
+
+
+def check_configurations(where: str, A: np.ndarray, names, *, first_row: int = 1) -> None:
+    """Refuse a configuration value beyond :data:`MAX_CONFIGURATION` in magnitude, naming the
+    data row (from ``first_row``, counted after the header as for Parquet) and the column."""
+    if A.size == 0:
+        return
+    bad = ~(np.abs(A) <= MAX_CONFIGURATION)
+    if bad.any():
+        r, k = np.argwhere(bad)[0]
+        raise DataError(where, f"row {first_row + r}: column '{names[k]}': {A[r, k]:.6g} is beyond {MAX_CONFIGURATION:g} in "
+                               "magnitude: not a joint angle (rad), joint position (m) or point (m)")
 
 
 def iter_measurements(path, model: GravityModel, *, chunk_rows: int = CHUNK_ROWS) -> Iterator[Measurements]:
@@ -876,17 +912,27 @@ def estimates_document(ident: Identification, model: GravityModel, *, data: str 
 def read_estimates(path, model: GravityModel) -> np.ndarray:
     """The base-parameter values of an estimates file, checked against ``model``'s base set."""
     where = str(path)
-    from ..io.files import read_json
+    from ..io.files import json_number, read_json
 
     try:
         doc = read_json(path)
-        entries = doc["base_parameters"]
-        names = [e["name"] for e in entries]
-        values = [float(e["value"]) for e in entries]  # a null value is refused (TypeError)
     except FileNotFoundError:
         raise DataError(where, "no such file") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError) as exc:
         raise DataError(where, f"not a gravsym estimates file ({type(exc).__name__}: {str(exc)[:200]})") from None
+    entries = doc.get("base_parameters") if isinstance(doc, dict) else None
+    if not isinstance(entries, list) or not all(isinstance(e, dict) and set(e) >= {"name", "value"} for e in entries):
+        raise DataError(where, "not a gravsym estimates file (expected 'base_parameters': a list of {\"name\", \"value\"} entries)")
+    names = [e["name"] for e in entries]
+    if not all(isinstance(n, str) for n in names):
+        k = next(k for k, n in enumerate(names) if not isinstance(n, str))
+        raise DataError(where, f"base_parameters[{k}].name: expected a string")
+    values = []
+    for k, e in enumerate(entries):  # JSON numbers only (not true, "1_0" or "٣"), finite
+        try:
+            values.append(json_number(e["value"], f"base_parameters[{k}] ({str(e['name'])[:40]}).value"))
+        except ValueError as exc:
+            raise DataError(where, str(exc)) from None
     if tuple(names) != tuple(model.base.names):
         raise DataError(where, f"base parameters {names} do not match the model's {list(model.base.names)}")
     if not all(math.isfinite(v) for v in values):

@@ -79,6 +79,7 @@ class PayloadEstimate:
     rank: int
     condition: float
     rms: np.ndarray
+    largest_torque: float = math.nan  # max |tau| of the data, N m (for the message of an overflow)
 
     def table(self, joint_names=()) -> str:
         lines = [f"payload at link {self.link!r} from {self.poses} poses ({self.equations} torque equations of the joints it loads)",
@@ -125,6 +126,27 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     A, loaded = _stack(Y)
     if not loaded.any():
         raise DataError(where or link, f"a payload at {link!r} loads no joint in these poses")
+    with np.errstate(all="ignore"):  # an overflow is refused below, naming what it reached
+        est = _fit(model, link, Q, tau, f_tau, Y, A, loaded, where)
+    _check_finite(est, where or link)
+    return est
+
+
+def _check_finite(est: "PayloadEstimate", where: str) -> None:
+    """Refuse a fit whose numbers are not finite (torques near the double range: ``1e308`` N m
+    overflows the sums of squares) instead of printing ``nan``. A standard error is undefined
+    (``nan``, printed ``-``) only without residual degrees of freedom (4 equations)."""
+    checks = [("the payload's mass", [est.mass]), ("its centre of mass", est.com), ("the residual rms", est.rms)]
+    if est.equations > 4:
+        checks += [("the mass's standard error", [est.se_mass]), ("the centre of mass's standard error", est.se_com),
+                   ("the covariance of (m, m c)", np.ravel(est.cov))]
+    for what, values in checks:
+        if not np.all(np.isfinite(np.asarray(values, dtype=float))):
+            raise DataError(where, f"{what} is not a finite number (torques of magnitude "
+                                   f"{est.largest_torque:.3g} N m overflow the least-squares fit): check the units of the torque columns")
+
+
+def _fit(model, link, Q, tau, f_tau, Y, A, loaded, where) -> "PayloadEstimate":
     b = (tau - f_tau(Q))[:, loaded].reshape(-1)
     norms = np.linalg.norm(A, axis=0)
     norms = np.where(norms > 0, norms, 1.0)
@@ -149,7 +171,7 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     sigma2 = float(r @ r) / dof if dof > 0 else math.nan
     inv = (Vt.T / sv ** 2) @ Vt
     cov = sigma2 * inv / np.outer(norms, norms)
-    m, h = float(theta[0]), theta[1:]
+    m, h = np.float64(theta[0]), theta[1:]  # NumPy floats: m ** 2 overflows to inf (refused), not an OverflowError
     com = h / m if m != 0 else np.full(3, math.nan)
     # first-order propagation: c = h / m, dc/dm = -h / m^2, dc/dh = 1 / m
     J = np.zeros((3, 4))
@@ -159,8 +181,8 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     se_com = np.sqrt(np.maximum(np.diag(J @ cov @ J.T), 0.0)) if m != 0 else np.full(3, math.nan)
     res = (tau - f_tau(Q)) - Y @ theta
     rms = np.sqrt(np.mean(res ** 2, axis=0))
-    return PayloadEstimate(link, m, com, math.sqrt(cov[0, 0]) if math.isfinite(cov[0, 0]) else math.nan, se_com, theta, cov,
-                           len(Q), n, rank, cond, rms)
+    return PayloadEstimate(link, float(m), com, math.sqrt(cov[0, 0]) if math.isfinite(cov[0, 0]) and cov[0, 0] >= 0 else math.nan,
+                           se_com, theta, cov, len(Q), n, rank, cond, rms, float(np.max(np.abs(tau), initial=0.0)))
 
 
 def structural_rank(model: GravityModel, link: str, *, samples: int = 200) -> int:

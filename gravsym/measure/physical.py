@@ -146,10 +146,28 @@ def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: fl
             if "com_max" in u:
                 hi[i] = u["com_max"]
             src[-1] = "file"
+            _check_merged(bounds_file, b.name, u, lo[i], hi[i])
     return Bounds(tuple(b.name for b in bodies), mass, lo, hi, tuple(src), L, cad)
 
 
 _BOUND_KEYS = {"mass": 2, "com_min": 3, "com_max": 3}
+MAX_BOUND = 1e6
+"""Largest magnitude of a number in a bounds file (kg, m): the bound of every number of a
+description (:data:`gravsym.io.table.MAX_MAGNITUDE`); beyond it (``1e308``) the QP's scaled
+constraints overflow and Clarabel reports a NumericalError instead of the file being named."""
+
+
+def _check_merged(path, body: str, given: dict, lo, hi) -> None:
+    """The box of ``body`` after the file's entries replaced the description's: refuse it when
+    empty on an axis (a ``com_min`` alone above the description's ``com_max``, or the reverse),
+    naming the file, the body and the field the file gave (an empty box made the QP force the
+    body's mass to 0 and report "Solved")."""
+    for k, ax in enumerate("xyz"):
+        if lo[k] > hi[k]:
+            field = "com_min" if "com_min" in given else "com_max"
+            other = "the description's com_max" if field == "com_min" else "the description's com_min"
+            raise DataError(str(path), f"bodies.{body}.{field}: {ax} = {given[field][k]:g} m leaves an empty box "
+                                       f"({ax} in [{lo[k]:.6g}, {hi[k]:.6g}] m with {other}); give both com_min and com_max")
 
 
 def read_bounds(path, bodies) -> dict:
@@ -192,6 +210,9 @@ def read_bounds(path, bodies) -> dict:
             if (not isinstance(v, list) or len(v) != _BOUND_KEYS[k]
                     or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
                 raise DataError(where, f"bodies.{name}.{k}: expected {_BOUND_KEYS[k]} finite numbers")
+            big = next((x for x in v if abs(x) > MAX_BOUND), None)
+            if big is not None:
+                raise DataError(where, f"bodies.{name}.{k}: {big:g} is beyond {MAX_BOUND:g} in magnitude (kg or m; a stand-in for infinity?)")
             vals[k] = np.array(v, dtype=float)
         if "mass" in vals and not 0 <= vals["mass"][0] <= vals["mass"][1]:
             raise DataError(where, f"bodies.{name}.mass: expected 0 <= lower <= upper")

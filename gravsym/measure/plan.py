@@ -235,7 +235,7 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
     """A plan or measurement CSV: columns ``q1..qN`` (rad, or expressions like ``-pi/2``),
     ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
     and the torques (or ``None``)."""
-    from .identify import DataError, cell_value, read_csv
+    from .identify import MAX_CONFIGURATION, DataError, cell_value, read_csv
     from ..io.exact import parse_expression
 
     where = str(path)
@@ -259,13 +259,16 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
                     raise DataError(where, exc.what) from None
                 if not e.is_number or not e.is_finite:
                     raise DataError(where, f"line {ln}: column 'q{i + 1}': not a finite number: {cell!r}")
+                if not abs(float(e)) <= MAX_CONFIGURATION:  # the measurement readers' bound (rad or m)
+                    raise DataError(where, f"line {ln}: column 'q{i + 1}': {cell[:40]!r} is beyond {MAX_CONFIGURATION:g} in magnitude: "
+                                           "not a joint angle (rad) or position (m)")
                 post.append(e)
             jcell = r[col["joint"]].strip()
         except IndexError:
             raise DataError(where, f"line {ln}: missing values") from None
         if jcell in names:
             j = names.index(jcell)
-        elif jcell.isdigit() and 1 <= int(jcell) <= N:
+        elif jcell.isascii() and jcell.isdigit() and 1 <= int(jcell) <= N:  # ASCII: int() also reads other scripts' digits
             j = int(jcell) - 1
         else:
             raise DataError(where, f"line {ln}: column 'joint': {jcell!r} is not a joint name or an index 1..{N}")

@@ -129,9 +129,14 @@ def test_samples_stay_inside_limits_that_miss_the_default_window(tmp_path):
 def test_simulate_never_writes_non_finite_cells(tmp_path, capsys, spec):
     """--spring 1:1e308:1e308 wrote -inf cells."""
     out = tmp_path / "s.csv"
-    assert main(["simulate", "elbow3", "--count", "20", "-o", str(out), *spec]) == 2
+    try:
+        rc = main(["simulate", "elbow3", "--count", "20", "-o", str(out), *spec])
+    except SystemExit as exc:  # --noise is bounded by its argparse type (1e9 N m) since issue 27
+        rc = exc.code
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "beyond the double range" in err and "no measurements written" in err
+    assert rc == 2 and err.count("\n") == 1
+    assert ("argument --noise: expected a number in [0, 1e+09] N m" in err if spec[0] == "--noise"
+            else "beyond the double range" in err and "no measurements written" in err)
     assert not out.exists()
 
 

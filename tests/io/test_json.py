@@ -57,3 +57,38 @@ def test_hostile_numbers_in_estimates_and_model_files(tmp_path, capsys, value):
     _one_error_line(capsys, ["predict", str(model), str(data), "-o", str(out / "p.csv")])
     _one_error_line(capsys, ["evaluate", str(model), str(data)])
     assert not out.exists()
+
+
+@pytest.mark.parametrize("value, why", [
+    ("true", "expected a JSON number, got true"), ('"1_0"', 'expected a JSON number, got "1_0"'),
+    ('"\\u0663"', "expected a JSON number"), ('"2.5"', 'expected a JSON number, got "2.5"'),
+    ("null", "expected a JSON number, got null"), ("[1]", "expected a JSON number, got list"),
+])
+def test_estimates_values_are_json_numbers_only(tmp_path, capsys, value, why):
+    """``true``, ``"1_0"`` and ``"٣"`` were read as 1, 10 and 3 (``float()`` of them)."""
+    data, est = tmp_path / "d.csv", tmp_path / "est.json"
+    assert main(["simulate", "elbow3", "-o", str(data), "--count", "60"]) == 0
+    assert main(["identify", "elbow3", str(data), "-o", str(est)]) == 0
+    capsys.readouterr()
+    doc = json.loads(est.read_text())
+    name = doc["base_parameters"][1]["name"]
+    text = est.read_text()
+    i = text.index('"value": ', text.index(f'"name": "{name}"')) + len('"value": ')
+    j = min(k for k in (text.find(",", i), text.find("\n", i)) if k > 0)
+    est.write_text(text[:i] + value + text[j:])
+    out = tmp_path / "out"
+    for argv in (["export-c", "elbow3", "--beta", str(est), "-o", str(out)], ["check", "elbow3", str(est)]):
+        err = _one_error_line(capsys, argv)
+        assert f"est.json: base_parameters[1] ({name}).value: {why}" in err, err
+    assert not out.exists()
+
+
+def test_json_number():
+    from gravsym.io.files import json_number
+
+    assert json_number(3, "k") == 3.0 and json_number(-2.5e-3, "k") == -2.5e-3
+    for bad in (True, False, "1", None, [1], {"a": 1}):
+        with pytest.raises(ValueError, match="k: expected a JSON number"):
+            json_number(bad, "k")
+    with pytest.raises(ValueError, match="beyond 10"):
+        json_number(11, "k", bound=10)

@@ -111,10 +111,14 @@ def test_cli_validate_engine(tmp_path, capsys):
     assert "header: held 2/2" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("bad, what", [(["--duration", "1e9"], "engine steps"), (["--postures", "0"], "postures"),
+@pytest.mark.parametrize("bad, what", [(["--duration", "1e9"], "argument --duration: expected a number in (0, 60] s"),
+                                       (["--duration", "60", "--rate", "1e5"], "engine steps"), (["--postures", "0"], "postures"),
                                        (["--unmodelled"], "virtual device")])
 def test_cli_validate_engine_refuses(bad, what, tmp_path, capsys):
-    rc = main(["validate", "elbow3", "--engine", "mujoco", *bad, "-o", str(tmp_path / "x")])
+    try:
+        rc = main(["validate", "elbow3", "--engine", "mujoco", *bad, "-o", str(tmp_path / "x")])
+    except SystemExit as exc:  # argparse's bound of the option: the same one line
+        rc = exc.code
     err = capsys.readouterr().err
     assert rc == 2 and what in err and err.count("\n") == 1 and err.startswith("gravsym: error:")
     assert not (tmp_path / "x").exists()

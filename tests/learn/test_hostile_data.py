@@ -265,11 +265,11 @@ def test_metrics_of_huge_torques_are_finite():
 
 def test_non_finite_predictions_are_refused_not_written(tmp_path, capsys):
     q = np.linspace(-1, 1, 40)
-    train = tmp_path / "train.csv"  # tau = 10 q: a linear model multiplies q by 10
-    train.write_text("q1,tau1\n" + "".join(f"{v:.17g},{10 * v:.17g}\n" for v in q))
+    train = tmp_path / "train.csv"  # tau = 1e303 q: a linear model multiplies q by 1e303
+    train.write_text("q1,tau1\n" + "".join(f"{v:.17g},{1e303 * v:.17g}\n" for v in q))
     assert main(["learn", str(train), "--model", "linear", "-o", str(tmp_path / "lin.json")]) == 0
-    far = tmp_path / "far.csv"
-    far.write_text("q1,tau1\n0.5,5\n1e308,1\n")
+    far = tmp_path / "far.csv"  # q = 1e6, the largest configuration the readers take (1e308 is refused at reading)
+    far.write_text("q1,tau1\n0.5,5\n1e6,1\n")
     out = tmp_path / "p.csv"
     err = _fails(capsys, "predict", tmp_path / "lin.json", far, "-o", out, written=[out])
     # refused where the model file is used (persist.LearnedModel.predict) or where the
