@@ -78,6 +78,12 @@ def _obj(extra: str = "") -> str:
     return extra + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in VERTS) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in FACES)
 
 
+def _ply() -> str:
+    head = ["ply", "format ascii 1.0", f"element vertex {len(VERTS)}", "property double x", "property double y",
+            "property double z", f"element face {len(FACES)}", "property list uchar int vertex_indices", "end_header"]
+    return "\n".join(head + [" ".join(repr(c) for c in v) for v in VERTS] + [f"3 {a} {b} {c}" for a, b, c in FACES]) + "\n"
+
+
 def _mesh(name, scale=None) -> str:
     return f'<mesh filename="{name}"' + (f' scale="{scale}"' if scale else "") + "/>"
 
@@ -116,16 +122,19 @@ def _source(urdf: Path) -> str:
 
 # -- a good mesh beside the URDF: tight boxes for --physical ------------------------------------------
 
-@pytest.mark.parametrize("kind", ["stl-ascii", "stl-binary", "obj", "package"])
+@pytest.mark.parametrize("kind", ["stl-ascii", "stl-binary", "obj", "ply", "package"])
 def test_good_mesh_gives_the_tight_box(tmp_path, kind):
     """The box is the mesh's vertices' box, scaled (a mirror too), carried by the shape's
     origin: exactly, from the bytes read through io.safe."""
-    name = {"stl-ascii": "m.stl", "stl-binary": "m.stl", "obj": "m.obj", "package": "package://meshy_description/meshes/m.stl"}[kind]
+    name = {"stl-ascii": "m.stl", "stl-binary": "m.stl", "obj": "m.obj", "ply": "m.ply",
+            "package": "package://meshy_description/meshes/m.stl"}[kind]
     mesh_dir = tmp_path / ("meshes" if kind == "package" else "")
     mesh_dir.mkdir(parents=True, exist_ok=True)
-    target = mesh_dir / ("m.obj" if kind == "obj" else "m.stl")
+    target = mesh_dir / {"obj": "m.obj", "ply": "m.ply"}.get(kind, "m.stl")
     if kind == "stl-binary":
         target.write_bytes(_stl_binary())
+    elif kind == "ply":
+        target.write_text(_ply())
     else:
         target.write_text(_obj() if kind == "obj" else _stl_ascii())
     urdf = _urdf(tmp_path, _mesh(name, "1 -1 2"))
@@ -181,6 +190,8 @@ REFUSED = {  # name -> (arm geometry, a builder of the files under (folder, tmp_
     "symlink-out": (lambda t: _mesh("escape.stl"), _escape, "leaves the description's folder"),
     "bz2": (lambda t: _mesh("bomb.stl.bz2"), lambda f, t: (f / "bomb.stl.bz2").write_bytes(bz2.compress(_stl_binary())),
             "'.bz2' is not read"),
+    "gltf": (lambda t: _mesh("scene.gltf"), lambda f, t: (f / "scene.gltf").write_text('{"buffers": [{"uri": "pipe.bin"}]}'),
+             "'.gltf' is not read"),
     "collada": (lambda t: _mesh("scene.dae"), lambda f, t: (f / "scene.dae").write_text("<COLLADA/>"), "'.dae' is not read"),
     "many-faces-obj": (lambda t: _mesh("many.obj"),
                        lambda f, t: (f / "many.obj").write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\n" + b"f 1 2 3\n" * MANY),
