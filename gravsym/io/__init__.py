@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import DescriptionError
 from ..model import RobotDescription
 
-__all__ = ["load", "check_mass", "check_gravity", "MOUNTS", "mount_gravity", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
+__all__ = ["load", "check_mass", "check_gravity", "check_size", "MAX_MOVING_JOINTS", "MOUNTS", "mount_gravity", "resolve", "write_urdf", "example_robot_data_dir", "bundled_robots"]
 
 _REPO_ROBOTS = Path(__file__).resolve().parents[2] / "robots"
 
@@ -146,11 +146,31 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
 
         desc = load_urdf(path, fix_base=fix_base, allow_massless=allow_massless)
     desc = _with_gravity(desc, gravity, mount)
+    check_size(desc)
     check_gravity(desc, "--gravity" if gravity is not None else "--mount" if mount is not None else None)
     if symbolic:
         return desc.with_symbolic_inertials()
     check_mass(desc)
     return desc
+
+
+MAX_MOVING_JOINTS = 128
+"""Most moving joints (mimic joints included) of a description gravsym derives: the symbolic
+recursion and the rank test grow faster than the joint count, so that every command stays
+within about a minute on a 2-core machine. Measured with ``gravsym info``: a chain of 100
+hinges 14 s (``export-c`` 33 s), of 128 hinges 23 s; example-robot-data's tiago_dual (101
+joints on many branches) 13 s; 200 hinges side by side 35 s; 1,000 over 285 s. Real arms,
+exoskeletons and humanoids are far below it (6 to 40)."""
+
+
+def check_size(description: RobotDescription) -> None:
+    """Refuse a description of more than :data:`MAX_MOVING_JOINTS` moving joints, naming the
+    source (every format: a URDF, an MJCF file and a table alike)."""
+    n = len(description.joints)
+    if n > MAX_MOVING_JOINTS:
+        raise DescriptionError(description.source or description.name,
+                               f"{n} moving joints, beyond the {MAX_MOVING_JOINTS} gravsym derives (the derivation grows faster than "
+                               "the joint count); take a sub-chain of the robot in a file of its own")
 
 
 MIN_GRAVITY = 1e-6

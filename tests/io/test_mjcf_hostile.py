@@ -281,3 +281,26 @@ def test_welded_base_named_by_its_own_name(capsys):
     assert main(["verify", str(UR10E), "--base", "base", "--samples", "20", "--identities", "none"]) == 0
     out = capsys.readouterr().out
     assert "tau_g vs MuJoCo qfrc_bias" in out and "FAIL" not in out
+
+
+@pytest.mark.parametrize("fmt", ["mjcf", "urdf"])
+def test_joint_count_bounded_on_every_format(tmp_path, fmt):
+    """1,000 one-hinge bodies ran over 285 s in ``info``: more than MAX_MOVING_JOINTS moving
+    joints are refused by name, before any derivation (a URDF alike)."""
+    from gravsym.io import MAX_MOVING_JOINTS
+
+    n = MAX_MOVING_JOINTS + 1
+    if fmt == "mjcf":
+        bodies = "".join(f'<body name="b{i}" pos="{0.01 * i} 0 0"><joint name="j{i}" axis="0 1 0"/><geom size="0.01" pos="0 0 0.05"/></body>'
+                         for i in range(n))
+        p = tmp_path / "many.xml"
+        p.write_text(f'<mujoco model="many"><worldbody>{bodies}</worldbody></mujoco>')
+    else:
+        links = '<link name="base"/>' + "".join(
+            f'<link name="l{i}"><inertial><mass value="1"/><origin xyz="0 0 0.1"/>'
+            f'<inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+            f'<joint name="j{i}" type="continuous"><parent link="base"/><child link="l{i}"/><axis xyz="0 1 0"/></joint>'
+            for i in range(n))
+        p = tmp_path / "many.urdf"
+        p.write_text(f'<robot name="many">{links}</robot>')
+    refused(cli(["info", p], tmp_path), f"{n} moving joints, beyond the {MAX_MOVING_JOINTS}")
