@@ -39,11 +39,15 @@ bench: $(STAMP)
 	$(PY) bench/peers.py
 
 # The long fuzz profile (bench/fuzz.py): mutated inputs through every subcommand, in-process
-# and as subprocesses; fails on any traceback, hang, stray file or non-compiling output.
+# and as subprocesses; then the MJCF, mesh, bounds/estimates and flag profiles (subprocesses),
+# every variant (the slow ones too: 200 and 1,000 bodies) and 300 seeded draws; fails on any
+# traceback, hang, memory bomb, crash, stray file or non-compiling output.
 fuzz: $(STAMP)
 	$(PY) bench/fuzz.py --runs 2000 --seed 1 --erd
 	$(PY) bench/fuzz.py --runs 300 --seed 2 --subprocess
 	$(PY) bench/fuzz.py --runs 500 --seed 3 --learned
+	$(PY) bench/fuzz.py --mjcf --mesh --json --flags --every --slow --seed 4
+	$(PY) bench/fuzz.py --mjcf --mesh --json --flags --runs 300 --seed 5
 
 # The C headers on embedded targets: Cortex-M4F code size and stack, ARMv7 under QEMU against NumPy.
 # Installs the cross toolchain from Debian's packages when it is missing (needs root and apt-get).

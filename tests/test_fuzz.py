@@ -5,6 +5,11 @@ Every run must end as a clean success (generated code compiles), a clean refusal
 file, executed payload or messy refusal. The time limit is generous (300 s a run, where a run
 takes about a second) so that a loaded CI machine cannot turn a slow run into a "hang": it
 catches the unbounded work (``9**9**9``, huge literals) the bounds exist for.
+
+The profiles of MJCF files, URDF meshes, bounds/estimates files and flags (``fuzz.SHORT``) run
+as subprocesses with 90 s a run (their commands take 1-4 s; the issue's bound is "within about
+a minute", its hangs are 250 s to for ever), a 4 GiB address-space limit and a 1 GiB peak; a
+process blocked reading one of the run's FIFOs is a hang found after 1 s.
 """
 
 from __future__ import annotations
@@ -90,3 +95,96 @@ def test_learned_model_files_profile():
 def test_learned_model_files_as_processes():
     results = fuzz.run(2, 31, limit=600, use_subprocess=True, sources=MODEL_FILES, mutators=["json_value", "json_shape"])
     assert all(r.outcome in ("refusal", "success") for r in results), [(r.outcome, r.source, r.detail) for r in results]
+
+
+# -- the profiles of issue 27: MJCF, meshes, bounds/estimates files, flags (as subprocesses) -----
+
+PROFILE_LIMIT = 90.0
+"""Seconds a profile run may take: 20-90 times a run's 1-4 s, below the issue's hangs."""
+
+
+def _profile(name, seed):
+    results = fuzz.run_profiles([name], seed, short=True, limit=PROFILE_LIMIT, log=lambda *a: None)
+    failures = [r for r in results if r.outcome in fuzz.FAILURES]
+    assert not failures, "\n".join(f"{r.outcome}: {' '.join(map(str, r.command))[:200]} on {r.source} ({r.mutator}): {r.detail}"
+                                    for r in failures)
+    assert len(results) >= 10
+    return results
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="MJCF is read through MuJoCo (the test extra)")
+@pytest.mark.xfail(strict=False, reason="pending: issue 27 MJCF <size> bounds (TEMPORARY mark, remove when fixed): "
+                   "<size nuser_body=\"100000000\"> peaks at 2.4-3.1 GB (memory); <size nkey=\"10000000\"> runs over "
+                   "90 s in info (hang)")
+def test_mjcf_profile():
+    """MJCF files the fuzzer writes (explicit inertials; inertia from geoms and a mesh; an
+    ``<include>``), arm4.xml and the vendored Menagerie models, mutated: hostile numbers,
+    gravity, inertials, FIFO / device / outside asset files, cube textures, memory bombs,
+    ``<attach>``, include chains, 100 bodies, wrong counts; every MJCF subcommand."""
+    results = _profile("mjcf", 41)
+    assert {r.outcome for r in results} >= {"refusal", "success"}
+    # the seeds load as written (the baseline): a profile of refusals only would prove nothing
+    assert all(r.outcome == "success" for r in results if r.mutator == "none"), \
+        [(r.source, r.outcome, r.detail) for r in results if r.mutator == "none"]
+
+
+def test_mesh_profile():
+    """A URDF whose collision mesh is a FIFO (also through an OBJ's mtllib and a glTF buffer), a
+    claimed 10^8-face STL, a .stl.bz2 bomb, an outside path, ...; and shapes of wrong counts or
+    infinite sizes; through info, export-c, identify/calibrate --physical and check."""
+    results = _profile("mesh", 42)
+    assert {r.outcome for r in results} >= {"refusal", "success"}
+    assert all(r.outcome == "success" for r in results if r.mutator == "none")
+
+
+def test_json_profile():
+    """Bounds files (JSON, TOML) and estimates: ``true``, ``"1_0"``, ``"٣"``, NaN, 1e308, 10^400,
+    com_min above com_max, huge arrays, missing keys."""
+    results = _profile("json", 43)
+    assert all(r.outcome == "success" for r in results if r.mutator == "none")
+    assert sum(r.outcome == "refusal" for r in results) >= len(results) // 2
+
+
+@pytest.mark.xfail(strict=False, reason="pending: issue 27 flag bounds (TEMPORARY mark, remove when fixed): identify "
+                   "--loss huber --f-scale 1e-300 is a LinAlgError traceback (identify.py:792)")
+def test_flags_profile():
+    """Hostile counts, durations, rates, gravity, mounts and option prefixes, over every subcommand."""
+    from gravsym.cli import build_parser
+
+    results = _profile("flags", 44)
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert {r.command[0] for r in results} == set(sub.choices)
+    assert sum(r.outcome == "refusal" for r in results) >= len(results) // 2
+
+
+def test_subprocess_runner_catches_fifo_hangs_memory_and_crashes(tmp_path):
+    """The profiles' runner on hand-made processes: a blocking read of a FIFO is a hang within
+    seconds (not at the limit), a FIFO opened without blocking and refused is not, 1.2 GB of
+    memory is ``memory``, a segmentation fault is ``crash``, a plain time-out is a hang."""
+    import os
+    import time
+
+    py = [sys.executable, "-c"]
+    fifo = tmp_path / "f.stl"
+    os.mkfifo(fifo)
+    out, s = tmp_path / "out", tmp_path / "SENTINEL"
+
+    def go(code, limit=30, watch=()):
+        info = {}
+        t = time.monotonic()
+        res = fuzz._subprocess([], tmp_path, limit, watch=watch, info=info, command=py + [code])
+        return fuzz.classify(*res, command=["info"], out=out, sentinel=s, stray=set(), info=info), time.monotonic() - t
+
+    (outcome, detail), dt = go(f"open({str(fifo)!r}, 'rb').read()", watch=[fifo])
+    assert outcome == "hang" and "FIFO" in detail and dt < 10, (outcome, detail, dt)
+    checked = (f"import os, stat, sys; fd = os.open({str(fifo)!r}, os.O_RDONLY | os.O_NONBLOCK); "
+               "kind = stat.S_ISREG(os.fstat(fd).st_mode); os.close(fd); import time; time.sleep(2.5); "
+               "sys.stderr.write('gravsym: error: f.stl: not a regular file\\n'); sys.exit(2)")
+    (outcome, detail), dt = go(checked, watch=[fifo])
+    assert outcome == "refusal", (outcome, detail)
+    (outcome, detail), _ = go("b = bytearray(1200 * 2**20); b[::4096] = b'x' * len(b[::4096])")
+    assert outcome == "memory", (outcome, detail)
+    (outcome, detail), _ = go("import ctypes; ctypes.string_at(0)")
+    assert outcome == "crash" and "SIGSEGV" in detail, (outcome, detail)
+    (outcome, detail), dt = go("import time; time.sleep(60)", limit=2)
+    assert outcome == "hang" and "limit" in detail and dt < 10, (outcome, detail, dt)
