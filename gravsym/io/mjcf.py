@@ -38,8 +38,11 @@ files it needs (``MjModel.from_xml_string(xml, assets)``), after
   :data:`MAX_INCLUDES` files and :data:`MAX_INCLUDE_DEPTH` levels, none twice, and spliced in;
 * **what gravity never needs is not read**: a texture (with its ``file``, cube faces,
   ``builtin`` size) becomes a 1 x 1 flat texture of the same name and type, a height field a
-  2 x 2 one of the same name and size (a height field has no mass in MuJoCo), a skin is
-  dropped: none of their files is opened, and no image is decoded;
+  2 x 2 one of the same name and size (a height field's mass comes from its size), a skin is
+  dropped: none of their files is opened, and no image is decoded; ``<size>`` (memory,
+  ``nuser_*``, ``nkey``: sizes MuJoCo allocates), ``<custom>`` and ``<visual>`` (rendering
+  only) are dropped too, so that no attribute makes MuJoCo allocate beyond what the model
+  holds;
 * **meshes only where they change a number**: the model is first compiled with every mesh a
   small cube, and again with a cube of another size; the bodies whose mass, centre of mass or
   inertia differ take their inertia from their geoms, and only the meshes of their geoms are
@@ -236,8 +239,8 @@ def _scan(root, where: str) -> None:
 
 
 def _stub_assets(root) -> list:
-    """Textures, height fields and skins that need no file (module notes); the ``<mesh>``
-    elements that name a file, their ``file`` removed."""
+    """Textures, height fields and skins that need no file, and no memory sizes (module
+    notes); the ``<mesh>`` elements that name a file."""
     for e in list(root.iter("texture")):
         keep = {k: e.get(k) for k in ("name", "type") if e.get(k) is not None}
         e.attrib.clear()
@@ -256,7 +259,7 @@ def _stub_assets(root) -> list:
         e.set("nrow", "2")
         e.set("ncol", "2")
         e.set("size", size if ok else "1 1 1 1")
-    for e in list(root.iter("skin")):
+    for e in list(root.iter("skin", "size", "custom", "visual")):
         e.getparent().remove(e)
     meshes = []
     for e in root.iter("mesh"):

@@ -304,3 +304,13 @@ def test_joint_count_bounded_on_every_format(tmp_path, fmt):
         p = tmp_path / "many.urdf"
         p.write_text(f'<robot name="many">{links}</robot>')
     refused(cli(["info", p], tmp_path), f"{n} moving joints, beyond the {MAX_MOVING_JOINTS}")
+
+
+def test_sizes_mujoco_would_allocate_are_dropped(tmp_path):
+    """``<size nuser_body nkey memory>``, ``<custom><numeric size>`` and ``<visual>``: memory
+    MuJoCo allocates at compile (a 1e9-element user array), none of it gravity."""
+    p = arm(tmp_path, tail='<size nuser_body="1000000000" nkey="100000000" memory="100G"/>'
+                           '<custom><numeric name="n" size="1000000000"/></custom><visual><quality shadowsize="100000"/></visual>')
+    r = cli(["info", p], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 1_500_000
