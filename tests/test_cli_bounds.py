@@ -300,3 +300,11 @@ def test_options_are_never_abbreviated(capsys):
     p = build_parser()
     subs = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction").choices
     assert not p.allow_abbrev and all(not s.allow_abbrev for s in subs.values())
+
+
+def test_f_scale_below_the_torques_scale_is_refused(capsys, elbow_data):
+    """``--f-scale 1e-300`` was scipy's LinAlgError traceback (every robust weight underflowed)."""
+    err = _fails(capsys, "identify", "elbow3", elbow_data, "--loss", "huber", "--f-scale", "1e-300")
+    assert "--f-scale: 1e-300 N m is below 1e-12 of the torques' scale" in err
+    assert "argument --f-scale" in _fails(capsys, "identify", "elbow3", elbow_data, "--loss", "huber", "--f-scale", "inf")
+    assert main(["identify", "elbow3", str(elbow_data), "--loss", "huber", "--f-scale", "0.05"]) == 0

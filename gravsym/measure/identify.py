@@ -777,6 +777,9 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
     if loss != "linear":
         if f_scale is not None:
             C = math.ldexp(f_scale, -e)
+            if not C >= 1e-12:  # the default's floor, relative to the torques' scale 2^e: no unit fixed
+                raise DataError("--f-scale", f"{f_scale:g} N m is below 1e-12 of the torques' scale (2^{e} N m): every residual "
+                                             "is an outlier to it and the robust weights vanish; give a scale near the noise")
         else:
             C = max(_mad_scale(residuals(beta), n_values), math.ldexp(1e-12, -e))
         for it in range(500):
@@ -789,7 +792,11 @@ def _fit(model, Yf, source, B, N, loss, f_scale, name, desc, la) -> Identificati
                 Ww = W * _rho_prime(loss, (r / C) ** 2)[:, None]
                 Gw += Ww.T @ W
                 gw += Ww.T @ r
-            step = la.solve(Gw, gw, assume_a="pos")
+            try:
+                step = la.solve(Gw, gw, assume_a="pos")
+            except (np.linalg.LinAlgError, ValueError):  # weights that vanished (or overflowed) on every residual
+                raise DataError(name, f"the {loss} fit's weighted normal equations are singular at pass {it + 1} "
+                                      f"(residual scale {math.ldexp(C, e):.3g} N m): give --f-scale near the noise") from None
             beta = beta + step
             if float(np.abs(step).max()) <= 1e-13 * max(float(np.abs(beta).max()), 1e-300):
                 break
