@@ -40,7 +40,7 @@ bench: $(STAMP)
 
 # The long fuzz profile (bench/fuzz.py): mutated inputs through every subcommand, in-process
 # and as subprocesses; then the MJCF, mesh, bounds/estimates and flag profiles (subprocesses),
-# every variant (the slow ones too: 200 and 1,000 bodies) and 300 seeded draws; fails on any
+# every variant (the slow one too: a 120-joint chain) and 300 seeded draws; fails on any
 # traceback, hang, memory bomb, crash, stray file or non-compiling output.
 fuzz: $(STAMP)
 	$(PY) bench/fuzz.py --runs 2000 --seed 1 --erd

@@ -18,8 +18,8 @@ them in a fresh temporary folder with a time limit. Each run is classified:
 ``noisy``      exit 0 or a verdict, with stderr lines that are not ``gravsym: warning:`` (NumPy
                RuntimeWarnings; in ``--subprocess`` mode also C++ messages of urdfdom)
 ``traceback``  an exception escaped (in-process) or a traceback on stderr
-``hang``       over the time limit, or (subprocesses) still reading one of the run's FIFOs after
-               1 s (nothing ever writes to them)
+``hang``       over the time limit, or (subprocesses) blocked 1 s opening a FIFO (nothing ever
+               writes to the run's FIFOs)
 ``memory``     (subprocesses) a peak resident memory above 1 GiB, or a failed allocation in a
                traceback or a crash (the address space is limited to 4 GiB)
 ``crash``      (subprocesses) killed by a signal (a segmentation fault, an abort)
@@ -365,7 +365,7 @@ class Ctx:
     note: str = ""
     """What the mutator did (reported after the mutator's name)."""
     fifos: list = field(default_factory=list)
-    """FIFOs the mutator made (watched for readers: see :class:`_FifoWatch`)."""
+    """FIFOs the mutator made (a run with FIFOs is watched for a blocked ``open``: see :class:`_FifoWatch`)."""
     argv: list | None = None
     """A command line the mutator chose instead of the template (the flag mutators)."""
 
@@ -467,8 +467,8 @@ MEMORY_MB = 1024
 """Peak resident memory (MiB) above which a subprocess run is classified ``memory``: a command
 of gravsym needs 100-500 MB; the issue's bound is "a few hundred MB"."""
 FIFO_BLOCK_S = 1.0
-"""A FIFO the run's input names that a process holds open for reading this long (seconds) is a
-hang: nothing writes to it, so a reader waits for ever (see :func:`_fifo_readers`)."""
+"""A process of the run blocked this long (seconds) opening a FIFO (nothing ever writes to the
+run's FIFOs, so it would wait for ever) is a hang (see :class:`_FifoWatch`)."""
 _MEMORY_WORDS = ("memoryerror", "bad_alloc", "cannot allocate memory", "could not allocate", "allocation failed")
 """Words (lower case) of a failed allocation in a traceback or a crash: a decoder that tried to
 allocate what the address-space limit refused. A clean refusal that says so (MuJoCo's "Could not
@@ -484,48 +484,54 @@ def _limit_memory():  # preexec_fn of a subprocess run
 
 
 class _FifoWatch:
-    """Notices a process reading one of the run's FIFOs.
+    """Notices a process of the run blocked opening a FIFO, without touching the FIFO.
 
-    ``open(fifo, O_WRONLY | O_NONBLOCK)`` succeeds only while some process has the FIFO open
-    for reading. A first success is held open (which lets a reader blocked in ``open`` go on to
-    block in ``read``); a second success :data:`FIFO_BLOCK_S` later means the reader is still
-    there, waiting for data nobody writes: a hang, found in a second instead of at the time
-    limit. A reader that only opened the FIFO without blocking, looked at it with ``fstat`` and
-    refused it (what gravsym's checked reader does) is gone by then and is no hang.
+    Linux shows where a thread sleeps in ``/proc/<pid>/task/<tid>/wchan``: ``wait_for_partner``
+    is a FIFO's ``open`` waiting for the other end. A thread of the child or of its children
+    seen there for :data:`FIFO_BLOCK_S` is a hang, found in a second instead of at the time
+    limit. A reader that opens without blocking, looks with ``fstat`` and refuses (gravsym's
+    checked reader) never waits there. (Opening the FIFO's other end to test for a reader would
+    release a blocked ``open`` and change what the run does.) Where ``wchan`` is not readable
+    the time limit still catches the hang.
     """
 
-    def __init__(self, fifos):
-        self.fifos = [Path(f) for f in fifos]
-        self.held: dict[Path, tuple[int, float]] = {}
+    def __init__(self, pid: int, active: bool):
+        self.pid, self.active, self.since = pid, active, None
 
-    def _probe(self, f: Path):
+    def _tasks(self, pid, depth=0):
         try:
-            return os.open(f, os.O_WRONLY | os.O_NONBLOCK)
+            tids = os.listdir(f"/proc/{pid}/task")
         except OSError:
-            return None
+            return
+        for t in tids:
+            yield f"/proc/{pid}/task/{t}"
+            if depth < 8:
+                try:
+                    kids = open(f"/proc/{pid}/task/{t}/children").read().split()
+                except OSError:
+                    kids = []
+                for k in kids:
+                    yield from self._tasks(int(k), depth + 1)
 
     def poll(self, now: float) -> str:
-        for f in self.fifos:
-            if f in self.held:
-                fd0, t0 = self.held[f]
-                if now - t0 < FIFO_BLOCK_S:
-                    continue
-                fd = self._probe(f)
-                if fd is not None:
-                    os.close(fd)
-                    return f"blocked reading the FIFO {f.name} (held open for reading over {FIFO_BLOCK_S:g} s, nothing writes to it)"
-                os.close(fd0)
-                del self.held[f]
-            else:
-                fd = self._probe(f)
-                if fd is not None:
-                    self.held[f] = (fd, now)
+        if not self.active:
+            return ""
+        blocked = False
+        for t in self._tasks(self.pid):
+            try:
+                blocked = open(f"{t}/wchan").read().strip() == "wait_for_partner"
+            except OSError:
+                continue
+            if blocked:
+                break
+        if not blocked:
+            self.since = None
+            return ""
+        if self.since is None:
+            self.since = now
+        if now - self.since >= FIFO_BLOCK_S:
+            return f"blocked opening a FIFO for {FIFO_BLOCK_S:g} s (wait_for_partner: nothing writes to it)"
         return ""
-
-    def close(self):
-        for fd, _ in self.held.values():
-            os.close(fd)
-        self.held.clear()
 
 
 def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=None):
@@ -538,10 +544,10 @@ def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=N
     info = {} if info is None else info
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = (command or [sys.executable, "-m", "gravsym"]) + [str(a) for a in argv]
-    w = _FifoWatch(watch)
     with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe:
         p = subprocess.Popen(cmd, cwd=cwd, stdin=subprocess.DEVNULL, stdout=fo, stderr=fe, env=env,
                              start_new_session=True, preexec_fn=_limit_memory)
+        w = _FifoWatch(p.pid, bool(watch))
         t0 = time.monotonic()
         status = ru = None
         try:
@@ -551,7 +557,7 @@ def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=N
                     status, ru = st, r
                     break
                 now = time.monotonic()
-                why = w.poll(now) if w.fifos else ""
+                why = w.poll(now)
                 if not why and now - t0 > limit:
                     why = f"over the {limit:g} s limit"
                 if why:
@@ -564,7 +570,6 @@ def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=N
             if status is None:
                 _, status, ru = os.wait4(p.pid, 0)
             p.returncode = os.waitstatus_to_exitcode(status)
-            w.close()
         info["peak_mb"] = ru.ru_maxrss / 1024 if ru is not None else None
         info["seconds"] = time.monotonic() - t0
         outs = []
@@ -1241,11 +1246,13 @@ def m_mjcf_include(data: bytes, rng: random.Random, ctx) -> bytes:
     return _ser(root)
 
 
-MJCF_BODIES = {"chain50": (50, "chain"), "star100": (100, "star"), "star200": (200, "star"),
+MJCF_BODIES = {"chain50": (50, "chain"), "star100": (100, "star"), "chain120": (120, "chain"), "star200": (200, "star"),
                "chain200": (200, "chain"), "star1000": (1000, "star"), "chain1000": (1000, "chain")}
-SLOW_VARIANTS = {"star200", "chain200", "star1000", "chain1000"}
-"""Variants that take minutes on today's code (the issue: 200 bodies 108 s, 1,000 bodies over
-285 s in ``info``): run by ``--slow`` (``make fuzz``), not by the CI profiles."""
+SLOW_VARIANTS = {"chain120"}
+"""Variants that may take minutes a run: run by ``--slow`` (``make fuzz``), not by ``--every``
+nor CI. The issue measured 108 s (200 bodies) and over 285 s (1,000) in ``info``; gravsym now
+refuses more than 128 moving joints at once, so those are CI cases, and the slow one is a
+chain of 120 joints just inside that bound."""
 
 
 def m_mjcf_bodies(data: bytes, rng: random.Random, ctx) -> bytes:
@@ -1748,7 +1755,8 @@ SHORT = {
                                                            "nuser_body_1e8", "nkey_1e7")],
              ("mjcf_attach", "plain", None), ("mjcf_attach", "sub_mesh_fifo", None),
              *[("mjcf_include", v, None) for v in ("subfolder", "deep64", "cyclic", "dotdot", "fifo", "nested_fifo")],
-             ("mjcf_include", "inside", "fuzz_include.xml"), ("mjcf_bodies", "star100", None),
+             ("mjcf_include", "inside", "fuzz_include.xml"),
+             *[("mjcf_bodies", v, None) for v in ("star100", "star1000", "chain1000")],
              ("mjcf_count", "box_two", None), ("mjcf_sim", "timestep_1e-300", None)],
     "mesh": [("none", None, None),
              *[("mesh_file", v, None) for v in ("fifo", "obj_mtllib_fifo", "gltf_buffer_fifo", "stl_claims_1e8", "stl_bz2",

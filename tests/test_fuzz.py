@@ -9,7 +9,7 @@ catches the unbounded work (``9**9**9``, huge literals) the bounds exist for.
 The profiles of MJCF files, URDF meshes, bounds/estimates files and flags (``fuzz.SHORT``) run
 as subprocesses with 90 s a run (their commands take 1-4 s; the issue's bound is "within about
 a minute", its hangs are 250 s to for ever), a 4 GiB address-space limit and a 1 GiB peak; a
-process blocked reading one of the run's FIFOs is a hang found after 1 s.
+process blocked opening a FIFO is a hang found after 1 s.
 """
 
 from __future__ import annotations
@@ -113,9 +113,6 @@ def _profile(name, seed):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="MJCF is read through MuJoCo (the test extra)")
-@pytest.mark.xfail(strict=False, reason="pending: issue 27 MJCF <size> bounds (TEMPORARY mark, remove when fixed): "
-                   "<size nuser_body=\"100000000\"> peaks at 2.4-3.1 GB (memory); <size nkey=\"10000000\"> runs over "
-                   "90 s in info (hang)")
 def test_mjcf_profile():
     """MJCF files the fuzzer writes (explicit inertials; inertia from geoms and a mesh; an
     ``<include>``), arm4.xml and the vendored Menagerie models, mutated: hostile numbers,
@@ -145,8 +142,6 @@ def test_json_profile():
     assert sum(r.outcome == "refusal" for r in results) >= len(results) // 2
 
 
-@pytest.mark.xfail(strict=False, reason="pending: issue 27 flag bounds (TEMPORARY mark, remove when fixed): identify "
-                   "--loss huber --f-scale 1e-300 is a LinAlgError traceback (identify.py:792)")
 def test_flags_profile():
     """Hostile counts, durations, rates, gravity, mounts and option prefixes, over every subcommand."""
     from gravsym.cli import build_parser
@@ -158,7 +153,7 @@ def test_flags_profile():
 
 
 def test_subprocess_runner_catches_fifo_hangs_memory_and_crashes(tmp_path):
-    """The profiles' runner on hand-made processes: a blocking read of a FIFO is a hang within
+    """The profiles' runner on hand-made processes: a blocking open of a FIFO is a hang within
     seconds (not at the limit), a FIFO opened without blocking and refused is not, 1.2 GB of
     memory is ``memory``, a segmentation fault is ``crash``, a plain time-out is a hang."""
     import os
