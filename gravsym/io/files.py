@@ -295,11 +295,22 @@ def json_number(value, key: str, *, bound: float | None = None) -> float:
     return v
 
 
+def _unique_keys(pairs):
+    """An object whose keys are all distinct (Python's ``json`` keeps the last of two equal keys
+    without a word: a bounds file naming a body twice would lose its first entry)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ValueError(f"key {k[:60]!r} given twice in one object")
+        out[k] = v
+    return out
+
+
 def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JSON_VALUES):
     """Read a JSON file that gravsym wrote (or a stranger edited), strictly and within bounds.
 
     Only finite numbers (no ``NaN``/``Infinity`` tokens, no literal beyond the double range,
-    integers of at most 18 digits), at most ``max_bytes`` bytes (read from the open file, so a
+    integers of at most 18 digits), no key twice in one object, at most ``max_bytes`` bytes (read from the open file, so a
     device, a FIFO or a pipe is bounded too, whatever ``stat`` says), at most ``max_values``
     values (counted from the ``, : [ {`` bytes before parsing: each parsed value costs at most
     ~80 bytes of memory), at most ``max_bytes / 4`` bytes if any is beyond ASCII (a character
@@ -336,6 +347,7 @@ def read_json(path, *, max_bytes: int = MAX_JSON_BYTES, max_values: int = MAX_JS
     text = data.decode("utf-8")
     del data
     try:
-        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float, parse_int=_bounded_int)
+        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float, parse_int=_bounded_int,
+                          object_pairs_hook=_unique_keys)
     except RecursionError:
         raise ValueError("nested too deeply") from None

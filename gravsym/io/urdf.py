@@ -21,6 +21,7 @@ from ..errors import DescriptionError, UnsupportedError
 from ..model import (Body, Inertial, Joint, JointKind, LinkGeometry, Mimic, RobotDescription, Shape, hash_source,
                      negative_principal_moment, topological_order)
 from .table import check_name
+from .safe import read_checked
 from .exact import exact_angle, exact_number, homogeneous, rpy_matrix, unit_axis
 
 log = logging.getLogger(__name__)
@@ -32,6 +33,11 @@ MAX_MAGNITUDE = 1e6
 inertias kg m^2, mimic multipliers and offsets): beyond it a value is a typo or a stand-in for
 infinity (``1e308``), and is refused naming the element. A joint limit beyond it (``-1e16``
 for "unlimited", as some files write) is read as no limit on that side."""
+
+MAX_BYTES = 64 * 2**20
+"""Largest URDF file read (bytes): the largest real URDFs (humanoids with every visual
+written out) are a few MB."""
+_SHAPES = ("box", "cylinder", "sphere", "mesh")
 
 MAX_NAMED = 12
 """At most this many links are named in one message (the count says how many more)."""
@@ -90,7 +96,7 @@ def load_urdf(path, *, fix_base: bool = False, allow_massless: bool = False, gra
     where = str(path)
     if not os.path.isfile(path):
         raise DescriptionError(where, "no such file")
-    data = open(path, "rb").read()
+    data = read_checked(path, max_bytes=MAX_BYTES, where=where, what="URDF file")
     try:
         data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -321,9 +327,16 @@ def _check_elements(root, where: str) -> None:
                 g = e.find("geometry")
                 if g is None:
                     continue
+                tags = [c.tag for c in g if isinstance(c.tag, str)]
+                if not tags:
+                    raise DescriptionError(where, f"{what} <geometry> on line {g.sourceline}: no shape "
+                                                  "(URDF requires one of box, cylinder, sphere, mesh)")
                 for shape in g:
                     if not isinstance(shape.tag, str):
                         continue
+                    if shape.tag not in _SHAPES:
+                        raise DescriptionError(where, f"{what} <{shape.tag}> on line {shape.sourceline}: not a URDF shape "
+                                                      "(box, cylinder, sphere, mesh)")
                     for attr in _REQUIRED.get(shape.tag, ()):
                         if shape.get(attr) is None:
                             raise DescriptionError(where, f"{what} <{shape.tag}>: no {attr} (URDF requires it)")

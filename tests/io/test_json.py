@@ -15,6 +15,7 @@ from gravsym.io.files import read_json
     ('{"a": NaN}', "non-finite"), ('{"a": Infinity}', "non-finite"), ('{"a": -Infinity}', "non-finite"),
     ('{"a": 1e400}', "double range"), ('{"a": ' + "9" * 400 + "}", "digits"),
     ("[" * 100000 + "]" * 100000, "nested too deeply"),
+    ('{"link1": {"mass_min": 1}, "link1": {"mass_max": 2}}', "key 'link1' given twice"),  # json keeps the last silently
 ])
 def test_read_json_refuses_what_json_loads_would_accept_or_crash_on(tmp_path, text, why):
     p = tmp_path / "x.json"

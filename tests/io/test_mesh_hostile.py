@@ -334,3 +334,19 @@ def test_vertices_beyond_the_bound_leave_the_margin_box(tmp_path, caplog):
     with caplog.at_level(logging.INFO, logger="gravsym.io.geometry"):
         assert _source(urdf) == "margin"
     assert "beyond the bound" in caplog.text
+
+
+@pytest.mark.parametrize("geometry, words", [
+    ("<geometry/>", "<geometry> on line 1: no shape"),
+    ('<geometry><capsule radius="0.1" length="0.2"/></geometry>', "<capsule> on line 1: not a URDF shape"),
+])
+def test_empty_or_unknown_geometry_named(tmp_path, capsys, geometry, words):
+    """yourdfpy raised IndexError / "Unknown tag" for these: now the link and element are named."""
+    p = tmp_path / "g.urdf"
+    p.write_text('<robot name="r"><link name="base"/><link name="l"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>'
+                 '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
+                 f'<collision>{geometry}</collision></link><joint name="j" type="continuous"><parent link="base"/>'
+                 '<child link="l"/><axis xyz="0 1 0"/></joint></robot>')
+    assert main(["info", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"link 'l' <collision> {words}" in err, err
