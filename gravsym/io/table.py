@@ -195,14 +195,11 @@ def load_table(path, *, symbolic: bool = False) -> RobotDescription:
     """
     where = str(path)
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise DescriptionError(where, "no such file") from None
-    except OSError as exc:
-        raise DescriptionError(where, f"cannot read file ({exc.strerror or type(exc).__name__})") from None
-    if len(data) > MAX_TOML_BYTES:
-        raise DescriptionError(where, f"file of {len(data)} bytes (a table is at most {MAX_TOML_BYTES})")
+    if not p.exists():
+        raise DescriptionError(where, "no such file")
+    from .safe import read_checked
+
+    data = read_checked(p, max_bytes=MAX_TOML_BYTES, where=where, what="table")  # regular, bounded, a FIFO never waited on
     try:
         text = data.decode("utf-8")
         _check_nesting(text, where)
