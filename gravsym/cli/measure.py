@@ -87,6 +87,8 @@ def bounds_args(s) -> None:
     s.add_argument("--margin", type=float_in(0, MAX_MARGIN), default=0.25,
                    help=f"box around a body without geometry: its CoM and joints grown by this fraction of the robot's length, "
                         f"at most {MAX_MARGIN:g} (default 0.25)")
+    s.add_argument("--mesh-dir", metavar="DIR", help="also look meshes up under DIR: package://NAME/PATH as DIR/NAME/PATH or DIR/PATH, "
+                                                     "a relative name as DIR/name (inside DIR, regular files, bounded)")
 
 
 def physical_args(s) -> None:
@@ -100,7 +102,7 @@ def physical_args(s) -> None:
 def _bounds(args, d):
     from ..measure.physical import physical_bounds
 
-    return physical_bounds(d, mass_factor=args.mass_factor, margin=args.margin, bounds_file=args.bounds)
+    return physical_bounds(d, mass_factor=args.mass_factor, margin=args.margin, bounds_file=args.bounds, mesh_dir=args.mesh_dir)
 
 
 def _physical_ident(fit, model, base):

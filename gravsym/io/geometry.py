@@ -12,6 +12,10 @@ a mesh gives the box of its vertices, scaled, and is read here only, through
 * its name is resolved inside the URDF's folder: relative, ``file://`` stripped, no ``..``
   or symbolic link out of the folder, no absolute path; ``package://NAME/PATH`` is read as
   ``PATH`` inside the URDF's folder (there is no ROS package path to resolve ``NAME`` by);
+* when not found there and a ``mesh_dir`` is given (``--mesh-dir DIR``), it is looked up inside
+  ``DIR`` with the same checks: ``package://NAME/PATH`` as ``DIR/NAME/PATH``, then ``DIR/PATH``
+  (``DIR`` may be a ROS workspace's ``share`` folder or the package itself); any other relative
+  name as ``DIR/name``; the first that exists inside ``DIR`` once links are resolved is read;
 * its format is ``.stl``, ``.obj`` or ``.ply`` (:data:`URDF_MESH_FORMATS`; no archive such as
   ``.stl.bz2``, no ``.dae`` or glTF, which name further files);
 * it is a regular file (opened without blocking: a FIFO is never waited on), at most
@@ -74,14 +78,49 @@ def union(a, b):
     return (tuple(float(v) for v in np.minimum(a[0], b[0])), tuple(float(v) for v in np.maximum(a[1], b[1])))
 
 
-def _resolve(name: str, folder: str, *, where: str, what: str):
-    """The checked path of a mesh name (see the module notes); raises DescriptionError."""
+def _candidates(name: str, mesh_dir) -> list:
+    """The names, relative to ``mesh_dir``, under which ``name`` is looked up there:
+    ``package://NAME/PATH`` as ``NAME/PATH``, then ``PATH``; any other name as itself."""
+    if name.startswith("package://"):
+        package, _, rest = name[len("package://"):].partition("/")
+        return [f"{package}/{rest}", rest] if package else [rest]
+    if name.startswith("file://"):
+        name = name[len("file://"):]
+    return [name]
+
+
+def _resolve(name: str, folder: str, *, where: str, what: str, mesh_dir=None):
+    """The checked path of a mesh name (see the module notes); raises DescriptionError.
+
+    Looked up first inside the URDF's ``folder`` (``package://NAME/PATH`` as ``PATH`` there),
+    then, when given, inside ``mesh_dir`` (:func:`_candidates`): the first candidate that stays
+    inside its folder once links are resolved (:func:`gravsym.io.safe.inside`) and exists is
+    taken; whether it is a regular file of bounded size is checked when it is read."""
     if name.startswith("package://"):
         _package, _, rest = name[len("package://"):].partition("/")
         if not rest:
             raise DescriptionError(where, f"{what}: {name!r} names no file inside its package")
-        return inside(rest, folder, where=where, what=what)  # PATH inside the URDF's folder, or not read
-    return inside(name, folder, where=where, what=what)
+        first = rest
+    else:
+        first = name
+    try:
+        path = inside(first, folder, where=where, what=what)  # PATH inside the URDF's folder, or not read
+        if mesh_dir is None or os.path.lexists(path):
+            return path
+        reason = f"no such file ({path})"
+    except DescriptionError as exc:
+        if mesh_dir is None:
+            raise
+        reason = str(exc).split(": ", 2)[-1]
+    for cand in _candidates(name, mesh_dir):
+        try:
+            path = inside(cand, mesh_dir, where=where, what=f"{what} under --mesh-dir")
+        except DescriptionError:
+            continue  # absolute, a URL, or out of the folder: not read
+        if os.path.lexists(path):
+            return path
+    raise DescriptionError(where, f"{what}: not beside the description ({reason}) nor under --mesh-dir "
+                                  f"{os.path.realpath(mesh_dir)} (as {' or '.join(repr(c) for c in _candidates(name, mesh_dir))})")
 
 
 def _vertices(loaded) -> list:
@@ -125,7 +164,7 @@ def _decode(data: bytes, suffix: str) -> np.ndarray:
     return np.concatenate(vs) if vs else np.zeros((0, 3))
 
 
-def _mesh_box(shape, *, where: str, what: str):
+def _mesh_box(shape, *, where: str, what: str, mesh_dir=None):
     """The box of a mesh shape in the shape's frame (scaled), or a DescriptionError saying why
     it is not read."""
     from .urdf import MAX_MAGNITUDE
@@ -137,7 +176,7 @@ def _mesh_box(shape, *, where: str, what: str):
     if suffix not in URDF_MESH_FORMATS:
         raise DescriptionError(where, f"{what}: mesh format {suffix or '(none)'!r} is not read "
                                       f"(gravsym reads {', '.join(URDF_MESH_FORMATS)}; no archives)")
-    path = _resolve(name, shape.folder or ".", where=where, what=what)
+    path = _resolve(name, shape.folder or ".", where=where, what=what, mesh_dir=mesh_dir)
     data = read_checked(path, max_bytes=MAX_MESH_BYTES, where=where, what=what)
     check_mesh(data, suffix, where=where, what=what)
     try:
@@ -154,7 +193,7 @@ def _mesh_box(shape, *, where: str, what: str):
     return (tuple(float(x) for x in c.min(axis=0)), tuple(float(x) for x in c.max(axis=0)))
 
 
-def shape_extent(shape, *, where: str, what: str):
+def shape_extent(shape, *, where: str, what: str, mesh_dir=None):
     """The box of one :class:`~gravsym.model.Shape` in its body's frame (m), or ``None`` when
     it cannot be had (a mesh missing or refused: logged at INFO, naming the file and link)."""
     if shape.kind == "box":
@@ -168,7 +207,7 @@ def shape_extent(shape, *, where: str, what: str):
         e = ((-r,) * 3, (r,) * 3)
     elif shape.kind == "mesh":
         try:
-            e = _mesh_box(shape, where=where, what=what)
+            e = _mesh_box(shape, where=where, what=what, mesh_dir=mesh_dir)
         except DescriptionError as exc:
             log.info("%s: not read, no box from it", exc)
             return None
@@ -178,14 +217,14 @@ def shape_extent(shape, *, where: str, what: str):
     return transformed(e, shape.pose)
 
 
-def _link_box(lg, *, where: str):
+def _link_box(lg, *, where: str, mesh_dir=None):
     """The box of one link's shapes: its collision shapes, else its visual shapes; ``None``
     when neither set gives a box of every shape."""
     for kind, shapes in (("collision", lg.collisions), ("visual", lg.visuals)):
         box, complete = None, bool(shapes)
         for s in shapes:
             name = f" <mesh filename={s.mesh!r}>" if s.kind == "mesh" else ""
-            e = shape_extent(s, where=where, what=f"link {lg.link!r} <{kind}>{name}")
+            e = shape_extent(s, where=where, what=f"link {lg.link!r} <{kind}>{name}", mesh_dir=mesh_dir)
             if e is None:
                 complete = False
                 break
@@ -195,7 +234,7 @@ def _link_box(lg, *, where: str):
     return None
 
 
-def body_extent(body, *, where: str = ""):
+def body_extent(body, *, where: str = "", mesh_dir=None):
     """The axis-aligned bounding box ``((x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi))`` of a
     :class:`~gravsym.model.Body`'s shapes in its frame (m, floats), or ``None``.
 
@@ -203,12 +242,13 @@ def body_extent(body, *, where: str = ""):
     collision shapes give no box. A link whose box cannot be had (a mesh missing or refused,
     see the module notes) leaves the whole body without a box, so that the box never leaves
     out part of the body. ``where`` (the description's file) names the messages. This is the
-    only place a mesh is read."""
+    only place a mesh is read. ``mesh_dir`` (``--mesh-dir``) is a second folder meshes are
+    looked up in when they are not beside the description (see the module notes)."""
     if not body.geometry:
         return None
     box = None
     for lg in body.geometry:
-        b = _link_box(lg, where=where)
+        b = _link_box(lg, where=where, mesh_dir=mesh_dir)
         if b is None:
             return None
         box = union(box, b)

@@ -95,7 +95,8 @@ def _num(v, where, what) -> float:
     return float(e)
 
 
-def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: float = MARGIN, bounds_file=None) -> Bounds:
+def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: float = MARGIN, bounds_file=None,
+                    mesh_dir=None) -> Bounds:
     """The physical bounds of a numeric description (see the module notes).
 
     Parameters
@@ -107,8 +108,14 @@ def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: fl
         Growth of a geometry-less body's box, a fraction of the robot's length ``L``.
     bounds_file : path, optional, keyword-only
         A TOML or JSON file of per-body bounds (:func:`read_bounds`), which take precedence.
+    mesh_dir : path, optional, keyword-only
+        A folder meshes not found beside the description are looked up in (``--mesh-dir``:
+        ``package://NAME/PATH`` as ``DIR/NAME/PATH`` or ``DIR/PATH``, with the checks of
+        :mod:`gravsym.io.safe`; :func:`gravsym.io.geometry.body_extent`).
     """
     where = description.source or description.name
+    if mesh_dir is not None and not Path(mesh_dir).is_dir():
+        raise DataError(str(mesh_dir), "--mesh-dir: not a folder" if Path(mesh_dir).exists() else "--mesh-dir: no such folder")
     bodies = description.moving_bodies
     n = len(bodies)
     cad = np.zeros(4 * n)
@@ -127,7 +134,7 @@ def physical_bounds(description, *, mass_factor: float = MASS_FACTOR, margin: fl
         mass[i] = (0.0, mass_factor * m)
         given = user.get(b.name, {})
         # the box from the shapes (meshes are read here only), unless the bounds file replaces it whole
-        extent = None if "com_min" in given and "com_max" in given else body_extent(b, where=where)
+        extent = None if "com_min" in given and "com_max" in given else body_extent(b, where=where, mesh_dir=mesh_dir)
         if extent is not None:
             box = np.array(extent, dtype=float)
             lo[i], hi[i] = np.minimum(box[0], coms[i]), np.maximum(box[1], coms[i])
