@@ -21,13 +21,16 @@ payload loads; for ``m`` and ``c = (m c) / m`` by first-order propagation.
 
 from __future__ import annotations
 
+import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..derivation.gravity import GravityModel
 from .identify import DataError, finite_json
+
+log = logging.getLogger(__name__)
 
 __all__ = ["PayloadEstimate", "identify_payload", "payload_functions", "payload_poses", "DEFAULT_POSES"]
 
@@ -80,6 +83,10 @@ class PayloadEstimate:
     condition: float
     rms: np.ndarray
     largest_torque: float = math.nan  # max |tau| of the data, N m (for the message of an overflow)
+    noise: np.ndarray | None = None  # per joint, the noise standard deviation the fit estimated (nan: a joint it does not load)
+    pooled: bool = True  # one noise variance pooled over the joints (too few poses for one per joint)
+    lack_of_fit: "LackOfFit | None" = None
+    robot: str = "the description's parameters"  # where the robot's own gravity came from
 
     def table(self, joint_names=()) -> str:
         lines = [f"payload at link {self.link!r} from {self.poses} poses ({self.equations} torque equations of the joints it loads)",
@@ -90,9 +97,23 @@ class PayloadEstimate:
         names = list(joint_names) or [f"tau{i + 1}" for i in range(len(self.rms))]
         lines.append("residual rms per joint: " + "; ".join(f"{n} {r:.3g}" for n, r in zip(names, self.rms)))
         lines.append(f"condition number (columns scaled to unit norm): {self.condition:.4g}")
+        lines.append(f"robot's own gravity: {self.robot}")
         if self.equations <= 4:
             lines.append("no residual degrees of freedom: standard errors need more poses")
+        else:
+            lines.append("standard errors: " + ("one noise variance pooled over the joints (too few poses for one per joint)"
+                                                if self.pooled else "weighted least squares, a noise variance per joint from its residuals"))
+        lines.append(self.lack_of_fit_text())
         return "\n".join(lines)
+
+    def lack_of_fit_text(self) -> str:
+        f = self.lack_of_fit
+        if f is None:
+            return ("robot model check (lack-of-fit F test against the robot's own parameters freed): not possible here "
+                    "(exact data, or too few poses for the robot's base parameters beside the payload's 4)")
+        verdict = "REJECTED: the robot's own gravity does not match these torques" if f.rejects else "passed"
+        return (f"robot model check (lack-of-fit F test against the robot's own parameters freed): F = {f.F:.3g} on "
+                f"({f.df1}, {f.df2}), p = {f.p:.2g}, residual {f.ratio:.3g} x the noise: {verdict}")
 
     def document(self, joint_names=()) -> dict:
         return finite_json({"link": self.link, "mass": self.mass, "mass_std_err": self.se_mass,
@@ -101,6 +122,13 @@ class PayloadEstimate:
                             "theta_covariance": [[float(v) for v in row] for row in self.cov],
                             "poses": self.poses, "equations": self.equations, "rank": self.rank, "condition_number": self.condition,
                             "rms_per_joint": {n: float(r) for n, r in zip(joint_names or [f"tau{i + 1}" for i in range(len(self.rms))], self.rms)},
+                            "noise_std_per_joint": {n: (float(v) if v == v else None) for n, v in
+                                                    zip(joint_names or [f"tau{i + 1}" for i in range(len(self.rms))],
+                                                        self.noise if self.noise is not None else np.full(len(self.rms), math.nan))},
+                            "noise_pooled": self.pooled, "robot_parameters": self.robot,
+                            "lack_of_fit": None if self.lack_of_fit is None else {
+                                "F": self.lack_of_fit.F, "df": [self.lack_of_fit.df1, self.lack_of_fit.df2], "p": self.lack_of_fit.p,
+                                "residual_over_noise": self.lack_of_fit.ratio, "rejects": self.lack_of_fit.rejects},
                             "units": "kg; m in the frame of the link; torques N m (N)"})
 
 
@@ -108,9 +136,15 @@ def _num(v: float) -> str:
     return f"{v:.3g}" if math.isfinite(v) else "-"
 
 
-def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "") -> PayloadEstimate:
+def identify_payload(model: GravityModel, link: str, Q, tau, *, beta=None, robot: str = "", where: str = "") -> PayloadEstimate:
     """Estimate a payload at ``link`` from torques ``tau`` (M x N, N m) held at ``Q`` (M x N),
-    the robot's own parameters known (those built into ``model``).
+    the robot's own parameters known: those built into ``model`` or, with ``beta``, identified
+    base parameters (``tau_robot = Y_b(q) beta``, :func:`gravsym.measure.identify.with_base_values`;
+    ``robot`` says where they came from, for the table).
+
+    Standard errors from a noise variance per joint (:func:`noise_per_joint`); a
+    ``gravsym: warning`` is logged when the lack-of-fit F test (:class:`LackOfFit`) rejects the
+    robot's own parameters at :data:`LACK_OF_FIT_P`.
 
     Raises
     ------
@@ -120,15 +154,28 @@ def identify_payload(model: GravityModel, link: str, Q, tau, *, where: str = "")
     """
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     tau = np.atleast_2d(np.asarray(tau, dtype=float))
-    check_known(model, where or link)
+    if beta is None:
+        check_known(model, where or link)
+        robot = robot or "the description's parameters"
+    else:
+        from .identify import with_base_values
+
+        model = with_base_values(model, beta)
+        robot = robot or "identified base parameters"
     f_tau, f_Y = payload_functions(model, link)
     Y = f_Y(Q)
     A, loaded = _stack(Y)
     if not loaded.any():
         raise DataError(where or link, f"a payload at {link!r} loads no joint in these poses")
     with np.errstate(all="ignore"):  # an overflow is refused below, naming what it reached
-        est = _fit(model, link, Q, tau, f_tau, Y, A, loaded, where)
+        est = replace(_fit(model, link, Q, tau, f_tau, Y, A, loaded, where), robot=robot)
     _check_finite(est, where or link)
+    f = est.lack_of_fit
+    if f is not None and f.rejects:
+        log.warning("%s: the payload fit's residual is %.3g x the noise of a fit with the robot's own parameters free "
+                    "(lack-of-fit F = %.3g on (%d, %d), p = %.2g): the robot's own gravity (%s) does not match these torques, "
+                    "and the payload absorbs the difference; identify the robot ('gravsym identify ROBOT DATA -o est.json') "
+                    "and pass --beta est.json", where or link, f.ratio, f.F, f.df1, f.df2, f.p, robot)
     return est
 
 
@@ -147,10 +194,13 @@ def _check_finite(est: "PayloadEstimate", where: str) -> None:
 
 
 def _fit(model, link, Q, tau, f_tau, Y, A, loaded, where) -> "PayloadEstimate":
-    b = (tau - f_tau(Q))[:, loaded].reshape(-1)
+    tau_robot = f_tau(Q)
+    b = (tau - tau_robot)[:, loaded].reshape(-1)
+    L = int(loaded.sum())
+    groups = np.tile(np.arange(L), len(Q))  # the joint (among the loaded ones) of each stacked row
     norms = np.linalg.norm(A, axis=0)
     norms = np.where(norms > 0, norms, 1.0)
-    U, sv, Vt = np.linalg.svd(A / norms, full_matrices=False)
+    sv = np.linalg.svd(A / norms, compute_uv=False)
     rank = int(np.sum(sv > 1e-9 * sv[0])) if sv[0] > 0 else 0
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     if rank < 4:
@@ -163,14 +213,8 @@ def _fit(model, link, Q, tau, f_tau, Y, A, loaded, where) -> "PayloadEstimate":
                                        "payload's 4 unknowns (m, m c): in one pose the centre of mass along gravity is invisible; "
                                        "hold it in at least two poses whose link orientations differ by a turn about a horizontal "
                                        f"axis ('gravsym plan --payload {link}' proposes {DEFAULT_POSES})")
-    x = Vt.T @ ((U.T @ b) / sv)
-    theta = x / norms
-    r = b - A @ theta
     n = len(b)
-    dof = n - 4
-    sigma2 = float(r @ r) / dof if dof > 0 else math.nan
-    inv = (Vt.T / sv ** 2) @ Vt
-    cov = sigma2 * inv / np.outer(norms, norms)
+    theta, s2, cov, pooled = _weighted_fit(A, b, groups)
     m, h = np.float64(theta[0]), theta[1:]  # NumPy floats: m ** 2 overflows to inf (refused), not an OverflowError
     com = h / m if m != 0 else np.full(3, math.nan)
     # first-order propagation: c = h / m, dc/dm = -h / m^2, dc/dh = 1 / m
@@ -179,10 +223,142 @@ def _fit(model, link, Q, tau, f_tau, Y, A, loaded, where) -> "PayloadEstimate":
         J[:, 0] = -h / m ** 2
         J[:, 1:] = np.eye(3) / m
     se_com = np.sqrt(np.maximum(np.diag(J @ cov @ J.T), 0.0)) if m != 0 else np.full(3, math.nan)
-    res = (tau - f_tau(Q)) - Y @ theta
+    res = (tau - tau_robot) - Y @ theta
     rms = np.sqrt(np.mean(res ** 2, axis=0))
+    sigma = np.full(len(rms), math.nan)
+    sigma[loaded] = np.sqrt(s2)
+    lof = _lack_of_fit(model, Q, tau, Y, A, b, loaded, groups)
     return PayloadEstimate(link, float(m), com, math.sqrt(cov[0, 0]) if math.isfinite(cov[0, 0]) and cov[0, 0] >= 0 else math.nan,
-                           se_com, theta, cov, len(Q), n, rank, cond, rms, float(np.max(np.abs(tau), initial=0.0)))
+                           se_com, theta, cov, len(Q), n, rank, cond, rms, float(np.max(np.abs(tau), initial=0.0)),
+                           noise=sigma, pooled=pooled, lack_of_fit=lof)
+
+
+def _weighted_fit(A, b, groups):
+    """``(theta, s2 per joint, cov theta, pooled)``: :func:`noise_per_joint`, then
+    ``cov = (A^T S^-1 A)^-1`` with ``S`` the rows' variances."""
+    theta, s2, *_ , pooled = noise_per_joint(A, b, groups)
+    if not np.all(np.isfinite(s2)):  # no residual degrees of freedom (4 equations): no standard errors
+        return theta, s2, np.full((4, 4), math.nan), pooled
+    top = float(s2.max())
+    w = s2 / top if top > 0 else np.ones(len(s2))
+    w = np.where(w > 0, 1.0 / np.where(w > 0, w, 1.0), 1.0)
+    _, rank, sv, Vt, norms, _, _ = _wls(A, b, groups, w)
+    inv = (Vt.T / sv ** 2) @ Vt
+    return theta, s2, top * inv / np.outer(norms, norms), pooled
+
+
+MIN_JOINT_DOF = 2.0
+"""Fewest residual degrees of freedom of a joint (its rows less their leverage) for its own noise
+variance; with fewer (few poses) one variance is pooled over the joints (a count, not a unit)."""
+
+EXACT = 1e-9
+"""A payload fit whose residual rms is at most this fraction of the torques' rms is exact to
+rounding (torques computed from a model with the same parameters): no lack-of-fit test."""
+
+LACK_OF_FIT_P = 1e-3
+"""The lack-of-fit test's level: a warning when the F test rejects the robot's own parameters at
+this p-value (one false alarm in a thousand fits of a right model)."""
+
+
+@dataclass(frozen=True)
+class LackOfFit:
+    """The F test of the payload fit (robot's own parameters fixed) against the richer fit with
+    them free (``Y_b`` beside ``Y_p``): ``F`` on ``(df1, df2)`` degrees of freedom, its p-value,
+    and ``ratio``, the restricted fit's residual scale over the richer fit's (the noise)."""
+
+    F: float
+    df1: int
+    df2: int
+    p: float
+    ratio: float
+
+    @property
+    def rejects(self) -> bool:
+        return self.p < LACK_OF_FIT_P
+
+
+def _lack_of_fit(model, Q, tau, Y, A, b, loaded, groups) -> "LackOfFit | None":
+    """The lack-of-fit F test (weighted by the richer fit's per-joint noise), or ``None`` when
+    the poses leave the richer fit no residual degrees of freedom or add nothing to its span."""
+    from scipy.stats import f as f_dist
+
+    from .identify import regressor_stack
+
+    if model.base is None:
+        return None
+    Wb = regressor_stack(model, Q)[:, loaded, :]
+    F_ = np.concatenate([Wb, Y[:, loaded, :]], axis=2).reshape(len(b), -1)
+    y = tau[:, loaded].reshape(-1)
+    _, s2f, rank_f, *_ = noise_per_joint(F_, y, groups)
+    n = len(b)
+    df1, df2 = rank_f - 4, n - rank_f
+    if df1 < 1 or df2 < 1 or not np.all(np.isfinite(s2f)) or not np.all(s2f > 0):
+        return None
+    w = s2f.max() / s2f
+    rss_f = _wls(F_, y, groups, w)[5]
+    rss_r = _wls(A, b, groups, w)[5]
+    wf, wr = float(np.sum(rss_f * w)), float(np.sum(rss_r * w))
+    if not (wf > 0 and math.isfinite(wr)):
+        return None
+    if math.sqrt(float(rss_r.sum()) / n) <= EXACT * float(np.sqrt(np.mean(tau[:, loaded] ** 2))):
+        return None  # the fit is exact to rounding (torques from a model with the same parameters): nothing to test
+    F = max(wr - wf, 0.0) / df1 / (wf / df2)
+    return LackOfFit(float(F), int(df1), int(df2), float(f_dist.sf(F, df1, df2)), math.sqrt((wr / (n - 4)) / (wf / df2)))
+
+
+def _wls(A: np.ndarray, b: np.ndarray, groups: np.ndarray, w: np.ndarray):
+    """Weighted least squares of ``b ~ A x`` with weight ``w[g]`` on the rows of group ``g``
+    (columns scaled to unit norm, SVD): ``(x, rank, sv, Vt, norms, rss per group, leverage per group)``,
+    the leverage of a group the sum of the diagonal of the weighted hat matrix over its rows."""
+    sw = np.sqrt(w[groups])
+    Aw, bw = A * sw[:, None], b * sw
+    norms = np.linalg.norm(Aw, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    U, sv, Vt = np.linalg.svd(Aw / norms, full_matrices=False)
+    rank = int(np.sum(sv > 1e-9 * sv[0])) if sv.size and sv[0] > 0 else 0
+    Ur, svr, Vr = U[:, :rank], sv[:rank], Vt[:rank]
+    x = (Vr.T @ ((Ur.T @ bw) / svr)) / norms
+    r = b - A @ x
+    G = int(groups.max()) + 1
+    rss = np.bincount(groups, weights=r ** 2, minlength=G)
+    lev = np.bincount(groups, weights=np.sum(Ur ** 2, axis=1), minlength=G)
+    return x, rank, sv, Vt, norms, rss, lev
+
+
+def noise_per_joint(A: np.ndarray, b: np.ndarray, groups: np.ndarray, *, iterations: int = 50):
+    """Per-joint noise variances of ``b ~ A x`` and the weighted fit with them.
+
+    Feasible generalised least squares: the weights ``1 / s_j^2`` and the variances
+    ``s_j^2 = RSS_j / (n_j - h_j)`` by fixed-point iteration from ordinary least squares, with
+    ``h_j`` the leverage of joint ``j``'s rows (the trace of the weighted hat matrix over them,
+    so the ``n_j - h_j`` add up to the fit's residual degrees of freedom ``n - rank``): with the
+    weights proportional to the true variances, ``E[RSS_j] = sigma_j^2 (n_j - h_j)``, unbiased.
+    When a joint has fewer than :data:`MIN_JOINT_DOF` residual degrees of freedom (few poses) its
+    variance cannot be estimated and one variance is pooled over all rows (ordinary least squares,
+    ``RSS / (n - rank)``). Ratios of torques only: no unit is fixed.
+
+    Returns ``(x, s2 per group, rank, sv, Vt, norms, rss per group, pooled)`` of the last fit.
+    """
+    G = int(groups.max()) + 1
+    w = np.ones(G)
+    x, rank, sv, Vt, norms, rss, lev = _wls(A, b, groups, w)
+    n = len(b)
+    dof = np.bincount(groups, minlength=G) - lev
+    pooled_s2 = np.full(G, float(rss.sum()) / (n - rank) if n > rank else math.nan)
+    if not (dof.min() >= MIN_JOINT_DOF and np.all(rss > 0) and np.all(np.isfinite(rss))):
+        return x, pooled_s2, rank, sv, Vt, norms, rss, True
+    s2 = rss / dof
+    for _ in range(iterations):
+        x, rank, sv, Vt, norms, rss, lev = _wls(A, b, groups, 1.0 / (s2 / s2.max()))
+        dof = np.bincount(groups, minlength=G) - lev
+        if not (dof.min() >= MIN_JOINT_DOF and np.all(rss > 0)):
+            return x, pooled_s2, rank, sv, Vt, norms, rss, True
+        new = rss / dof
+        done = np.max(np.abs(new / s2 - 1.0)) <= 1e-10
+        s2 = new
+        if done:
+            break
+    return x, s2, rank, sv, Vt, norms, rss, False
 
 
 def structural_rank(model: GravityModel, link: str, *, samples: int = 200) -> int:
