@@ -293,8 +293,10 @@ def test_warnings_as_a_process_only_with_v(tmp_path):
 def test_options_are_never_abbreviated(capsys):
     from gravsym.cli import build_parser
 
-    err = _fails(capsys, "validate", "elbow3", "--engine", "mujoco", "--base")  # not --baseline
-    assert "unrecognized arguments: --base" in err
+    err = _fails(capsys, "validate", "elbow3", "--engine", "mujoco", "--baselin")  # not --baseline
+    assert "unrecognized arguments: --baselin" in err
+    # --base is validate's sub-chain now (issue 28), never --baseline: it wants its LINK
+    assert "argument --base: expected one argument" in _fails(capsys, "validate", "elbow3", "--engine", "mujoco", "--base")
     assert "--sampl" in _fails(capsys, "verify", "elbow3", "--sampl", "10")
     assert "--verb" in _fails(capsys, "--verb", "info", "elbow3")
     p = build_parser()

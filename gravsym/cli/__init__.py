@@ -111,8 +111,10 @@ def main(argv=None) -> int:
     import os
     import warnings
 
+    from .common import mount_argv
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(mount_argv(sys.argv[1:] if argv is None else list(argv)))
     level = logging.ERROR if args.quiet else logging.INFO if args.verbose else logging.WARNING
     handler = logging.StreamHandler()
     handler.setFormatter(_LevelFormatter())

@@ -4,25 +4,52 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["robot_args", "int_in", "float_in", "SEED", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
+__all__ = ["robot_args", "robot_options", "mount_argv", "int_in", "float_in", "SEED", "positive_int", "nonnegative_int", "nonnegative_float", "fraction", "positive_float", "load",
            "value", "num", "print_json", "gravity_vector"]
 
 
 def robot_args(p):
     p.add_argument("robot", help="a .urdf file, a .toml DH/MDH table, an MJCF .xml (through MuJoCo), a bundled robot name (elbow3) or an example-robot-data name (panda, ur5)")
+    robot_options(p)
+
+
+def robot_options(p, *, symbolic: bool = True):
+    """The options of the robot every command that loads one takes (after its positional
+    robot): ``--fix-base``, ``--allow-massless``, ``--symbolic`` (unless ``symbolic=False``),
+    ``--gravity`` / ``--mount`` and the ``--base`` / ``--tip`` sub-chain."""
     p.add_argument("--fix-base", action="store_true", help="weld a floating root joint to the world (humanoids, legged robots)")
     p.add_argument("--allow-massless", action="store_true", help="take a moved leaf link without <inertial> as massless (URDF)")
-    p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
+    if symbolic:
+        p.add_argument("--symbolic", action="store_true", help="replace every inertial parameter by a Khalil-style symbol (M3, MX3, ...)")
     # where the robot is mounted (issue 19): gravity in the base frame
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gravity", type=gravity_vector, metavar="GX,GY,GZ",
                    help="gravity in the base frame, m/s^2, norm in [1e-6, 1e6] (default: the description's, (0, 0, -9.81) for a URDF)")
     g.add_argument("--mount", choices=list(MOUNT_CHOICES),
                    help="which base axis points up: floor (+z), ceiling (-z, hanging), wall (+x up, z out of the wall), "
-                        "or +x, -x, +y, -y, +z, -z; the description's gravity magnitude")
+                        "or +x, -x, +y, -y, +z, -z (--mount -y and --mount=-y alike); the description's gravity magnitude")
     # a sub-chain (issue 19); applied after --gravity/--mount, which are in the root's frame
     p.add_argument("--base", metavar="LINK", help="sub-chain: the body it starts from (default the root); --gravity/--mount (root frame) is rotated into its frame")
     p.add_argument("--tip", metavar="LINK", help="sub-chain: its last body; subtrees hanging off the chain are lumped in, joints frozen at 0")
+
+
+def mount_argv(argv: list[str]) -> list[str]:
+    """``--mount -y`` as ``--mount=-y``: argparse takes a value that starts with ``-`` for an
+    option (``expected one argument``); only the mount values that are signed axes are joined,
+    and nothing after a ``--``."""
+    out, k = [], 0
+    while k < len(argv):
+        a = argv[k]
+        if a == "--":
+            out.extend(argv[k:])
+            break
+        if a == "--mount" and k + 1 < len(argv) and argv[k + 1] in ("-x", "-y", "-z"):
+            out.append(f"--mount={argv[k + 1]}")
+            k += 2
+            continue
+        out.append(a)
+        k += 1
+    return out
 
 
 MOUNT_CHOICES = ("floor", "ceiling", "wall", "+x", "-x", "+y", "-y", "+z", "-z")  # gravsym.io.MOUNTS, without importing io here

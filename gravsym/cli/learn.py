@@ -7,7 +7,7 @@ import argparse
 import math
 import sys
 
-from .common import SEED, float_in, int_in, print_json
+from .common import SEED, float_in, gravity_vector, int_in, print_json, robot_options
 
 MAX_ORDER = 16
 """Largest ``learn --max-order``: beyond 12 every library exceeds the structured learner's 4,096
@@ -72,6 +72,7 @@ def add_parsers(add) -> None:
     s.add_argument("--unmodelled", action="store_true", help="switch on the spring and cable (gravsym.learn.virtual)")
     s.add_argument("-o", "--output", help="folder for the figures and the counts CSV (default: none written)")
     s.add_argument("--n-estimators", type=int_in(1, MAX_ESTIMATORS), help=f"size of the ensembles, 1..{MAX_ESTIMATORS} (default: the paper's)")
+    robot_options(s, symbolic=False)  # --gravity, --mount, --base, --tip as on every command (--engine mujoco)
     add_engine_arguments(s)
 
 
@@ -274,14 +275,61 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def gravity_vector_any(s: str) -> tuple[float, float, float]:
+    """``X,Y,Z``: three finite decimal numbers (m), each at most 1e6 in magnitude."""
+    import re
+
+    parts = [p.strip() for p in s.split(",")]
+    num = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+    if len(parts) != 3 or not all(num.fullmatch(p) and math.isfinite(float(p)) and abs(float(p)) <= 1e6 for p in parts):
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z, three decimal numbers in m (at most 1e6), got {s[:60]!r}")
+    return tuple(float(p) for p in parts)
+
+
+def _validate_description(path, args, *, gravity=None):
+    """A description of ``validate`` with the robot options: ``--fix-base``, ``--allow-massless``,
+    ``--gravity``/``--mount`` (or ``gravity``, the root-frame vector of the compensator's robot,
+    for the plant), its numeric variant if symbolic, then the ``--base``/``--tip`` sub-chain.
+    Returns ``(description, the description before the sub-chain)``."""
+    from dataclasses import replace
+
+    from ..io import load
+    from ..measure.identify import numeric_variant
+
+    kw = {"fix_base": args.fix_base, "allow_massless": args.allow_massless}
+    if gravity is None:
+        kw.update(gravity=args.gravity, mount=args.mount)
+    d = load(path, **kw)
+    alt = numeric_variant(d)
+    if alt is not d:
+        d = load(alt.source, **kw)
+    if gravity is not None:
+        d = replace(d, gravity=tuple(gravity))
+    full = d
+    if args.base is not None or args.tip is not None:
+        from ..derivation.subchain import subchain
+
+        d = subchain(d, base=args.base, tip=args.tip)
+    return d, full
+
+
+ROBOT_OPTIONS = ("plant", "payload", "payload_mass", "gravity", "mount", "base", "tip")
+
+
 def cmd_validate(args) -> int:
     from ..io.files import write
     from ..learn.validate import counts_table, figure6, figure7, run_validation
     from ..learn.virtual import HOMEREHAB_UNMODELLED
 
-    model, d = _learn_robot(args.robot)
     if args.engine == "mujoco":
-        return validate_engine(args, model, d)
+        return validate_engine(args)
+    given = [o for o in ROBOT_OPTIONS if getattr(args, o) is not None] + (["fix_base"] if args.fix_base else [])
+    if given:
+        from ..errors import UnsupportedError
+
+        raise UnsupportedError("--" + given[0].replace("_", "-"), "an option of --engine mujoco only; the virtual device is the "
+                                                                   "HomeRehab experiment as published")
+    model, d = _learn_robot(args.robot)
     if d.workspace is None or d.dof != 3:
         from ..errors import UnsupportedError
 
@@ -310,6 +358,12 @@ def add_engine_arguments(s) -> None:
     g.add_argument("--beta", metavar="ESTIMATES", help="the header built with identified base parameters ('gravsym identify -o')")
     g.add_argument("--learned", metavar="MODEL", help="a learned model ('gravsym learn -o') instead of the header")
     g.add_argument("--baseline", action="store_true", help="also run without compensation (friction alone)")
+    g.add_argument("--plant", metavar="DESCRIPTION", help="the robot MuJoCo plays (URDF, MJCF or table; its own masses, joints matched by name, "
+                                                         "ROBOT's gravity and sub-chain): default ROBOT itself")
+    g.add_argument("--payload", metavar="LINK", help="a payload carried at LINK: lumped into the plant, its torque Y_p(q) [m, m c] added to the compensator")
+    g.add_argument("--payload-mass", type=float_in(0, 1e6, above=True, unit="kg"), metavar="KG", help="the payload's mass, kg (with --payload)")
+    g.add_argument("--payload-com", type=gravity_vector_any, metavar="CX,CY,CZ", default=(0.0, 0.0, 0.0),
+                   help="the payload's centre of mass in LINK's frame, m (default 0,0,0)")
     g.add_argument("--postures", metavar="N|CSV", help=f"N seeded postures inside the limits, 1..{MAX_POSTURES} (default 20), or a CSV "
                                                        "of at most as many (q1..qN, joint names, or x,y,z)")
     g.add_argument("--seed", type=SEED, default=0, help="seed of the postures and of the sensor noise, 0..2^32-1 (default 0)")
@@ -338,19 +392,25 @@ def _engine_options(args):
                          ee_tol=None if args.ee_tol is None else args.ee_tol / 1000, joint_tol=args.joint_tol)
 
 
-def validate_engine(args, model, d) -> int:
+def validate_engine(args) -> int:
     import numpy as np
 
+    from ..derivation import derive
     from ..errors import UnsupportedError
     from ..io.files import write
     from ..learn import engine
 
     if args.unmodelled:
         raise UnsupportedError("--unmodelled", "the spring and cable are effects of the virtual device, not of the MuJoCo model")
+    if (args.payload is None) != (args.payload_mass is None):
+        raise engine.EngineError("--payload" if args.payload is None else "--payload-mass",
+                          "a payload is --payload LINK with --payload-mass KG (and --payload-com CX,CY,CZ, default 0,0,0)")
     options = _engine_options(args)
     options.check()
+    d, full = _validate_description(args.robot, args)
+    model = derive(d)
     experiment = d.workspace is not None and d.dof == 3 and d.is_closed and not any(
-        (args.torque, args.beta, args.learned, args.postures, args.baseline))
+        (args.torque, args.beta, args.learned, args.postures, args.baseline, args.plant, args.payload))
     if experiment:  # the HomeRehab paper's 120 points, three models
         engine.check_budget(options, 120, 3)
         v = engine.homerehab_engine(model, options=options, seed=args.seed, n_estimators=args.n_estimators)
@@ -358,7 +418,7 @@ def validate_engine(args, model, d) -> int:
         results = list(v.results.values())
         points = v.points
     else:
-        results, points = _engine_runs(args, model, d, options, engine, np)
+        results, points = _engine_runs(args, model, d, full, options, engine, np)
     for r in results:
         print(engine.summary(r))
     if args.output:
@@ -369,7 +429,10 @@ def validate_engine(args, model, d) -> int:
     return 0 if experiment or bool(results[0].held.all()) else 1
 
 
-def _engine_runs(args, model, d, options, engine, np):
+def _engine_runs(args, model, d, full, options, engine, np):
+    from pathlib import Path
+
+    from ..derivation import derive
     from ..learn.data import read_configurations
 
     runs = 2 if args.baseline else 1
@@ -384,7 +447,19 @@ def _engine_runs(args, model, d, options, engine, np):
         if not 1 <= len(P) <= engine.MAX_POSTURES:
             raise engine.EngineError(args.postures, f"between 1 and {engine.MAX_POSTURES} postures, got {len(P)}")
         engine.check_budget(options, len(P), runs)
-    label = args.torque or "header"
+    # the plant: DESCRIPTION (its own masses) or ROBOT itself, with ROBOT's gravity and sub-chain
+    if args.plant:
+        pd, _ = _validate_description(args.plant, args, gravity=full.gravity)
+        perm = engine.joint_order(d, pd, args.plant)
+    else:
+        pd, perm = d, None
+    from_source = True
+    if args.payload:
+        pd = engine.with_payload(pd, args.payload, args.payload_mass, args.payload_com)
+        from_source = False  # the payload is in the description, not in its file
+    plant = derive(pd) if (args.plant or args.payload) else model
+    # the compensator, named by what it is (a verdict belongs to what was run)
+    form = args.torque or "header"
     if args.learned:
         from ..learn.persist import load_model
 
@@ -393,23 +468,41 @@ def _engine_runs(args, model, d, options, engine, np):
             from ..learn.persist import ModelFileError
 
             raise ModelFileError(args.learned, f"joints {', '.join(lm.joint_names)}; the robot has {', '.join(d.joint_names)}")
-        source, label = engine.learned_torque(lm, d), f"learned {lm.name}"
+        source, label = engine.learned_torque(lm, d), f"learned {lm.name} from {Path(args.learned).name}"
+    elif form == "none":
+        source, label = engine.zero_torque(model), "none"
     else:
         m = model
+        what = f"nominal ({args.robot})"
         if args.beta:
             from ..measure.identify import read_estimates, with_base_values
 
-            m = with_base_values(model, read_estimates(args.beta, model))
-            label = f"{label} (identified)"
-        source = {"header": lambda: engine.header_torque(m, real=args.real), "numpy": lambda: engine.numpy_torque(m),
-                  "none": lambda: engine.zero_torque(m)}[args.torque or "header"]()
-        if (args.torque or "header") == "header" and args.real == "float":
-            label += " float"
-    robot = engine.engine_robot(model, P, options=options)
-    runs = [(label, source)] + ([("none", engine.zero_torque(model))] if args.baseline else [])
-    results = [engine.hold_still(robot, src, P, options=options, rng=np.random.default_rng(args.seed + 1), label=lab) for lab, src in runs]
+            beta = read_estimates(args.beta, model)
+            nominal = np.array([float(b) for b in model.base.beta]) if all(getattr(b, "is_number", True) for b in model.base.beta) else None
+            m = with_base_values(model, beta)
+            what = f"identified from {Path(args.beta).name}"
+            if nominal is not None and np.allclose(beta, nominal, rtol=1e-9, atol=1e-12 * max(float(np.abs(nominal).max()), 1e-300)):
+                what += f" (= the nominal values of {args.robot})"
+        source = engine.header_torque(m, real=args.real) if form == "header" else engine.numpy_torque(m)
+        label = f"{what} {form}" + (" float" if form == "header" and args.real == "float" else "")
+    if args.payload and form != "none":
+        source = engine.payload_torque(source, model, args.payload, args.payload_mass, args.payload_com)
+        label += f" + payload {args.payload_mass:g} kg at {args.payload}"
+    label = label.replace(",", ";")  # the drift CSV's model column
+    robot = engine.engine_robot(plant, P if perm is None else P[:, perm], options=options, from_source=from_source)
+    Pp = P if perm is None else P[:, perm]
+    runs = [(label, engine.reordered(source, perm))] + ([("none", engine.zero_torque(plant))] if args.baseline else [])
+    results = [engine.hold_still(robot, src, Pp, options=options, rng=np.random.default_rng(args.seed + 1), label=lab) for lab, src in runs]
     r = results[0]
-    print(f"{d.name} on MuJoCo: {len(P)} postures, {options.hold:g} s PD then {options.duration:g} s on the model's torque at "
+    sub = f", sub-chain {d.chain.base} -> {d.chain.tip}" if d.chain is not None else ""
+    pay = f", carrying {args.payload_mass:g} kg at {args.payload}" if args.payload else ""
+    g = ", ".join(f"{float(v):.4g}" for v in full.gravity)
+    if args.plant:
+        print(f"plant: {args.plant} ({pd.name}; its own masses, not the compensator's model{sub}{pay}; gravity {g} m/s^2 of {args.robot})")
+    else:
+        print(f"plant: {args.robot} itself (no --plant: the compensator's own description{sub}{pay}; gravity {g} m/s^2)")
+    print(f"compensator: {label}")
+    print(f"{pd.name} on MuJoCo: {len(P)} postures, {options.hold:g} s PD then {options.duration:g} s on the model's torque at "
           f"{options.rate:g} Hz; static friction {', '.join(f'{v:.3g}' for v in robot.friction)}")
     print(f"{'posture':>7} {'held':>5} {'tip drift (mm)':>15} {'joint drift (max)':>18}")
     for k in range(len(P)):

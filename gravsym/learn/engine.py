@@ -66,7 +66,8 @@ import numpy as np
 from ..errors import GravsymError
 
 __all__ = ["check_budget", "EngineOptions", "HoldStill", "EngineRobot", "EngineValidation", "homerehab_engine", "engine_counts_table", "engine_robot", "hold_still", "sample_postures",
-           "header_torque", "numpy_torque", "learned_torque", "zero_torque", "summary", "drift_figure", "map_figure", "drift_csv"]
+           "header_torque", "numpy_torque", "learned_torque", "zero_torque",
+           "joint_order", "reordered", "with_payload", "payload_torque", "summary", "drift_figure", "map_figure", "drift_csv"]
 
 
 class EngineError(GravsymError):
@@ -239,6 +240,7 @@ def engine_robot(model, postures: np.ndarray, *, options: EngineOptions = Engine
     options.check()
     d = model.description
     where = d.source or d.name
+    from_source = from_source and d.chain is None  # a sub-chain is its own robot, not the file it was cut from
     spec = mujoco_spec(d, regularize=False, from_source=from_source)
     from ..prove.mujoco import regularize_inertias
 
@@ -391,6 +393,66 @@ def hold_still(robot: EngineRobot, torque, postures: np.ndarray, *, options: Eng
 
 def _ind(model) -> list[int]:
     return [k for k, j in enumerate(model.description.joints) if not j.dependent]
+
+
+# -- a plant that is not the model (validate --plant) -------------------------------------------
+
+def joint_order(compensator, plant, where: str) -> np.ndarray | None:
+    """The plant's joints matched to the compensator's by name: ``perm`` with
+    ``plant.joint_names[i] == compensator.joint_names[perm[i]]`` (``None`` when the order is the
+    same). Both descriptions must have the same joints (independent and tree joints, by name);
+    otherwise one line naming the joints that differ."""
+    a, b = list(compensator.joint_names), list(plant.joint_names)
+    ta, tb = {j.name for j in compensator.joints}, {j.name for j in plant.joints}
+    if set(a) != set(b) or ta != tb or len(a) != len(b):
+        only_p = sorted((set(b) | tb) - (set(a) | ta))
+        only_c = sorted((set(a) | ta) - (set(b) | tb))
+        if not only_p and not only_c:  # the same names, other roles (a joint passive or mimic in one of them)
+            only_p, only_c = sorted(set(b) - set(a)), sorted(set(a) - set(b))
+        say = lambda names: ", ".join(names[:12]) + (" ..." if len(names) > 12 else "") or "none"
+        raise EngineError(where, f"the plant's joints differ from the compensator's {compensator.name!r} (matched by name): "
+                                 f"only in the plant: {say(only_p)}; only in the compensator: {say(only_c)}")
+    perm = np.array([a.index(n) for n in b], int)
+    return None if np.array_equal(perm, np.arange(len(a))) else perm
+
+
+def reordered(torque, perm: np.ndarray | None):
+    """``torque`` of the compensator's joint order as a function of the plant's (``perm`` of
+    :func:`joint_order`)."""
+    if perm is None:
+        return torque
+    inv = np.argsort(perm)
+    return lambda Q: np.asarray(torque(np.asarray(Q, float)[:, inv]), float).reshape(len(Q), -1)[:, perm]
+
+
+def with_payload(description, link: str, mass: float, com=(0.0, 0.0, 0.0)):
+    """``description`` carrying a point mass ``mass`` (kg) at ``com`` (m, in ``link``'s frame),
+    lumped into the body ``link`` rides on (the plant's payload: its gravity is
+    :math:`\tau_g(q) + Y_p(q) [m, m c]^T`)."""
+    import sympy as sp
+    from dataclasses import replace
+
+    from ..derivation.payload import payload_frame
+    from ..model import Inertial
+
+    k, c0, R = payload_frame(description, link)
+    exact = lambda v: sp.Rational(repr(float(v)))
+    c = sp.Matrix(c0) + sp.Matrix(R) * sp.Matrix([exact(v) for v in com])
+    name = description.moving_bodies[k].name
+    point = Inertial.from_com(exact(mass), tuple(c), (0, 0, 0, 0, 0, 0))
+    bodies = tuple(replace(b, inertial=b.inertial + point) if b.name == name else b for b in description.bodies)
+    return replace(description, bodies=bodies)
+
+
+def payload_torque(torque, model, link: str, mass: float, com=(0.0, 0.0, 0.0)):
+    """``torque`` plus the payload's, :math:`Y_p(q) [m, m c]^T` (``Y_p`` of ``model`` at
+    ``link``, compiled NumPy), the compensator of a robot that carries a known payload."""
+    from ..derivation.numeric import compile_matrix
+    from ..derivation.payload import payload_regressor
+
+    f_Y = compile_matrix(model.definitions, payload_regressor(model, link), model.q)
+    theta = np.array([mass, *(mass * np.asarray(com, float))], float)
+    return lambda Q: np.asarray(torque(Q), float).reshape(len(Q), -1) + np.asarray(f_Y(np.asarray(Q, float)), float).reshape(len(Q), -1, 4) @ theta
 
 
 # -- torque sources ----------------------------------------------------------------------------

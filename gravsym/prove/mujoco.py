@@ -105,14 +105,16 @@ def _urdf_for_mujoco(text: bytes | str, where: str) -> str:
 def mujoco_spec(description: RobotDescription, *, values: dict | None = None, from_source: bool = True, regularize: bool = True):
     """An ``mujoco.MjSpec`` of ``description`` (symbols replaced by ``values``), gravity set.
 
-    With ``from_source`` a URDF description without free symbols is read from its file by
-    MuJoCo's compiler; everything else from :func:`gravsym.io.write_urdf` (the spanning tree of
+    With ``from_source`` a URDF description without free symbols (and not a ``--base``/``--tip``
+    sub-chain) is read from its file by MuJoCo's compiler; everything else from :func:`gravsym.io.write_urdf` (the spanning tree of
     a closed chain). Raises :class:`MujocoError` when MuJoCo refuses it.
     """
     mujoco = _mujoco()
     desc = substitute(description, values) if values else description
     src = description.source
-    if from_source and src.endswith(".urdf") and not description.symbols() and not description.is_closed:
+    # a --base/--tip sub-chain is its own robot (its base welded, gravity in its frame, the
+    # frozen subtrees lumped in): never the whole URDF it was cut from
+    if from_source and src.endswith(".urdf") and not description.symbols() and not description.is_closed and description.chain is None:
         with open(src, "rb") as f:
             text = _urdf_for_mujoco(f.read(), src)
     else:

@@ -134,9 +134,9 @@ def test_cli_validate_engine_identified_and_learned_and_a_table(tmp_path, capsys
     capsys.readouterr()
     common = ["--engine", "mujoco", "--postures", "3", "--hold", "0.1", "--duration", "0.3"]
     assert main(["validate", "elbow3", *common, "--beta", str(est)]) == 0
-    assert "header (identified): held 3/3" in capsys.readouterr().out
+    assert "identified from est.json header: held 3/3" in capsys.readouterr().out
     assert main(["validate", "elbow3", *common, "--learned", str(lm)]) == 0
-    assert "learned structured: held 3/3" in capsys.readouterr().out
+    assert "learned structured from m.json: held 3/3" in capsys.readouterr().out
     assert main(["validate", "elbow3_dh", *common, "--torque", "numpy", "--baseline"]) == 0
     out = capsys.readouterr().out
     assert "numpy: held 3/3" in out and "none: held 0/3" in out
