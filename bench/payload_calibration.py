@@ -9,7 +9,7 @@ standard errors and for the pooled OLS ones it replaced; then, on a robot whose 
 first moments are 15-20 % off the CAD, the payload mass error and how often the lack-of-fit
 warning fires, fitted on the CAD and on the true (identified) base parameters.
 
-    python bench/payload_calibration.py [--trials 400] [--poses 12] [--seed 0]
+    python bench/payload_calibration.py [--trials 100] [--poses 24] [--seed 0]
 """
 
 from __future__ import annotations
@@ -65,8 +65,8 @@ def ols_pooled(model, Q, tau, beta, f_Y):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=400)
-    ap.add_argument("--poses", type=int, default=12)
+    ap.add_argument("--trials", type=int, default=100)
+    ap.add_argument("--poses", type=int, default=24)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     logging.getLogger("gravsym").setLevel(logging.ERROR)
