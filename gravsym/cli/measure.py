@@ -40,7 +40,8 @@ def add_parsers(add) -> None:
     s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
     robot_args(s)
     s.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
-    s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques)")
+    s.add_argument("measurements", help="CSV: q1..qN, joint, tau (a plan with its measured torques); with --plan also "
+                                        "q1..qN, tau1..tauN at the plan's postures ('simulate --postures PLAN')")
     s.add_argument("--plan", metavar="PLAN", help="the plan the measurements must follow (postures and joints)")
     s.add_argument("-o", "--output", metavar="ESTIMATES", help="write the base parameters (JSON) for 'gravsym export-c --beta'")
     physical_args(s)
@@ -54,8 +55,11 @@ def add_parsers(add) -> None:
     s.add_argument("--noise", type=float_in(0, MAX_TORQUE_LEVEL, unit="N m"), default=0.02,
                    help=f"torque sensor noise, standard deviation, N m, at most {MAX_TORQUE_LEVEL:g} (default 0.02)")
     s.add_argument("--outliers", type=fraction, default=0.0, help="fraction of points with a gross error (default 0)")
-    s.add_argument("--count", type=int_in(1, MAX_COUNT), default=2000,
+    s.add_argument("--count", type=int_in(1, MAX_COUNT), default=None,
                    help=f"random configurations for a robot without a workspace grid, 1..{MAX_COUNT} (default 2000)")
+    s.add_argument("--postures", metavar="CSV", help=f"measure at exactly these postures, one row each (a plan, plan --payload or any "
+                                                     f"posture CSV: q1..qN or joint names, or x, y, z; at most {MAX_COUNT} rows); "
+                                                     "not with --count")
     s.add_argument("--spring", action="append", default=[], metavar="J:K:Q0", help="unmodelled torsion spring on joint J (from 1): k (q - q0), N m/rad, rad (repeatable)")
     s.add_argument("--cable", action="append", default=[], metavar="J:TR:QC:W", help="unmodelled cable on joint J: TR tanh((q - QC)/W), N m, rad (repeatable)")
 
@@ -140,15 +144,15 @@ def cmd_calibrate(args) -> int:
 
     from ..derivation import derive
     from ..measure.identify import DataError, Identification, numeric_variant, write_estimates
-    from ..measure.plan import calibrate, condition, read_plan
+    from ..measure.plan import calibrate, condition, read_measured_plan, read_plan
 
     d = numeric_variant(load(args))
     m = derive(d)
-    plan, taus = read_plan(args.measurements, m)
+    want = read_plan(args.plan, m)[0] if args.plan else None
+    plan, taus = read_measured_plan(args.measurements, m, want)  # with --plan also a measurement file of its postures (simulate --postures)
     if taus is None:
         raise DataError(args.measurements, "header: no 'tau' column (the measured torques)")
     if args.plan:
-        want, _ = read_plan(args.plan, m)
         if len(want) != len(plan):
             raise DataError(args.measurements, f"{len(plan)} measurements, the plan {args.plan} has {len(want)}")
         for k, (a, b) in enumerate(zip(plan, want), start=1):
@@ -195,6 +199,8 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    from pathlib import Path
+
     import numpy as np
 
     from ..io.files import write_file
@@ -212,11 +218,20 @@ def cmd_simulate(args) -> int:
         from ..learn.virtual import Unmodelled, parse_cable, parse_spring
 
         unmodelled = Unmodelled(tuple(parse_spring(t, m.dof) for t in args.spring), tuple(parse_cable(t, m.dof) for t in args.cable))
-    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers, count=args.count,
-                   unmodelled=unmodelled)
+    Q = points = None
+    if args.postures is not None:
+        from ..codegen.c import OptionError
+        from ..learn.data import read_configurations
+
+        if args.count is not None:
+            raise OptionError("--count", "--count draws random configurations; --postures gives them: use one")
+        meas = read_configurations(args.postures, joint_names=m.joint_names, model=m, max_rows=MAX_COUNT)
+        Q, points = meas.Q, meas.points
+    sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers,
+                   count=2000 if args.count is None else args.count, unmodelled=unmodelled, postures=Q, points=points)
     note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
             f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
-            f"{sim.outliers} outliers, seed {args.seed}")
+            f"{sim.outliers} outliers, seed {args.seed}" + (f"; at the {len(sim.Q)} postures of {Path(args.postures).name}" if args.postures else ""))
     if unmodelled is not None:
         note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
     p = write_file(args.output or f"{d0.name}_measurements.csv", to_csv(sim, m, header_note=note))

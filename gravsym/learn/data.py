@@ -3,8 +3,9 @@
 Every reader here makes **one pass** over its file (so ``/dev/stdin`` and pipes work): the
 columns are chosen from the header (:func:`gravsym.measure.identify.iter_columns`), then the
 rows are parsed in chunks by the same cell grammar as ``identify`` (ASCII decimal numbers,
-:func:`gravsym.measure.identify.cell_value`; a UTF-8 byte-order mark before the header is
-dropped). A learned model holds its data in memory, so what is read is **bounded**, whatever
+:func:`gravsym.measure.identify.cell_value`; configuration cells may also be exact expressions,
+:func:`gravsym.measure.identify.configuration_value`; a UTF-8 byte-order mark before the header
+is dropped). A learned model holds its data in memory, so what is read is **bounded**, whatever
 the file is (a device such as ``/dev/zero`` or an endless pipe stops at the bound):
 
 * at most :data:`MAX_DATA_BYTES` bytes of text (64 MiB) and :data:`MAX_DATA_ROWS` data rows
@@ -127,35 +128,27 @@ def read_data(path, *, model=None, description=None, max_bytes: int | None = Non
 
 def read_configurations(path, *, joint_names, model=None, max_bytes: int | None = None,
                         max_rows: int | None = None) -> Measurements:
-    """The configurations of a file that may have no torque columns (``gravsym predict``):
-    ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or ``joint_names``. With
-    torque columns this is :func:`read_data` (``model``'s columns, or ``q1..qN, tau1..tauN``);
-    ``tau`` is then empty (M, 0) otherwise. One bounded pass, as :func:`read_data`."""
+    """The configurations of a file (``gravsym predict``, ``validate --postures``, ``simulate
+    --postures``): ``x, y, z`` (through ``model``'s inverse kinematics), ``q1..qN`` or
+    ``joint_names`` (matched by name, in any order; decimal numbers or exact expressions such
+    as ``-5*pi/12``, as ``gravsym plan`` writes them). Torque and other columns are not read
+    (a plan's ``joint``, the empty ``tau1..tauN`` of ``plan --payload``); ``tau`` is empty
+    (M, 0). A file whose joint columns differ from ``joint_names`` is refused naming the
+    missing and extra joints. One bounded pass, as :func:`read_data`."""
+    from ..measure.identify import configuration_columns
+
     where = str(path)
     N = len(joint_names)
 
     def choose(header, col):
-        if any(re.fullmatch(r"tau\d+|tau_.+", h) for h in header):
-            if model is not None:
-                cart, names = _measurement_columns(header, col, model, where)
-            else:
-                cart, names = False, _generic_columns(where, header, col)
-            return ("measurements", cart, len(names)), names
         cart = all(c in col for c in ("x", "y", "z"))
-        options = [["x", "y", "z"]] if cart else [[f"q{i + 1}" for i in range(N)], list(joint_names)]
-        cols = next((o for o in options if all(c in col for c in o)), None)
-        if cols is None:
-            raise DataError(where, f"header: missing configuration columns, expected {' or '.join('(' + ', '.join(o) + ')' for o in options)}; "
-                                   f"found {', '.join(header)}")
         if cart and model is None:
             raise DataError(where, "x, y, z columns need a robot (--robot) for its inverse kinematics")
+        cols = ["x", "y", "z"] if cart else configuration_columns(header, col, list(joint_names), where)
         _joints(where, N)
-        return ("configurations", cart, len(cols)), cols
+        return cart, cols
 
-    (kind, cart, ncols), A = _read(path, choose, max_bytes=max_bytes, max_rows=max_rows)
-    if kind == "measurements":
-        n = model.dof if model is not None else ncols // 2
-        return _measurements(where, A, cart, n, model)
+    cart, A = _read(path, choose, max_bytes=max_bytes, max_rows=max_rows)
     if cart:
         from ..measure.ik import inverse
 

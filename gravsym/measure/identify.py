@@ -138,18 +138,67 @@ def _measurement_columns(header: list[str], col: dict[str, int], model: GravityM
     """``(cartesian, names)``: the configuration columns (``x, y, z`` or per joint) then the torque columns."""
     N = model.dof
     names = list(model.description.joint_names)
-
-    def pick(options: list[list[str]], what: str):
-        for opt in options:
-            if all(o in col for o in opt):
-                return opt
-        want = " or ".join("(" + ", ".join(o) + ")" for o in options)
-        raise DataError(where, f"header: missing {what} columns, expected {want}; found {', '.join(header)}")
-
     cart = all(c in col for c in ("x", "y", "z"))
-    cfg = ["x", "y", "z"] if cart else pick([[f"q{i + 1}" for i in range(N)], names], "configuration")
-    tau = pick([[f"tau{i + 1}" for i in range(N)], [f"tau_{n}" for n in names]], "torque")
+    cfg = ["x", "y", "z"] if cart else configuration_columns(header, col, names, where)
+    numbered = [f"tau{i + 1}" for i in range(N)]
+    if all(c in col for c in numbered):
+        extra = _extra_numbered(header, "tau", N)
+        if extra:
+            raise DataError(where, f"header: joints differ from the robot's: extra columns {', '.join(extra[:8])} "
+                                   f"(the robot has {N} joints: {', '.join(names)[:300]})")
+        return cart, cfg + numbered
+    tau = [f"tau_{n}" for n in names]
+    file_joints = [h[4:] for h in header if h.startswith("tau_")]
+    if not file_joints:
+        raise DataError(where, f"header: missing torque columns, expected ({', '.join(numbered)}) or ({', '.join(tau)}); found {', '.join(header)}")
+    _same_joints(where, file_joints, names, "tau_")
     return cart, cfg + tau
+
+
+def _extra_numbered(header: list[str], prefix: str, N: int) -> list[str]:
+    """Columns ``<prefix>K`` of ``header`` with ``K`` beyond the robot's ``N`` joints."""
+    return [h for h in header if re.fullmatch(prefix + r"[0-9]+", h) and not 1 <= int(h[len(prefix):]) <= N]
+
+
+def _same_joints(where: str, found: list[str], names: list[str], prefix: str = "") -> None:
+    """Refuse, in one line naming them, joint columns that are not the robot's (missing, extra)."""
+    missing = [n for n in names if n not in found]
+    extra = [n for n in found if n not in names]
+    if missing or extra:
+        parts = ([f"missing {', '.join(prefix + n for n in missing[:8])}"] if missing else []) + \
+                ([f"extra {', '.join(prefix + n for n in extra[:8])}"] if extra else [])
+        raise DataError(where, f"header: joints differ from the robot's: {'; '.join(parts)} "
+                               f"(the robot's joints: {', '.join(names)[:300]})")
+
+
+CONFIGURATION_EXTRA = frozenset({"joint", "tau"})
+"""Columns a configuration file may hold beside its joint columns without naming a joint
+(a plan's ``joint`` and ``tau``)."""
+
+
+def configuration_columns(header: list[str], col: dict[str, int], names: list[str], where: str) -> list[str]:
+    """The joint columns of a file for a robot with joints ``names``, in the robot's order:
+    ``q1..qN`` or the joint names (matched by name, in any order). A file whose joint columns
+    differ from the robot's (a joint renamed, missing or extra: ``q4`` of a 3-joint robot) is a
+    :class:`DataError` naming them."""
+    N = len(names)
+    numbered = [f"q{i + 1}" for i in range(N)]
+    if all(c in col for c in numbered):
+        extra = _extra_numbered(header, "q", N)
+        if extra:
+            raise DataError(where, f"header: joints differ from the robot's: extra columns {', '.join(extra[:8])} "
+                                   f"(the robot has {N} joints: {', '.join(names)[:300]})")
+        return numbered
+    if all(c in col for c in names):
+        return list(names)
+    tau_joints = [h[4:] for h in header if h.startswith("tau_")]
+    if tau_joints:  # the file names its joints in its torque columns: compare those
+        _same_joints(where, tau_joints, names)
+    if any(n in col for n in names):  # some of the robot's joints by name: the other columns name joints too
+        _same_joints(where, [h for h in header if h not in CONFIGURATION_EXTRA and not _TORQUE_COLUMN.fullmatch(h)
+                             and not re.fullmatch(r"q[0-9]+", h)], names)
+    raise DataError(where, f"header: missing configuration columns, expected ({', '.join(numbered)}) or ({', '.join(names)}); "
+                           f"found {', '.join(header)}")
 
 
 # -- reading: CSV and Parquet, in chunks ------------------------------------------------------------
@@ -228,16 +277,59 @@ def cell_value(where: str, line: int, header, row, c: int) -> float:
     return v
 
 
+_DECIMAL_TEXT = re.compile(r"[0-9eE+\-.]*")
+"""Text made only of what a decimal number is made of: read by :data:`_CELL` alone (``--1`` and
+``1e`` are refused, not read as expressions)."""
+_EXPRESSION_TEXT = re.compile(r"[0-9A-Za-z_.+\-*/() ,]*")
+"""ASCII text that may be an exact expression (``-5*pi/12``, ``sqrt(2)/2``, ``atan2(1, 2)``)."""
+
+
+def configuration_value(where: str, line: int, header, row, c: int, cache: dict | None = None) -> float:
+    """The value of a configuration cell (``q1..qN``, joint names, ``x, y, z``): a decimal
+    number as :func:`cell_value` reads it, or an exact expression of gravsym's safe grammar
+    (:func:`gravsym.io.exact.parse_expression`: ``-5*pi/12`` as ``gravsym plan`` writes it;
+    never ``eval``), which must be a finite number. ``cache`` maps a text to its value (a
+    plan repeats a few angles). Raises :class:`DataError` naming the line and the column."""
+    text = row[c].strip(_SPACE) if c < len(row) else ""
+    if _DECIMAL_TEXT.fullmatch(text) or not _EXPRESSION_TEXT.fullmatch(text) or text.lstrip("+-").lower() in _NONFINITE:
+        return cell_value(where, line, header, row, c)
+    if cache is not None and text in cache:
+        return cache[text]
+    from ..io.exact import parse_expression
+
+    why = None
+    try:
+        e = parse_expression(text, where, f"line {line}: column '{header[c]}'")
+    except GravsymError as exc:
+        why = exc.what.split(": ", 2)[-1]
+    else:
+        if not e.is_number:
+            why = f"names {', '.join(sorted(str(s) for s in e.free_symbols))[:80]} (only pi and E)"
+        else:
+            v = float(e)
+            if not math.isfinite(v):
+                why = "not finite"
+    if why is not None:
+        raise DataError(where, f"line {line}: column '{header[c]}': not a number: {text[:40]!r} (a decimal number such as -1.5 "
+                               f"or an exact expression such as -5*pi/12: {why})")
+    if cache is not None and len(cache) < 4096:
+        cache[text] = v
+    return v
+
+
 _FAST = re.compile(r"[0-9eE+\-., \t\r\n\"]*")
 """Text the fast path may parse: NumPy's ``loadtxt`` accepts on it exactly what :func:`cell_value`
 accepts (it would also take ``inf``, ``nan``, a mid-line ``#`` comment or non-ASCII spaces, which
 the slow path then refuses or names)."""
 
 
-def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str], where: str) -> np.ndarray:
+def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str], where: str,
+                exact: frozenset = frozenset()) -> np.ndarray:
     """The numbers in columns ``idx`` of CSV ``lines`` (line numbers from ``first``); a fast
     path (NumPy's C parser, on text of :data:`_FAST` only) and, when it cannot be used or fails,
-    the exact Python one (:func:`cell_value`), which names the line and the column."""
+    the exact Python one (:func:`cell_value`), which names the line and the column. The columns
+    in ``exact`` (configuration columns) may also hold exact expressions
+    (:func:`configuration_value`)."""
     if not lines:
         return np.zeros((0, len(idx)))
     if _FAST.fullmatch("\n".join(lines)):  # one scan of the block (about a tenth of loadtxt's time)
@@ -249,7 +341,7 @@ def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str],
                 return A
         except ValueError:
             pass
-    out = []
+    out, cache = [], {}
     reader = csv.reader(lines)
     n = first
     try:
@@ -257,7 +349,8 @@ def _parse_rows(lines: list[str], first: int, idx: list[int], header: list[str],
             n = first + reader.line_num - 1
             if _skipped(row):
                 continue
-            out.append([cell_value(where, n, header, row, c) for c in idx])
+            out.append([configuration_value(where, n, header, row, c, cache) if c in exact else cell_value(where, n, header, row, c)
+                        for c in idx])
     except csv.Error as exc:
         raise DataError(where, f"line {first + reader.line_num - 1}: {exc}") from None
     return np.array(out, dtype=float).reshape(-1, len(idx))
@@ -282,12 +375,13 @@ def _csv_chunks(path, choose: Columns, where, chunk_rows, max_bytes=None) -> Ite
                     header, col = _header(cells, where)
                     key, names = choose(header, col)
                     idx = [col[c] for c in names]
+                    exact = frozenset(col[c] for c in names if not _TORQUE_COLUMN.fullmatch(c))
                     start = i + 1
                     break
             else:
                 continue
         for a in range(start, len(lines), chunk_rows):
-            A = _parse_rows(lines[a:a + chunk_rows], first + a, idx, header, where)
+            A = _parse_rows(lines[a:a + chunk_rows], first + a, idx, header, where, exact)
             if len(A):
                 yield key, A
     if header is None:

@@ -235,32 +235,31 @@ def read_plan(path, model: GravityModel) -> tuple[tuple[Measurement, ...], np.nd
     """A plan or measurement CSV: columns ``q1..qN`` (rad, or expressions like ``-pi/2``),
     ``joint`` (a joint name or 1-based index) and, for measurements, ``tau``. Returns the plan
     and the torques (or ``None``)."""
-    from .identify import MAX_CONFIGURATION, DataError, cell_value, read_csv
+    from .identify import MAX_CONFIGURATION, DataError, cell_value, configuration_columns, read_csv
     from ..io.exact import parse_expression
 
     where = str(path)
     header, col, rows = read_csv(path)
     N = model.dof
-    need = [f"q{i + 1}" for i in range(N)] + ["joint"]
-    missing = [c for c in need if c not in header]
-    if missing:
-        raise DataError(where, f"header: missing columns {', '.join(missing)} (found {', '.join(header)})")
     names = list(model.joint_names)
+    if "joint" not in col:
+        raise DataError(where, f"header: missing column joint (the measured joint of each row; found {', '.join(header)})")
+    qcols = configuration_columns(header, col, names, where)  # q1..qN or the joint names, in any order
     plan, taus = [], []
     has_tau = "tau" in col
     for ln, r in enumerate(rows, start=2):
         try:
             post = []
             for i in range(N):
-                cell = r[col[f"q{i + 1}"]].strip()
+                cell = r[col[qcols[i]]].strip()
                 try:
-                    e = parse_expression(cell, where, f"line {ln}: column 'q{i + 1}'")
+                    e = parse_expression(cell, where, f"line {ln}: column '{qcols[i]}'")
                 except GravsymError as exc:
                     raise DataError(where, exc.what) from None
                 if not e.is_number or not e.is_finite:
-                    raise DataError(where, f"line {ln}: column 'q{i + 1}': not a finite number: {cell!r}")
+                    raise DataError(where, f"line {ln}: column '{qcols[i]}': not a finite number: {cell[:40]!r}")
                 if not abs(float(e)) <= MAX_CONFIGURATION:  # the measurement readers' bound (rad or m)
-                    raise DataError(where, f"line {ln}: column 'q{i + 1}': {cell[:40]!r} is beyond {MAX_CONFIGURATION:g} in magnitude: "
+                    raise DataError(where, f"line {ln}: column '{qcols[i]}': {cell[:40]!r} is beyond {MAX_CONFIGURATION:g} in magnitude: "
                                            "not a joint angle (rad) or position (m)")
                 post.append(e)
             jcell = r[col["joint"]].strip()
@@ -312,3 +311,32 @@ def calibrate(model: GravityModel, plan, taus: np.ndarray):
     Ap = np.linalg.pinv(A)
     beta = Ap @ taus
     return beta, Ap, taus - A @ beta
+
+
+def read_measured_plan(path, model: GravityModel, plan=None) -> tuple[tuple[Measurement, ...], np.ndarray | None]:
+    """The measurements of a plan for ``gravsym calibrate``: a plan CSV with a ``tau`` column
+    (:func:`read_plan`) or, given the ``plan`` they follow, a measurement file with every joint's
+    torque (``q1..qN`` or joint names, ``tau1..tauN`` or ``tau_<joint>``: what ``gravsym simulate
+    --postures PLAN`` writes), row ``k`` measured at the plan's posture ``k``; the torque of the
+    plan's joint of each row is taken. Returns ``(plan, torques)`` as :func:`read_plan`."""
+    from .identify import DataError, _measurement_columns, configuration_value, cell_value, read_csv
+
+    where = str(path)
+    header, col, rows = read_csv(path)
+    if plan is None or "joint" in col:
+        return read_plan(path, model)
+    cart, names = _measurement_columns(header, col, model, where)
+    if cart:
+        raise DataError(where, "x, y, z columns: give the plan's joint columns (q1..qN or joint names) to calibrate")
+    N = model.dof
+    if len(rows) != len(plan):
+        raise DataError(where, f"{len(rows)} measurements, the plan has {len(plan)}")
+    cache, taus = {}, []
+    for k, (r, m) in enumerate(zip(rows, plan)):
+        ln = k + 2
+        q = [configuration_value(where, ln, header, r, col[c], cache) for c in names[:N]]
+        if any(abs(a - float(b)) > 1e-6 for a, b in zip(q, m.posture)):
+            raise DataError(where, f"measurement {k + 1} at {[round(v, 6) for v in q]} is not at the plan's posture "
+                                   f"{[round(float(v), 6) for v in m.posture]}")
+        taus.append(cell_value(where, ln, header, r, col[names[N + m.joint]]))
+    return tuple(plan), np.array(taus)

@@ -61,15 +61,21 @@ def workspace_grid(description) -> np.ndarray:
 
 def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float = 0.05, noise: float = 0.02,
              outlier_fraction: float = 0.0, outlier_size: float = 0.5, count: int = 2000,
-             unmodelled=None) -> Simulation:
+             unmodelled=None, postures: np.ndarray | None = None, points: np.ndarray | None = None) -> Simulation:
     """Measurements of ``model`` (numeric parameters) on its workspace grid or at ``count``
     random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic).
+
+    ``postures`` (M, N), if given, are the configurations instead (one measurement per row, in
+    order: ``gravsym simulate --postures``), with ``points`` (M, 3) the tool points they were
+    solved from when the postures were given as ``x, y, z`` (written so).
 
     ``unmodelled``, if given, is a function ``Q (M, N) -> (M, N)`` of extra holding torques
     that no description holds (springs, cables: :mod:`gravsym.learn.virtual`); they are added
     to the true torque ``tau_true`` (and so to the measurements)."""
     d = model.description
-    if d.workspace is not None:
+    if postures is not None:
+        Q = np.asarray(postures, dtype=float).reshape(-1, model.dof)
+    elif d.workspace is not None:
         from .ik import inverse
 
         points = workspace_grid(d)
