@@ -476,11 +476,30 @@ allocate memory" for ``<size njmax="1000000000">``, which it also gives without 
 refusal; its peak memory still classifies it."""
 
 
-def _limit_memory():  # preexec_fn of a subprocess run
-    import resource
-
-    lim = AS_LIMIT_MB * 2**20
-    resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
+# The run's command is started by this small launcher, which forks it, sets its address-space
+# limit and reports its peak resident memory (wait4's ru_maxrss) in a file. Measured on the
+# command directly, ru_maxrss would include the resident memory of the process that started it:
+# Linux records the old address space's high-water mark at exec, and a fork, vfork or
+# posix_spawn child's old address space is its parent's (a pytest worker of 1.2 GB made an
+# argparse refusal a "memory" run). The launcher's own is small; its child's is the launcher's.
+_LAUNCH = """
+import os, resource, signal, sys
+limit, report, cmd = int(sys.argv[1]), sys.argv[2], sys.argv[3:]
+pid = os.fork()
+if pid == 0:
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    try:
+        os.execv(cmd[0], cmd)
+    finally:
+        os._exit(127)
+_, status, ru = os.wait4(pid, 0)
+with open(report, "w") as f:
+    f.write(str(ru.ru_maxrss))
+if os.WIFSIGNALED(status):
+    signal.signal(os.WTERMSIG(status), signal.SIG_DFL)
+    os.kill(os.getpid(), os.WTERMSIG(status))
+os._exit(os.waitstatus_to_exitcode(status))
+"""
 
 
 class _FifoWatch:
@@ -544,9 +563,13 @@ def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=N
     info = {} if info is None else info
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = (command or [sys.executable, "-m", "gravsym"]) + [str(a) for a in argv]
+    if not os.path.isabs(cmd[0]):
+        cmd[0] = shutil.which(cmd[0]) or cmd[0]
+    report = tempfile.NamedTemporaryFile(prefix="gravsym-fuzz-peak-", delete=False)
+    report.close()
     with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe:
-        p = subprocess.Popen(cmd, cwd=cwd, stdin=subprocess.DEVNULL, stdout=fo, stderr=fe, env=env,
-                             start_new_session=True, preexec_fn=_limit_memory)
+        p = subprocess.Popen([sys.executable, "-c", _LAUNCH, str(AS_LIMIT_MB * 2**20), report.name, *cmd], cwd=cwd,
+                             stdin=subprocess.DEVNULL, stdout=fo, stderr=fe, env=env, start_new_session=True)
         w = _FifoWatch(p.pid, bool(watch))
         t0 = time.monotonic()
         status = ru = None
@@ -570,7 +593,13 @@ def _subprocess(argv, cwd: Path, limit: float, *, watch=(), info=None, command=N
             if status is None:
                 _, status, ru = os.wait4(p.pid, 0)
             p.returncode = os.waitstatus_to_exitcode(status)
-        info["peak_mb"] = ru.ru_maxrss / 1024 if ru is not None else None
+        try:
+            with open(report.name) as f:
+                info["peak_mb"] = int(f.read()) / 1024  # the command's own (see _LAUNCH)
+        except (OSError, ValueError):  # the launcher was killed first (a hang): none measured
+            info["peak_mb"] = None
+        finally:
+            os.unlink(report.name)
         info["seconds"] = time.monotonic() - t0
         outs = []
         for f in (fo, fe):
