@@ -50,10 +50,12 @@ def add_parsers(add) -> None:
     robot_args(s)
     s.add_argument("-o", "--output", help="CSV file (default <name>_measurements.csv)")
     s.add_argument("--seed", type=SEED, default=0, help="random seed, 0..2^32-1 (default 0)")
-    s.add_argument("--friction", type=float_in(0, MAX_TORQUE_LEVEL, unit="N m"), default=0.05,
-                   help=f"static (Coulomb) friction level per joint, N m, at most {MAX_TORQUE_LEVEL:g} (default 0.05)")
-    s.add_argument("--noise", type=float_in(0, MAX_TORQUE_LEVEL, unit="N m"), default=0.02,
-                   help=f"torque sensor noise, standard deviation, N m, at most {MAX_TORQUE_LEVEL:g} (default 0.02)")
+    s.add_argument("--friction", type=_level, default=0.05,
+                   help=f"static (Coulomb) friction level per joint, N m, at most {MAX_TORQUE_LEVEL:g}, or P%% of each joint's "
+                        "rms holding torque over the points (default 0.05)")
+    s.add_argument("--noise", type=_level, default=0.02,
+                   help=f"torque sensor noise, standard deviation, N m, at most {MAX_TORQUE_LEVEL:g}, or P%% of each joint's "
+                        "rms holding torque over the points, at most 1000%% (default 0.02)")
     s.add_argument("--outliers", type=fraction, default=0.0, help="fraction of points with a gross error (default 0)")
     s.add_argument("--count", type=int_in(1, MAX_COUNT), default=None,
                    help=f"random configurations for a robot without a workspace grid, 1..{MAX_COUNT} (default 2000)")
@@ -230,7 +232,7 @@ def cmd_simulate(args) -> int:
     sim = simulate(m, np.random.default_rng(args.seed), friction=args.friction, noise=args.noise, outlier_fraction=args.outliers,
                    count=2000 if args.count is None else args.count, unmodelled=unmodelled, postures=Q, points=points)
     note = (f"gravsym {__version__} simulate {d.name} (source sha256 {d.source_hash[:16]}...): tau = tau_g(q) + f + n, "
-            f"f ~ U(-{args.friction}, {args.friction}) N m (static friction), n ~ N(0, {args.noise}^2) N m (noise), "
+            f"f ~ U(-F, F), F {_shown(args.friction, sim.friction)} (static friction), n ~ N(0, s^2), s {_shown(args.noise, sim.noise)} (noise), "
             f"{sim.outliers} outliers, seed {args.seed}" + (f"; at the {len(sim.Q)} postures of {Path(args.postures).name}" if args.postures else ""))
     if unmodelled is not None:
         note += f"; unmodelled (gravsym.learn.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
@@ -239,6 +241,31 @@ def cmd_simulate(args) -> int:
     print("tau_g over the points (model, without friction and noise), mean / max |tau_g| (N m or N): "
           + "; ".join(f"{n} {a:.4g} / {b:.4g}" for n, a, b in zip(m.joint_names, sim.tau_true.mean(axis=0), np.abs(sim.tau_true).max(axis=0))))
     return 0
+
+
+def _shown(level, per_joint) -> str:
+    """A friction or noise level for the CSV's header line."""
+    from ..measure.simulate import Relative
+
+    if isinstance(level, Relative):
+        return f"{level} ({', '.join(f'{v:.4g}' for v in per_joint)} N m)"
+    return f"{level} N m"
+
+
+def _level(text: str):
+    """``--friction`` / ``--noise``: N m (``0.05``), or ``P%`` of each joint's rms holding torque
+    (:class:`gravsym.measure.simulate.Relative`)."""
+    import argparse
+
+    if text.strip().endswith("%"):
+        from ..measure.simulate import Relative
+
+        p = float_in(0, 1000, unit="%")(text.strip()[:-1])
+        return Relative(p / 100)
+    try:
+        return float_in(0, MAX_TORQUE_LEVEL, unit="N m")(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or P% of each joint's rms holding torque)") from None
 
 
 def cmd_identify(args) -> int:

@@ -10,6 +10,11 @@ with :math:`\\tau_g` from the description's own (numeric) parameters: ``f`` is t
 made outliers (an extra error of ``outlier_size`` times the largest torque, random sign), to
 exercise the robust losses. Everything is seeded by a :class:`numpy.random.Generator`.
 
+``F_c`` and ``sigma`` are N m (N for a prismatic joint), the same for every joint, or a
+:class:`Relative` fraction of each joint's own RMS holding torque over the points (``gravsym
+simulate --noise 1%``: a sensor whose noise is 1 % of what that joint carries, the wrist's
+as the shoulder's; no constant in N m that would fit one robot and drown the next).
+
 The points are the description's measured workspace grid (``[robot] workspace``: the tool
 point on a Cartesian grid, as the HomeRehab paper measured, written as ``x, y, z``) or, for a
 robot without one, random configurations inside the joint limits (written as ``q1 .. qN``).
@@ -26,7 +31,23 @@ from ..derivation.gravity import GravityModel
 from ..derivation.numeric import compile_matrix
 from ..errors import GravsymError
 
-__all__ = ["Simulation", "SimulationError", "workspace_grid", "simulate", "to_csv"]
+__all__ = ["Simulation", "SimulationError", "Relative", "workspace_grid", "simulate", "to_csv"]
+
+
+@dataclass(frozen=True)
+class Relative:
+    """A friction or noise level given as a fraction of each joint's RMS holding torque over the
+    points (``0.01``: 1 %), instead of N m."""
+
+    fraction: float
+
+    def levels(self, tau_true: np.ndarray) -> np.ndarray:
+        """The level of each joint (N m or N), ``fraction`` times its RMS of ``tau_true``."""
+        return self.fraction * np.sqrt(np.mean(np.square(tau_true), axis=0))
+
+    def __str__(self) -> str:
+        return f"{100 * self.fraction:g}% of each joint's rms tau_g"
+
 
 
 class SimulationError(GravsymError):
@@ -39,8 +60,10 @@ class Simulation:
     points: np.ndarray | None
     tau_true: np.ndarray
     tau: np.ndarray
-    friction: float
-    noise: float
+    friction: np.ndarray
+    """The friction level ``F_c`` of each joint (N m or N)."""
+    noise: np.ndarray
+    """The noise ``sigma`` of each joint (N m or N)."""
     outliers: int
 
 
@@ -59,11 +82,12 @@ def workspace_grid(description) -> np.ndarray:
     return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
 
 
-def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float = 0.05, noise: float = 0.02,
+def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float | Relative = 0.05, noise: float | Relative = 0.02,
              outlier_fraction: float = 0.0, outlier_size: float = 0.5, count: int = 2000,
              unmodelled=None, postures: np.ndarray | None = None, points: np.ndarray | None = None) -> Simulation:
     """Measurements of ``model`` (numeric parameters) on its workspace grid or at ``count``
-    random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic).
+    random configurations; friction ``F_c`` and noise ``sigma`` in N m (N for prismatic), or
+    each a :class:`Relative` fraction of every joint's RMS holding torque over the points.
 
     ``postures`` (M, N), if given, are the configurations instead (one measurement per row, in
     order: ``gravsym simulate --postures``), with ``points`` (M, 3) the tool points they were
@@ -92,14 +116,15 @@ def simulate(model: GravityModel, rng: np.random.Generator, *, friction: float =
             _check_finite(u, d, "the unmodelled torque (--spring, --cable)")
             tau_true = tau_true + u
             _check_finite(tau_true, d, "the model plus unmodelled torque")
-        tau = tau_true + rng.uniform(-friction, friction, tau_true.shape) + rng.normal(0.0, noise, tau_true.shape)
+        fc, sigma = (v.levels(tau_true) if isinstance(v, Relative) else np.full(model.dof, float(v)) for v in (friction, noise))
+        tau = tau_true + rng.uniform(-fc, fc, tau_true.shape) + rng.normal(0.0, sigma, tau_true.shape)
         n_out = int(round(outlier_fraction * len(Q)))
         if n_out:
             idx = rng.choice(len(Q), n_out, replace=False)
             j = rng.integers(0, model.dof, n_out)
             tau[idx, j] += rng.choice([-1.0, 1.0], n_out) * outlier_size * np.abs(tau_true).max()
         _check_finite(tau, d, "the measured torque (with friction, noise and outliers)")
-    return Simulation(Q, points, tau_true, tau, friction, noise, n_out)
+    return Simulation(Q, points, tau_true, tau, fc, sigma, n_out)
 
 
 def _check_finite(a: np.ndarray, description, what: str) -> None:
