@@ -24,6 +24,7 @@ def add_parsers(add) -> None:
     s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
     _no_compile(s)
+    _cap_args(s)
 
     s = add("export-c", help="write the embedded C header <prefix>_gravity.h")
     robot_args(s)
@@ -35,6 +36,7 @@ def add_parsers(add) -> None:
                                                    "the plan's measured torques c given at run time")
     s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
+    _cap_args(s)
 
     s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     robot_args(s)
@@ -44,6 +46,7 @@ def add_parsers(add) -> None:
     s.add_argument("--payload", metavar="LINK", help="link of gravity_payload(q, m, c), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
     _no_compile(s)
+    _cap_args(s)
 
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
@@ -59,6 +62,15 @@ def add_parsers(add) -> None:
                    help="references beside the exact identities (repeatable; default pinocchio; mujoco adds MuJoCo's "
                         "inverse dynamics at zero velocity and acceleration, compared with tau_g and with Pinocchio; an MJCF file always has its own qfrc_bias rows)")
     s.add_argument("--beta", metavar="ESTIMATES", help="with --generated: code built with 'export-c --beta ESTIMATES' is checked against those estimates")
+
+
+def _cap_args(s) -> None:
+    """``--max-trees``/``--max-depth``: cap a learned model's residual trees in the code."""
+    s.add_argument("--max-trees", type=int_in(1, 5000), metavar="K",
+                   help="a learned model (MODEL.json): keep the first K residual trees in the code (default all; the code then "
+                        "differs from predict, by what is printed)")
+    s.add_argument("--max-depth", type=int_in(0, 256), metavar="D",
+                   help="a learned model: cut the residual trees at depth D (split nodes there become leaves holding their mean)")
 
 
 MAX_SAMPLES = 10_000
@@ -176,6 +188,10 @@ def cmd_generate(args) -> int:
 
     if args.prefix is not None:
         check_prefix(args.prefix)  # before any derivation work
+    if is_model_file(args.robot):
+        return export_learned(args, "generate")
+    if args.data is None:
+        _no_cap(args)
     d = load(args)
     t = time.perf_counter()
     from ..errors import UnsupportedError
@@ -185,9 +201,7 @@ def cmd_generate(args) -> int:
     except UnsupportedError as exc:
         if not args.data:
             raise
-        from .learn import generate_learned
-
-        return generate_learned(args, d, exc)
+        return _generate_fallback(args, d, exc)
     if args.data:
         print(f"derived {d.name}: --data {args.data} not used (the fallback learns only when derivation is infeasible)")
     log.info("derived %s in %.3f s", d.name, time.perf_counter() - t)
@@ -265,6 +279,9 @@ def cmd_export_c(args) -> int:
 
     if args.prefix is not None:
         check_prefix(args.prefix)  # before any derivation work
+    if is_model_file(args.robot):
+        return export_learned(args, "export-c")
+    _no_cap(args)
     m = derive(load(args), after_recursion=None if args.beta else _start_run_time(args))
     note = None
     if args.beta:
@@ -302,6 +319,9 @@ def cmd_export_numpy(args) -> int:
 
     if args.prefix is not None:
         check_prefix(args.prefix)
+    if is_model_file(args.robot):
+        return export_learned(args, "export-numpy")
+    _no_cap(args)
     m = derive(load(args), after_recursion=_start_run_time(args))
     plan = None
     if args.plan:
@@ -368,6 +388,84 @@ def cmd_verify(args) -> int:
     else:
         print(report.table())
     return 0 if report.passed else 1
+
+
+def _generate_fallback(args, d, exc) -> int:
+    """``generate ROBOT --data``: the description cannot be derived, learn from the data
+    (:func:`gravsym.learn.fallback.learn_fallback`), the residual trees in the code."""
+    from ..codegen.c import short_name
+    from ..io.files import write
+    from ..learn.fallback import learn_fallback
+
+    print(f"derivation infeasible: {exc.what}")
+    files, acc = learn_fallback(d, args.data, why=exc.what, real=args.real, prefix=args.prefix,
+                                max_trees=args.max_trees, max_depth=args.max_depth)
+    stem = next(n for n in files if n.endswith("_model.json"))[:-len("_model.json")]
+    for path in write(args.output or f"generated/{short_name(stem)}", files):
+        print(f"wrote {path}")
+    print(f"LEARNED model from {args.data}: {acc}")
+    return 0
+
+
+def is_model_file(path) -> bool:
+    """Whether ``path`` is a JSON document (a learned model file, ``gravsym learn -o``): its
+    first non-blank character is ``{``, which no robot description (URDF, MJCF, TOML) starts
+    with. The model file's own loader then checks it whole (:func:`gravsym.learn.persist.load_model`)."""
+    import os
+
+    if not os.path.isfile(path):
+        return False
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    return head.lstrip(b" \t\r\n\xef\xbb\xbf")[:1] == b"{"
+
+
+def _no_cap(args) -> None:
+    from ..codegen.c import OptionError
+
+    for opt in ("max_trees", "max_depth"):
+        if getattr(args, opt, None) is not None:
+            raise OptionError("--" + opt.replace("_", "-"), "only for a learned model file (the residual trees of gravsym learn -o MODEL.json)")
+
+
+def export_learned(args, command: str) -> int:
+    """``generate``, ``export-c``, ``export-numpy`` of a learned model file: the structured
+    part and the residual trees (:mod:`gravsym.codegen.learned`); the model is read and checked
+    whole by its loader before any code is written."""
+    from pathlib import Path
+
+    from ..codegen import write
+    from ..codegen.c import OptionError, short_name
+    from ..codegen.learned import file_description, learned_code
+    from ..learn.persist import load_model
+    from ..learn.schema import ModelFileError
+
+    for opt, flag in (("beta", "--beta"), ("plan", "--plan"), ("payload", "--payload"), ("data", "--data")):
+        if getattr(args, opt, None):
+            raise OptionError(flag, "not with a learned model file (its terms and trees are the model)")
+    lm = load_model(args.robot)
+    if lm.name != "structured":
+        raise ModelFileError(args.robot, f"model '{lm.name}': code is generated for the structured learner's models "
+                                         "(gravsym learn --model structured)")
+    d = file_description(lm, args.robot)
+    est = lm.estimator
+    real = getattr(args, "real", "double")
+    note = f"LEARNED from {lm.data or 'data'} ({lm.rows} rows), model file {Path(args.robot).name}"
+    files, summary = learned_code(est, d, real=real, prefix=args.prefix, note=note, max_trees=args.max_trees,
+                                  max_depth=args.max_depth, c=command != "export-numpy", numpy=command != "export-c")
+    out = args.output
+    if out is None:
+        out = "generated/" + short_name(next(iter(files))[: -len("_gravity.h")] if command != "export-numpy" else Path(args.robot).stem)
+    for path in write(out, files):
+        print(f"wrote {path}")
+    print(summary)
+    cv = (est.choice_ or {}).get("cv_rmse")
+    if cv is not None and est.residual_ is not None and args.max_trees is None and args.max_depth is None:
+        print("cross-validated RMSE of this model (recorded by learn, N m): " + ", ".join(f"{n} {v:.4g}" for n, v in zip(lm.joint_names, cv)))
+    return 0
 
 
 COMMANDS = {"info": cmd_info, "generate": cmd_generate, "export-c": cmd_export_c, "export-numpy": cmd_export_numpy, "verify": cmd_verify}

@@ -1,7 +1,8 @@
 """The automatic fallback of ``gravsym generate ROBOT --data DATA.csv``: when the description
 cannot be derived (the check that failed is given as ``why``), learn the structured energy
 model from the measured static torques and write the same outputs as a derived model (the
-summary, the C header, the NumPy module), each marked as learned, with its accuracy.
+summary, the C header, the NumPy module), each marked as learned, with its accuracy; the code
+holds the residual trees too (:mod:`gravsym.codegen.learned`).
 
 Accuracy is measured on a hold-out: the model is fitted on a seeded 80 % of the rows and its
 RMSE and R2 are computed on the other 20 %; the written model is then fitted on all rows.
@@ -26,11 +27,11 @@ from .structured import StructuredGravity, joint_kinds
 __all__ = ["learn_fallback"]
 
 
-def learn_fallback(description, data, *, why: str, real: str = "double", prefix: str | None = None) -> tuple[dict[str, str], str]:
-    """``({filename: text}, one-line accuracy)`` of the learned model of ``description``."""
-    from ..codegen.c import c_header
-    from ..codegen.numpy import numpy_module
-
+def learn_fallback(description, data, *, why: str, real: str = "double", prefix: str | None = None,
+                   max_trees: int | None = None, max_depth: int | None = None) -> tuple[dict[str, str], str]:
+    """``({filename: text}, one-line accuracy)`` of the learned model of ``description``: the
+    C header and the NumPy module hold the structured part and the residual trees
+    (:mod:`gravsym.codegen.learned`), capped by ``max_trees``/``max_depth``."""
     from ..measure.identify import finite_json
 
     d = description
@@ -51,16 +52,11 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
     gm = est.gravity_model(d)
     src = Path(str(data)).name
     acc = f"hold-out (20% of {len(meas.Q)} rows) RMSE {all_rmse:.4g} N m, R2 {_num(all_r2, '.4f')}"
-    exported = ""
-    if est.residual_ is not None:  # the header and the module carry the structured part only: say what that costs
-        _, _, part, _ = metrics(meas.tau, est._structured(meas.Q))
-        _, _, full, _ = metrics(meas.tau, est.predict(meas.Q))
-        exported = (f"; the residual trees are NOT in this code: structured part only, training RMSE {part:.4g} N m "
-                    f"against {full:.4g} N m with the residual")
-    note = f"LEARNED from {src} (structured energy model, {len(est.coef_)} terms; {acc}{exported}), not derived: {why}"
-    files = dict(c_header(gm, real=real, prefix=prefix, parameters_note=note, trust=(est.lo_, est.hi_)))
-    for name, text in numpy_module(gm, prefix=prefix, trust=(est.lo_, est.hi_)).items():
-        files[name] = f"# LEARNED model, not derived: {' '.join(note.split())}\n" + text
+    note = f"LEARNED from {src} ({acc}), not derived: {why}"
+    from ..codegen.learned import learned_code
+
+    files, residual = learned_code(est, d, real=real, prefix=prefix, note=note, max_trees=max_trees, max_depth=max_depth)
+    acc = f"{acc}; {residual}"
     doc = {
         "generated_by": f"gravsym {__version__}", "robot": d.name, "source_sha256": d.source_hash, "learned": True,
         "why_not_derived": why, "data": src, "rows": len(meas.Q), "model": "structured energy model",
