@@ -94,7 +94,7 @@ def cmd_learn(args) -> int:
     from pathlib import Path
 
     from ..learn.data import check_finite, fit_learner, read_data
-    from ..learn.persist import LearnedModel, save_model
+    from ..learn.persist import LearnedModel
     from ..learn.structured import joint_kinds
 
     model = d = None
@@ -108,29 +108,59 @@ def cmd_learn(args) -> int:
                       residual=args.residual, n_estimators=args.n_estimators, threshold=args.threshold, max_order=args.max_order)
     joints = tuple(d.joint_names) if d is not None else tuple(f"q{i + 1}" for i in range(meas.tau.shape[1]))
     lm = LearnedModel(args.model, est, inputs, joints, None if d is None else _robot_record(d), Path(args.data).name, len(meas.Q))
-    rmse, r2, all_rmse, all_r2 = _metrics(args.data, meas, lm, "the learned model's prediction of its training data")
+    _metrics(args.data, meas, lm, "the learned model's prediction of its training data")  # refused if not finite; not printed
     if args.model == "structured":
         check_finite(args.data, "the learned coefficient", est.coef_, names=est.names_)
-    print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs); "
-          f"training RMSE {all_rmse:.4g} N m, R2 {_r2(all_r2, '.4f')}")
+    print(f"learned '{args.model}' from {len(meas.Q)} rows ({'q' if args.model == 'structured' else inputs} inputs)")
     if args.model == "structured":
         ch = est.choice_
         chosen = [f"order {ch['order']}" if ch.get("order") else "base regressor",
-                  f"threshold {ch['threshold']:.3g} N m" if ch.get("threshold") is not None else None,
+                  f"threshold {ch['threshold']:.3g}" if ch.get("threshold") is not None else None,
                   f"residual {'on' if ch['residual'] else 'off'}",
-                  f"noise {ch['noise']:.3g} N m" if ch.get("noise") is not None else None]
+                  f"noise {ch['noise']:.3g}" if ch.get("noise") is not None else None]
         how = "given" if (args.threshold is not None and args.max_order is not None and args.residual is not None) else \
             f"{ch['folds']}-fold pose-grouped cross-validation" if ch["folds"] else "no cross-validation (too few poses)"
-        print(f"chose ({how}): " + ", ".join(c for c in chosen if c))
-        if ch.get("cv_rmse"):
-            print("cross-validated RMSE per joint (N m): " + ", ".join(f"{n} {v:.4g}" for n, v in zip(joints, ch["cv_rmse"])))
+        print(f"chose ({how}; torques in the data's units): " + ", ".join(c for c in chosen if c))
         if ch.get("no_gravity"):
             print("joints without gravity (zero structured model but a constant): " + ", ".join(ch["no_gravity"]))
         if ch.get("constant_joints"):
             print("joints that barely move (a linear factor in place of sin, cos): " + ", ".join(ch["constant_joints"]))
         print("structured part: " + ", ".join(f"{n} {c:.6g}" for n, c in zip(est.names_, est.coef_)))
-    print(f"wrote {save_model(lm, args.output)}")
+    cv = _shipped_cv(args.data, est, meas, lm.features(meas.Q, meas.points))
+    if cv is not None and args.model == "structured":
+        est.choice_ = {**est.choice_, "cv_rmse": [float(v) for v in cv.rmse]}  # the file records the accuracy printed
+    from ..io.files import write_file
+    from ..learn.accuracy import artefact_summary
+    from ..learn.persist import model_json
+
+    text = model_json(lm)
+    path = write_file(args.output, text)
+    print(f"wrote {path} ({artefact_summary(text)})")
+    if cv is None:
+        print(f"accuracy of {path}: not measured (fewer than two distinct poses: no pose-grouped cross-validation)")
+    else:
+        print(f"accuracy of {path}, this model as written: {cv.folds}-fold pose-grouped cross-validation ({cv.poses} poses of "
+              f"{cv.rows} rows, no pose split across training and test; each fold refitted with the choices above), RMSE per joint "
+              "in the data's torque units: " + ", ".join(f"{n} {v:.4g}" for n, v in zip(joints, cv.rmse)) + f"; overall {cv.overall:.4g}")
     return 0
+
+
+def _shipped_cv(where, est, meas, X):
+    """:func:`gravsym.learn.accuracy.shipped_cv` of the model a command writes; a fold the
+    learner cannot fit, or an RMSE that is not finite, is refused by name."""
+    from ..learn.accuracy import shipped_cv
+    from ..learn.data import check_finite
+    from ..measure.identify import DataError
+
+    try:
+        cv = shipped_cv(est, meas.Q, meas.tau, X)
+    except DataError as exc:
+        raise DataError(where, f"pose-grouped cross-validation of the model: {exc.what}") from None
+    except ValueError as exc:
+        raise DataError(where, f"pose-grouped cross-validation of the model: {' '.join(str(exc).split())[:200]}") from None
+    if cv is not None:
+        check_finite(where, "the cross-validated RMSE", cv.rmse, names=[f"tau{i + 1}" for i in range(len(cv.rmse))])
+    return cv
 
 
 def _learned(args):
@@ -148,6 +178,12 @@ def _learned(args):
             raise ModelFileError(args.model, f"the recorded robot {path} is not found: give it with --robot")
         model, _ = _learn_robot(path)
     lm = load_model(args.model, model=model, document=doc)
+    if model is not None:  # a model learned from q1..qN columns takes the robot's joints by position
+        from dataclasses import replace
+
+        from ..learn.data import robot_joint_names
+
+        lm = replace(lm, joint_names=robot_joint_names(lm.joint_names, model.joint_names, args.model))
     if args.command == "predict":
         from ..learn.data import read_configurations
 
@@ -463,11 +499,12 @@ def _engine_runs(args, model, d, full, options, engine, np):
     if args.learned:
         from ..learn.persist import load_model
 
-        lm = load_model(args.learned, model=model)
-        if tuple(lm.joint_names) != tuple(d.joint_names):
-            from ..learn.persist import ModelFileError
+        from dataclasses import replace
 
-            raise ModelFileError(args.learned, f"joints {', '.join(lm.joint_names)}; the robot has {', '.join(d.joint_names)}")
+        from ..learn.data import robot_joint_names
+
+        lm = load_model(args.learned, model=model)
+        lm = replace(lm, joint_names=robot_joint_names(lm.joint_names, d.joint_names, args.learned))  # q1..qN: by position
         source, label = engine.learned_torque(lm, d), f"learned {lm.name} from {Path(args.learned).name}"
     elif form == "none":
         source, label = engine.zero_torque(model), "none"

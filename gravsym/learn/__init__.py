@@ -9,7 +9,8 @@ derived or to compare with the HomeRehab paper's learned models.
 - :mod:`.persist`: model files safe to load (JSON of plain numbers, no pickle, no archive);
 - :mod:`.schema`: the model file's schema and bounds, checked whole at load;
 - :mod:`.arrays`: fitted trees as node arrays and gravsym's NumPy evaluator of them;
-- :mod:`.data`: measurement files for learning.
+- :mod:`.data`: measurement files for learning;
+- :mod:`.accuracy`: the pose-grouped cross-validated accuracy of a model as written.
 """
 
 __all__ = ["StructuredGravity"]

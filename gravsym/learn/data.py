@@ -27,7 +27,8 @@ import numpy as np
 from ..measure.identify import DataError, Measurements, _measurement_columns, iter_columns
 
 __all__ = ["read_data", "read_configurations", "check_rows", "check_learnable", "check_finite", "predict_finite", "energy_terms",
-           "MIN_ROWS", "MAX_DATA_BYTES", "MAX_DATA_ROWS", "MAX_JOINTS", "fit_learner"]
+           "MIN_ROWS", "MAX_DATA_BYTES", "MAX_DATA_ROWS", "MAX_JOINTS", "fit_learner",
+           "robot_joint_names"]
 
 MIN_ROWS = 10
 """Fewest measurement rows any learner accepts."""
@@ -257,3 +258,30 @@ def predict_finite(lm, meas, *, what: str = "the predicted torque"):
         raise DataError(meas.source, f"model '{lm.name}' cannot predict these data: {' '.join(str(exc).split())[:200]}") from None
     check_finite(meas.source, what, p, names=[f"tau{i + 1}" for i in range(p.shape[1])])
     return p
+
+
+def _positional(names) -> bool:
+    """Whether ``names`` are the positional columns ``q1..qN`` (a model learned without a robot)."""
+    return tuple(names) == tuple(f"q{i + 1}" for i in range(len(names)))
+
+
+def robot_joint_names(model_names, robot_names, where) -> tuple[str, ...]:
+    """The joint names under which a learned model with joints ``model_names`` runs on a robot
+    with joints ``robot_names``: the robot's. Equal names are taken as they are; a model
+    learned from ``q1..qN`` columns takes the robot's joints by position when the counts agree
+    (said in one logged line naming both); other names, or counts that differ, are refused
+    (:class:`~gravsym.learn.persist.ModelFileError` at ``where``, one line naming both)."""
+    import logging
+
+    from .persist import ModelFileError
+
+    a, b = tuple(model_names), tuple(robot_names)
+    if a == b:
+        return b
+    if len(a) != len(b):
+        raise ModelFileError(where, f"the model has {len(a)} joints ({', '.join(a)}), the robot {len(b)} ({', '.join(b)})")
+    if not _positional(a):
+        raise ModelFileError(where, f"joints {', '.join(a)}; the robot has {', '.join(b)}")
+    span = a[0] if len(a) == 1 else f"{a[0]}..{a[-1]}"
+    logging.getLogger("gravsym").warning("%s: joints %s taken as the robot's %s by position", where, span, ", ".join(b))
+    return b

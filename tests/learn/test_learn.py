@@ -442,10 +442,10 @@ def test_learn_torques_near_overflow_tiny_or_zero(scale, tmp_path, capsys):
         warnings.simplefilter("error")  # an overflow is a RuntimeWarning: it fails here
         assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
-    rmse = float(out.split("training RMSE ")[1].split()[0])
+    rmse = float(out.split("; overall ")[1].split()[0])  # the written model's pose-grouped cross-validated RMSE
     assert np.isfinite(rmse) and rmse <= 1e-9 * scale  # exact structure at every scale (the threshold is relative to the noise)
     if scale:
-        assert "chose (5-fold pose-grouped cross-validation): order 1" in out
+        assert "chose (5-fold pose-grouped cross-validation; torques in the data's units): order 1" in out
     doc = json.loads((tmp_path / "m.json").read_text(), parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
     assert all(np.isfinite(doc["estimator"]["coef"]))
 

@@ -159,7 +159,8 @@ def test_cli_learn_prints_its_choice_and_predict_marks_rows_outside(arm, tmp_pat
     allrows = write(tmp_path / "all.csv", arm.Q, arm.tau)
     assert main(["learn", str(train), "-o", str(tmp_path / "m.json")]) == 0
     text = capsys.readouterr().out
-    assert "chose (5-fold pose-grouped cross-validation): order" in text and "cross-validated RMSE per joint (N m): q1 " in text
+    assert "chose (5-fold pose-grouped cross-validation; torques in the data's units): order" in text
+    assert "this model as written: 5-fold pose-grouped cross-validation" in text and "RMSE per joint in the data's torque units: q1 " in text
     assert "joints without gravity (zero structured model but a constant): q1, q6, q7" in text
     doc = json.loads((tmp_path / "m.json").read_text())
     ch = doc["estimator"]["choice"]
@@ -173,4 +174,4 @@ def test_cli_learn_prints_its_choice_and_predict_marks_rows_outside(arm, tmp_pat
     # the knobs override the choice
     assert main(["learn", str(train), "--threshold", "0.01", "--max-order", "1", "--no-residual", "-o", str(tmp_path / "k.json")]) == 0
     text = capsys.readouterr().out
-    assert "chose (given): order 1, threshold 0.01 N m, residual off" in text
+    assert "chose (given; torques in the data's units): order 1, threshold 0.01, residual off" in text
