@@ -232,12 +232,29 @@ def cmd_evaluate(args) -> int:
                      "joints": [{"name": n, "rmse": float(a), "r2": float(b)} for n, a, b in zip(lm.joint_names, rmse, r2)],
                      "overall": {"rmse": float(all_rmse), "r2": float(all_r2)}})
         return 0
-    print(f"model '{lm.name}' on {len(meas.Q)} rows of {args.data}")
-    print(f"{'joint':<12} {'RMSE (N m)':>11} {'R2':>9}")
+    print(f"model '{lm.name}' of {args.model} on {len(meas.Q)} rows of {args.data}: its prediction against these rows' torques"
+          f" (the data's units){_training_note(args.data, meas, lm)}")
+    print(f"{'joint':<12} {'RMSE':>11} {'R2':>9}")
     for n, a, b in zip(lm.joint_names, rmse, r2):
         print(f"{n:<12} {a:>11.4g} {_r2(b, '>9.4f')}")
     print(f"{'overall':<12} {all_rmse:>11.4g} {_r2(all_r2, '>9.4f')}")
     return 0
+
+
+def _training_note(data, meas, lm) -> str:
+    """What an evaluation on the model's own training file measures: a training error, with
+    the model file's pose-grouped cross-validated RMSE per joint beside it where it has one."""
+    from pathlib import Path
+
+    if not (lm.data and Path(str(data)).name == lm.data and len(meas.Q) == lm.rows):
+        return ""
+    ch = getattr(lm.estimator, "choice_", None) or {}
+    cv = ch.get("cv_rmse") if ch.get("folds") else None
+    note = "; these look like the rows it was learned from (same file name and row count): a training error, not its accuracy"
+    if cv:
+        note += " (its pose-grouped cross-validated RMSE per joint, from the model file: " + \
+            ", ".join(f"{n} {v:.4g}" for n, v in zip(lm.joint_names, cv)) + ")"
+    return note
 
 
 def _metrics(where, meas, lm, what):

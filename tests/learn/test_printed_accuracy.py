@@ -242,3 +242,19 @@ def test_validate_mujoco_runs_a_positional_model(elbow3_model, capsys, caplog):
     assert [r.getMessage() for r in caplog.records if "by position" in r.getMessage()] == [
         f"{model}: joints q1..q3 taken as the robot's {', '.join(ELBOW3)} by position"]
     assert "held 3/3" in cap.out
+
+
+def test_evaluate_on_the_training_rows_says_it_is_a_training_error(tmp_path, capsys, data):
+    Q, tau, _ = data
+    out, path = learn(tmp_path, capsys, Q, tau, "--no-residual")
+    cv = json.loads(path.read_text())["estimator"]["choice"]["cv_rmse"]
+    assert main(["evaluate", str(path), str(tmp_path / "m.csv")]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert f"model 'structured' of {path} on 180 rows of {tmp_path / 'm.csv'}" in head
+    assert "a training error, not its accuracy" in head
+    assert "pose-grouped cross-validated RMSE per joint, from the model file: " + ", ".join(
+        f"q{i + 1} {v:.4g}" for i, v in enumerate(cv)) in head
+    other = write_csv(tmp_path / "other.csv", Q[:90], tau[:90])
+    assert main(["evaluate", str(path), str(other)]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert "training error" not in head and "the data's units" in head
