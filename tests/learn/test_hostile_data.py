@@ -289,7 +289,7 @@ def test_generate_data_writes_strict_json_when_an_r2_is_undefined(files, tmp_pat
     assert main(["generate", str(SLIDER), "--data", str(const), "-o", str(out)]) == 0
     text = (out / "homerehab_slider_model.json").read_text()
     doc = json.loads(text, parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
-    assert doc["holdout"]["r2_per_joint"][2] is None and all(np.isfinite(doc["holdout"]["rmse_per_joint"]))
+    assert doc["cross_validation"]["r2_per_joint"][2] is None and all(np.isfinite(doc["cross_validation"]["rmse_per_joint"]))
     md = (out / "homerehab_slider_model.md").read_text()
     assert "nan" not in md.lower() and "| theta3 |" in md and md.split("| theta3 |")[1].split("\n")[0].strip().endswith("| - |")
 

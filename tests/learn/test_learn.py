@@ -329,7 +329,7 @@ def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
     assert names == ["homerehab_slider_gravity.h", "homerehab_slider_gravity.py", "homerehab_slider_model.json", "homerehab_slider_model.md"]
     assert "LEARNED from q.csv" in (out / "homerehab_slider_gravity.h").read_text()
     doc = json.loads((out / "homerehab_slider_model.json").read_text())
-    assert doc["learned"] and doc["holdout"]["rmse"] < 0.2
+    assert doc["learned"] and doc["cross_validation"]["rmse"] < 0.2
     ns: dict = {}
     exec(compile((out / "homerehab_slider_gravity.py").read_text(), "gen", "exec"), ns)  # our own generated file
     Q = np.array([[-0.5, 0.5, 2.0], [-0.3, 1.0, 1.5]])
