@@ -5,41 +5,30 @@ labels that say what the compensator is, joints matched by name, and validate's 
 
 from __future__ import annotations
 
+import importlib.util
 import json
-from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
-import sympy as sp
 
 pytest.importorskip("mujoco")
 
 import gravsym  # noqa: E402
 from gravsym.cli import main  # noqa: E402
-from gravsym.model import Inertial  # noqa: E402
+
+_SPEC = importlib.util.spec_from_file_location("perturb_plant", Path(__file__).resolve().parents[2] / "examples" / "perturb_plant.py")
+perturb = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(perturb)
 
 SHORT = ["--engine", "mujoco", "--hold", "0.3", "--duration", "1.5"]
 
 
 def perturbed(d, seed: int = 0):
     """``d`` with every moving body's mass scaled by 1 +- 20 % (the inertia about the centre of
-    mass with it) and its centre of mass moved by at most 40 mm (exact decimals, seeded)."""
-    rng = np.random.default_rng(seed)
-    bodies = []
-    for b in d.bodies:
-        inertial = b.inertial
-        m = inertial.mass
-        if b.name == d.root or not (m.is_number and float(m) > 0):
-            bodies.append(b)
-            continue
-        c = sp.Matrix([v / m for v in inertial.first_moment])
-        ic = inertial.inertia_matrix() - m * ((c.T * c)[0, 0] * sp.eye(3) - c * c.T)
-        s = sp.Rational(str(round(1 + rng.uniform(-0.2, 0.2), 4)))
-        dc = [sp.Rational(str(round(v, 4))) for v in rng.uniform(-0.04, 0.04, 3) / np.sqrt(3)]  # |dc| <= 40 mm
-        new = Inertial.from_com(m * s, [ci + di for ci, di in zip(c, dc)],
-                                [s * ic[0, 0], s * ic[0, 1], s * ic[0, 2], s * ic[1, 1], s * ic[1, 2], s * ic[2, 2]])
-        bodies.append(replace(b, inertial=new))
-    return replace(d, bodies=tuple(bodies), name=d.name + "_perturbed")
+    mass with it) and its centre of mass moved by at most 40 mm (exact decimals, seeded): the
+    walkthrough's stand-in device (examples/perturb_plant.py)."""
+    return perturb.perturbed(d, seed=seed, mass=0.2, com=0.04)
 
 
 def estimates(model, path):
@@ -82,7 +71,7 @@ def test_nominal_drifts_on_the_plant_and_the_plants_own_parameters_hold(plant, c
     n = ["--postures", "8"]
     rc = main(["validate", "ur5", *SHORT, *n, "--plant", str(urdf)])
     out = capsys.readouterr().out
-    assert f"plant: {urdf} (ur5_perturbed; its own masses" in out and "compensator: nominal (ur5) header" in out
+    assert f"plant: {urdf} (ur5_plant; its own masses" in out and "compensator: nominal (ur5) header" in out
     held_nominal = _held(out, "nominal (ur5) header")
     assert rc == 1 and held_nominal < 8
     # the control: the plant's own compensator on itself holds (what --plant adds is the mismatch alone)
