@@ -191,6 +191,10 @@ def configuration_columns(header: list[str], col: dict[str, int], names: list[st
         return numbered
     if all(c in col for c in names):
         return list(names)
+    q_cols = [h for h in header if re.fullmatch(r"q[0-9]+", h)]
+    if q_cols and not any(n in col for n in names if n not in q_cols):  # numbered columns, too few of them
+        raise DataError(where, f"header: missing configuration columns: {len(q_cols)} joints in the data, the model has {N} "
+                               f"(found {', '.join(q_cols[:8])}; expected {', '.join(numbered)[:200]} or {', '.join(names)[:200]})")
     tau_joints = [h[4:] for h in header if h.startswith("tau_")]
     if tau_joints:  # the file names its joints in its torque columns: compare those
         _same_joints(where, tau_joints, names)
