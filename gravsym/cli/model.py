@@ -433,13 +433,13 @@ def _no_cap(args) -> None:
 
 def export_learned(args, command: str) -> int:
     """``generate``, ``export-c``, ``export-numpy`` of a learned model file: the structured
-    part and the residual trees (:mod:`gravsym.codegen.learned`); the model is read and checked
+    part and the residual trees (:mod:`gravsym.learn.export`); the model is read and checked
     whole by its loader before any code is written."""
     from pathlib import Path
 
     from ..codegen import write
     from ..codegen.c import OptionError, short_name
-    from ..codegen.learned import file_description, learned_code
+    from ..learn.export import file_description, learned_code
     from ..learn.persist import load_model
     from ..learn.schema import ModelFileError
 

@@ -2,14 +2,14 @@
 cannot be derived (the check that failed is given as ``why``), learn the structured energy
 model from the measured static torques and write the same outputs as a derived model (the
 summary, the C header, the NumPy module), each marked as learned, with its accuracy; the code
-holds the residual trees too (:mod:`gravsym.codegen.learned`).
+holds the residual trees too (:mod:`gravsym.learn.export`).
 
 Accuracy is that of the model written (fitted on all rows): its pose-grouped cross-validated
 RMSE per joint (:func:`gravsym.learn.accuracy.shipped_cv`: every choice fixed, refitted on each
 fold's training poses, no pose split across training and test), in the data's torque units,
 with ``R2 = 1 - (RMSE / rms deviation)^2`` per joint from it. With ``max_trees``/``max_depth``
 the code holds capped trees: the accuracy named is then the uncapped model's, and the cap's
-cost is the one :mod:`gravsym.codegen.learned` prints.
+cost is the one :mod:`gravsym.learn.export` prints.
 The data are read as by ``gravsym learn`` (one bounded pass, :mod:`gravsym.learn.data`), the
 energy library's size is checked before any fit, and a prediction, RMSE or coefficient that
 is not finite is refused; an R2 that is undefined (a torque that does not vary) is ``null``
@@ -33,7 +33,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
                    max_trees: int | None = None, max_depth: int | None = None) -> tuple[dict[str, str], str]:
     """``({filename: text}, one-line accuracy)`` of the learned model of ``description``: the
     C header and the NumPy module hold the structured part and the residual trees
-    (:mod:`gravsym.codegen.learned`), capped by ``max_trees``/``max_depth``."""
+    (:mod:`gravsym.learn.export`), capped by ``max_trees``/``max_depth``."""
     from ..measure.identify import finite_json
 
     d = description
@@ -55,7 +55,7 @@ def learn_fallback(description, data, *, why: str, real: str = "double", prefix:
     acc = (f"pose-grouped cross-validated RMSE of this{capped} model ({what}; {folds}-fold, "
            f"{len(meas.Q)} rows, the data's torque units) {all_rmse:.4g}, R2 {_num(all_r2, '.4f')}")
     note = f"LEARNED from {src} ({acc}), not derived: {why}"
-    from ..codegen.learned import learned_code
+    from .export import learned_code
 
     files, residual = learned_code(est, d, real=real, prefix=prefix, note=note, max_trees=max_trees, max_depth=max_depth)
     acc = f"{acc}; {residual}"

@@ -153,7 +153,7 @@ def test_generate_writes_both_and_caps_print_their_cost(homerehab, tmp_path, cap
                  "--max-trees", "2", "--max-depth", "4"]) == 0
     text = capsys.readouterr().out
     assert "residual in the code: 2 trees" in text and "CAPPED from 8 trees" in text and "depth <= 4" in text
-    from gravsym.codegen.learned import residual_arrays
+    from gravsym.learn.export import residual_arrays
 
     mod = _module(tmp_path / "cap" / "cap_gravity.py")
     ra = residual_arrays(lm.estimator, max_trees=2, max_depth=4)

@@ -115,7 +115,7 @@ def _floor32(t: np.ndarray) -> np.ndarray:
 def residual_arrays(est, *, max_trees: int | None = None, max_depth: int | None = None) -> ResidualArrays | None:
     """The compact arrays of a fitted structured learner's residual (``None`` without one),
     its first ``max_trees`` trees cut at ``max_depth`` (see the module notes)."""
-    from ..learn.arrays import forest_trees
+    from .arrays import forest_trees
 
     if getattr(est, "residual_", None) is None:
         return None
@@ -362,8 +362,8 @@ def learned_code(est, description, *, real: str = "double", prefix: str | None =
                  max_trees: int | None = None, max_depth: int | None = None, c: bool = True, numpy: bool = True):
     """``({filename: text}, summary line)``: the C header and/or the NumPy module of the fitted
     energy-mode structured learner ``est`` on ``description`` (see the module notes)."""
-    from .c import c_header, check_prefix, default_prefix
-    from .numpy import numpy_module
+    from ..codegen.c import c_header, check_prefix, default_prefix
+    from ..codegen.numpy import numpy_module
 
     gm = est.gravity_model(description)
     pfx = check_prefix(prefix if prefix is not None else default_prefix(gm))
