@@ -329,7 +329,7 @@ def test_cli_generate_falls_back_to_learning(files, tmp_path, capsys):
     assert names == ["homerehab_slider_gravity.h", "homerehab_slider_gravity.py", "homerehab_slider_model.json", "homerehab_slider_model.md"]
     assert "LEARNED from q.csv" in (out / "homerehab_slider_gravity.h").read_text()
     doc = json.loads((out / "homerehab_slider_model.json").read_text())
-    assert doc["learned"] and doc["holdout"]["rmse"] < 0.2
+    assert doc["learned"] and doc["cross_validation"]["rmse"] < 0.2
     ns: dict = {}
     exec(compile((out / "homerehab_slider_gravity.py").read_text(), "gen", "exec"), ns)  # our own generated file
     Q = np.array([[-0.5, 0.5, 2.0], [-0.3, 1.0, 1.5]])
@@ -442,10 +442,10 @@ def test_learn_torques_near_overflow_tiny_or_zero(scale, tmp_path, capsys):
         warnings.simplefilter("error")  # an overflow is a RuntimeWarning: it fails here
         assert _within(60, main, ["learn", str(data), "-o", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
-    rmse = float(out.split("training RMSE ")[1].split()[0])
+    rmse = float(out.split("; overall ")[1].split()[0])  # the written model's pose-grouped cross-validated RMSE
     assert np.isfinite(rmse) and rmse <= 1e-9 * scale  # exact structure at every scale (the threshold is relative to the noise)
     if scale:
-        assert "chose (5-fold pose-grouped cross-validation): order 1" in out
+        assert "chose (5-fold pose-grouped cross-validation; torques in the data's units): order 1" in out
     doc = json.loads((tmp_path / "m.json").read_text(), parse_constant=lambda t: pytest.fail(f"non-JSON token {t}"))
     assert all(np.isfinite(doc["estimator"]["coef"]))
 
