@@ -27,6 +27,14 @@ For each robot and each real type (float, double):
     .venv/bin/python bench/embedded.py      # ur5, panda, homerehab_numeric, moubarak_exo_numeric
     .venv/bin/python bench/embedded.py --robots ur5 --configs 200
 
+5. a learned header (``gravsym export-c MODEL.json``: the structured energy model with its
+   residual trees, :mod:`gravsym.learn.export`), HomeRehab learned from simulated holds with
+   the unmodelled torques of :data:`gravsym.learn.virtual.HOMEREHAB_UNMODELLED`, written with
+   all its trees and capped (``--max-trees``/``--max-depth``): Cortex-M4F flash bytes (``.text``
+   of the call chain + ``.rodata`` of the trees' const arrays) and stack bytes (the chain's
+   frames summed: an upper bound), and the ARMv7 QEMU build against what the code computes
+   (``predict`` when uncapped, :func:`gravsym.learn.accuracy.capped_predict` when capped).
+
 Exits 1 if a comparison fails, 2 if a tool is missing (the message names it).
 """
 
@@ -216,11 +224,86 @@ def fast_rows(name: str, configs: int, seed: int, aarch64: bool | None = None):
     return rows
 
 
+LEARNED_CAPS = [("all trees", None, None), ("--max-trees 10", 10, None), ("--max-trees 5 --max-depth 6", 5, 6),
+                ("--max-trees 2 --max-depth 4", 2, 4)]
+"""The learned header's caps measured (label, max_trees, max_depth)."""
+
+
+def learned_model(rows: int = 2000, seed: int = 0):
+    """``(description, estimator, Q, tau)``: HomeRehab's structured model with residual trees
+    (the learner's defaults, the residual on) learned from ``rows`` simulated holds."""
+    from gravsym.learn.export import learned_description
+    from gravsym.learn.structured import StructuredGravity
+    from gravsym.learn.virtual import FRICTION, HOMEREHAB_UNMODELLED, NOISE
+    from gravsym.measure.simulate import simulate
+
+    m = gravsym.derive(gravsym.load("homerehab_numeric"))
+    sim = simulate(m, np.random.default_rng(seed), friction=FRICTION, noise=NOISE)
+    pick = np.random.default_rng(seed + 1).permutation(len(sim.Q))[:rows]
+    Q, tau = sim.Q[pick], sim.tau[pick] + HOMEREHAB_UNMODELLED(sim.Q[pick])
+    names = tuple(m.description.joint_names)
+    est = StructuredGravity(joint_names=names, residual="trees").fit(Q, tau)
+    d = learned_description(est, name="homerehab_learned", source="bench", source_hash="0" * 64, joint_names=names)
+    return d, est, Q, tau
+
+
+def m4_learned(d: Path, prefix: str, real: str) -> tuple[int, int, int]:
+    """``(.text bytes, .rodata bytes, stack bytes)`` of ``<prefix>_gravity`` of a learned header
+    on the Cortex-M4F: the wrapper and every function it keeps out of line, the const arrays,
+    the frames of the chain summed."""
+    shim = d / f"m4l_{real}.c"
+    P = prefix
+    shim.write_text(f'#include "{P}_gravity.h"\nvoid w_gravity({P}_real *q, {P}_real *t);\n'
+                    f"void w_gravity({P}_real *q, {P}_real *t) {{ {P}_gravity(q, t); }}\n")
+    obj = d / f"m4l_{real}.o"
+    _run([*M4, *STRICT, "-fstack-usage", "-ffunction-sections", "-fdata-sections", "-c", str(shim), "-o", str(obj)], cwd=d)
+    text = rodata = 0
+    for line in _run(["arm-none-eabi-nm", "-S", "--size-sort", str(obj)]).splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "tT":
+            text += int(parts[1], 16)
+        elif len(parts) == 4 and parts[2] in "rR":
+            rodata += int(parts[1], 16)
+    # unnamed constants (literal pools, string and float tables) in .rodata sections
+    for line in _run(["arm-none-eabi-size", "-A", str(obj)]).splitlines():
+        parts = line.split()
+        if parts and parts[0].startswith(".rodata") and len(parts) >= 2 and parts[0] == ".rodata":
+            rodata += int(parts[1])
+    stack = sum(int(line.split("\t")[1]) for line in (d / f"m4l_{real}.su").read_text().splitlines())
+    return text, rodata, stack
+
+
+def learned_rows(configs: int, seed: int):
+    """``[(cap label, real, trees, const-array bytes (export's count), .text, .rodata, stack,
+    armv7 relative error)]`` of the learned header."""
+    from gravsym.learn.accuracy import capped_predict
+    from gravsym.learn.export import learned_code, residual_arrays
+
+    desc, est, Q, _ = learned_model(seed=seed)
+    Qt = np.random.default_rng(seed + 2).uniform(est.lo_, est.hi_, (configs, Q.shape[1]))
+    prefix = "hrl"
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gravsym-embedded-learned-") as tmp:
+        d = Path(tmp)
+        for label, k, depth in LEARNED_CAPS:
+            ra = residual_arrays(est, max_trees=k, max_depth=depth)
+            ref = est.predict(Qt) if k is None and depth is None else capped_predict(est, Qt, max_trees=k, max_depth=depth)
+            for real in ("float", "double"):
+                files, _ = learned_code(est, desc, real=real, prefix=prefix, max_trees=k, max_depth=depth, numpy=False)
+                (hname, htext), = files.items()
+                (d / hname).write_text(htext)
+                text, rodata, stack = m4_learned(d, prefix, real)
+                err = qemu_error(d, prefix, real, Qt, ref)
+                rows.append((label, real, ra.trees, ra.nbytes(real), text, rodata, stack, err))
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=ROBOTS)
     ap.add_argument("--configs", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--learned-only", action="store_true", help="only the learned header's table")
     args = ap.parse_args(argv)
     try:
         for tool in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-linux-gnueabihf-gcc", "qemu-arm"):
@@ -233,11 +316,13 @@ def main(argv=None) -> int:
           f"qemu-arm (ARMv7, gnueabihf) and qemu-aarch64: max relative difference of <prefix>_gravity to NumPy on "
           f"{args.configs} configurations")
     aarch64 = aarch64_available()
+    ok = True
+    if args.learned_only:
+        return 0 if learned_table(args) else 1
     cols = FUNCS + ["sincos helpers"]
     head = f"{'robot':22} {'real':6} | " + " | ".join(f"{f + ' text/stack':>26}" for f in cols) + f" | {'armv7 err':>10} {'aarch64 err':>11}  verdict"
     print(head)
     print("-" * len(head))
-    ok = True
     for name in args.robots:
         for robot, real, sizes, err, err64 in robot_rows(name, args.configs, args.seed, aarch64):
             good = err <= TOLS[real] and (err64 is None or err64 <= TOLS[real])
@@ -259,10 +344,30 @@ def main(argv=None) -> int:
             cells = " | ".join(f"{a:10.2e} / " + (f"{b:10.2e}" if b is not None else f"{'-':>10}") for a, b in errs.values())
             print(f"{robot:22} {real:6} | {text_bytes:>10d} | {cells}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})",
                   flush=True)
+    ok &= learned_table(args)
     if not aarch64:
         print("aarch64: skipped (aarch64-linux-gnu-gcc or qemu-aarch64 missing; Debian: gcc-aarch64-linux-gnu, "
               "libc6-dev-arm64-cross)")
     return 0 if ok else 1
+
+
+def learned_table(args) -> bool:
+    """Print the learned header's table (:func:`learned_rows`); whether every row passed."""
+    print(f"\nlearned header (HomeRehab, structured part + residual Extra Trees, gravsym export-c MODEL.json [cap]): "
+          f"Cortex-M4F -O2 flash = .text + .rodata bytes, stack bytes (frames of the chain summed); qemu-arm (ARMv7) max "
+          f"relative difference to what the code computes (predict, or the capped trees) on {args.configs} configurations "
+          f"in the training box")
+    head = (f"{'cap':28} {'real':6} | {'trees':>5} | {'const arrays':>12} | {'.text':>6} | {'.rodata':>8} | {'flash':>8} | "
+            f"{'stack':>5} | {'armv7 err':>10}  verdict")
+    print(head)
+    print("-" * len(head))
+    ok = True
+    for label, real, trees, nbytes, text, rodata, stack, err in learned_rows(args.configs, args.seed):
+        good = err <= TOLS[real]
+        ok &= good
+        print(f"{label:28} {real:6} | {trees:>5d} | {nbytes:>12d} | {text:>6d} | {rodata:>8d} | {text + rodata:>8d} | "
+              f"{stack:>5d} | {err:10.2e}  {'PASS' if good else 'FAIL'} (tol {TOLS[real]:g})", flush=True)
+    return ok
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ def add_parsers(add) -> None:
     s.add_argument("--payload", metavar="LINK", help="link of <prefix>_gravity_payload(q, m, c, tau), a payload's mass and centre of mass "
                                                      "given at run time (default: the last link of the chain)")
     _cap_args(s)
+    _learned_data_arg(s)
 
     s = add("export-numpy", help="write the NumPy module <prefix>_gravity.py")
     robot_args(s)
@@ -47,6 +48,7 @@ def add_parsers(add) -> None:
                                                      "given at run time (default: the last link of the chain)")
     _no_compile(s)
     _cap_args(s)
+    _learned_data_arg(s)
 
     s = add("verify", help="prove the model against Pinocchio and exact identities")
     robot_args(s)
@@ -71,6 +73,14 @@ def _cap_args(s) -> None:
                         "differs from predict, by what is printed)")
     s.add_argument("--max-depth", type=int_in(0, 256), metavar="D",
                    help="a learned model: cut the residual trees at depth D (split nodes there become leaves holding their mean)")
+
+
+def _learned_data_arg(s) -> None:
+    """``--data`` of ``export-c``/``export-numpy``: a learned model's training data, for the
+    cross-validation of the capped code."""
+    s.add_argument("--data", metavar="CSV",
+                   help="a learned model with --max-trees/--max-depth: its training data, on which the capped code is "
+                        "cross-validated (default: the data file the model file names, beside the model file or here)")
 
 
 MAX_SAMPLES = 10_000
@@ -282,6 +292,7 @@ def cmd_export_c(args) -> int:
     if is_model_file(args.robot):
         return export_learned(args, "export-c")
     _no_cap(args)
+    _no_learned_data(args)
     m = derive(load(args), after_recursion=None if args.beta else _start_run_time(args))
     note = None
     if args.beta:
@@ -322,6 +333,7 @@ def cmd_export_numpy(args) -> int:
     if is_model_file(args.robot):
         return export_learned(args, "export-numpy")
     _no_cap(args)
+    _no_learned_data(args)
     m = derive(load(args), after_recursion=_start_run_time(args))
     plan = None
     if args.plan:
@@ -443,9 +455,13 @@ def export_learned(args, command: str) -> int:
     from ..learn.persist import load_model
     from ..learn.schema import ModelFileError
 
-    for opt, flag in (("beta", "--beta"), ("plan", "--plan"), ("payload", "--payload"), ("data", "--data")):
+    for opt, flag in (("beta", "--beta"), ("plan", "--plan"), ("payload", "--payload")):
         if getattr(args, opt, None):
             raise OptionError(flag, "not with a learned model file (its terms and trees are the model)")
+    capping = args.max_trees is not None or args.max_depth is not None
+    if getattr(args, "data", None) and (command == "generate" or not capping):
+        raise OptionError("--data", "with a learned model file only for export-c/export-numpy with --max-trees/--max-depth "
+                                    "(the training data on which the capped code is cross-validated)")
     lm = load_model(args.robot)
     if lm.name != "structured":
         raise ModelFileError(args.robot, f"model '{lm.name}': code is generated for the structured learner's models "
@@ -461,11 +477,79 @@ def export_learned(args, command: str) -> int:
         out = "generated/" + short_name(next(iter(files))[: -len("_gravity.h")] if command != "export-numpy" else Path(args.robot).stem)
     for path in write(out, files):
         print(f"wrote {path}")
-    print(summary)
+    print(summary.replace(" N m on the model's", " (the data's torque units) on the model's"))  # a learned model's units are its data's
     cv = (est.choice_ or {}).get("cv_rmse")
-    if cv is not None and est.residual_ is not None and args.max_trees is None and args.max_depth is None:
-        print("cross-validated RMSE of this model (recorded by learn, N m): " + ", ".join(f"{n} {v:.4g}" for n, v in zip(lm.joint_names, cv)))
+    names = lm.joint_names
+    fmt = lambda v: ", ".join(f"{n} {x:.4g}" for n, x in zip(names, v))  # noqa: E731
+    if capping and est.residual_ is not None:
+        _print_capped_cv(args, lm, d, est, fmt, cv)
+    elif cv is not None:
+        print("pose-grouped cross-validated RMSE per joint of this model, the code as written (recorded by learn, "
+              "the data's torque units): " + fmt(cv))
     return 0
+
+
+def _learned_data_path(args, lm):
+    """The training data of a learned model file: ``--data``, else the file the model names,
+    beside the model file or in the working directory; None if not found."""
+    from pathlib import Path
+
+    if getattr(args, "data", None):
+        return args.data
+    if not lm.data:
+        return None
+    name = Path(lm.data).name
+    for p in (Path(args.robot).resolve().parent / name, Path(name)):
+        if p.is_file():
+            return str(p)
+    return None
+
+
+def _print_capped_cv(args, lm, d, est, fmt, recorded) -> None:
+    """The pose-grouped cross-validated RMSE per joint of the capped code beside the uncapped
+    model's, fold by fold on the training data (:func:`gravsym.learn.accuracy.capped_cv`)."""
+    from ..learn.accuracy import capped_cv
+    from ..learn.data import check_finite, read_data
+    from ..measure.identify import DataError
+
+    cap = ", ".join(x for x in (f"first {args.max_trees} trees" if args.max_trees is not None else "",
+                                f"depth <= {args.max_depth}" if args.max_depth is not None else "") if x)
+    path = _learned_data_path(args, lm)
+    if path is None:
+        print(f"accuracy of the capped code ({cap}): not measured (the training data {lm.data or '(not named)'} was not found "
+              "beside the model file: pass --data)")
+        if recorded is not None:
+            print("pose-grouped cross-validated RMSE per joint of the UNCAPPED model (recorded by learn, the data's torque units; "
+                  "not the code written): " + fmt(recorded))
+        return
+    try:
+        meas = read_data(path, description=d)
+    except DataError:
+        meas = read_data(path)
+    try:
+        res = capped_cv(est, meas.Q, meas.tau, max_trees=args.max_trees, max_depth=args.max_depth)
+    except (DataError, ValueError) as exc:
+        raise DataError(path, f"pose-grouped cross-validation of the capped code: {' '.join(str(exc).split())[:200]}") from None
+    if res is None:
+        print(f"accuracy of the capped code ({cap}): not measured (fewer than two distinct poses in {path})")
+        return
+    full, capped = res
+    check_finite(path, "the cross-validated RMSE", capped.rmse, names=[f"tau{i + 1}" for i in range(len(capped.rmse))])
+    same = "" if (lm.rows == capped.rows) else f"; {path} has {capped.rows} rows, the model was learned from {lm.rows}"
+    print(f"pose-grouped cross-validation on {path} ({capped.folds}-fold, {capped.poses} poses of {capped.rows} rows, each fold "
+          f"refitted with the model's choices and its residual capped as the code caps it{same}), RMSE per joint in the data's "
+          "torque units:")
+    print(f"  the code as written (CAPPED: {cap}): " + fmt(capped.rmse) + f"; overall {capped.overall:.4g}")
+    print("  the uncapped model (predict):       " + fmt(full.rmse) + f"; overall {full.overall:.4g}")
+    print(f"  cost of the cap: overall {capped.overall - full.overall:+.4g} ({capped.overall / full.overall - 1:+.1%})"
+          if full.overall > 0 else f"  cost of the cap: overall {capped.overall - full.overall:+.4g}")
+
+
+def _no_learned_data(args) -> None:
+    from ..codegen.c import OptionError
+
+    if getattr(args, "data", None):
+        raise OptionError("--data", "only for a learned model file (its training data, for the capped code's cross-validation)")
 
 
 COMMANDS = {"info": cmd_info, "generate": cmd_generate, "export-c": cmd_export_c, "export-numpy": cmd_export_numpy, "verify": cmd_verify}

@@ -25,7 +25,7 @@ import numpy as np
 
 from .structured import StructuredGravity, _pow2, _stlsq, _stlsq_normal, energy_design, group_folds, library, pose_groups
 
-__all__ = ["FixedStructuredGravity", "fixed_learner", "model_folds", "shipped_cv", "ShippedCV", "artefact_summary", "CV_FOLDS", "CV_SEED"]
+__all__ = ["FixedStructuredGravity", "fixed_learner", "model_folds", "shipped_cv", "ShippedCV", "artefact_summary", "capped_cv", "capped_predict", "CV_FOLDS", "CV_SEED"]
 
 CV_FOLDS = 5
 """Folds of the learners other than the structured one (which uses its own ``cv``)."""
@@ -144,6 +144,49 @@ def shipped_cv(est, Q, tau, X=None) -> ShippedCV | None:
     rmse = np.sqrt(sse / len(Q)) * s
     return ShippedCV(rmse=rmse, overall=float(np.sqrt(sse.sum() / tau.size) * s), folds=len(folds),
                      poses=int(pose_groups(Q).max()) + 1, rows=len(Q))
+
+
+def capped_predict(est, Q, *, max_trees=None, max_depth=None) -> np.ndarray:
+    """``(M, N)``: what the code of the fitted structured learner ``est`` with its residual
+    capped (:func:`gravsym.learn.export.residual_arrays`: the first ``max_trees`` trees cut
+    at ``max_depth``) computes at configurations ``Q``: the structured part plus the capped trees."""
+    from .export import residual_arrays
+
+    Q = np.asarray(Q, float)
+    ra = residual_arrays(est, max_trees=max_trees, max_depth=max_depth)
+    out = est._structured(Q)
+    return out if ra is None else out + ra.predict(Q)
+
+
+def capped_cv(est, Q, tau, *, max_trees=None, max_depth=None) -> tuple[ShippedCV, ShippedCV] | None:
+    """``(uncapped, capped)`` pose-grouped cross-validation of the structured learner ``est``
+    and of its code with the residual capped: the folds and the refits of :func:`shipped_cv`
+    (every choice fixed), each fold's fit scored on its held-out poses twice, as fitted and
+    with its residual capped as the code caps it (:func:`capped_predict`). So the accuracy
+    cost of a cap is measured by cross-validation, not on the training poses. None with fewer
+    than two poses."""
+    from sklearn.base import clone
+
+    Q = np.asarray(Q, float)
+    tau = np.asarray(tau, float)
+    folds = model_folds(est, Q)
+    if not folds:
+        return None
+    make = fixed_learner(est)
+    s = _pow2(np.abs(tau).max())
+    sse = np.zeros((2, tau.shape[1]))
+    rows = np.arange(len(Q))
+    for f in folds:
+        tr = np.setdiff1d(rows, f, assume_unique=True)
+        with np.errstate(all="ignore"):
+            fit = clone(make).fit(Q[tr], tau[tr])
+            p = np.asarray(fit.predict(Q[f]), float).reshape(len(f), -1)
+            pc = capped_predict(fit, Q[f], max_trees=max_trees, max_depth=max_depth)
+        sse[0] += np.sum((tau[f] / s - p / s) ** 2, axis=0)
+        sse[1] += np.sum((tau[f] / s - pc / s) ** 2, axis=0)
+    poses = int(pose_groups(Q).max()) + 1
+    return tuple(ShippedCV(rmse=np.sqrt(e / len(Q)) * s, overall=float(np.sqrt(e.sum() / tau.size) * s), folds=len(folds),
+                           poses=poses, rows=len(Q)) for e in sse)
 
 
 def artefact_summary(text: str) -> str:
