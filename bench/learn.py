@@ -20,6 +20,18 @@ within 1.5x of the floor, Extra Trees' RMSE outside at least 1.5x gravsym's on e
     .venv/bin/python bench/learn.py
     .venv/bin/python bench/learn.py --arm           # the virtual arm only
     .venv/bin/python bench/learn.py --calibrate     # rerun the friction calibration (bisection)
+    .venv/bin/python bench/learn.py --arm --unmodelled [--quick]
+
+``--arm --unmodelled`` (issue 29): the arm with :func:`gravsym.learn.virtual.arm_extra` added
+(a cable routed over q2, q3, q5 with a stretch-dependent tension, a 2:1 counterweight of
+frequency 2 in q3, a non-linear wrist spring, a wrist-roll drag: what no order-3 energy library
+holds). For each hold-out region (pose-grouped 20 % of the poses; the top 30 % of q2, q3, q5;
+with ``--quick`` the bottom 30 % too are skipped, else printed) it learns with the defaults,
+writes the model file, exports it with ``gravsym export-c`` and ``export-numpy`` and prints the
+RMSE of ``predict`` (the model file), the exported C header (compiled with cc -std=c99 -O2; the
+NumPy module when there is no compiler), the structured part alone (the header's
+``_gravity_structured``) and Extra Trees, with the largest |header - predict| and
+|NumPy - predict| over the held-out rows. ``--quick``: 2 holds per pose (2,048 rows).
 """
 
 from __future__ import annotations
@@ -87,7 +99,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calibrate", action="store_true", help="rerun the friction calibration and print it")
     ap.add_argument("--arm", action="store_true", help="the virtual 7-joint arm only")
+    ap.add_argument("--unmodelled", action="store_true",
+                    help="with --arm: add the arm's unmodelled torques (arm_extra) and print predict, the exported "
+                         "header and NumPy module, and Extra Trees per hold-out region")
+    ap.add_argument("--quick", action="store_true", help="with --arm --unmodelled: 2 holds per pose, high splits only")
     args = ap.parse_args()
+    if args.unmodelled and not args.arm:
+        ap.error("--unmodelled needs --arm")
+    if args.arm and args.unmodelled:
+        return arm_unmodelled(quick=args.quick)
     if args.arm:
         return arm()
     model = gravsym.derive(gravsym.load(ROOT / "robots" / "homerehab_numeric.toml"))
@@ -198,6 +218,110 @@ def arm() -> int:
     print(f"(RMSE in mN m against the measured torques; inside: unseen poses of the training region; "
           f"target ET / gravsym >= 1.5 on every split: {'met' if ok else 'NOT met'})")
     return 0
+
+
+ARM_MAIN = r"""
+#include <stdio.h>
+#include "arm_gravity.h"
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "r");
+    double v, q[ARM_N], tau[ARM_N];
+    int i = 0;
+    (void)argc;
+    while (fscanf(f, "%lf", &v) == 1) {
+        q[i++] = v;
+        if (i == ARM_N) {
+            arm_gravity(q, tau);
+            for (i = 0; i < ARM_N; ++i) printf("%.17g%c", tau[i], i + 1 < ARM_N ? ' ' : '\n');
+            i = 0;
+        }
+    }
+    fclose(f);
+    return 0;
+}
+"""
+
+
+def export_and_run(est, joints, n_rows: int, Q, tmp: Path):
+    """Write ``est`` as a model file, export it with the CLI (``export-c``, ``export-numpy``)
+    and evaluate both on ``Q``: ``(predict of the file, C header or None, NumPy module, summary)``."""
+    import contextlib
+    import importlib.util
+    import io
+
+    from gravsym.cli import main as cli
+    from gravsym.learn.persist import LearnedModel, load_model, save_model
+
+    mf = save_model(LearnedModel("structured", est, "joints", tuple(joints), None, "virtual-arm", n_rows), tmp / "m.json")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert cli(["export-c", str(mf), "-o", str(tmp / "c"), "--prefix", "arm"]) == 0
+        assert cli(["export-numpy", str(mf), "-o", str(tmp / "py"), "--prefix", "arm"]) == 0
+    summary = next((ln.strip() for ln in buf.getvalue().splitlines() if ln.startswith("residual in the code")), "no residual")
+    ref = load_model(mf).predict(Q)
+    spec = importlib.util.spec_from_file_location("arm_gravity", tmp / "py" / "arm_gravity.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    tau_np = mod.gravity(Q)
+    cc = shutil.which("cc") or shutil.which("gcc")
+    tau_c = None
+    if cc is not None:
+        src, exe, rows = tmp / "main.c", tmp / "main", tmp / "q.txt"
+        src.write_text(ARM_MAIN)
+        subprocess.run([cc, "-std=c99", "-O2", "-I", str(tmp / "c"), str(src), "-o", str(exe), "-lm"], check=True)
+        rows.write_text("\n".join(" ".join(repr(float(v)) for v in q) for q in Q) + "\n")
+        out = subprocess.run([str(exe), str(rows)], check=True, capture_output=True, text=True).stdout
+        tau_c = np.array([[float(v) for v in ln.split()] for ln in out.strip().splitlines()])
+    return ref, tau_c, tau_np, summary
+
+
+def arm_unmodelled(*, quick: bool = False) -> int:
+    from gravsym.learn.structured import group_folds
+    from gravsym.learn.virtual import ARM_JOINTS, arm_extra, arm_grid
+
+    t0 = time.perf_counter()
+    a = arm_grid(np.random.default_rng(0), holds=2 if quick else 4, unmodelled=True)
+    rms = lambda e: float(np.sqrt(np.mean(np.asarray(e) ** 2))) * 1e3  # noqa: E731 (mN m)
+    ext = arm_extra(a.Q)
+    print(f"Virtual 7-joint arm with unmodelled torques (arm_extra: routed cable, 2:1 counterweight, non-linear wrist "
+          f"spring, roll drag; RMS {rms(ext):.1f} mN m, peak {np.abs(ext).max() * 1e3:.0f} mN m): {len(a.Q)} rows, "
+          f"{len(np.unique(a.pose))} poses, floor (friction and noise) {a.floor * 1e3:.2f} mN m")
+    regions = [("pose-grouped hold-out (20 % of poses)", group_folds(a.pose, 5, 1)[0])]
+    for j in (1, 2, 4):
+        lo, hi = a.Q[:, j].min(), a.Q[:, j].max()
+        regions.append((f"q{j + 1} high (top 30 %)", np.flatnonzero(a.Q[:, j] > lo + 0.7 * (hi - lo))))
+    if not quick:
+        for j in (1, 2, 4):
+            lo, hi = a.Q[:, j].min(), a.Q[:, j].max()
+            regions.append((f"q{j + 1} low (bottom 30 %)", np.flatnonzero(a.Q[:, j] < lo + 0.3 * (hi - lo))))
+    print()
+    print("| held out | rows | `predict` | header (C) | NumPy module | structured part only | Extra Trees | residual | max abs(header - predict) | max abs(NumPy - predict) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    worst = 0.0
+    summaries = []
+    for label, te in regions:
+        tr = np.setdiff1d(np.arange(len(a.Q)), te)
+        est = StructuredGravity().fit(a.Q[tr], a.tau[tr])
+        et = table3_estimator("extra_trees").fit(a.Q[tr], a.tau[tr])
+        Qt, yt = a.Q[te], a.tau[te]
+        with tempfile.TemporaryDirectory() as tmp:
+            ref, tc, tn, summary = export_and_run(est, ARM_JOINTS, len(tr), Qt, Path(tmp))
+        summaries.append((label, summary))
+        dc = float(np.max(np.abs(tc - ref))) if tc is not None else float("nan")
+        dn = float(np.max(np.abs(tn - ref)))
+        worst = max(worst, dn, 0.0 if tc is None else dc)
+        hdr = rms(tc - yt) if tc is not None else float("nan")
+        print(f"| {label} | {len(te)} | {rms(ref - yt):.2f} | {hdr:.2f} | {rms(tn - yt):.2f} | "
+              f"{rms(est._structured(Qt) - yt):.2f} | {rms(et.predict(Qt) - yt):.2f} | "
+              f"{'on' if est.residual_ is not None else 'off'} | {dc:.1e} | {dn:.1e} |")
+    print(f"(RMSE in mN m over all 7 joints against the measured torques; the learner with its defaults, "
+          f"residual chosen by cross-validation; Extra Trees 50 trees, max_features=3; header compiled with cc -std=c99 -O2; "
+          f"header and NumPy equal predict to 1e-9 N m: {'yes' if worst <= 1e-9 else 'NO'} (max {worst:.1e} N m); "
+          f"{time.perf_counter() - t0:.0f} s)")
+    for label, summary in summaries[:1]:
+        print(f"{label}: {summary}")
+    return 0 if worst <= 1e-9 else 1
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ from ..errors import GravsymError
 
 __all__ = ["FRICTION", "NOISE", "PAPER_X", "PAPER_Y", "PAPER_Z", "OFFSET", "Unmodelled", "HOMEREHAB_UNMODELLED",
            "validation_points", "inside_workspace", "holds", "calibrate_friction", "ARM_JOINTS", "ARM_GRAVITY", "ArmData",
-           "arm_grid", "arm_gravity", "arm_potential", "arm_unmodelled", "ARM_FRICTION", "ARM_NOISE"]
+           "arm_grid", "arm_gravity", "arm_potential", "arm_unmodelled", "arm_extra", "ARM_FRICTION", "ARM_NOISE"]
 
 FRICTION = 0.1763
 """Static-friction band ``F`` of each HomeRehab joint, N m (calibrated, see the module notes)."""
@@ -233,6 +233,49 @@ def arm_unmodelled(Q) -> np.ndarray:
     return u + np.array(ARM_BIAS)
 
 
+ARM_ROUTED = ((0.012, -0.010, 0.008), 1.0, 300.0, 0.002)
+"""Cable routed over q2, q3 and q5 (``--arm --unmodelled``): ``(radii r_j m with their signs,
+preload T0 N, stiffness K N/m, taut width w m)``."""
+ARM_BELT = (0.03, 0.4)
+"""2:1 belt-driven counterweight on q3 (``--arm --unmodelled``): ``(W N m, phase rad)``."""
+ARM_WRIST = (0.02, 0.6)
+"""Non-linear wrist spring on q5 (``--arm --unmodelled``): ``(k N m, q_s rad)``."""
+ARM_ROLL = 0.012
+"""Wrist-roll cable drag on q6 (``--arm --unmodelled``), N m."""
+
+
+def arm_extra(Q) -> np.ndarray:
+    """Smooth, spatially correlated holding torques no energy library of order <= 3 holds,
+    ``(M, 7)`` N m, added by ``arm_grid(..., unmodelled=True)`` (``bench/learn.py --arm --unmodelled``):
+
+    * a cable routed over q2, q3 and q5 (radii ``r``), whose tension grows with the cable's
+      stretch ``s = r . q`` by a soft law, ``T = T0 + K w log(1 + exp(s / w))``; each joint it
+      passes holds ``r_j T`` (a configuration-dependent tension couples the three joints);
+    * a counterweight on a 2:1 belt, a gravity-like potential ``W cos(2 q3 - phi) cos q2`` of
+      frequency 2 in q3 (the library has one factor per joint, so ``cos 2 q3`` is out of reach);
+    * a wrist spring of non-linear law ``k sin(3 q5) / (1 + (q5 / q_s)^2)`` whose rate depends
+      on the forearm roll and pitch (``x (1 + 0.5 cos q3 cos 2 q4)``): not a gradient of any potential;
+    * a cable drag on the wrist roll q6, ``0.012 sin(2 q6) cos(q4 - q5)`` N m, also no gradient.
+
+    Deterministic (no random draw); RMS 20 mN m over the grid's rows (31, 34, 26, 7 mN m on q2, q3, q5, q6; peaks to 87 mN m),
+    beside gravity's 0.37 N m peak."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    out = np.zeros_like(Q)
+    (r2, r3, r5), T0, K, w = ARM_ROUTED
+    s = r2 * Q[:, 1] + r3 * Q[:, 2] + r5 * Q[:, 4]
+    T = T0 + K * w * np.logaddexp(0.0, s / w)
+    out[:, 1] += r2 * T
+    out[:, 2] += r3 * T
+    out[:, 4] += r5 * T
+    W, phi = ARM_BELT
+    out[:, 1] += -W * np.cos(2 * Q[:, 2] - phi) * np.sin(Q[:, 1])
+    out[:, 2] += -2 * W * np.sin(2 * Q[:, 2] - phi) * np.cos(Q[:, 1])
+    k, qs = ARM_WRIST
+    out[:, 4] += k * np.sin(3 * Q[:, 4]) / (1 + (Q[:, 4] / qs) ** 2) * (1 + 0.5 * np.cos(Q[:, 2]) * np.cos(2 * Q[:, 3]))
+    out[:, 5] += ARM_ROLL * np.sin(2 * Q[:, 5]) * np.cos(Q[:, 3] - Q[:, 4])
+    return out
+
+
 @dataclass(frozen=True)
 class ArmData:
     """Measurements of the virtual arm: ``Q`` (M, 7) rad, ``tau`` (M, 7) N m measured,
@@ -247,13 +290,15 @@ class ArmData:
 
 
 def arm_grid(rng: np.random.Generator, *, holds: int = 4, friction: float = ARM_FRICTION, noise: float = ARM_NOISE,
-             scale: float = 1.0) -> ArmData:
+             scale: float = 1.0, unmodelled: bool = False) -> ArmData:
     """The virtual arm measured on its grid: 4 levels on each gravity-carrying joint
     (:data:`ARM_LEVELS`), each grid point visited 4 times with the wrist rolls q6, q7 drawn
     uniformly in +-1.2 rad and q1 within +-0.012 rad (it barely moves), ``holds`` repeated
     holds of every pose (4^4 x 4 = 1024 poses, 4096 rows by default). Each hold approaches every joint from a
     random direction ``d = +-1`` and leaves the friction ``d F``; noise ``N(0, sigma^2)``.
-    ``scale`` multiplies every torque (a change of unit)."""
+    ``scale`` multiplies every torque (a change of unit). ``unmodelled`` adds :func:`arm_extra`
+    (a routed cable, a 2:1 counterweight, a non-linear wrist spring) to the true torque; the
+    random draws are the same with and without it."""
     levels = [np.linspace(lo, hi, 4) for lo, hi in ARM_LEVELS]
     g = np.meshgrid(*levels, indexing="ij")
     P = np.repeat(np.column_stack([x.ravel() for x in g]), 4, axis=0)
@@ -261,6 +306,8 @@ def arm_grid(rng: np.random.Generator, *, holds: int = 4, friction: float = ARM_
     Q = np.repeat(poses, holds, axis=0)
     pose = np.repeat(np.arange(len(poses)), holds)
     true = arm_gravity(Q) + arm_unmodelled(Q)
+    if unmodelled:
+        true = true + arm_extra(Q)
     d = rng.choice([-1.0, 1.0], Q.shape)
     tau = true + friction * d + rng.normal(0.0, noise, Q.shape)
     return ArmData(Q, scale * tau, scale * true, pose, scale * float(np.hypot(friction, noise)))
