@@ -25,6 +25,13 @@ walk is a loop (no recursion); a path is at most ``DEPTH`` steps.
 The residual can be capped (``max_trees``: the first K trees; ``max_depth``: split nodes at
 depth D become leaves holding their node's mean): the code then differs from ``predict``, by
 what :func:`residual_summary` measures on the model's stored training poses.
+
+Both files also hold the trust measure, ``<prefix>_trust(q)`` / ``trust(q)``
+(:func:`trust_centres`): the distance to the nearest of at most :data:`TRUST_CENTRES`
+centres of the stored training poses, joints scaled by their training ranges, in units of
+the median training pose's nearest-centre distance (0 at a centre, 1 at the median training
+pose, growing linearly beyond the box). Computed at export time from the model file (no field
+is added to it); a loop over ``static const`` arrays in C.
 """
 
 from __future__ import annotations
@@ -35,9 +42,13 @@ import math
 
 import numpy as np
 
-__all__ = ["ResidualArrays", "residual_arrays", "learned_description", "learned_code", "residual_summary"]
+__all__ = ["ResidualArrays", "residual_arrays", "learned_description", "learned_code", "residual_summary",
+           "TrustCentres", "trust_centres", "TRUST_CENTRES"]
 
 LEAF = -1
+
+TRUST_CENTRES = 64
+"""At most this many training-pose centres in the trust measure (:func:`trust_centres`)."""
 
 
 class ResidualArrays:
@@ -172,6 +183,155 @@ def residual_arrays(est, *, max_trees: int | None = None, max_depth: int | None 
     return ResidualArrays(feature, _floor32(np.asarray(threshold, np.float64)), left, right, root,
                           np.asarray(value, np.float64).reshape(-1, N), n_joints=N, depth=depth_all, trees_in_model=T0,
                           capped=bool(capped))
+
+
+class TrustCentres:
+    """The trust measure of a learned model's code: ``trust(q) = sqrt(min_k sum_j (w_j (q_j - c_kj))^2)``,
+    the distance to the nearest of ``K`` training-pose centres ``c_k`` (joint coordinates) with
+    joint ``j`` scaled by ``w_j = 1 / (span_j * scale)``: ``span_j`` the joint's training range,
+    ``scale`` the median over the training poses of their nearest-centre distance (in span
+    units). 0 at a centre, 1 at the typical distance of a training pose to its centre."""
+
+    def __init__(self, centres, weight, scale: float):
+        self.centres = np.asarray(centres, np.float64)
+        self.weight = np.asarray(weight, np.float64)
+        self.scale = float(scale)
+        if self.centres.ndim != 2 or self.weight.shape != (self.centres.shape[1],) or len(self.centres) < 1:
+            raise ValueError("trust: (K, N) centres and N weights expected")
+        if not (np.all(np.isfinite(self.centres)) and np.all(np.isfinite(self.weight)) and np.all(self.weight > 0)):
+            raise ValueError("trust: centres and weights must be finite, weights positive")
+
+    @property
+    def k(self) -> int:
+        return len(self.centres)
+
+    def __call__(self, Q) -> np.ndarray:
+        """``(M,)`` trust of each configuration, in the operation order of the generated code."""
+        Q = np.atleast_2d(np.asarray(Q, np.float64))
+        s = np.zeros((len(Q), self.k))
+        for j in range(self.centres.shape[1]):
+            d = (Q[:, j, None] - self.centres[None, :, j]) * self.weight[j]
+            s = s + d * d
+        return np.sqrt(s.min(axis=1))
+
+
+def trust_centres(est, k: int = TRUST_CENTRES) -> TrustCentres | None:
+    """The trust measure of a fitted learner from its stored training poses (``None`` when
+    the model file recorded none): in joint coordinates scaled by each joint's training span,
+    at most ``k`` centres by farthest-point sampling (from the pose nearest the mean) refined
+    by 30 Lloyd (k-means) steps; deterministic, no random numbers. With at most ``k`` distinct
+    poses every pose is a centre and ``scale`` is half the median centre-to-nearest-centre
+    distance."""
+    P = getattr(est, "poses_", None)
+    lo = getattr(est, "lo_", None)
+    hi = getattr(est, "hi_", None)
+    if P is None or lo is None or hi is None:
+        return None
+    P = np.asarray(P, np.float64)
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    if P.ndim != 2 or len(P) == 0:
+        return None
+    span = np.where(hi > lo, hi - lo, 1.0)
+    X = (P - lo) / span
+    from scipy.spatial import cKDTree
+
+    if len(X) <= k:
+        C = X.copy()
+    else:
+        first = int(np.argmin(np.sum((X - X.mean(axis=0)) ** 2, axis=1)))
+        idx = [first]
+        d = np.sum((X - X[first]) ** 2, axis=1)
+        for _ in range(k - 1):
+            nxt = int(np.argmax(d))
+            idx.append(nxt)
+            d = np.minimum(d, np.sum((X - X[nxt]) ** 2, axis=1))
+        C = X[idx].copy()
+        for _ in range(30):
+            _, a = cKDTree(C).query(X, k=1)
+            cnt = np.bincount(a, minlength=len(C))
+            S = np.zeros_like(C)
+            np.add.at(S, a, X)
+            new = np.where(cnt[:, None] > 0, S / np.maximum(cnt, 1)[:, None], C)  # an empty centre stays
+            if np.array_equal(new, C):
+                break
+            C = new
+    dist, _ = cKDTree(C).query(X, k=1)
+    scale = float(np.median(dist))
+    if not scale > 1e-12:
+        if len(C) >= 2:
+            dc, _ = cKDTree(C).query(C, k=2)
+            scale = 0.5 * float(np.median(dc[:, 1]))
+        if not scale > 1e-12:
+            scale = 1.0  # one pose: trust in units of the joints' spans
+    return TrustCentres(P.copy() if len(X) <= k else lo + C * span, 1.0 / (span * scale), scale)  # poses: exactly
+
+
+def trust_c(tc: TrustCentres, prefix: str, real: str) -> list[str]:
+    """``<P>_TRUST_CENTRES`` and ``<prefix>_trust(q)`` for the C header."""
+    P = prefix.upper()
+    rt = f"{prefix}_real"
+    sq = "sqrt" if real == "double" else "sqrtf"
+    return [
+        f"#define {P}_TRUST_CENTRES {tc.k}",
+        "",
+        f"/* Trust of the learned model at q: the distance to the nearest of {P}_TRUST_CENTRES training-pose centres,",
+        "   each joint scaled by its training range, in units of the median distance of a training pose to its",
+        "   nearest centre: 0 at a centre, about 1 among the training poses, and growing linearly beyond the box",
+        "   (a joint d training ranges beyond its range adds about d / " + f"{tc.scale:.3g}" + "). The learned model's error grows with it;",
+        "   a controller can fade the learned torque out between trust 2 and 3, say. NaN in q gives NaN. */",
+        f"static inline {rt} {prefix}_trust(const {rt} q[{P}_N])",
+        "{",
+        f"    static const {rt} centre[{P}_TRUST_CENTRES * {P}_N] = {{",
+        *_rows([_c_real(v, real) for v in tc.centres.ravel()], 4 if real == "double" else 6),
+        "    };",
+        f"    static const {rt} weight[{P}_N] = {{",
+        *_rows([_c_real(v, real) for v in tc.weight], 4 if real == "double" else 6),
+        "    };",
+        f"    {rt} best = ({rt})0;",
+        "    int k, i;",
+        f"    for (k = 0; k < {P}_TRUST_CENTRES; ++k) {{",
+        f"        {rt} s = ({rt})0;",
+        f"        for (i = 0; i < {P}_N; ++i) {{",
+        f"            {rt} d = (q[i] - centre[k * {P}_N + i]) * weight[i];",
+        "            s += d * d;",
+        "        }",
+        "        if (k == 0 || s < best)",
+        "            best = s;",
+        "    }",
+        f"    return {sq}(best);",
+        "}",
+        "",
+    ]
+
+
+def trust_numpy(tc: TrustCentres) -> list[str]:
+    """``TRUST_*`` constants and ``trust(q)`` for the NumPy module."""
+    N = tc.centres.shape[1]
+    rows = ["    (" + ", ".join(repr(float(v)) for v in c) + ("," if N == 1 else "") + ")," for c in tc.centres]
+    return [
+        "",
+        "",
+        f"TRUST_CENTRES = {tc.k}",
+        f"TRUST_SCALE = {tc.scale!r}",
+        "_TRUST_CENTRE = numpy.array([",
+        *rows,
+        "])",
+        f"_TRUST_WEIGHT = numpy.array([{', '.join(repr(float(v)) for v in tc.weight)}])",
+        "",
+        "",
+        "def trust(q):",
+        '    """Trust of the learned model at q (..., N), shape (...): the distance to the nearest of TRUST_CENTRES',
+        "    training-pose centres, each joint scaled by its training range, in units of the median distance of a",
+        "    training pose to its nearest centre (0 at a centre, about 1 among the training poses, growing linearly",
+        '    beyond the box; the error of gravity() grows with it). The C header\'s _trust."""',
+        "    q, batch = _q(q)",
+        "    x = q.reshape(-1, N)",
+        "    s = numpy.zeros((len(x), TRUST_CENTRES))",
+        "    for j in range(N):",
+        "        d = (x[:, j, None] - _TRUST_CENTRE[None, :, j]) * _TRUST_WEIGHT[j]",
+        "        s = s + d * d",
+        "    return numpy.sqrt(s.min(axis=1)).reshape(batch)",
+    ]
 
 
 def residual_summary(est, ra: ResidualArrays | None, real: str = "double") -> str:
@@ -374,6 +534,7 @@ def learned_code(est, description, *, real: str = "double", prefix: str | None =
         if len(P) and not np.array_equal(ra.predict(P), est.residual_.predict(P) * est.residual_scale_):
             raise AssertionError("the residual's code arrays do not reproduce the model's trees")
     summary = residual_summary(est, ra, real)
+    tc = trust_centres(est) if trust is not None else None
     what = (" + residual trees" if ra is not None else "") + ("" if ra is None or not ra.capped else " (CAPPED)")
     full_note = f"{note}; " if note else ""
     full_note += f"structured energy model, {len(est.coef_)} terms{what}"
@@ -401,6 +562,11 @@ def learned_code(est, description, *, real: str = "double", prefix: str | None =
             if "#include <stdint.h>" not in text:
                 text = text.replace("#include <math.h>\n", "#include <math.h>\n#include <stdint.h>\n", 1)
             text = text[: -len(tail)] + "\n".join(body) + "\n" + tail
+        if tc is not None:
+            tail = f"#endif /* {pfx.upper()}_GRAVITY_H */\n"
+            if not text.endswith(tail):
+                raise AssertionError("the header's include guard was not found at its end")
+            text = text[: -len(tail)] + "\n".join(trust_c(tc, pfx, real)) + "\n" + tail
         files[name] = text
     if numpy:
         (name, text), = numpy_module(gm, prefix=pfx, trust=trust, gravity_g=False).items()
@@ -410,5 +576,7 @@ def learned_code(est, description, *, real: str = "double", prefix: str | None =
                 raise AssertionError("the structured module's gravity function was not found once")
             text = text.replace("\ndef gravity(q):\n", "\ndef _gravity_structured(q):\n")
             text = text.rstrip("\n") + "\n" + "\n".join(residual_numpy(ra)) + "\n"
+        if tc is not None:
+            text = text.rstrip("\n") + "\n" + "\n".join(trust_numpy(tc)) + "\n"
         files[name] = text
     return files, summary
