@@ -133,6 +133,8 @@ def load(robot, *, fix_base: bool = False, allow_massless: bool = False, symboli
         magnitude of the description's gravity.
     """
     path = resolve(robot)
+    if path.exists() and not path.is_file():  # a folder, a FIFO, a device: never opened (a FIFO would block)
+        raise DescriptionError(str(path), "not a regular file (a folder, a FIFO or a device is never read as a description)")
     if path.suffix == ".toml":
         from .table import load_table
 

@@ -314,3 +314,13 @@ def test_sizes_mujoco_would_allocate_are_dropped(tmp_path):
     r = cli(["info", p], tmp_path)
     assert r.returncode == 0, r.stderr
     assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 1_500_000
+
+
+@pytest.mark.parametrize("name", ["robot.urdf", "robot.xml", "robot.toml"])
+def test_description_that_is_a_fifo_or_folder_is_named_so(tmp_path, name):
+    """A FIFO given as the robot was "no such file" (URDF) or waited on; now it is named for
+    what it is, in one line, and never opened."""
+    os.mkfifo(tmp_path / name)
+    refused(cli(["info", tmp_path / name], tmp_path), "not a regular file")
+    (tmp_path / "dir.urdf").mkdir()
+    refused(cli(["info", tmp_path / "dir.urdf"], tmp_path), "not a regular file")
