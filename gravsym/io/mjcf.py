@@ -119,7 +119,6 @@ _TEXT_ATTRS = {"name", "class", "childclass", "type", "mesh", "material", "textu
                "fovy", "resolution", "orthographic", "active", "hidden", "inertiagrouprange", "sleep"}
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.I)
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_TEXTURE_FILES = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
 _MUJOCO_MESHES = (".stl", ".obj", ".msh")
 _CUBE = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
 
@@ -584,7 +583,7 @@ def load_mjcf(path, *, fix_base: bool = False) -> RobotDescription:
         raise DescriptionError(where, "no moving joints: nothing to compensate")
     if any(j.mimic is not None and j.mimic.joint not in {k.name for k in joints} for j in joints):
         raise UnsupportedError(where, "an equality couples a joint gravsym does not keep")
-    names = {b for b in order}
+    names = set(order)
     return RobotDescription(
         name=checked.name or path.stem,
         root=root,

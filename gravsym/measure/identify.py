@@ -142,10 +142,7 @@ def _measurement_columns(header: list[str], col: dict[str, int], model: GravityM
     cfg = ["x", "y", "z"] if cart else configuration_columns(header, col, names, where)
     numbered = [f"tau{i + 1}" for i in range(N)]
     if all(c in col for c in numbered):
-        extra = _extra_numbered(header, "tau", N)
-        if extra:
-            raise DataError(where, f"header: joints differ from the robot's: extra columns {', '.join(extra[:8])} "
-                                   f"(the robot has {N} joints: {', '.join(names)[:300]})")
+        _refuse_extra_numbered(header, "tau", names, where)
         return cart, cfg + numbered
     tau = [f"tau_{n}" for n in names]
     file_joints = [h[4:] for h in header if h.startswith("tau_")]
@@ -155,9 +152,14 @@ def _measurement_columns(header: list[str], col: dict[str, int], model: GravityM
     return cart, cfg + tau
 
 
-def _extra_numbered(header: list[str], prefix: str, N: int) -> list[str]:
-    """Columns ``<prefix>K`` of ``header`` with ``K`` beyond the robot's ``N`` joints."""
-    return [h for h in header if re.fullmatch(prefix + r"[0-9]+", h) and not 1 <= int(h[len(prefix):]) <= N]
+def _refuse_extra_numbered(header: list[str], prefix: str, names: list[str], where: str) -> None:
+    """Refuse columns ``<prefix>K`` of ``header`` with ``K`` beyond the robot's joints (``q4`` or
+    ``tau4`` of a 3-joint robot), naming them."""
+    N = len(names)
+    extra = [h for h in header if re.fullmatch(prefix + r"[0-9]+", h) and not 1 <= int(h[len(prefix):]) <= N]
+    if extra:
+        raise DataError(where, f"header: joints differ from the robot's: extra columns {', '.join(extra[:8])} "
+                               f"(the robot has {N} joints: {', '.join(names)[:300]})")
 
 
 def _same_joints(where: str, found: list[str], names: list[str], prefix: str = "") -> None:
@@ -184,10 +186,7 @@ def configuration_columns(header: list[str], col: dict[str, int], names: list[st
     N = len(names)
     numbered = [f"q{i + 1}" for i in range(N)]
     if all(c in col for c in numbered):
-        extra = _extra_numbered(header, "q", N)
-        if extra:
-            raise DataError(where, f"header: joints differ from the robot's: extra columns {', '.join(extra[:8])} "
-                                   f"(the robot has {N} joints: {', '.join(names)[:300]})")
+        _refuse_extra_numbered(header, "q", names, where)
         return numbered
     if all(c in col for c in names):
         return list(names)
