@@ -22,6 +22,8 @@ __all__ = [
     "num",
     "print_json",
     "gravity_vector",
+    "arm_user_args",
+    "arm_user",
 ]
 
 
@@ -272,3 +274,44 @@ def num(v) -> str:
     if v is None:
         return "-"
     return f"{float(v):.6g}" if v.is_number else str(v)
+
+
+def arm_user_args(p) -> None:
+    """``--arm-values`` / ``--arm-scale``: the true user's arm (simulate's, validate's plant),
+    beside the arm file's nominal user (:meth:`gravsym.io.arm.ArmModel.user`)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--arm-values",
+        metavar="M,D,L,...",
+        help="with --arm: the user's own arm, 3 numbers per segment in the file's order: mass (kg), "
+        "centre-of-mass distance from the proximal joint centre (m), length (m) (default: the file's user)",
+    )
+    g.add_argument(
+        "--arm-scale",
+        type=float_in(0, 10, above=True),
+        metavar="K",
+        help="with --arm: the file's user with every segment mass times K, in (0, 10] (1.15: 15%% heavier than the table)",
+    )
+
+
+def arm_user(args, arm) -> tuple[float, ...]:
+    """The user's ``arm`` vector from ``--arm-values`` / ``--arm-scale`` (the file's user without)."""
+    from ..errors import OptionError
+
+    text = getattr(args, "arm_values", None)
+    scale = getattr(args, "arm_scale", None)
+    if arm is None:
+        for opt, given in (("--arm-values", text), ("--arm-scale", scale)):
+            if given is not None:
+                raise OptionError(opt, "describes the user's arm: give the arm file with --arm FILE")
+        return ()
+    values = None
+    if text is not None:
+        parts = [t.strip() for t in text.split(",")]
+        try:
+            values = [float(t) for t in parts if len(t) <= 40]
+        except ValueError:
+            raise OptionError("--arm-values", f"expected comma-separated numbers, got {text[:60]!r}") from None
+        if len(values) != len(parts):
+            raise OptionError("--arm-values", "a number longer than 40 characters")
+    return arm.user(values=values, scale=scale)

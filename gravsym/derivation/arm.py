@@ -16,7 +16,7 @@ import sympy as sp
 from .gravity import GravityModel
 from .payload import payload_regressor
 
-__all__ = ["ARM_FIELDS", "arm_symbols", "arm_torque", "segment_centres"]
+__all__ = ["ARM_FIELDS", "arm_symbols", "arm_torque", "segment_centres", "with_arm"]
 
 ARM_FIELDS = 3
 """Run-time numbers per segment: mass (kg), centre-of-mass distance from the proximal joint
@@ -66,3 +66,25 @@ def arm_torque(model: GravityModel, arm, values=None) -> list:
         for r in range(model.dof):
             tau[r] += sp.Add(*(Yp[r, j] * theta[j] for j in range(4)))
     return tau
+
+
+def with_arm(description, arm, values, support: float = 1.0):
+    """``description`` carrying the user's arm: each segment a point mass ``support * m_i`` at
+    its centre of mass, lumped into the body its link rides on (the plant of a device with the
+    arm resting in it, for MuJoCo, Pinocchio or :func:`gravsym.derivation.derive`; its gravity is
+    ``tau_g(q) + support * tau_arm(q)`` of :func:`arm_torque`). ``values``: the run-time ``arm``
+    vector (numbers, :meth:`gravsym.io.arm.ArmModel.user`)."""
+    from dataclasses import replace
+
+    from ..model import Inertial
+    from .payload import payload_frame
+
+    exact = lambda v: sp.Rational(repr(float(v)))
+    names = [b.name for b in description.moving_bodies]
+    add: dict = {}
+    for link, m, c in segment_centres(arm, [exact(v) for v in values]):
+        k, c0, R = payload_frame(description, link)
+        point = Inertial.from_com(exact(support) * m, tuple(c0 + R * c), (0, 0, 0, 0, 0, 0))
+        add[names[k]] = add[names[k]] + point if names[k] in add else point
+    bodies = tuple(replace(b, inertial=b.inertial + add[b.name]) if b.name in add else b for b in description.bodies)
+    return replace(description, bodies=bodies)

@@ -50,6 +50,7 @@ from pathlib import Path
 from ..errors import DescriptionError
 
 __all__ = [
+    "FIELDS",
     "SEGMENTS",
     "TABLES",
     "ArmSegment",
@@ -58,6 +59,10 @@ __all__ = [
     "segment_parameters",
     "MAX_ARM_BYTES",
 ]
+
+FIELDS = 3
+"""Run-time numbers per segment in the ``arm`` vector: mass (kg), centre-of-mass distance from
+the proximal joint centre (m), segment length (m)."""
 
 SEGMENTS = ("upper_arm", "forearm", "hand")
 """The segments an arm file may name, proximal to distal (their order in the generated code)."""
@@ -157,6 +162,49 @@ class ArmModel:
         for s, length in zip(self.segments, L):
             out += [s.mass_fraction * M, s.com_fraction * length, length]
         return tuple(out)
+
+    def user(self, *, values=None, scale: float | None = None, where: str = "--arm-values") -> tuple[float, ...]:
+        """A user's run-time ``arm`` vector (:meth:`parameters` layout): ``values`` given outright
+        (:data:`FIELDS` numbers per segment: mass kg >= 0, centre-of-mass distance m in
+        [0, 2 x length], length m > 0), or the file's nominal user with every segment mass
+        multiplied by ``scale`` (a user heavier or lighter than the table: 1.15 is 15 % heavier),
+        or the nominal user itself. Raises :class:`~gravsym.errors.OptionError` naming ``where``
+        (``--arm-values`` / ``--arm-scale``) for a vector of the wrong length or a value out of range."""
+        from ..errors import OptionError
+
+        if values is not None and scale is not None:
+            raise OptionError(where, "give the user's arm as --arm-values or --arm-scale, not both")
+        if scale is not None:
+            k = float(scale)
+            if not (math.isfinite(k) and 0.0 < k <= 10.0):
+                raise OptionError("--arm-scale", f"{k!r}: the segment masses' factor must be in (0, 10]")
+            p = list(self.parameters())
+            for i in range(len(self.segments)):
+                p[FIELDS * i] *= k
+            return tuple(p)
+        if values is None:
+            return self.parameters()
+        v = [float(x) for x in values]
+        want = FIELDS * len(self.segments)
+        if len(v) != want:
+            raise OptionError(
+                where,
+                f"{len(v)} numbers, the arm has {len(self.segments)} segments ({', '.join(self.names)}): "
+                f"{want} numbers, mass (kg), centre-of-mass distance (m) and length (m) per segment",
+            )
+        for i, s in enumerate(self.segments):
+            m, d, length = v[FIELDS * i : FIELDS * i + 3]
+            if not all(math.isfinite(x) for x in (m, d, length)):
+                raise OptionError(where, f"{s.name}: not finite ({m!r}, {d!r}, {length!r})")
+            if not 0.0 <= m <= MAX_BODY_MASS:
+                raise OptionError(where, f"{s.name}: mass {m:g} kg is outside [0, {MAX_BODY_MASS:g}] kg")
+            if not 0.0 < length <= MAX_LENGTH:
+                raise OptionError(where, f"{s.name}: length {length:g} m is outside (0, {MAX_LENGTH:g}] m")
+            if not 0.0 <= d <= 2 * length:
+                raise OptionError(
+                    where, f"{s.name}: centre-of-mass distance {d:g} m is outside [0, 2 x its length {length:g} m]"
+                )
+        return tuple(v)
 
     @property
     def citation(self) -> str:
