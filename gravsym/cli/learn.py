@@ -7,7 +7,7 @@ import argparse
 import math
 import sys
 
-from .common import SEED, float_in, int_in, nonnegative_float, print_json, robot_options
+from .common import SEED, arm_user_args, float_in, int_in, nonnegative_float, print_json, robot_options
 
 MAX_ORDER = 16
 """Largest ``learn --max-order``: beyond 12 every library exceeds the structured learner's 4,096
@@ -437,6 +437,30 @@ def gravity_vector_any(s: str) -> tuple[float, float, float]:
     return tuple(float(p) for p in parts)
 
 
+MAX_SUPPORT_LEVELS = 11
+"""Most ``--support`` levels of one run (each holds every posture again: 0, 0.1, ..., 1)."""
+
+
+def support_levels(text: str) -> tuple[float, ...]:
+    """``--support``: comma-separated support levels in [0, 1], distinct, at most
+    :data:`MAX_SUPPORT_LEVELS`; returned in ascending order."""
+    import re
+
+    parts = [p.strip() for p in text.split(",")]
+    num = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+    if not all(num.fullmatch(p) and len(p) <= 40 for p in parts):
+        raise argparse.ArgumentTypeError(f"expected support levels S,... in [0, 1], got {text[:60]!r}")
+    levels = [float(p) for p in parts]
+    bad = [p for p, v in zip(parts, levels) if not 0.0 <= v <= 1.0]
+    if bad:
+        raise argparse.ArgumentTypeError(f"support level {bad[0][:40]} is outside [0, 1] (0: none, 1: the whole arm)")
+    if len({f"{v:g}" for v in levels}) != len(levels):
+        raise argparse.ArgumentTypeError(f"a support level given twice in {text[:60]!r}")
+    if len(levels) > MAX_SUPPORT_LEVELS:
+        raise argparse.ArgumentTypeError(f"{len(levels)} support levels; at most {MAX_SUPPORT_LEVELS}")
+    return tuple(sorted(levels))
+
+
 def _validate_description(path, args, *, gravity=None):
     """A description of ``validate`` with the robot options: ``--fix-base``, ``--allow-massless``,
     ``--gravity``/``--mount`` (or ``gravity``, the root-frame vector of the compensator's robot,
@@ -464,7 +488,19 @@ def _validate_description(path, args, *, gravity=None):
     return d, full
 
 
-ROBOT_OPTIONS = ("plant", "payload", "payload_mass", "gravity", "mount", "base", "tip")
+ROBOT_OPTIONS = (
+    "plant",
+    "payload",
+    "payload_mass",
+    "gravity",
+    "mount",
+    "base",
+    "tip",
+    "arm",
+    "support",
+    "arm_values",
+    "arm_scale",
+)
 
 
 def cmd_validate(args) -> int:
@@ -560,6 +596,20 @@ def add_engine_arguments(s) -> None:
         default=(0.0, 0.0, 0.0),
         help="the payload's centre of mass in LINK's frame, m (default 0,0,0)",
     )
+    g.add_argument(
+        "--arm",
+        metavar="FILE",
+        help="a user's arm (TOML, docs/arm.md) resting in the plant, and the compensator plus S times the table's "
+        "arm torque for the file's nominal user, one run per --support level",
+    )
+    g.add_argument(
+        "--support",
+        type=support_levels,
+        metavar="S,...",
+        help="with --arm: the arm weight support levels, comma-separated in [0, 1] (default 0,0.5,1); "
+        "exit 0 when the highest level holds every posture",
+    )
+    arm_user_args(g)  # the plant's user: --arm-values / --arm-scale (default the file's nominal user)
     g.add_argument(
         "--postures",
         metavar="N|CSV",
@@ -720,6 +770,7 @@ def validate_engine(args) -> int:
         )
     options = _engine_options(args)
     options.check()
+    _check_arm_options(args)
     if args.fault:
         _refuse_with_fault(args)
     d, full = _validate_description(args.robot, args)
@@ -729,7 +780,17 @@ def validate_engine(args) -> int:
         and d.dof == 3
         and d.is_closed
         and not any(
-            (args.torque, args.beta, args.learned, args.postures, args.baseline, args.plant, args.payload, args.fault)
+            (
+                args.torque,
+                args.beta,
+                args.learned,
+                args.postures,
+                args.baseline,
+                args.plant,
+                args.payload,
+                args.fault,
+                args.arm,
+            )
         )
     )
     if experiment:  # the HomeRehab paper's 120 points, three models
@@ -751,8 +812,8 @@ def validate_engine(args) -> int:
         }
         for p in write(args.output, files):
             print(f"wrote {p}")
-    if fault_ok is not None:
-        return 0 if fault_ok else 1  # a fault run: the checked call's promise, not the hold, is the verdict
+    if fault_ok is not None:  # a fault run: the checked call's promise; an arm run: the highest support level held
+        return 0 if fault_ok else 1
     return 0 if experiment or bool(results[0].held.all()) else 1
 
 
@@ -762,7 +823,8 @@ def _engine_runs(args, model, d, full, options, engine, np):
     from ..derivation import derive
     from ..learn.data import read_configurations
 
-    runs = 2 if args.baseline else 1
+    levels = (args.support or ARM_SUPPORT) if args.arm else ()
+    runs = max(len(levels), 1) + (1 if args.baseline else 0)
     if args.postures is None or (
         args.postures.isascii() and args.postures.isdigit()
     ):  # ASCII: int() reads other scripts' digits
@@ -785,10 +847,20 @@ def _engine_runs(args, model, d, full, options, engine, np):
     else:
         pd, perm = d, None
     from_source = True
+    arm = None
+    if args.arm:  # the true user's arm rests in the plant, passively (support 1: its whole weight)
+        from ..derivation.arm import with_arm
+        from ..io.arm import read_arm
+        from .common import arm_user
+
+        arm = read_arm(args.arm, d)
+        user, table = arm_user(args, arm), arm.parameters()
+        pd = with_arm(pd, read_arm(args.arm, pd) if args.plant else arm, user, 1.0)
+        from_source = False
     if args.payload:
         pd = engine.with_payload(pd, args.payload, args.payload_mass, args.payload_com)
         from_source = False  # the payload is in the description, not in its file
-    plant = derive(pd) if (args.plant or args.payload) else model
+    plant = derive(pd) if (args.plant or args.payload or args.arm) else model
     # the compensator, named by what it is (a verdict belongs to what was run)
     form = args.torque or "header"
     m = model
@@ -825,12 +897,23 @@ def _engine_runs(args, model, d, full, options, engine, np):
                 beta, nominal, rtol=1e-9, atol=1e-12 * max(float(np.abs(nominal).max()), 1e-300)
             ):
                 what += f" (= the nominal values of {args.robot})"
-        source = engine.header_torque(m, real=args.real) if form == "header" else engine.numpy_torque(m)
+        if arm is not None and form == "header":  # the header's own gravity_arm(q, arm, s, tau)
+            source = engine.header_arm_torque(m, arm, table, levels[0], real=args.real)
+        else:
+            source = engine.header_torque(m, real=args.real) if form == "header" else engine.numpy_torque(m)
         label = f"{what} {form}" + (" float" if form == "header" and args.real == "float" else "")
+    sources = [source]  # one per support level with --arm
+    if arm is not None:
+        if not hasattr(source, "at"):  # numpy or a learned model: the arm torque compiled for NumPy
+            source = engine.arm_torque_numpy(source, model, arm, table, levels[0])
+        sources = [source.at(s) for s in levels]
     if args.payload and form != "none":
-        source = engine.payload_torque(source, model, args.payload, args.payload_mass, args.payload_com)
+        sources = [
+            engine.payload_torque(src, model, args.payload, args.payload_mass, args.payload_com) for src in sources
+        ]
         label += f" + payload {args.payload_mass:g} kg at {args.payload}"
     label = label.replace(",", ";")  # the drift CSV's model column
+    labels = [f"{label}; support {s:g}" for s in levels] if arm is not None else [label]
     robot = engine.engine_robot(plant, P if perm is None else P[:, perm], options=options, from_source=from_source)
     Pp = P if perm is None else P[:, perm]
     fault = None
@@ -841,7 +924,7 @@ def _engine_runs(args, model, d, full, options, engine, np):
             (f"{label}; checked call ({args.fault_policy})", engine.reordered(checked, perm)),
         ]
     else:
-        runs = [(label, engine.reordered(source, perm))] + (
+        runs = [(lab, engine.reordered(src, perm)) for lab, src in zip(labels, sources)] + (
             [("none", engine.zero_torque(plant))] if args.baseline else []
         )
     results = [
@@ -860,6 +943,8 @@ def _engine_runs(args, model, d, full, options, engine, np):
     r = results[0]
     sub = f", sub-chain {d.chain.base} -> {d.chain.tip}" if d.chain is not None else ""
     pay = f", carrying {args.payload_mass:g} kg at {args.payload}" if args.payload else ""
+    if arm is not None:
+        pay += ", with the user's arm resting in it"
     g = ", ".join(f"{float(v):.4g}" for v in full.gravity)
     if args.plant:
         print(
@@ -869,11 +954,15 @@ def _engine_runs(args, model, d, full, options, engine, np):
         print(
             f"plant: {args.robot} itself (no --plant: the compensator's own description{sub}{pay}; gravity {g} m/s^2)"
         )
-    print(f"compensator: {label}")
+    print(f"compensator: {label}" + (" + s x the table's arm torque" if arm is not None else ""))
+    if arm is not None:
+        _print_arm(args, arm, user, table, form)
     print(
         f"{pd.name} on MuJoCo: {len(P)} postures, {options.hold:g} s PD then {options.duration:g} s on the model's torque at "
         f"{options.rate:g} Hz; static friction {', '.join(f'{v:.3g}' for v in robot.friction)}"
     )
+    if arm is not None:  # one run per support level, the same postures and seed
+        return results, None, _print_support(levels, results[: len(levels)])
     print(f"{'posture':>7} {'held':>5} {'tip drift (mm)':>15} {'joint drift (max)':>18}")
     for k in range(len(P)):
         print(
@@ -905,6 +994,66 @@ def _engine_runs(args, model, d, full, options, engine, np):
     return results, None, ok
 
 
+ARM_SUPPORT = (0.0, 0.5, 1.0)
+"""``--support``'s default with ``--arm``: none, half, the whole arm."""
+
+
+def _check_arm_options(args) -> None:
+    """``--arm``'s companions: ``--support``, ``--arm-values`` / ``--arm-scale`` only with it;
+    a compensator to add the arm's torque to (not ``--torque none``)."""
+    from ..errors import OptionError
+    from .common import arm_user
+
+    if args.arm is None:
+        if args.support is not None:
+            raise OptionError("--support", "the arm weight support level: give the user's arm with --arm FILE")
+        arm_user(args, None)  # --arm-values / --arm-scale without --arm: refused by name
+        return
+    if args.torque == "none":
+        raise OptionError(
+            "--torque",
+            "none with --arm: no compensator for the arm's torque to be added to "
+            "(--baseline adds the run without compensation)",
+        )
+
+
+def _print_arm(args, arm, user, table, form) -> None:
+    """Which user the plant carries and which arm the compensator adds."""
+    from pathlib import Path
+
+    def mass(v):
+        return sum(v[0::3])
+
+    who = (
+        f"the --arm-values user ({', '.join(f'{n} {m:.4g} kg' for n, m in zip(arm.names, user[0::3]))})"
+        if args.arm_values is not None
+        else f"the table's user x {args.arm_scale:g} in every segment mass (--arm-scale)"
+        if args.arm_scale is not None
+        else "the table's user (the file's nominal user)"
+    )
+    how = "the header's gs_gravity_arm(q, arm, s, tau)" if form == "header" else "arm_torque compiled for NumPy"
+    print(f"plant's arm: {who}, arm {mass(user):.4g} kg, resting in the device ({Path(args.arm).name})")
+    print(
+        f"compensator's arm: s x the table's arm for the file's nominal user ({arm.body_mass:g} kg body mass, "
+        f"arm {mass(table):.4g} kg; {arm.citation}), through {how}"
+    )
+
+
+def _print_support(levels, results) -> bool:
+    """The per-posture table (held and tip drift per support level) and one line per level;
+    whether the highest level held every posture (the exit code's verdict)."""
+    width = 18
+    print(f"{'posture':>7}" + "".join(f"{f'support {s:g}':>{width}}" for s in levels) + "   (held, tip drift mm)")
+    for k in range(len(results[0].held)):
+        cells = [f"{'yes' if r.held[k] else 'NO':>3} {1000 * r.ee_drift[k]:>10.4g}" for r in results]
+        print(f"{k + 1:>7}" + "".join(f"{c:>{width}}" for c in cells))
+    for s, r in zip(levels, results):
+        print(
+            f"support {s:g}: held {int(r.held.sum())} of {len(r.held)}, largest tip drift {1000 * r.ee_drift.max():.4g} mm"
+        )
+    return bool(results[-1].held.all())  # levels ascending: the last is the highest
+
+
 def _refuse_with_fault(args) -> None:
     """``--fault`` compares the header's plain and checked calls: the options it cannot take."""
     from ..errors import UnsupportedError
@@ -914,6 +1063,7 @@ def _refuse_with_fault(args) -> None:
         ("--torque", args.torque not in (None, "header")),
         ("--baseline", args.baseline),
         ("--payload", args.payload),
+        ("--arm", args.arm),
     ):
         if given:
             raise UnsupportedError(

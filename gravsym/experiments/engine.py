@@ -101,6 +101,8 @@ __all__ = [
     "reordered",
     "with_payload",
     "payload_torque",
+    "header_arm_torque",
+    "arm_torque_numpy",
     "summary",
     "drift_figure",
     "map_figure",
@@ -728,8 +730,9 @@ def zero_torque(model):
     return lambda Q: np.zeros((len(Q), model.dof))
 
 
-def _header_library(model, *, real: str, function: str, missing: str, shim, library: str):
-    """Compile the generated header of ``model`` (prefix ``gs``) with the strict flags of
+def _header_library(model, *, real: str, function: str, missing: str, shim, library: str, arm=None):
+    """Compile the generated header of ``model`` (prefix ``gs``; with ``arm``, an
+    :class:`~gravsym.io.arm.ArmModel`, its ``gs_gravity_arm`` too) with the strict flags of
     ``verify --generated`` and the C ``shim(header path, N)`` calling ``gs_<function>`` into a
     shared library loaded in-process; ``(library, header text)``. ``missing``: the message when
     the header has no such function (symbolic parameters)."""
@@ -739,7 +742,7 @@ def _header_library(model, *, real: str, function: str, missing: str, shim, libr
     import shutil
     import subprocess
 
-    files = c_header(model, real=real, prefix="gs")
+    files = c_header(model, real=real, prefix="gs", arm=arm)
     name, text = next(iter(files.items()))
     if f"gs_{function}(const" not in text:
         raise EngineError(model.description.source, missing)
@@ -787,6 +790,84 @@ def header_torque(model, *, real: str = "double", workdir=None):
 
     torque.library = dll  # keeps the library loaded as long as the function lives
     return torque
+
+
+def header_arm_torque(model, arm, values, s: float, *, real: str = "double"):
+    """The generated C header of ``model`` built with the arm ``arm`` (``--arm``,
+    :class:`~gravsym.io.arm.ArmModel`): its ``<prefix>_gravity_arm(q, arm, s, tau)``, the
+    robot's gravity plus ``s`` (the support level) times the torque holding the arm of the
+    run-time vector ``values`` (:meth:`~gravsym.io.arm.ArmModel.parameters` layout), compiled
+    and called like :func:`header_torque`. The function's ``at(s2)`` is the same library at
+    the support level ``s2``."""
+    from ..derivation.arm import ARM_FIELDS
+
+    n = ARM_FIELDS * len(arm.segments)
+    if len(values) != n:
+        raise EngineError("--arm", f"{len(values)} arm numbers, the arm has {len(arm.segments)} segments ({n} numbers)")
+    dll, _ = _header_library(
+        model,
+        real=real,
+        function="gravity_arm",
+        missing="the header has no gs_gravity_arm (symbolic parameters): identify them first (--beta)",
+        shim=lambda h, N: (
+            f'#include "{h}"\n'
+            f"void w_arm(int n, const gs_real *q, const gs_real *arm, gs_real s, gs_real *t) "
+            f"{{ for (int k = 0; k < n; ++k) gs_gravity_arm(q + {N} * k, arm, s, t + {N} * k); }}\n"
+        ),
+        library="libarm.so",
+        arm=arm,
+    )
+    dtype, ctype = (np.float64, ctypes.c_double) if real == "double" else (np.float32, ctypes.c_float)
+    fn = dll.w_arm
+    fn.argtypes = [ctypes.c_int, ctypes.POINTER(ctype), ctypes.POINTER(ctype), ctype, ctypes.POINTER(ctype)]
+    fn.restype = None
+    a = np.ascontiguousarray(values, dtype=dtype)
+
+    def at(level: float):
+        def torque(Q):
+            q = np.ascontiguousarray(Q, dtype=dtype)
+            out = np.empty_like(q)
+            fn(
+                len(q),
+                q.ctypes.data_as(ctypes.POINTER(ctype)),
+                a.ctypes.data_as(ctypes.POINTER(ctype)),
+                ctype(float(level)),
+                out.ctypes.data_as(ctypes.POINTER(ctype)),
+            )
+            return out.astype(float)
+
+        torque.library = dll  # keeps the library loaded as long as the function lives
+        torque.at = at  # the same library at another support level (one compile for every level)
+        return torque
+
+    return at(s)
+
+
+def arm_torque_numpy(torque, model, arm, values, s: float):
+    """``torque`` plus ``s`` times the arm's, :func:`gravsym.derivation.arm.arm_torque` of
+    ``model`` for the run-time vector ``values`` (compiled NumPy): the compensator of a device
+    that supports the user's arm at level ``s`` (``--torque numpy``, ``--learned``); its
+    ``at(s2)`` the same at the level ``s2``."""
+    from ..derivation.arm import arm_torque
+    from ..derivation.numeric import compile_matrix
+
+    import sympy as sp
+
+    exact = [sp.Rational(repr(float(v))) for v in values]
+    f = compile_matrix(model.definitions, sp.Matrix(arm_torque(model, arm, exact)), model.q)
+
+    def at(level: float):
+        k = float(level)
+
+        def total(Q):
+            return np.asarray(torque(Q), float).reshape(len(Q), -1) + k * np.asarray(
+                f(np.asarray(Q, float)), float
+            ).reshape(len(Q), -1)
+
+        total.at = at  # the same compiled arm torque at another support level
+        return total
+
+    return at(s)
 
 
 POLICIES = ("zero", "hold", "clamp")
