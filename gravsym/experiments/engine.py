@@ -51,6 +51,10 @@ The torque ``tau_hat`` comes from any path a user ships: the generated C header 
 shared library and called in-process through ctypes (double or float, :func:`header_torque`),
 the generated NumPy module (:func:`numpy_torque`), a learned model
 (:func:`learned_torque`), identified base parameters (the header built with them), or none.
+With a user's arm (``validate --arm FILE --support S``), the plant carries the arm
+(:func:`gravsym.derivation.arm.with_arm`) and the compensator adds ``s`` times the table's arm
+torque: the header's own ``gravity_arm`` (:func:`header_arm_torque`) or the arm torque compiled
+for NumPy (:func:`arm_torque_numpy`).
 
 Sensor faults (``validate --engine mujoco --fault KIND``)
 ---------------------------------------------------------
