@@ -3,7 +3,18 @@
 from __future__ import annotations
 
 from ..version import __version__
-from .common import SEED, float_in, fraction, int_in, load, positive_float, print_json, robot_args
+from .common import (
+    SEED,
+    arm_user,
+    arm_user_args,
+    float_in,
+    fraction,
+    int_in,
+    load,
+    positive_float,
+    print_json,
+    robot_args,
+)
 
 MAX_EXTRA = 1000
 """Most ``plan --extra`` (ur5 10.7 s, panda 14 s at 1,000: 4,000 swaps of a (B + K) x B condition number)."""
@@ -45,7 +56,17 @@ def add_parsers(add) -> None:
         "(CSV q1..qN, tau1..tauN to fill in)",
     )
     s.add_argument(
-        "--poses", type=int_in(2, MAX_POSES), default=3, help=f"poses with --payload, 2..{MAX_POSES} (default 3)"
+        "--arm",
+        metavar="FILE",
+        help="instead: postures to hold the user's arm (arm file, docs/arm.md) in, for 'identify --arm' "
+        "(CSV q1..qN, tau1..tauN to fill in)",
+    )
+    s.add_argument(
+        "--poses",
+        type=int_in(2, MAX_POSES),
+        default=None,
+        help=f"poses with --payload or --arm, 2..{MAX_POSES} (default: 3 for a payload, one more than the "
+        "fewest that fix the arm's identifiable combinations)",
     )
 
     s = add("calibrate", help="the gravity model from measured static torques of a plan (no mass identified)")
@@ -108,6 +129,13 @@ def add_parsers(add) -> None:
         metavar="J:TR:QC:W",
         help="unmodelled cable on joint J: TR tanh((q - QC)/W), N m, rad (repeatable)",
     )
+    s.add_argument(
+        "--arm",
+        metavar="FILE",
+        help="with the user's arm (arm file, docs/arm.md) resting in the robot, fully carried: "
+        "the measured torque holds both",
+    )
+    arm_user_args(s)
 
     s = add("identify", help="fit the base parameters to measured static torques (CSV or Parquet, streamed)")
     robot_args(s)
@@ -146,9 +174,22 @@ def add_parsers(add) -> None:
         "the robot's own parameters known",
     )
     s.add_argument(
+        "--arm",
+        metavar="FILE",
+        help="estimate the user's arm (arm file, docs/arm.md) resting in the robot from held poses, the "
+        "robot's own parameters known: its identifiable combinations, segments and 'arm' vector",
+    )
+    arm_user_args(s)
+    s.add_argument(
+        "--body-mass",
+        type=float_in(0, 500, above=True),
+        metavar="KG",
+        help="with --arm: the user's body mass for the table's prediction, in (0, 500] (default: the arm file's)",
+    )
+    s.add_argument(
         "--beta",
         metavar="ESTIMATES",
-        help="with --payload: the robot's own gravity from these identified base parameters "
+        help="with --payload or --arm: the robot's own gravity from these identified base parameters "
         "('gravsym identify -o'), not the description's",
     )
 
@@ -227,7 +268,14 @@ def cmd_plan(args) -> int:
     from ..derivation import derive
     from ..measure.plan import check_plan, optimise_plan, plan_csv, plan_table, read_plan
 
-    m = derive(load(args))
+    d = load(args)
+    m = derive(d)
+    if args.arm:
+        return plan_arm(args, d, m)
+    if args.poses is not None and not args.payload:
+        from ..errors import OptionError
+
+        raise OptionError("--poses", "is for --payload or --arm (the poses to hold them in)")
     if args.payload:
         return plan_payload(args, m)
     if args.check:
@@ -339,6 +387,20 @@ def cmd_simulate(args) -> int:
     if d is not d0:
         print(f"using the numeric variant {d.source}")
     m = derive(d)
+    plant, arm_note = m, ""
+    if args.arm:
+        from ..derivation.arm import with_arm
+        from ..io.arm import read_arm
+
+        arm = read_arm(args.arm, d)
+        values = arm_user(args, arm)
+        plant = derive(with_arm(d, arm, values, 1.0))
+        arm_note = (
+            f"; with the user's arm resting (support 1): {Path(args.arm).name} (sha256 {arm.source_hash[:16]}...), "
+            f"arm = [{', '.join(f'{v:.10g}' for v in values)}] ({', '.join(arm.names)}: mass kg, CoM distance m, length m)"
+        )
+    else:
+        arm_user(args, None)
     unmodelled = None
     if args.spring or args.cable:
         from ..experiments.virtual import Unmodelled, parse_cable, parse_spring
@@ -356,7 +418,7 @@ def cmd_simulate(args) -> int:
         meas = read_configurations(args.postures, joint_names=m.joint_names, model=m, max_rows=MAX_COUNT)
         Q, points = meas.Q, meas.points
     sim = simulate(
-        m,
+        plant,
         np.random.default_rng(args.seed),
         friction=args.friction,
         noise=args.noise,
@@ -371,6 +433,7 @@ def cmd_simulate(args) -> int:
         f"f ~ U(-F, F), F {_shown(args.friction, sim.friction)} (static friction), n ~ N(0, s^2), s {_shown(args.noise, sim.noise)} (noise), "
         f"{sim.outliers} outliers, seed {args.seed}"
         + (f"; at the {len(sim.Q)} postures of {Path(args.postures).name}" if args.postures else "")
+        + arm_note
     )
     if unmodelled is not None:
         note += f"; unmodelled (gravsym.experiments.virtual.Unmodelled): --spring {' '.join(args.spring) or '-'} --cable {' '.join(args.cable) or '-'}"
@@ -420,12 +483,19 @@ def cmd_identify(args) -> int:
     d0 = load(args)
     d = numeric_variant(d0)
     m = derive(d)
+    if args.arm:
+        return identify_arm_cmd(args, d, m)
+    arm_user(args, None)
+    if args.body_mass is not None:
+        from ..errors import OptionError
+
+        raise OptionError("--body-mass", "is for --arm (the table's prediction for the user)")
     if args.payload:
         return identify_payload_cmd(args, m)
     if args.beta:
         from ..errors import OptionError
 
-        raise OptionError("--beta", "is for --payload (the robot's own gravity under a payload fit)")
+        raise OptionError("--beta", "is for --payload or --arm (the robot's own gravity under their fit)")
     if args.physical:
         return _identify_physical(args, d, m)
     res = identify_file(m, args.data, loss=args.loss, f_scale=args.f_scale)
@@ -523,7 +593,7 @@ def plan_payload(args, m) -> int:
     from ..io.files import write_file
     from ..measure.payload import payload_poses
 
-    P = payload_poses(m, args.payload, count=args.poses, rng=np.random.default_rng(args.seed))
+    P = payload_poses(m, args.payload, count=args.poses or 3, rng=np.random.default_rng(args.seed))
     names = [f"q{i + 1}" for i in range(m.dof)]
     print(
         f"{len(P)} poses to hold the payload at {args.payload!r} in (inside the joint limits; "
@@ -561,6 +631,101 @@ def identify_payload_cmd(args, m) -> int:
     est = identify_payload(m, args.payload, meas.Q, meas.tau, beta=beta, robot=robot, where=args.data)
     names = list(m.joint_names)
     doc = est.document(names)
+    wrote = []
+    if args.output:
+        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
+    if args.json:
+        doc["wrote"] = wrote
+        print_json(doc)
+        return 0
+    print(est.table(names))
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def plan_arm(args, d, m) -> int:
+    """``plan --arm FILE``: the postures to hold the user's arm in (:func:`gravsym.measure.arm.arm_poses`)."""
+    import numpy as np
+
+    from ..errors import OptionError
+    from ..io.arm import read_arm
+    from ..io.files import write_file
+    from ..measure.arm import arm_poses
+
+    if args.payload:
+        raise OptionError("--arm", "plans for the user's arm or for a payload (--payload), not both")
+    if args.check or args.extra or args.limits:
+        raise OptionError("--arm", "--check, --extra and --limits are for the base-parameter plan")
+    arm = read_arm(args.arm, d)
+    P, fewest, st = arm_poses(m, arm, count=args.poses, rng=np.random.default_rng(args.seed))
+    names = [f"q{i + 1}" for i in range(m.dof)]
+    print(
+        f"the arm ({', '.join(arm.names)}) enters {d.name}'s torques through {st.rank} combination"
+        f"{'s' if st.rank != 1 else ''} of its {2 * len(arm.segments)} (m_i, m_i d_i):"
+    )
+    for e in st.expressions():
+        print(f"  {e}")
+    print(
+        f"{len(P)} poses to hold the user's arm in (inside the joint limits; {fewest} fix"
+        f"{'es' if fewest == 1 else ''} the combinations, more give standard errors):"
+    )
+    print("  pose  " + " ".join(f"{n:>9}" for n in names))
+    for k, q in enumerate(P, start=1):
+        print(f"  {k:>4}  " + " ".join(f"{v:>9.4f}" for v in q))
+    if args.output:
+        rows = [",".join(names + [f"tau{i + 1}" for i in range(m.dof)])]
+        rows += [",".join([repr(float(v)) for v in q] + [""] * m.dof) for q in P]
+        print(
+            f"wrote {write_file(args.output, chr(10).join(rows) + chr(10))} (fill in tau1..tau{m.dof}, the held torques)"
+        )
+    return 0
+
+
+def identify_arm_cmd(args, d, m) -> int:
+    """``identify --arm FILE``: :func:`gravsym.measure.arm.identify_arm` on the data."""
+    import json
+
+    from ..errors import OptionError
+    from ..io.arm import read_arm
+    from ..io.files import write_file
+    from ..measure.arm import identify_arm
+    from ..measure.estimates import read_estimates
+    from ..measure.identify import read_measurements
+
+    if args.payload:
+        raise OptionError("--arm", "identifies the user's arm or a payload (--payload), not both")
+    if args.plot or args.loss != "linear" or args.physical:
+        raise OptionError(
+            "--arm", "--plot, --loss and --physical are for the base parameters; the arm fit is linear least squares"
+        )
+    if args.arm_scale is not None:
+        raise OptionError(
+            "--arm-scale", "the masses are what identify estimates: give the user's segment lengths with --arm-values"
+        )
+    arm = read_arm(args.arm, d)
+    lengths, origin = None, "the arm file's"
+    if args.arm_values is not None:
+        v = arm_user(args, arm)
+        lengths, origin = [v[3 * i + 2] for i in range(len(arm.segments))], "from --arm-values"
+    beta = read_estimates(args.beta, m) if args.beta else None
+    robot = f"identified base parameters ({args.beta.replace(chr(92), '/').split('/')[-1]})" if args.beta else ""
+    meas = read_measurements(args.data, m)
+    est = identify_arm(
+        m,
+        arm,
+        meas.Q,
+        meas.tau,
+        lengths=lengths,
+        lengths_from=origin,
+        body_mass=args.body_mass,
+        beta=beta,
+        robot=robot,
+        where=args.data,
+    )
+    names = list(m.joint_names)
+    doc = est.document(names)
+    doc["robot"] = d.name
     wrote = []
     if args.output:
         wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))

@@ -51,13 +51,13 @@ def payload_functions(model: GravityModel, link: str):
     return (lambda Q: f_tau(np.asarray(Q, dtype=float))[..., 0]), (lambda Q: f_Y(np.asarray(Q, dtype=float)))
 
 
-def check_known(model: GravityModel, where: str) -> None:
-    """The robot's own parameters must be numbers: the payload is what the torques add to them."""
+def check_known(model: GravityModel, where: str, what: str = "a payload") -> None:
+    """The robot's own parameters must be numbers: the payload (``what``) is what the torques add to them."""
     syms = sorted(s.name for s in model.description.symbols())
     if syms:
         raise DataError(
             where,
-            f"a payload is identified with the robot's own parameters known; these are symbols: "
+            f"{what} is identified with the robot's own parameters known; these are symbols: "
             f"{', '.join(syms[:10])}{' ...' if len(syms) > 10 else ''} (give them values, or identify the robot first)",
         )
 
@@ -65,7 +65,7 @@ def check_known(model: GravityModel, where: str) -> None:
 def _stack(Y: np.ndarray):
     """Rows of the joints the payload loads (others are identically zero in ``Y``), stacked."""
     loaded = np.abs(Y).max(axis=(0, 2)) > 1e-12 * max(float(np.abs(Y).max()), 1e-300)
-    return Y[:, loaded, :].reshape(-1, 4), loaded
+    return Y[:, loaded, :].reshape(-1, Y.shape[-1]), loaded
 
 
 @dataclass(frozen=True)
@@ -318,7 +318,7 @@ def _weighted_fit(A, b, groups):
     ``cov = (A^T S^-1 A)^-1`` with ``S`` the rows' variances."""
     theta, s2, *_, pooled = noise_per_joint(A, b, groups)
     if not np.all(np.isfinite(s2)):  # no residual degrees of freedom (4 equations): no standard errors
-        return theta, s2, np.full((4, 4), math.nan), pooled
+        return theta, s2, np.full((A.shape[1],) * 2, math.nan), pooled
     top = float(s2.max())
     w = s2 / top if top > 0 else np.ones(len(s2))
     w = np.where(w > 0, 1.0 / np.where(w > 0, w, 1.0), 1.0)
@@ -370,8 +370,8 @@ def _lack_of_fit(model, Q, tau, Y, A, b, loaded, groups) -> LackOfFit | None:
     F_ = np.concatenate([Wb, Y[:, loaded, :]], axis=2).reshape(len(b), -1)
     y = tau[:, loaded].reshape(-1)
     _, s2f, rank_f, *_ = noise_per_joint(F_, y, groups)
-    n = len(b)
-    df1, df2 = rank_f - 4, n - rank_f
+    n, p = len(b), A.shape[1]  # p: the unknowns of the restricted fit (4 for a payload)
+    df1, df2 = rank_f - p, n - rank_f
     if df1 < 1 or df2 < 1 or not np.all(np.isfinite(s2f)) or not np.all(s2f > 0):
         return None
     w = s2f.max() / s2f
@@ -384,7 +384,7 @@ def _lack_of_fit(model, Q, tau, Y, A, b, loaded, groups) -> LackOfFit | None:
         return None  # the fit is exact to rounding (torques from a model with the same parameters): nothing to test
     F = max(wr - wf, 0.0) / df1 / (wf / df2)
     return LackOfFit(
-        float(F), int(df1), int(df2), float(f_dist.sf(F, df1, df2)), math.sqrt((wr / (n - 4)) / (wf / df2))
+        float(F), int(df1), int(df2), float(f_dist.sf(F, df1, df2)), math.sqrt((wr / (n - p)) / (wf / df2))
     )
 
 
