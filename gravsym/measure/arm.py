@@ -212,7 +212,7 @@ class ArmEstimate:
         way = "lighter" if s < 1 else "heavier"
         return (
             f"against {self.citation}, {self.body_mass:g} kg, lengths {'/'.join(f'{v:g}' for v in self.lengths)} m: "
-            f"the identified arm's torque is {s:.3g} +- {_num(e)} x the table's ({abs(1 - s) * 100:.0f} % {way})"
+            f"the identified arm's torque is {s:.3f} +- {_num(e)} x the table's ({abs(1 - s) * 100:.0f} % {way})"
         )
 
     def c_initializer(self) -> str:
@@ -245,11 +245,11 @@ class ArmEstimate:
             if idm and idd:
                 src = "identified"
             elif idd:
-                src = "first moment identified; mass from the table (not identifiable on this device)"
+                src = "first moment identified; mass: the table's, adjusted (not identifiable on this device)"
             elif idm:
-                src = "mass identified; CoM from the table (not identifiable on this device)"
+                src = "mass identified; CoM: the table's, adjusted (not identifiable on this device)"
             else:
-                src = "from the table (not identifiable on this device)"
+                src = "the table's, adjusted to fit (not identifiable on this device)"
             lines.append(
                 f"  {name:<10} {m:>9.4g} {_num(se_m):>8} {d:>8.4g} {_num(se_d):>8} {self.lengths[i]:>8.4g}  {src}"
             )
