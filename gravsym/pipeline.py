@@ -239,11 +239,13 @@ def _code_limits(m, o: Options):
     from .codegen.limits import code_limits
     from .codegen.routine import base_routine, has_numeric_parameters
 
+    numeric = has_numeric_parameters(m)
     return code_limits(
         m,
         margin=o.limit_margin,
         tau_max=o.tau_max,
-        routine=base_routine(m, "gravity") if has_numeric_parameters(m) else None,
+        routine=base_routine(m, "gravity") if numeric else None,
+        arm=_arm(o, m.description) if numeric else None,  # the model maximum holds a heavy user's arm too
     )
 
 

@@ -23,6 +23,15 @@ Torque limits
     largest such bound (a joint whose gravity torque is zero everywhere, a vertical first
     axis, would otherwise clamp its rounding errors). A model with symbolic parameters has
     no such maximum: its joints without effort get :data:`NO_TAU` ("no bound known").
+
+The user's arm (``--arm``)
+    With an arm, the model maximum is that of ``max(|tau_g(q)|, |tau_g(q) + tau_arm(q)|)``,
+    ``tau_arm`` the torque holding a heavy user's arm: the file's nominal user with every
+    segment mass times :data:`ARM_TAU_SCALE` (1.5; the nominal lengths). ``|tau_g + k s
+    tau_arm|`` is convex in ``k s``, so its largest value over ``0 <= k s <= 1.5`` is at one of
+    the two ends: the bound covers every support level ``s`` in [0, 1] and every user up to
+    1.5 x the nominal's segment masses at the nominal lengths (a 75 kg nominal: up to about
+    112 kg), before the x 1.25. Effort limits and ``--tau-max`` still come first.
 """
 
 from __future__ import annotations
@@ -51,6 +60,9 @@ REFINE_ROUNDS = 4
 REFINE_SAMPLES = 256
 MAX_TAU_OPTION = 1e9
 """Largest ``--tau-max``, N m or N."""
+ARM_TAU_SCALE = 1.5
+"""With ``--arm``: the model-derived ``TAU_MAX`` holds the arm at full support of a user whose
+segment masses are the file's nominal user's times this (see the module notes)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +81,9 @@ class CodeLimits:
     margin: tuple = MARGIN_DEFAULT
     train: tuple | None = None
     revolute: tuple = ()
+    arm_scale: float | None = None
+    """With ``--arm``: the model maximum includes the arm at full support for a user of
+    ``arm_scale`` x the nominal's segment masses (:data:`ARM_TAU_SCALE`)."""
 
     @property
     def n(self) -> int:
@@ -89,7 +104,12 @@ class CodeLimits:
         if none:
             q += f", +-{NO_LIMIT:g} where unlimited ({none} joint{'s' if none != 1 else ''})"
         counts = {k: sum(f == k for f in self.tau_from) for k in ("--tau-max", "effort", "model", "none")}
-        t = f"effort on {counts['effort']} joints, model max x{TAU_FACTOR:g} on {counts['model']}"
+        arm = (
+            ""
+            if self.arm_scale is None
+            else f" (with the arm at full support, {self.arm_scale:g} x the nominal user's masses)"
+        )
+        t = f"effort on {counts['effort']} joints, model max{arm} x{TAU_FACTOR:g} on {counts['model']}"
         if counts["--tau-max"]:
             t = f"--tau-max on {counts['--tau-max']} joints, " + t
         if counts["none"]:
@@ -109,7 +129,10 @@ class CodeLimits:
         tf = {
             "--tau-max": "--tau-max",
             "effort": "the description's effort limit",
-            "model": f"the model's max |tau_g| over the limits x {TAU_FACTOR:g}",
+            "model": f"the model's max |tau_g| over the limits x {TAU_FACTOR:g}"
+            if self.arm_scale is None
+            else f"the model's max |tau_g| and |tau_g + tau_arm| over the limits, the arm at full support for a user "
+            f"of {self.arm_scale:g} x the nominal's segment masses, x {TAU_FACTOR:g}",
             "none": f"no bound known (symbolic parameters, {NO_TAU:g})",
         }[self.tau_from[i]]
         return f"q in [{self.lo[i]!r}, {self.hi[i]!r}] {u} ({q}); |tau| <= {self.tau_max[i]!r} {tu} ({tf})"
@@ -149,16 +172,22 @@ def parse_tau_max(text, n: int | None = None) -> tuple[float, ...]:
     return tuple(vals)
 
 
-def gravity_function(routine):
+def gravity_function(routine, fixed=None):
     """A NumPy function ``tau(Q)`` (``(M, N)`` in, ``(M, N)`` out) of a ``gravity`` routine,
     printed as the NumPy module prints it (:mod:`gravsym.codegen.numpy`; here with the
-    derivation's NumPy printer, which the codegen modules sit above)."""
+    derivation's NumPy printer, which the codegen modules sit above). ``fixed``: numbers for
+    the routine's other inputs, ``{name: values}`` (``gravity_arm``'s ``arm`` and ``s``)."""
     import sympy as sp
 
     from ..derivation.numeric import _SETTINGS, _NumPyPrinter
 
     printer = _NumPyPrinter(_SETTINGS)
     names = {s: sp.Symbol(f"q[..., {k}]") for k, s in enumerate(routine.inputs[0][1])}
+    for name, symbols in routine.inputs[1:]:
+        values = (fixed or {}).get(name)
+        if values is None or len(values) != len(symbols):
+            raise ValueError(f"{routine.name}: {len(symbols)} numbers for its input {name!r} expected")
+        names.update({s: sp.Float(float(v), 17) for s, v in zip(symbols, values)})
     pr = lambda e: printer.doprint(sp.sympify(e).xreplace(names))  # noqa: E731
     lines = ["def gravity(q):", "    q = numpy.asarray(q, dtype=float)"]
     lines += [f"    {s} = numpy.{e.func.__name__}({pr(e.args[0])})" for s, e in routine.trig]
@@ -215,13 +244,17 @@ def model_max(evaluate, lo, hi, revolute, *, seed: int = 0) -> np.ndarray:
     return np.where(np.isfinite(best), best, 0.0)
 
 
-def code_limits(model, *, margin=None, tau_max=None, train=None, evaluate=None, routine=None) -> CodeLimits:
+def code_limits(
+    model, *, margin=None, tau_max=None, train=None, evaluate=None, routine=None, arm=None, arm_routine=None
+) -> CodeLimits:
     """The :class:`CodeLimits` of ``model`` (see the module notes). ``margin``: ``(rad, m)`` or
     the ``--limit-margin`` text; ``tau_max``: a sequence (1 or N values) or the ``--tau-max``
     text; ``train``: a learned model's training box ``(lo, hi)``; ``evaluate``: ``tau(Q)`` for
     the model maximum (default: ``routine``, a ``gravity`` routine, printed for NumPy, by
     default the model's; a model with symbolic parameters has none: joints without effort
-    get :data:`NO_TAU`)."""
+    get :data:`NO_TAU`); ``arm``: the user's arm (:class:`~gravsym.io.arm.ArmModel`, ``--arm``),
+    whose ``gravity_arm`` routine (``arm_routine``, default the model's) at full support for
+    :data:`ARM_TAU_SCALE` x the nominal user's masses joins the model maximum."""
     d = model.description
     joints = d.independent_joints
     n = len(joints)
@@ -270,6 +303,8 @@ def code_limits(model, *, margin=None, tau_max=None, train=None, evaluate=None, 
                 routine = base_routine(model, "gravity")
         if evaluate is None and routine is not None:
             evaluate = gravity_function(routine)
+        if evaluate is not None and arm is not None:
+            evaluate = _with_arm(model, evaluate, arm, arm_routine)
         if evaluate is not None:
             raw = model_max(evaluate, lo, hi, rev)
             bound = np.array([_round_up(TAU_FACTOR * v) for v in raw])
@@ -289,7 +324,25 @@ def code_limits(model, *, margin=None, tau_max=None, train=None, evaluate=None, 
         else:
             tau.append(NO_TAU)
             tf.append("none")
-    return CodeLimits(tuple(lo), tuple(hi), tuple(tau), tuple(qf), tuple(tf), (mr, mm), train, rev)
+    arm_scale = ARM_TAU_SCALE if arm is not None and "model" in tf else None
+    return CodeLimits(tuple(lo), tuple(hi), tuple(tau), tuple(qf), tuple(tf), (mr, mm), train, rev, arm_scale)
+
+
+def _with_arm(model, evaluate, arm, routine=None):
+    """``evaluate`` and the arm together for :func:`model_max`: per configuration and joint
+    ``max(|tau_g|, |tau_g + tau_arm|)``, ``tau_arm`` at full support for :data:`ARM_TAU_SCALE`
+    x the nominal user's segment masses (the ends of the convex ``|tau_g + k tau_arm|``)."""
+    if routine is None:
+        from .routine import arm_routine, without_base
+
+        routine = arm_routine(without_base(model), arm)
+    heavy = list(arm.user(scale=ARM_TAU_SCALE))
+    with_arm = gravity_function(routine, {"arm": heavy, "s": [1.0]})
+
+    def both(Q):
+        return np.maximum(np.abs(np.asarray(evaluate(Q), float)), np.abs(np.asarray(with_arm(Q), float)))
+
+    return both
 
 
 def sp_number(v) -> bool:

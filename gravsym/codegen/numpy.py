@@ -140,7 +140,15 @@ def numpy_module(
     if limits is None:
         from .limits import code_limits
 
-        limits = code_limits(model, margin=limit_margin, tau_max=tau_max, train=trust, routine=rs.get("gravity"))
+        limits = code_limits(
+            model,
+            margin=limit_margin,
+            tau_max=tau_max,
+            train=trust,
+            routine=rs.get("gravity"),
+            arm=arm if "gravity_arm" in rs else None,
+            arm_routine=rs.get("gravity_arm"),
+        )
     d = model.description
     N, B = model.dof, model.base.count
     src = d.source.replace("\\", "/").split("/")[-1]
