@@ -971,9 +971,13 @@ def checked_c(keys, prefix: str, real: str, *, trust: bool = False, has_measured
 
 def arm_macros(arm, P: str, printer) -> list[str]:
     """The arm's macros (``--arm``): segment count and names, their links, the size of the
-    run-time ``arm`` vector, the table and the file's nominal user (``<P>_ARM_DEFAULT``)."""
+    run-time ``arm`` vector, the table and the file's nominal user (``<P>_ARM_DEFAULT``), and
+    the segments' geometry from the arm file (``<P>_ARM_ORIGINS``, ``<P>_ARM_AXES``,
+    ``<P>_ARM_FOLLOWS``: what ``gravsym verify --generated`` rebuilds the reference from)."""
     from ..derivation.arm import ARM_FIELDS
 
+    origins, axes, follows = arm_geometry(arm)
+    vec = lambda v: "{" + ", ".join(printer._lit(x) for x in v) + "}"  # noqa: E731
     return [
         f"#define {P}_ARM_SEGMENTS {len(arm.segments)}",
         f"#define {P}_ARM_SIZE {ARM_FIELDS * len(arm.segments)}  /* per segment: mass (kg), CoM distance (m), length (m) */",
@@ -982,7 +986,26 @@ def arm_macros(arm, P: str, printer) -> list[str]:
         f"#define {P}_ARM_TABLE {_c_string(arm.citation)}",
         f"#define {P}_ARM_DEFAULT {{{', '.join(printer._lit(v) for v in arm.parameters())}}}  "
         f"/* {c_comment(f'{arm.body_mass:g} kg')}, lengths {c_comment(', '.join(f'{s.length:g}' for s in arm.segments))} m */",
+        f"#define {P}_ARM_ORIGINS {{{', '.join(vec(o or (0.0, 0.0, 0.0)) for o in origins)}}}  "
+        f"/* m: segment i's proximal joint centre in its link's frame (where {P}_ARM_FOLLOWS[i] is -1) */",
+        f"#define {P}_ARM_AXES {{{', '.join(vec(a) for a in axes)}}}  "
+        "/* segment i's unit long axis, proximal -> distal, in its link's frame */",
+        f"#define {P}_ARM_FOLLOWS {{{', '.join(str(f) for f in follows)}}}  "
+        "/* -1, or the earlier segment at whose distal end segment i starts (same link) */",
     ]
+
+
+def arm_geometry(arm) -> tuple[tuple, tuple, tuple]:
+    """``(origins, axes, follows)`` of the arm's segments: the proximal joint centre (``None``
+    where the segment follows another), the unit axis, and ``-1`` or the index of the segment
+    at whose distal end it starts; the ``ARM_ORIGINS``, ``ARM_AXES``, ``ARM_FOLLOWS`` of the
+    generated files."""
+    names = arm.names
+    return (
+        tuple(None if s.follows is not None else tuple(float(v) for v in s.origin) for s in arm.segments),
+        tuple(tuple(float(v) for v in s.axis) for s in arm.segments),
+        tuple(-1 if s.follows is None else names.index(s.follows) for s in arm.segments),
+    )
 
 
 def arm_c(arm, prefix: str, printer) -> list[str]:

@@ -224,10 +224,15 @@ def scalar_module(
 
 
 def arm_constants(arm) -> list[str]:
-    """``ARM_NAMES``, ``ARM_LINKS``, ``ARM_SIZE``, ``ARM_TABLE``, ``ARM_DEFAULT`` of the Python
-    modules (the C header's ``<P>_ARM_*``)."""
+    """``ARM_NAMES``, ``ARM_LINKS``, ``ARM_SIZE``, ``ARM_TABLE``, ``ARM_DEFAULT``,
+    ``ARM_ORIGINS``, ``ARM_AXES``, ``ARM_FOLLOWS`` of the Python modules (the C header's
+    ``<P>_ARM_*``; an origin is ``None`` where the segment follows another)."""
     from ..derivation.arm import ARM_FIELDS
+    from .c import arm_geometry
 
+    origins, axes, follows = arm_geometry(arm)
+    vec = lambda v: "None" if v is None else "(" + ", ".join(_lit(x) for x in v) + ")"  # noqa: E731
+    tup = lambda items: "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"  # noqa: E731
     return [
         f"ARM_NAMES = {arm.names!r}",
         f"ARM_LINKS = {tuple(s.link for s in arm.segments)!r}",
@@ -235,6 +240,11 @@ def arm_constants(arm) -> list[str]:
         f"ARM_TABLE = {arm.citation!r}",
         f"ARM_DEFAULT = ({', '.join(_lit(v) for v in arm.parameters())},)  "
         f"# {arm.body_mass:g} kg, lengths {', '.join(f'{s.length:g}' for s in arm.segments)} m",
+        f"ARM_ORIGINS = {tup([vec(o) for o in origins])}  "
+        "# m: segment i's proximal joint centre in its link's frame (None: it follows ARM_FOLLOWS[i])",
+        f"ARM_AXES = {tup([vec(a) for a in axes])}  # segment i's unit long axis, proximal -> distal",
+        f"ARM_FOLLOWS = {tup([str(f) for f in follows])}  "
+        "# -1, or the earlier segment at whose distal end segment i starts (same link)",
     ]
 
 
