@@ -500,6 +500,7 @@ ROBOT_OPTIONS = (
     "support",
     "arm_values",
     "arm_scale",
+    "arm_estimate",
 )
 
 
@@ -610,6 +611,12 @@ def add_engine_arguments(s) -> None:
         "exit 0 when the highest level holds every posture",
     )
     arm_user_args(g)  # the plant's user: --arm-values / --arm-scale (default the file's nominal user)
+    g.add_argument(
+        "--arm-estimate",
+        metavar="ARM_JSON",
+        help="with --arm: the compensator adds S times this identified arm ('gravsym identify --arm FILE -o'), "
+        "not the table's",
+    )
     g.add_argument(
         "--postures",
         metavar="N|CSV",
@@ -855,6 +862,10 @@ def _engine_runs(args, model, d, full, options, engine, np):
 
         arm = read_arm(args.arm, d)
         user, table = arm_user(args, arm), arm.parameters()
+        if args.arm_estimate:
+            from ..measure.arm import read_arm_estimate
+
+            table = read_arm_estimate(args.arm_estimate, arm)
         pd = with_arm(pd, read_arm(args.arm, pd) if args.plant else arm, user, 1.0)
         from_source = False
     if args.payload:
@@ -954,7 +965,14 @@ def _engine_runs(args, model, d, full, options, engine, np):
         print(
             f"plant: {args.robot} itself (no --plant: the compensator's own description{sub}{pay}; gravity {g} m/s^2)"
         )
-    print(f"compensator: {label}" + (" + s x the table's arm torque" if arm is not None else ""))
+    print(
+        f"compensator: {label}"
+        + (
+            (" + s x the identified arm's torque" if args.arm_estimate else " + s x the table's arm torque")
+            if arm is not None
+            else ""
+        )
+    )
     if arm is not None:
         _print_arm(args, arm, user, table, form)
     print(
@@ -1008,6 +1026,8 @@ def _check_arm_options(args) -> None:
         if args.support is not None:
             raise OptionError("--support", "the arm weight support level: give the user's arm with --arm FILE")
         arm_user(args, None)  # --arm-values / --arm-scale without --arm: refused by name
+        if args.arm_estimate is not None:
+            raise OptionError("--arm-estimate", "an identified arm: give the user's arm file with --arm FILE")
         return
     if args.torque == "none":
         raise OptionError(
@@ -1033,6 +1053,12 @@ def _print_arm(args, arm, user, table, form) -> None:
     )
     how = "the header's gs_gravity_arm(q, arm, s, tau)" if form == "header" else "arm_torque compiled for NumPy"
     print(f"plant's arm: {who}, arm {mass(user):.4g} kg, resting in the device ({Path(args.arm).name})")
+    if args.arm_estimate:
+        print(
+            f"compensator's arm: s x the identified arm of {Path(args.arm_estimate).name} "
+            f"(arm {mass(table):.4g} kg), through {how}"
+        )
+        return
     print(
         f"compensator's arm: s x the table's arm for the file's nominal user ({arm.body_mass:g} kg body mass, "
         f"arm {mass(table):.4g} kg; {arm.citation}), through {how}"

@@ -589,3 +589,34 @@ def arm_poses(
             f"combinations{'' if fewest is None else f'; the search needed {fewest}'}",
         )
     return C[chosen], fewest, st
+
+
+def read_arm_estimate(path, arm) -> tuple[float, ...]:
+    """The ``arm`` vector of an arm estimate file (``gravsym identify --arm FILE -o``) for the
+    arm ``arm`` (:class:`~gravsym.io.arm.ArmModel`): its segment names must be the arm's, in
+    order, and its numbers pass :meth:`~gravsym.io.arm.ArmModel.user`'s ranges. Raises
+    :class:`~gravsym.errors.DataError`, one line naming the file and the key."""
+    from ..errors import OptionError
+    from ..io.files import json_number, read_json
+
+    where = str(path)
+    try:
+        doc = read_json(path)
+    except FileNotFoundError:
+        raise DataError(where, "no such file") from None
+    except (OSError, ValueError) as exc:
+        raise DataError(where, f"not a gravsym arm estimate ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("arm"), list) or not isinstance(doc.get("segments"), list):
+        raise DataError(where, "not a gravsym arm estimate (expected 'arm' and 'segments', from 'identify --arm -o')")
+    names = [s.get("name") if isinstance(s, dict) else None for s in doc["segments"]]
+    if names != list(arm.names):
+        shown = ", ".join(str(n)[:40] for n in names[:5])
+        raise DataError(where, f"segments: {shown}; the arm file {arm.source} has {', '.join(arm.names)}")
+    try:
+        values = [json_number(v, f"arm[{k}]") for k, v in enumerate(doc["arm"])]
+    except ValueError as exc:
+        raise DataError(where, str(exc)) from None
+    try:
+        return arm.user(values=values, where=where)
+    except OptionError as exc:
+        raise DataError(where, f"arm: {exc.what}") from None

@@ -103,6 +103,11 @@ def test_header_arm_torque_is_the_lumped_plants():
         (["--arm", ARM, "--fault", "nan"], "--arm: not with --fault"),
         (["--arm", ARM, "--torque", "none"], "none with --arm: no compensator"),
         (["--arm", ARM, "--arm-values", "1,2"], "9 numbers"),
+        (
+            ["--arm-estimate", "user.json"],
+            "--arm-estimate: an identified arm: give the user's arm file with --arm FILE",
+        ),
+        (["--arm", ARM, "--arm-estimate", "missing.json"], "missing.json: no such file"),
     ],
 )
 def test_arm_options_refused(bad, what, tmp_path, capsys):
@@ -118,3 +123,34 @@ def test_arm_options_refused(bad, what, tmp_path, capsys):
 def test_arm_is_an_engine_option_only(capsys):
     assert main(["validate", ROBOT, "--arm", ARM]) == 2
     assert "--arm: an option of --engine mujoco only" in capsys.readouterr().err
+
+
+def test_the_arm_loop_plan_measure_identify_hold(tmp_path, capsys):
+    """The whole loop for a user 15 % heavier than the table: plan the postures, measure them
+    with the arm resting (simulate: the plant with the segments in its bodies), identify the
+    arm, and hold that user at full support with the identified arm, where the table's fails.
+    The identified masses are not the user's (2 of 6 combinations are identifiable on this
+    device), yet the torque is: the run holds."""
+    import json
+
+    plan, data, est = tmp_path / "plan.csv", tmp_path / "held.csv", tmp_path / "user.json"
+    assert main(["plan", ROBOT, "--arm", ARM, "--poses", "4", "-o", str(plan)]) == 0
+    common = ["--arm", ARM, "--arm-scale", "1.15"]
+    assert main(["simulate", ROBOT, *common, "--postures", str(plan), "--noise", "0.01", "-o", str(data)]) == 0
+    assert main(["identify", ROBOT, str(data), "--arm", ARM, "-o", str(est)]) == 0
+    capsys.readouterr()
+    run = ["validate", ROBOT, *SHORT, *common, "--support", "1"]
+    assert main([*run, "--arm-estimate", str(est)]) == 0
+    text = capsys.readouterr().out
+    assert held(text) == {1.0: 4}, text
+    assert "compensator's arm: s x the identified arm of user.json" in text
+    assert main(run) == 1  # the table's arm for the same user: not every posture holds
+    assert held(capsys.readouterr().out)[1.0] < 4
+    # an estimate for another arm is refused by name
+    doc = json.loads(est.read_text())
+    doc["segments"] = doc["segments"][:2]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    assert main([*run, "--arm-estimate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json: segments: upper_arm, forearm; the arm file" in err and err.count("\n") == 1
