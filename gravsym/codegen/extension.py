@@ -5,18 +5,31 @@ is built at export time from the double C header (:func:`gravsym.codegen.c.c_hea
 same text, pasted into one translation unit) and a wrapper per function: plain C API,
 ``METH_FASTCALL``, NumPy's C API for the output array. A call on one configuration costs the
 argument conversion, one array allocation and the header's function (tens of ns), where the
-NumPy module pays a dozen array operations per temporary.
+NumPy module pays a dozen array operations per temporary; a batch costs the header's own time
+per configuration plus one allocation.
 
 Every function of the NumPy module (``gravity``, ``gravity_beta``, ``base_regressor``,
-``gravity_measured``, ``gravity_g``, ``gravity_payload``, where it has them) is there for ONE
-configuration: each vector argument is a sequence or 1-D array of its numbers (a contiguous
-or strided float64 array is copied directly), ``m`` a number; the result is a new float64
-array of shape ``(N,)`` (``(N, B)`` for the regressor). A wrong length, a 2-D array or a
-non-number raises :class:`ValueError` or :class:`TypeError`. Non-finite inputs compute what
-the header computes (NaN). ``_<name>`` (leading underscore) is the NumPy module's entry: it
-returns ``None`` instead of raising for anything but one configuration given as a float64
-1-D array or a list/tuple of floats, and the NumPy module then computes the vectorised way
-(its own checks and messages).
+``gravity_measured``, ``gravity_g``, ``gravity_payload``, ``gravity_arm``, where it has them)
+is there, for one configuration or a batch:
+
+- one configuration: each vector argument a sequence or 1-D array of its numbers (a contiguous
+  or strided float64 array is copied directly), each number (``m``, ``s``) a number; the result
+  a new float64 array of shape ``(N,)`` (``(N, B)`` for the regressor).
+- a batch: ``q`` an array of shape ``(..., N)`` with two dimensions or more (any dtype that
+  casts safely to float64, any strides: copied to a C-contiguous float64 array where it is not
+  one); each other vector argument one vector for every configuration (as above) or an array of
+  shape ``q.shape[:-1] + (k,)``, each number one number or an array of shape ``q.shape[:-1]``.
+  The result is a new array of shape ``q.shape[:-1] + (N,)`` (``+ (N, B)``), computed row by row
+  in C by the header's function, with the GIL released from :data:`NOGIL_ROWS` configurations on
+  (other Python threads run meanwhile). Zero configurations give an empty result.
+
+A wrong length or shape or a non-number raises :class:`ValueError` or :class:`TypeError`.
+Non-finite inputs compute what the header computes (NaN), row by row. ``_<name>`` (leading
+underscore) is the NumPy module's entry: it returns ``None`` instead of raising for anything but
+one configuration given as a float64 1-D array or a list/tuple of floats, or a batch of float64
+arrays of exactly these shapes (no broadcasting: ``beta`` of shape ``(1, B)`` against ``q`` of
+shape ``(M, N)`` returns ``None``), and the NumPy module then computes the vectorised way (its
+own broadcasting, checks and messages).
 
 The module records ``N``, ``B``, ``GRAVSYM_VERSION``, ``SOURCE_SHA256``, ``MODEL_SHA256`` and
 ``ROUTINES_SHA256`` (:func:`gravsym.codegen.scalar.routines_sha256`), and ``PAYLOAD_LINK`` /
@@ -65,6 +78,83 @@ def extension_filename(prefix: str) -> str:
     return extension_name(prefix) + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
 
 
+NOGIL_ROWS = 64
+"""Batches of at least this many configurations run with the GIL released (a smaller one would pay
+more for handing the GIL over than its loop takes, as NumPy's own threshold for its loops)."""
+
+
+def _batch(prefix: str, r) -> list[str]:
+    """The batch path of one routine: q of shape (..., N) (2 dimensions or more), each other vector
+    argument one vector for every configuration or an array of shape q.shape[:-1] + (k,), each number
+    one number or an array of shape q.shape[:-1]; the header's function called row by row in C with
+    the GIL released (no Python API inside the loop)."""
+    p, name = prefix, r.name
+    (q, qsyms), rest = r.inputs[0], r.inputs[1:]
+    n, size = len(qsyms), 1
+    for d in r.shape:
+        size *= d
+    params = ["npy_intp M", "const double *q"]
+    decl, read, ptrs, call = [], [], [], [f"q + i * {n}"]
+    for j, (arg, syms) in enumerate(rest, start=1):
+        if arg in r.scalars:
+            decl.append(f"    double {arg}1;")
+            read.append(
+                f'    if ((r = {p}_py_bnum_(args[{j}], a[0], &{arg}1, &a[{j}], strict, "{arg}")) <= 0) goto done;'
+            )
+            params += [f"const double *{arg}", f"npy_intp {arg}_s"]
+            ptrs.append(f"a[{j}] ? (const double *)PyArray_DATA(a[{j}]) : &{arg}1, a[{j}] ? 1 : 0")
+            call.append(f"{arg}[i * {arg}_s]")
+        else:
+            decl.append(f"    double {arg}1[{len(syms)}];")
+            read.append(
+                f"    if ((r = {p}_py_bvec_(args[{j}], a[0], {len(syms)}, {arg}1, &a[{j}], strict, "
+                f'"{arg}")) <= 0) goto done;'
+            )
+            params += [f"const double *{arg}", f"npy_intp {arg}_s"]
+            ptrs.append(f"a[{j}] ? (const double *)PyArray_DATA(a[{j}]) : {arg}1, a[{j}] ? {len(syms)} : 0")
+            call.append(f"{arg} + i * {arg}_s")
+    nargs = len(r.inputs)
+    tail = [f"    dims[nd++] = {d};" for d in r.shape]
+    rows = f"{p}_py_{name}_rows_(M, (const double *)PyArray_DATA(a[0]), " + "".join(f"{x}, " for x in ptrs) + "o)"
+    return [
+        f"/* {name} on M configurations, no Python API: safe without the GIL */",
+        f"static void {p}_py_{name}_rows_({', '.join(params)}, double *out)",
+        "{",
+        "    npy_intp i;",
+        f"    for (i = 0; i < M; ++i) {p}_{name}({', '.join(call)}, out + i * {size});",
+        "}",
+        f"static PyObject *{p}_py_{name}_batch_(PyObject *const *args, int strict)",
+        "{",
+        f"    PyArrayObject *a[{nargs}] = {{NULL}};",
+        *decl,
+        "    PyObject *out = NULL;",
+        "    npy_intp dims[NPY_MAXDIMS], M;",
+        "    int r, nd;",
+        f'    if ((r = {p}_py_rows_(args[0], {n}, strict, "{q}", &a[0])) <= 0) goto done;',
+        *read,
+        "    nd = PyArray_NDIM(a[0]) - 1;",
+        "    memcpy(dims, PyArray_DIMS(a[0]), (size_t)nd * sizeof(npy_intp));",
+        "    M = PyArray_MultiplyList(dims, nd);",
+        *tail,
+        "    out = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);",
+        "    if (out != NULL) {",
+        "        double *o = (double *)PyArray_DATA((PyArrayObject *)out);",
+        f"        if (M < {p.upper()}_PY_NOGIL_ROWS_) {{",
+        f"            {rows};",
+        "        } else {",
+        "            Py_BEGIN_ALLOW_THREADS",
+        f"            {rows};",
+        "            Py_END_ALLOW_THREADS",
+        "        }",
+        "    }",
+        "done:",
+        f"    for (nd = 0; nd < {nargs}; ++nd) Py_XDECREF(a[nd]);",
+        "    if (r <= 0) return " + f"{p}_py_done_(r);",
+        "    return out;",
+        "}",
+    ]
+
+
 # one C function per routine: (argument names of the header function, kinds), in order
 def _wrapper(prefix: str, r) -> list[str]:
     name = r.name
@@ -86,6 +176,7 @@ def _wrapper(prefix: str, r) -> list[str]:
     nargs = len(r.inputs)
     dims = ", ".join(str(n) for n in r.shape)
     out = [
+        *_batch(prefix, r),
         f"static PyObject *{prefix}_py_{name}_impl_(PyObject *const *args, Py_ssize_t nargs, int strict)",
         "{",
         *decl,
@@ -96,6 +187,8 @@ def _wrapper(prefix: str, r) -> list[str]:
         f'        PyErr_Format(PyExc_TypeError, "{name}() takes {nargs} argument{"s" if nargs > 1 else ""} (%zd given)", nargs);',
         "        return NULL;",
         "    }",
+        "    if (PyArray_Check(args[0]) && PyArray_NDIM((PyArrayObject *)args[0]) >= 2)",
+        f"        return {prefix}_py_{name}_batch_(args, strict);",
         *read,
         f"    out = PyArray_SimpleNew({len(r.shape)}, dims, NPY_DOUBLE);",
         "    if (out == NULL) return NULL;",
@@ -112,14 +205,91 @@ def _wrapper(prefix: str, r) -> list[str]:
 
 
 _DOCS = {
-    "gravity": "gravity(q): tau_g(q), shape (N,), the description's parameters built in.",
-    "gravity_beta": "gravity_beta(q, beta): tau_g(q) = Y_b(q) beta, shape (N,).",
-    "base_regressor": "base_regressor(q): Y_b(q), shape (N, B).",
-    "gravity_measured": "gravity_measured(q, c): tau_g(q) = W(q) c, c the K measured torques, shape (N,).",
-    "gravity_g": "gravity_g(q, g): tau_g(q) for gravity g (m/s^2, base frame), shape (N,).",
-    "gravity_payload": "gravity_payload(q, m, c): tau_g(q) with a payload of mass m (kg) at c (m) in PAYLOAD_LINK's frame, shape (N,).",
-    "gravity_arm": "gravity_arm(q, arm, s): tau_g(q) plus s times the torque holding the user's arm (ARM_SIZE numbers), shape (N,).",
+    "gravity": "gravity(q): tau_g(q), shape (N,), (..., N) for a batch q of shape (..., N); the description's parameters built in.",
+    "gravity_beta": "gravity_beta(q, beta): tau_g(q) = Y_b(q) beta, shape (N,), (..., N) for a batch q of shape (..., N).",
+    "base_regressor": "base_regressor(q): Y_b(q), shape (N, B), (..., N, B) for a batch.",
+    "gravity_measured": "gravity_measured(q, c): tau_g(q) = W(q) c, c the K measured torques, shape (N,), (..., N) for a batch q of shape (..., N).",
+    "gravity_g": "gravity_g(q, g): tau_g(q) for gravity g (m/s^2, base frame), shape (N,), (..., N) for a batch q of shape (..., N).",
+    "gravity_payload": "gravity_payload(q, m, c): tau_g(q) with a payload of mass m (kg) at c (m) in PAYLOAD_LINK's frame, "
+    "shape (N,), (..., N) for a batch q of shape (..., N).",
+    "gravity_arm": "gravity_arm(q, arm, s): tau_g(q) plus s times the torque holding the user's arm (ARM_SIZE numbers), "
+    "shape (N,), (..., N) for a batch q of shape (..., N).",
 }
+
+
+_BATCH_HELPERS = """\
+/* Batches: q of shape (..., N), 2 dimensions or more, rows computed in C (the GIL released from
+   @U@_PY_NOGIL_ROWS_ rows on). The helpers give 1 done, 0 not a batch of the fast form (strict = 0:
+   the caller returns None and NumPy computes it), -1 an exception is set. */
+#define @U@_PY_NOGIL_ROWS_ @NOGIL@
+static int @P@_py_rows_(PyObject *o, npy_intp n, int strict, const char *name, PyArrayObject **arr)
+{
+    PyArrayObject *a = (PyArrayObject *)o; /* an array of 2 dimensions or more (the caller checked) */
+    const int nd = PyArray_NDIM(a);
+    if (!strict && (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || nd > NPY_MAXDIMS - 2)) return 0;
+    if (nd > NPY_MAXDIMS - 2) {
+        PyErr_Format(PyExc_ValueError, "%s has %d dimensions, at most %d are supported", name, nd, NPY_MAXDIMS - 2);
+        return -1;
+    }
+    if (PyArray_DIM(a, nd - 1) != n) {
+        if (!strict) return 0;
+        PyErr_Format(PyExc_ValueError, "%s must have shape (..., %zd), its last dimension is %zd", name, (Py_ssize_t)n,
+                     (Py_ssize_t)PyArray_DIM(a, nd - 1));
+        return -1;
+    }
+    *arr = (PyArrayObject *)PyArray_FROMANY(o, NPY_DOUBLE, nd, nd, NPY_ARRAY_IN_ARRAY);
+    return *arr == NULL ? -1 : 1;
+}
+
+/* a's first nd dimensions (nd of them) are q's batch dimensions, its last (if last >= 0) is last */
+static int @P@_py_batch_shape_(PyArrayObject *a, PyArrayObject *q, npy_intp last)
+{
+    const int nd = PyArray_NDIM(q) - 1;
+    int i;
+    if (PyArray_NDIM(a) != nd + (last >= 0)) return 0;
+    for (i = 0; i < nd; ++i)
+        if (PyArray_DIM(a, i) != PyArray_DIM(q, i)) return 0;
+    return last < 0 || PyArray_DIM(a, nd) == last;
+}
+
+/* A vector argument of a batch: one vector for every row (into buf, *arr stays NULL), or an array
+   of shape q.shape[:-1] + (n,) (*arr: its C-contiguous float64 copy or itself). */
+static int @P@_py_bvec_(PyObject *o, PyArrayObject *q, npy_intp n, double *buf, PyArrayObject **arr, int strict,
+                      const char *name)
+{
+    if (PyArray_Check(o) && PyArray_NDIM((PyArrayObject *)o) >= 2) {
+        PyArrayObject *a = (PyArrayObject *)o;
+        if (!strict && (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a))) return 0;
+        if (!@P@_py_batch_shape_(a, q, n)) {
+            if (!strict) return 0;
+            PyErr_Format(PyExc_ValueError, "%s must be one vector of %zd numbers or an array of shape q.shape[:-1] + (%zd,)",
+                         name, (Py_ssize_t)n, (Py_ssize_t)n);
+            return -1;
+        }
+        *arr = (PyArrayObject *)PyArray_FROMANY(o, NPY_DOUBLE, PyArray_NDIM(a), PyArray_NDIM(a), NPY_ARRAY_IN_ARRAY);
+        return *arr == NULL ? -1 : 1;
+    }
+    return @P@_py_vec_(o, n, buf, strict, name);
+}
+
+/* A number of a batch (the payload mass, the support level): one for every row, or an array of
+   shape q.shape[:-1]. */
+static int @P@_py_bnum_(PyObject *o, PyArrayObject *q, double *v, PyArrayObject **arr, int strict, const char *name)
+{
+    if (PyArray_Check(o) && PyArray_NDIM((PyArrayObject *)o) >= 1) {
+        PyArrayObject *a = (PyArrayObject *)o;
+        if (!strict && (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a))) return 0;
+        if (!@P@_py_batch_shape_(a, q, -1)) {
+            if (!strict) return 0;
+            PyErr_Format(PyExc_ValueError, "%s must be a number or an array of shape q.shape[:-1]", name);
+            return -1;
+        }
+        *arr = (PyArrayObject *)PyArray_FROMANY(o, NPY_DOUBLE, PyArray_NDIM(a), PyArray_NDIM(a), NPY_ARRAY_IN_ARRAY);
+        return *arr == NULL ? -1 : 1;
+    }
+    return @P@_py_num_(o, v, strict, name);
+}
+"""
 
 
 def extension_source(
@@ -171,12 +341,13 @@ def extension_source(
         )
         methods.append(
             f'    {{"_{key}", (PyCFunction)(void (*)(void)){prefix}_py__{key}, METH_FASTCALL, '
-            f'"the same for one configuration, None for anything else (the NumPy module\'s entry)"}},'
+            f'"the same for one configuration or a batch of float64 arrays, None for anything else '
+            f"(the NumPy module's entry)\"}},"
         )
     p = prefix
     out = [
         f"/* {name}.c -- generated by gravsym {__version__}; do not edit. The C header's functions as a",
-        "   CPython extension (one configuration per call); built by gravsym export-numpy / generate. */",
+        "   CPython extension (one configuration or a batch per call); built by gravsym export-numpy / generate. */",
         "#define PY_SSIZE_T_CLEAN",
         "#include <Python.h>",
         "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION",
@@ -267,6 +438,7 @@ def extension_source(
         "    Py_RETURN_NONE;",
         "}",
         "",
+        *_BATCH_HELPERS.replace("@P@", p).replace("@U@", p.upper()).replace("@NOGIL@", str(NOGIL_ROWS)).split("\n"),
     ]
     for r in rs.values():
         out += _wrapper(prefix, r)
@@ -290,7 +462,7 @@ def extension_source(
         "",
         f"static struct PyModuleDef {p}_py_module_ = {{",
         f'    PyModuleDef_HEAD_INIT, "{name}",',
-        f"    {_c_string(f'{name}: tau_g(q) of {d.name} for one configuration per call (generated by gravsym; see {prefix}_gravity.py).')},",
+        f"    {_c_string(f'{name}: tau_g(q) of {d.name}, one configuration or a batch per call (generated by gravsym; see {prefix}_gravity.py).')},",
         f"    0, {p}_py_methods_, {p}_py_slots_, NULL, NULL, NULL",
         "};",
         "",

@@ -305,6 +305,26 @@ def check_generated(
             out.append(_noted(numeric_check(f"{path.name} base_regressor", Yb @ beta, ref, tol, samples), note))
         return out
 
+    def batch_checks(path: Path, mod) -> list[Check]:
+        """The compiled extension's batch calls: every configuration in one call (q of shape
+        (samples, N), the run-time arguments one row each)."""
+        out = []
+        if hasattr(mod, "gravity"):
+            out.append(builtin_check(f"{path.name} gravity (batch)", mod.gravity(Q), path, tol))
+        if hasattr(mod, "gravity_g"):
+            out.append(
+                numeric_check(f"{path.name} gravity_g (batch; random g)", mod.gravity_g(Q, G), ref_g, tol, samples)
+            )
+        link = getattr(mod, "PAYLOAD_LINK", None)
+        if hasattr(mod, "gravity_payload") and isinstance(link, str):
+            tp = mod.gravity_payload(Q, M, C)
+            out.append(payload_check(f"{path.name} gravity_payload (batch; at {link})", tp, link, path, tol))
+        if beta is not None:
+            tb, Yb = mod.gravity_beta(Q, beta), mod.base_regressor(Q)
+            out.append(_noted(numeric_check(f"{path.name} gravity_beta (batch)", tb, ref, tol, samples), note))
+            out.append(_noted(numeric_check(f"{path.name} base_regressor (batch)", Yb @ beta, ref, tol, samples), note))
+        return out
+
     def dispatch_check(py: Path, mod) -> Check | None:
         """The NumPy module's single calls: served by the file beside it that should serve them
         (the compiled extension of its prefix if it is there and was built with it, else the
@@ -387,6 +407,7 @@ def check_generated(
         checks += single_checks(py, mod, _call_lists)
     for so, mod in loaded.items():
         checks += single_checks(so, mod, _call_arrays)
+        checks += batch_checks(so, mod)
     for py in modules:
         mod = _import(py, f"_gravsym_generated_{py.stem}")
         if hasattr(mod, "gravity"):

@@ -85,6 +85,8 @@ def test_compiled_and_scalar_against_pinocchio(built, robot, capsys):
             assert f"{f} {fn}" in by_name or f"{f} {fn} (random g)" in by_name, (f, fn, sorted(by_name))
             c = by_name.get(f"{f} {fn}") or by_name[f"{f} {fn} (random g)"]
             assert c.max_rel <= 1e-12
+    for fn in ["gravity", "gravity_beta", "base_regressor"]:  # the batch path, proved on its own rows
+        assert by_name[f"{so} {fn} (batch)"].max_rel <= 1e-12
     dispatch = by_name[f"{prefix}_gravity.py single calls via {so}"]
     assert "identical to" in dispatch.detail and "gravity_beta" in dispatch.detail
     # the NumPy module: single calls through the extension, batches vectorised, the same values
@@ -122,7 +124,8 @@ def test_bad_arguments_raise(built):
     ext = _load(d / f"ur5_gravity_ext{EXT}", "ur5_gravity_ext")
     mod = _load(d / "ur5_gravity.py", "_t_bad")
     for bad, exc in [
-        (np.zeros((2, 6)), ValueError),
+        (np.zeros((2, 7)), ValueError),
+        (np.zeros((2, 0)), ValueError),
         (np.zeros(7), ValueError),
         ([0.0] * 5, ValueError),
         ("abcdef", TypeError),
@@ -158,6 +161,155 @@ def test_bad_arguments_raise(built):
     assert mod.gravity_beta(q, np.tile(mod.BETA_DEFAULT, (5, 1))).shape == (5, 6)
     assert mod.gravity_payload(q, np.array([0.5, 1.0]), [0.0, 0.0, 0.1]).shape == (2, 6)
     assert np.allclose(mod.gravity_payload(q, 0.0, [0, 0, 0]), mod.gravity(q), rtol=0, atol=1e-12)
+
+
+def _vectorised(d: Path, prefix: str, tmp: Path):
+    """The NumPy module of ``d`` alone in ``tmp``: every call the vectorised code."""
+    shutil.copy(d / f"{prefix}_gravity.py", tmp / f"{prefix}_gravity.py")
+    mod = _load(tmp / f"{prefix}_gravity.py", f"_t_vec_{prefix}")
+    assert mod.SINGLE_CALL is None
+    return mod
+
+
+@needs_cc
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_batch_is_the_vectorised_code_and_the_single_calls(built, robot, tmp_path):
+    """A batch in one call: what the NumPy module's vectorised code gives (1e-12 relative), bit
+    for bit what the extension gives configuration by configuration, for every routine with its
+    run-time arguments shared or one row each; the NumPy module hands float64 batches to it."""
+    model, d = built(robot)
+    ext = _load(d / f"{robot}_gravity_ext{EXT}", f"{robot}_gravity_ext")
+    mod = _load(d / f"{robot}_gravity.py", f"_t_batch_{robot}")
+    vec = _vectorised(d, robot, tmp_path)
+    N, B, M = model.dof, model.base.count, 300
+    rng = np.random.default_rng(7)
+    Q = random_configurations(model, M, rng, within_limits=True)
+    beta, G, m, C = (
+        rng.normal(size=(M, B)),
+        rng.normal(0, 9.81, (M, 3)),
+        rng.uniform(0, 3, M),
+        rng.normal(0, 0.1, (M, 3)),
+    )
+    cases = [
+        ("gravity", (Q,)),
+        ("gravity_beta", (Q, beta)),
+        ("gravity_beta", (Q, beta[0])),
+        ("gravity_beta", (Q, list(beta[0]))),
+        ("base_regressor", (Q,)),
+        ("gravity_g", (Q, G)),
+        ("gravity_g", (Q, [0.0, 0.0, -9.81])),
+        ("gravity_payload", (Q, m, C)),
+        ("gravity_payload", (Q, 1.5, C)),
+        ("gravity_payload", (Q, m, C[0])),
+    ]
+    assert {f for f, _ in cases} == {k for k in dir(ext) if not k.startswith("_") and callable(getattr(ext, k))}
+    for fn, args in cases:
+        got = getattr(ext, fn)(*args)
+        want = getattr(vec, fn)(*args)
+        assert got.shape == want.shape == (M, N, B)[: 3 if fn == "base_regressor" else 2] and got.dtype == np.float64
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), fn
+        row = lambda x, i: x[i] if isinstance(x, np.ndarray) and x.shape[:1] == (M,) else x  # noqa: E731
+        single = np.array([getattr(ext, fn)(*(row(x, i) for x in args)) for i in range(M)])
+        assert np.array_equal(got, single), fn
+        assert np.array_equal(getattr(mod, fn)(*args), got), fn  # the NumPy module: through the extension
+        assert getattr(ext, "_" + fn)(*args) is not None
+    # any batch shape, any strides (copied), zero configurations
+    assert np.array_equal(ext.gravity(Q.reshape(3, 100, N)), ext.gravity(Q).reshape(3, 100, N))
+    assert np.array_equal(
+        mod.gravity_g(Q.reshape(3, 100, N), G.reshape(3, 100, 3)), ext.gravity_g(Q, G).reshape(3, 100, N)
+    )
+    assert np.array_equal(ext.gravity(np.asfortranarray(Q)), ext.gravity(Q))
+    assert np.array_equal(mod.gravity(Q[::3]), ext.gravity(Q)[::3])
+    assert np.array_equal(mod.base_regressor(np.repeat(Q, 2, axis=1)[:, ::2]), ext.base_regressor(Q))
+    for fn in ("gravity", "base_regressor"):
+        assert getattr(ext, fn)(np.zeros((0, N))).shape == getattr(vec, fn)(np.zeros((0, N))).shape
+        assert getattr(mod, fn)(np.zeros((4, 0, N))).shape == getattr(vec, fn)(np.zeros((4, 0, N))).shape
+    # non-finite rows: what the header computes, row by row (the others untouched)
+    Qn = Q[:8].copy()
+    Qn[1, 1], Qn[2, 2], Qn[3, 3], Qn[4, 1] = np.nan, np.inf, -np.inf, 3e7
+    tn = ext.gravity(Qn)
+    assert np.array_equal(tn, np.array([ext.gravity(q) for q in Qn]), equal_nan=True)
+    assert np.isnan(tn[1:4]).any(axis=1).all() and np.isfinite(tn[[0, 4, 5, 6, 7]]).all()
+    # other dtypes: the strict entry casts; the NumPy module's entry leaves them to NumPy
+    q32 = Q.astype(np.float32)
+    assert np.array_equal(ext.gravity(q32), ext.gravity(q32.astype(float)))
+    assert ext._gravity(q32) is None and ext._gravity(Q.astype(">f8")) is None
+    assert np.allclose(mod.gravity(q32), vec.gravity(q32), rtol=1e-12, atol=1e-12)
+    # broadcasting is NumPy's: the extension's entry says None, the module computes it
+    assert ext._gravity_beta(Q, beta[:1]) is None and ext._gravity_payload(Q, m[:1], C) is None
+    assert np.allclose(mod.gravity_beta(Q, beta[:1]), vec.gravity_beta(Q, beta[:1]), rtol=1e-12, atol=1e-12)
+    assert mod.gravity_beta(Q[0], beta).shape == (M, N)
+    # wrong shapes: the NumPy module's own errors; the strict entry its own
+    with pytest.raises(ValueError, match=rf"q must have shape \(\.\.\., {N}\), got \(5, {N + 1}\)"):
+        mod.gravity(np.zeros((5, N + 1)))
+    with pytest.raises(ValueError, match="shape mismatch|broadcast"):
+        mod.gravity_beta(Q, beta[:7])
+    with pytest.raises(ValueError, match=rf"beta must have shape \(\.\.\., {B}\)"):
+        mod.gravity_beta(Q, np.zeros((M, B + 1)))
+    with pytest.raises(ValueError, match=r"q must have shape \(\.\.\., "):
+        ext.gravity(np.zeros((5, N + 1)))
+    with pytest.raises(ValueError, match="beta must be one vector"):
+        ext.gravity_beta(Q, beta[:7])
+    with pytest.raises(ValueError, match="m must be a number or an array of shape"):
+        ext.gravity_payload(Q, m[:7], C)
+    with pytest.raises(ValueError, match="c must hold 3 numbers"):
+        ext.gravity_payload(Q, m, [0.0, 0.0])
+    with pytest.raises(TypeError):
+        ext.gravity(np.zeros((2, N), dtype=complex))
+
+
+@needs_cc
+def test_batch_releases_the_gil(built):
+    """Every batch loop sits between Py_BEGIN_ALLOW_THREADS and Py_END_ALLOW_THREADS (the generated
+    C), and another Python thread makes progress during one call: with a switch interval of
+    100 s the GIL is never taken from the calling thread, so the counter can only move while the
+    extension has let it go."""
+    import sys
+    import threading
+    import time
+
+    from gravsym.codegen.extension import NOGIL_ROWS, extension_source
+
+    model, d = built("ur5")
+    src = extension_source(model, prefix="ur5")
+    for fn in ("gravity", "gravity_beta", "base_regressor", "gravity_g", "gravity_payload"):
+        body = src[src.index(f"static PyObject *ur5_py_{fn}_batch_(") :]
+        body = body[: body.index("\n}\n")]
+        loop = body[body.index("Py_BEGIN_ALLOW_THREADS") : body.index("Py_END_ALLOW_THREADS")]
+        assert f"ur5_py_{fn}_rows_(" in loop and "Py" not in loop.replace("Py_BEGIN_ALLOW_THREADS", "").replace(
+            "PyArray_DATA", ""
+        )
+    rows = src[src.index("static void ur5_py_gravity_rows_(") :]
+    assert "Py" not in rows[: rows.index("\n}\n")]  # no Python API in the loop itself
+    ext = _load(d / f"ur5_gravity_ext{EXT}", "ur5_gravity_ext")
+    Q = np.random.default_rng(3).uniform(-3, 3, (400_000, 6))
+    count, stop = [0], threading.Event()
+
+    def counter():
+        while not stop.is_set():
+            count[0] += 1
+            time.sleep(0)  # lets the GIL go, so that the calling thread gets it back
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(100.0)
+    t = threading.Thread(target=counter)
+    try:
+        t.start()
+        small = count[0]
+        ext.gravity(Q[: NOGIL_ROWS - 1])  # below the threshold: the GIL is kept
+        assert count[0] == small
+        moved = []
+        for _ in range(20):
+            before = count[0]
+            ext.gravity(Q)
+            moved.append(count[0] - before)
+            if moved[-1] > 0:
+                break
+        assert moved[-1] > 0, moved
+    finally:
+        stop.set()
+        t.join()
+        sys.setswitchinterval(interval)
 
 
 @needs_cc
