@@ -6,6 +6,7 @@ Units: SI; q in rad (revolute) or m (prismatic), tau in N m or N.
 Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of
 shape (N,)) is computed by fivebar_gravity_ext (compiled) or fivebar_gravity_scalar.py beside this
 file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.
+A batch of float64 arrays is computed by fivebar_gravity_ext too, in C with the GIL released.
 """
 
 import numpy
@@ -55,6 +56,7 @@ def _single_call():
 _SINGLE, SINGLE_CALL, SINGLE_CALL_SKIPPED = _single_call()
 _EXT = _SINGLE if SINGLE_CALL is not None and SINGLE_CALL.startswith("fivebar_gravity_ext.") else None
 _SCALAR = _SINGLE if _EXT is None else None
+_ndarray, _array, _FLOAT = numpy.ndarray, numpy.array, numpy.dtype(numpy.float64)
 
 
 def _q(q):
@@ -70,10 +72,15 @@ def gravity(q):
         out = _EXT._gravity(q)
         if out is not None:
             return out
+    if _SCALAR is not None and q.__class__ is _ndarray and q.ndim == 1 and q.dtype is _FLOAT:
+        try:
+            return _array(_SCALAR.gravity(q.tolist()), _FLOAT)
+        except (ArithmeticError, ValueError):
+            pass
     q, batch = _q(q)
     if _SCALAR is not None and not batch:
         try:
-            return numpy.array(_SCALAR.gravity(q.tolist()))
+            return _array(_SCALAR.gravity(q.tolist()), _FLOAT)
         except (ArithmeticError, ValueError):
             pass
     s1 = numpy.sin(q[..., 0])
@@ -188,6 +195,11 @@ def gravity_beta(q, beta):
         out = _EXT._gravity_beta(q, beta)
         if out is not None:
             return out
+    if _SCALAR is not None and q.__class__ is _ndarray and q.ndim == 1 and q.dtype is _FLOAT and beta.__class__ is _ndarray and beta.ndim == 1 and beta.dtype is _FLOAT:
+        try:
+            return _array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()), _FLOAT)
+        except (ArithmeticError, ValueError):
+            pass
     q, batch = _q(q)
     beta = numpy.asarray(beta, dtype=float)
     if beta.shape[-1:] != (B,):
@@ -195,7 +207,7 @@ def gravity_beta(q, beta):
     batch = numpy.broadcast_shapes(batch, beta.shape[:-1])
     if _SCALAR is not None and not batch:
         try:
-            return numpy.array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()))
+            return _array(_SCALAR.gravity_beta(q.tolist(), beta.tolist()), _FLOAT)
         except (ArithmeticError, ValueError):
             pass
     s1 = numpy.sin(q[..., 0])
@@ -284,10 +296,15 @@ def base_regressor(q):
         out = _EXT._base_regressor(q)
         if out is not None:
             return out
+    if _SCALAR is not None and q.__class__ is _ndarray and q.ndim == 1 and q.dtype is _FLOAT:
+        try:
+            return _array(_SCALAR.base_regressor(q.tolist()), _FLOAT)
+        except (ArithmeticError, ValueError):
+            pass
     q, batch = _q(q)
     if _SCALAR is not None and not batch:
         try:
-            return numpy.array(_SCALAR.base_regressor(q.tolist()))
+            return _array(_SCALAR.base_regressor(q.tolist()), _FLOAT)
         except (ArithmeticError, ValueError):
             pass
     s1 = numpy.sin(q[..., 0])
@@ -387,6 +404,11 @@ def gravity_g(q, g):
         out = _EXT._gravity_g(q, g)
         if out is not None:
             return out
+    if _SCALAR is not None and q.__class__ is _ndarray and q.ndim == 1 and q.dtype is _FLOAT and g.__class__ is _ndarray and g.ndim == 1 and g.dtype is _FLOAT:
+        try:
+            return _array(_SCALAR.gravity_g(q.tolist(), g.tolist()), _FLOAT)
+        except (ArithmeticError, ValueError):
+            pass
     q, batch = _q(q)
     g = numpy.asarray(g, dtype=float)
     if g.shape[-1:] != (3,):
@@ -394,7 +416,7 @@ def gravity_g(q, g):
     batch = numpy.broadcast_shapes(batch, g.shape[:-1])
     if _SCALAR is not None and not batch:
         try:
-            return numpy.array(_SCALAR.gravity_g(q.tolist(), g.tolist()))
+            return _array(_SCALAR.gravity_g(q.tolist(), g.tolist()), _FLOAT)
         except (ArithmeticError, ValueError):
             pass
     s1 = numpy.sin(q[..., 0])

@@ -8,7 +8,10 @@ faster module beside it when one is there: the compiled extension
 only (never from ``sys.path``) and only if it records the module's ``MODEL_SHA256`` and
 ``ROUTINES_SHA256`` (a stale file of another build is ignored); ``SINGLE_CALL`` names the file
 that serves single calls (``None``: the vectorised code does), ``SINGLE_CALL_SKIPPED`` the files
-found and not used, with the reason. Batches always take the vectorised code.
+found and not used, with the reason. A batch (``q`` of shape ``(..., N)``) is computed by the
+compiled extension too when every array is float64 and the run-time arguments are one vector for
+all configurations or one row each (no broadcasting: :mod:`.extension`), in C with the GIL
+released; any other batch, and every batch without the extension, takes the vectorised code.
 """
 
 from __future__ import annotations
@@ -90,16 +93,41 @@ def _single_call(prefix: str) -> list[str]:
     ]
 
 
+def _scalar_fast(r: Routine) -> list[str]:
+    """The shortest way to the scalar module (pure Python), taken first: every vector argument a
+    float64 1-D array, every number a float; the checks are attribute reads only (no
+    ``numpy.asarray``, no shape tuples: about 0.5 us less than :func:`_scalar_call`'s). A wrong
+    length raises ValueError in the scalar module and math's domain errors (sin of an infinite
+    angle) ArithmeticError or ValueError: the vectorised code then says or computes it."""
+    cond, args = [], []
+    for arg, _ in r.inputs:
+        if arg in r.scalars:
+            cond.append(f"{arg}.__class__ is float")
+            args.append(arg)
+        else:
+            cond.append(f"{arg}.__class__ is _ndarray and {arg}.ndim == 1 and {arg}.dtype is _FLOAT")
+            args.append(f"{arg}.tolist()")
+    return [
+        f"    if _SCALAR is not None and {' and '.join(cond)}:",
+        "        try:",
+        f"            return _array(_SCALAR.{r.name}({', '.join(args)}), _FLOAT)",
+        "        except (ArithmeticError, ValueError):",
+        "            pass",
+    ]
+
+
 def _scalar_call(r: Routine) -> list[str]:
-    """One configuration through the scalar module (pure Python), lists in and out; math's
-    domain errors (sin of an infinite angle) leave it to the vectorised code (NaN)."""
+    """One configuration through the scalar module (pure Python), lists in and out, for the
+    forms :func:`_scalar_fast` does not take (lists, tuples, other dtypes, 0-d arrays), after the
+    vectorised code's own conversion and checks; math's domain errors (sin of an infinite
+    angle) leave it to the vectorised code (NaN)."""
     args = []
     for arg, _ in r.inputs:
         args.append(f"float({arg})" if arg in r.scalars else f"{arg}.tolist()")
     return [
         "    if _SCALAR is not None and not batch:",
         "        try:",
-        f"            return numpy.array(_SCALAR.{r.name}({', '.join(args)}))",
+        f"            return _array(_SCALAR.{r.name}({', '.join(args)}), _FLOAT)",
         "        except (ArithmeticError, ValueError):",
         "            pass",
     ]
@@ -161,6 +189,7 @@ def numpy_module(
         "Every function takes q of shape (..., N) and returns matching shapes. One configuration (q of",
         f"shape (N,)) is computed by {prefix}_gravity_ext (compiled) or {prefix}_gravity_scalar.py beside this",
         "file when there (SINGLE_CALL says which): the same values to rounding, much faster per call.",
+        f"A batch of float64 arrays is computed by {prefix}_gravity_ext too, in C with the GIL released.",
         '"""',
         "",
         "import numpy",
@@ -184,6 +213,7 @@ def numpy_module(
     if "gravity" in rs:
         out.append(f"BETA_DEFAULT = ({', '.join(_lit(b) for b in model.base.beta)}{',' if B == 1 else ''})")
     out += _single_call(prefix)
+    out += ["_ndarray, _array, _FLOAT = numpy.ndarray, numpy.array, numpy.dtype(numpy.float64)"]
     out += [
         "",
         "",
@@ -251,6 +281,7 @@ def numpy_module(
             f"        out = _EXT._{key}({', '.join(args)})",
             "        if out is not None:",
             "            return out",
+            *_scalar_fast(rs[key]),
             "    q, batch = _q(q)",
         ]
         if key == "gravity_beta":
