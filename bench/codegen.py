@@ -10,7 +10,10 @@ For each robot, in one run on this machine:
    two (the C harness reads the torques the Pinocchio harness writes).
 2. Operation counts of the generated gravity routine.
 3. The generated NumPy module's ``gravity(Q)`` on a batch against a Python loop over
-   ``pinocchio.computeGeneralizedGravity``, configurations per second.
+   ``pinocchio.computeGeneralizedGravity``, configurations per second (the vectorised code, no
+   extension beside it); and ns per configuration of the batch through the compiled extension
+   (the default with it beside the module, and the extension itself) against the vectorised code
+   and the C header's own ns per call of part 1.
 4. One configuration per call from Python, us per call (best of 5 over the same configurations):
    the NumPy module's vectorised code on a 1-D ``q`` (the path before issue 22), the scalar
    module ``<prefix>_gravity_scalar.gravity(list)``, the compiled extension
@@ -354,6 +357,7 @@ def numpy_part(robot: Robot, work: Path, args) -> dict:
         tau = mod.gravity(Qb)
         best = min(best, time.perf_counter() - t)
     res["numpy_batch"] = args.batch / best
+    res["numpy_batch_ns"] = best / args.batch * 1e9
     res["numpy_diff"] = float(np.abs(mod.gravity(robot.Q[:n_loop]) - robot.pinocchio_tau(Qp)).max())
     assert tau.shape == (args.batch, robot.N)
     return res
@@ -426,6 +430,17 @@ def single_part(robot: Robot, work: Path, args) -> dict:
         res["single_default"] = _per_call(mods["ext"].gravity, Q)
         ref = np.array([robot.P @ pin.computeGeneralizedGravity(robot.pm, robot.pdata, q) for q in Qp])
         res["single_diff"] = float(np.abs(np.array([mods["ext"].gravity(q) for q in Q]) - ref).max())
+        # the batch through the extension (the same configurations as numpy_part's batch)
+        Qb = random_configurations(robot.model, args.batch, np.random.default_rng(args.seed + 1), within_limits=True)
+        for key, fn in (("batch_ext_ns", ext.gravity), ("batch_default_ns", mods["ext"].gravity)):
+            fn(Qb[:10])
+            best = np.inf
+            for _ in range(5):
+                t = time.perf_counter()
+                fn(Qb)
+                best = min(best, time.perf_counter() - t)
+            res[key] = best / args.batch * 1e9
+        res["batch_diff"] = float(np.abs(mods["ext"].gravity(Qb) - mods["numpy"].gravity(Qb)).max())
     else:
         res["notes"].append(f"the default single call is served by {mods['ext'].SINGLE_CALL}, not the extension")
     return res
@@ -601,6 +616,31 @@ def _main(argv=None) -> int:
             f"{name:<6} {_f(npy.get('numpy_batch'), ',.0f', 12)} {_f(npy.get('pin_loop'), ',.0f', 12)} "
             f"{_ratio(npy.get('numpy_batch'), npy.get('pin_loop'), 10)} {_f(npy.get('numpy_diff'), '.1e', 9)}"
         )
+
+    print(
+        f"\nns per configuration, gravity(Q) on a batch of {args.batch} in one call: the NumPy module with the extension "
+        "beside it (default), the extension itself (ext), the vectorised NumPy code (numpy, no extension), the C header "
+        "(gen dbl above, same run)"
+    )
+    print(
+        f"{'robot':<6} {'default':>9} {'ext':>9} {'numpy':>9} {'header':>9} | {'dflt/header':>11} {'ext/header':>10} "
+        f"{'numpy/dflt':>10} | {'|diff|':>8}"
+    )
+    for name, robot, nat, npy, _ in rows:
+        if robot is None:
+            continue
+        hdr = nat.get("gen_double")
+        print(
+            f"{name:<6} {_f(npy.get('batch_default_ns'), '.1f', 9)} {_f(npy.get('batch_ext_ns'), '.1f', 9)} "
+            f"{_f(npy.get('numpy_batch_ns'), '.1f', 9)} {_f(hdr, '.1f', 9)} | "
+            f"{_ratio(npy.get('batch_default_ns'), hdr, 11)} {_ratio(npy.get('batch_ext_ns'), hdr, 10)} "
+            f"{_ratio(npy.get('numpy_batch_ns'), npy.get('batch_default_ns'), 10)} | {_f(npy.get('batch_diff'), '.1e', 8)}"
+        )
+    print(
+        "  default: <prefix>_gravity.gravity(Q), Q float64 (M, N), handed to the extension (the rows in C, the GIL released);\n"
+        "  header: <prefix>_gravity in the C harness (a loop over the same kind of configurations); |diff|: default vs the\n"
+        "  vectorised code, N m."
+    )
 
     print(
         f"\nus per call from Python, one configuration per call, best of 5 over {args.single} configurations; "
