@@ -625,7 +625,14 @@ def check_generated(
         checks += single_checks(so, mod, _call_arrays, geo)
         checks += batch_checks(so, mod, geo)
     for py in modules:
-        mod = _import(py, f"_gravsym_generated_{py.stem}")
+        served = _import(py, f"_gravsym_generated_{py.stem}")
+        # the module's own vectorised code: its single calls and batches would otherwise be
+        # served by the extension or the scalar module beside it (checked above, and by the
+        # dispatch row below), and a wrong NumPy body would go unseen
+        mod = _import(py, f"_gravsym_generated_{py.stem}_vectorised")
+        for name in ("_EXT", "_SCALAR"):
+            if hasattr(mod, name):
+                setattr(mod, name, None)
         if hasattr(mod, "gravity"):
             checks.append(builtin_check(f"{py.name} gravity", mod.gravity(Q), py, tol))
         if hasattr(mod, "gravity_g"):
@@ -664,7 +671,7 @@ def check_generated(
                     numeric_check(f"{py.name} base_regressor", mod.base_regressor(Q) @ beta, ref, tol, samples), note
                 )
             )
-        if hasattr(mod, "SINGLE_CALL") and (row := dispatch_check(py, mod)) is not None:
+        if hasattr(served, "SINGLE_CALL") and (row := dispatch_check(py, served)) is not None:
             checks.append(row)
     return checks
 
