@@ -81,6 +81,55 @@ def _plain_names(symbols) -> bool:
     )
 
 
+_FUNCTIONS = {"sin": "numpy.sin", "cos": "numpy.cos"}
+
+
+class _Unsupported(Exception):
+    pass
+
+
+def _plain(e) -> str:
+    """The NumPy text of ``e``, for the node types a recursion's definitions hold (sums,
+    products, integer and square-root powers of symbols, numbers, ``sin``, ``cos``), printed
+    as they come (no ordering of terms, no assumption queries): a tenth of the SymPy
+    printer's time. Anything else raises :class:`_Unsupported` (the SymPy printer takes it)."""
+    if e.is_Symbol:
+        return e.name
+    if e.is_Integer:
+        return str(int(e)) if e >= 0 else f"({int(e)})"
+    if e.is_Rational:
+        return f"({int(e.p)}/{int(e.q)})"
+    if e.is_Float:
+        v = float(e)
+        if v != v or v in (float("inf"), float("-inf")):
+            raise _Unsupported
+        return repr(v) if v >= 0 else f"({v!r})"
+    if e.is_Add:
+        return "(" + " + ".join(_plain(a) for a in e.args) + ")"
+    if e.is_Mul:
+        return "(" + "*".join(_plain(a) for a in e.args) + ")"
+    if e.is_Pow:
+        b, x = e.args
+        if x.is_Integer:
+            if x == -1:
+                return f"(1/{_plain(b)})"
+            return f"({_plain(b)}**{int(x)})" if x > 0 else f"(1/{_plain(b)}**{-int(x)})"
+        if x == sp.S.Half:
+            return f"numpy.sqrt({_plain(b)})"
+        raise _Unsupported
+    name = _FUNCTIONS.get(type(e).__name__)
+    if name is not None and len(e.args) == 1 and type(e) in (sp.sin, sp.cos):
+        return f"{name}({_plain(e.args[0])})"
+    raise _Unsupported
+
+
+def _text(printer, e) -> str:
+    try:
+        return _plain(e)
+    except (_Unsupported, RecursionError):
+        return printer.expression(e)
+
+
 def _compiled(q, symbols, defs, flat):
     """``f(q_columns, values) -> list`` of ``flat``, printed here one expression at a time (the
     text ``lambdify`` prints for each), or ``None`` where a name needs ``lambdify``'s dummies."""
@@ -96,8 +145,8 @@ def _compiled(q, symbols, defs, flat):
         f"    [{', '.join(s.name for s in q)}] = _args",
         f"    [{', '.join(s.name for s in symbols)}] = _values",
     ]
-    lines += [f"    {s.name} = {printer.expression(e)}" for s, e in defs]
-    lines.append(f"    return [{', '.join(printer.expression(e) for e in flat)}]")
+    lines += [f"    {s.name} = {_text(printer, e)}" for s, e in defs]
+    lines.append(f"    return [{', '.join(_text(printer, sp.sympify(e)) for e in flat)}]")
     namespace = {"numpy": np}
     exec(compile("\n".join(lines) + "\n", "<gravsym.derivation.numeric>", "exec"), namespace)  # noqa: S102 - our own printed code
     return namespace["_compiled"]
