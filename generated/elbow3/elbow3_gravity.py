@@ -15,7 +15,7 @@ B = 4
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "3d24f9ff30451e3a68fd6d01e721e46b11c919688f267ae578579656482c23b2"
 MODEL_SHA256 = "086d529c38bd14522f93be8193c48b0f3835a062d487b3c0358b7974283244aa"
-ROUTINES_SHA256 = "7507b038be4f09978310d5acd9d740a0b811966f11e480790446d0c0d8564553"
+ROUTINES_SHA256 = "9b232cebca7862ef237088cd0bcf438b401066312c8878e218de9fd559d8c251"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 BETA_NAMES = ('mx_link2R', 'mz_link2', 'mx_link3', 'mz_link3')
 GRAVITY = (0.0, 0.0, -9.81)
@@ -109,15 +109,13 @@ def gravity_beta(q, beta):
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
     c3 = numpy.cos(q[..., 2])
-    t0 = (9.81)*s3
-    t1 = (9.81)*c3
-    t2 = c2*t0 + s2*t1
-    t3 = c2*t1 - s2*t0
-    t4 = beta[..., 2]*t3 - beta[..., 3]*t2
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = beta[..., 2]*(c2*t0 - s2*t1) - beta[..., 3]*(c2*t1 + s2*t0)
     tau = numpy.empty(batch + (3,))
     tau[..., 0] = 0.0
-    tau[..., 1] = (9.81)*beta[..., 0]*c2 - 9.81*beta[..., 1]*s2 + t4
-    tau[..., 2] = t4
+    tau[..., 1] = (9.81)*beta[..., 0]*c2 - 9.81*beta[..., 1]*s2 + t2
+    tau[..., 2] = t2
     return tau
 
 
@@ -220,16 +218,13 @@ def gravity_payload(q, m, c):
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
     c3 = numpy.cos(q[..., 2])
-    t0 = (9.81)*c2
-    t1 = (9.81)*s2
-    t2 = c3*t1 + s3*t0
-    t3 = c3*t0 - s3*t1
-    t4 = (0.015)*t2 - 0.225*t3
-    t5 = c[..., 2]*m*t2
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = -(c2*t0 - s2*t1)*(c[..., 0]*m + 0.225) + (c2*t1 + s2*t0)*(c[..., 2]*m + 0.015)
     tau = numpy.empty(batch + (3,))
     tau[..., 0] = 0.0
-    tau[..., 1] = (3.924)*c2*m + c[..., 0]*m*t3 - 0.2943*s2 + t0 - t4 - t5
-    tau[..., 2] = c[..., 0]*m*t3 - t4 - t5
+    tau[..., 1] = (9.81)*c2*((0.4)*m + 1.0) - 0.2943*s2 - t2
+    tau[..., 2] = -t2
     return tau
 
 

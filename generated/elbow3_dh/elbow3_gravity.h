@@ -187,14 +187,12 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
     (void)beta;
     elbow3_real s2, c2, s3, c3;
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
-    const elbow3_real t0 = (9.81)*s3;
-    const elbow3_real t1 = (9.81)*c3;
-    const elbow3_real t2 = c2*t0 + s2*t1;
-    const elbow3_real t3 = c2*t1 - s2*t0;
-    const elbow3_real t4 = beta[2]*t3 - beta[3]*t2;
+    const elbow3_real t0 = (9.81)*c3;
+    const elbow3_real t1 = (9.81)*s3;
+    const elbow3_real t2 = beta[2]*(c2*t0 - s2*t1) - beta[3]*(c2*t1 + s2*t0);
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t4;
-    tau[2] = t4;
+    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t2;
+    tau[2] = t2;
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -255,15 +253,12 @@ static inline void elbow3_gravity_payload(const elbow3_real q[ELBOW3_N], elbow3_
     (void)c;
     elbow3_real s2, c2, s3, c3;
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
-    const elbow3_real t0 = (9.81)*c2;
-    const elbow3_real t1 = (9.81)*s2;
-    const elbow3_real t2 = c3*t1 + s3*t0;
-    const elbow3_real t3 = c3*t0 - s3*t1;
-    const elbow3_real t4 = (0.015)*t2 - 0.225*t3;
-    const elbow3_real t5 = c[1]*m*t2;
+    const elbow3_real t0 = (9.81)*c3;
+    const elbow3_real t1 = (9.81)*s3;
+    const elbow3_real t2 = -(c2*t0 - s2*t1)*(c[0]*m + 0.225) + (c2*t1 + s2*t0)*(c[1]*m + 0.015);
     tau[0] = 0.0;
-    tau[1] = (3.924)*c2*m + c[0]*m*t3 - 0.2943*s2 + t0 - t4 - t5;
-    tau[2] = c[0]*m*t3 - t4 - t5;
+    tau[1] = (9.81)*c2*((0.4)*m + 1.0) - 0.2943*s2 - t2;
+    tau[2] = -t2;
 }
 
 /* ---- checked calls (fail safe) ---- */

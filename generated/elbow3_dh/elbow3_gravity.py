@@ -15,7 +15,7 @@ B = 4
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "26db47a6eef7c734d475177848be8094a0496f1e4f154c904d2613368bce6672"
 MODEL_SHA256 = "66e2482a38ed41e0c99bb9ac80be0da7c54ec94770c24bd69be3e4c8e316dbfc"
-ROUTINES_SHA256 = "51cb6531e6090f841849b75bb6da68dfcc401754c84f37068c4c87ebfdf74c8c"
+ROUTINES_SHA256 = "56568e8d27191a6259ac9b3d96fd7baa85d33e1ae64f281d86e667ee744cfd83"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 BETA_NAMES = ('mx_link2R', 'my_link2', 'mx_link3', 'my_link3')
 GRAVITY = (0.0, 0.0, -9.81)
@@ -109,15 +109,13 @@ def gravity_beta(q, beta):
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
     c3 = numpy.cos(q[..., 2])
-    t0 = (9.81)*s3
-    t1 = (9.81)*c3
-    t2 = c2*t0 + s2*t1
-    t3 = c2*t1 - s2*t0
-    t4 = beta[..., 2]*t3 - beta[..., 3]*t2
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = beta[..., 2]*(c2*t0 - s2*t1) - beta[..., 3]*(c2*t1 + s2*t0)
     tau = numpy.empty(batch + (3,))
     tau[..., 0] = 0.0
-    tau[..., 1] = (9.81)*beta[..., 0]*c2 - 9.81*beta[..., 1]*s2 + t4
-    tau[..., 2] = t4
+    tau[..., 1] = (9.81)*beta[..., 0]*c2 - 9.81*beta[..., 1]*s2 + t2
+    tau[..., 2] = t2
     return tau
 
 
@@ -220,16 +218,13 @@ def gravity_payload(q, m, c):
     c2 = numpy.cos(q[..., 1])
     s3 = numpy.sin(q[..., 2])
     c3 = numpy.cos(q[..., 2])
-    t0 = (9.81)*c2
-    t1 = (9.81)*s2
-    t2 = c3*t1 + s3*t0
-    t3 = c3*t0 - s3*t1
-    t4 = (0.015)*t2 - 0.225*t3
-    t5 = c[..., 1]*m*t2
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = -(c2*t0 - s2*t1)*(c[..., 0]*m + 0.225) + (c2*t1 + s2*t0)*(c[..., 1]*m + 0.015)
     tau = numpy.empty(batch + (3,))
     tau[..., 0] = 0.0
-    tau[..., 1] = (3.924)*c2*m + c[..., 0]*m*t3 - 0.2943*s2 + t0 - t4 - t5
-    tau[..., 2] = c[..., 0]*m*t3 - t4 - t5
+    tau[..., 1] = (9.81)*c2*((0.4)*m + 1.0) - 0.2943*s2 - t2
+    tau[..., 2] = -t2
     return tau
 
 

@@ -15,7 +15,7 @@ B = 4
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "7f8d86708da2ae0f6d843fc72a7682af58d3c929baa958cec2890e44c70b2b61"
 MODEL_SHA256 = "c9418bea2ba4a0bc1b8ce3b101a26f51ac2fa826e90e939f6ee931c3f3db53c9"
-ROUTINES_SHA256 = "51cb6531e6090f841849b75bb6da68dfcc401754c84f37068c4c87ebfdf74c8c"
+ROUTINES_SHA256 = "56568e8d27191a6259ac9b3d96fd7baa85d33e1ae64f281d86e667ee744cfd83"
 JOINT_NAMES = ('shoulder_yaw', 'shoulder_pitch', 'elbow')
 PAYLOAD_LINK = 'link3'
 
@@ -42,12 +42,10 @@ def gravity_beta(q, beta):
     c2 = _cos(q[1])
     s3 = _sin(q[2])
     c3 = _cos(q[2])
-    t0 = (9.81)*s3
-    t1 = (9.81)*c3
-    t2 = c2*t0 + s2*t1
-    t3 = c2*t1 - s2*t0
-    t4 = beta[2]*t3 - beta[3]*t2
-    return [0.0, (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t4, t4]
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = beta[2]*(c2*t0 - s2*t1) - beta[3]*(c2*t1 + s2*t0)
+    return [0.0, (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t2, t2]
 
 
 def base_regressor(q):
@@ -105,10 +103,7 @@ def gravity_payload(q, m, c):
     c2 = _cos(q[1])
     s3 = _sin(q[2])
     c3 = _cos(q[2])
-    t0 = (9.81)*c2
-    t1 = (9.81)*s2
-    t2 = c3*t1 + s3*t0
-    t3 = c3*t0 - s3*t1
-    t4 = (0.015)*t2 - 0.225*t3
-    t5 = c[1]*m*t2
-    return [0.0, (3.924)*c2*m + c[0]*m*t3 - 0.2943*s2 + t0 - t4 - t5, c[0]*m*t3 - t4 - t5]
+    t0 = (9.81)*c3
+    t1 = (9.81)*s3
+    t2 = -(c2*t0 - s2*t1)*(c[0]*m + 0.225) + (c2*t1 + s2*t0)*(c[1]*m + 0.015)
+    return [0.0, (9.81)*c2*((0.4)*m + 1.0) - 0.2943*s2 - t2, -t2]

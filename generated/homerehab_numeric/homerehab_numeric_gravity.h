@@ -211,12 +211,14 @@ static inline void homerehab_numeric_gravity_beta(const homerehab_numeric_real q
     const homerehab_numeric_real t0 = c2*s3 + c3*s2;
     const homerehab_numeric_real t1 = c2*c3 - s2*s3;
     const homerehab_numeric_real t2 = (9.81)*s1;
-    const homerehab_numeric_real t3 = s2*t2;
-    const homerehab_numeric_real t4 = (9.81)*c1;
-    const homerehab_numeric_real t5 = c2*t4;
-    tau[0] = beta[0]*t4 - beta[1]*t2 + beta[2]*t5 + beta[3]*s3*t4 + beta[4]*(s2*t0*t4 + t1*t5);
-    tau[1] = -beta[2]*t3;
-    tau[2] = beta[3]*c3*t2 + beta[4]*(-c2*t0*t2 + t1*t3);
+    const homerehab_numeric_real t3 = c2*t2;
+    const homerehab_numeric_real t4 = s2*t2;
+    const homerehab_numeric_real t5 = beta[2] + beta[4]*t1;
+    const homerehab_numeric_real t6 = beta[4]*t0;
+    const homerehab_numeric_real t7 = beta[4]*(-t0*t3 + t1*t4);
+    tau[0] = -beta[1]*t2 + (9.81)*c1*(beta[0] + beta[3]*s3 + c2*t5 + s2*t6);
+    tau[1] = t3*t6 - t4*t5 + t7;
+    tau[2] = beta[3]*c3*t2 + t7;
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -310,8 +312,7 @@ static inline void homerehab_numeric_gravity_payload(const homerehab_numeric_rea
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
     const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
-    const homerehab_numeric_real t17 = (9.81)*c1;
-    tau[0] = c[0]*m*t17 - c[1]*m*t2 - 3.33*s1 + t17*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
+    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 + c[0]*m - s2*t15 + s3*t9 - 0.2089704383282365) - t2*(c[1]*m + 0.3394495412844037);
     tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
     tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
 }

@@ -15,7 +15,7 @@ B = 5
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "69e73a36007bd46ff0b5762f89d7e8c43882d05f7afacda9801de4d1deb2aa68"
 MODEL_SHA256 = "03f1e6cf39be1576e8c4da3921fa519b6f0d35343cbf98857594543d2e5977b2"
-ROUTINES_SHA256 = "63c885ab297188254a53d7367e19e74999e9f290c8eeec8c5745023427c45c93"
+ROUTINES_SHA256 = "8f92beaa3b40e609c816d66bfa39004cc9d458ca8fc090f93e2d2d473ae542ad"
 JOINT_NAMES = ('theta1', 'theta2', 'theta3')
 BETA_NAMES = ('mx_frame_F', 'my_frame_FR', 'mx_link_ER', 'mx_link_DR', 'my_link_B')
 GRAVITY = (0.0, 0.0, -9.81)
@@ -132,13 +132,15 @@ def gravity_beta(q, beta):
     t0 = c2*s3 + c3*s2
     t1 = c2*c3 - s2*s3
     t2 = (9.81)*s1
-    t3 = s2*t2
-    t4 = (9.81)*c1
-    t5 = c2*t4
+    t3 = c2*t2
+    t4 = s2*t2
+    t5 = beta[..., 2] + beta[..., 4]*t1
+    t6 = beta[..., 4]*t0
+    t7 = beta[..., 4]*(-t0*t3 + t1*t4)
     tau = numpy.empty(batch + (3,))
-    tau[..., 0] = beta[..., 0]*t4 - beta[..., 1]*t2 + beta[..., 2]*t5 + beta[..., 3]*s3*t4 + beta[..., 4]*(s2*t0*t4 + t1*t5)
-    tau[..., 1] = -beta[..., 2]*t3
-    tau[..., 2] = beta[..., 3]*c3*t2 + beta[..., 4]*(-c2*t0*t2 + t1*t3)
+    tau[..., 0] = -beta[..., 1]*t2 + (9.81)*c1*(beta[..., 0] + beta[..., 3]*s3 + c2*t5 + s2*t6)
+    tau[..., 1] = t3*t6 - t4*t5 + t7
+    tau[..., 2] = beta[..., 3]*c3*t2 + t7
     return tau
 
 
@@ -274,9 +276,8 @@ def gravity_payload(q, m, c):
     t14 = (0.07849133537206932)*t0
     t15 = t13 - t14
     t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3
-    t17 = (9.81)*c1
     tau = numpy.empty(batch + (3,))
-    tau[..., 0] = c[..., 0]*m*t17 - c[..., 1]*m*t2 - 3.33*s1 + t17*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365)
+    tau[..., 0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 + c[..., 0]*m - s2*t15 + s3*t9 - 0.2089704383282365) - t2*(c[..., 1]*m + 0.3394495412844037)
     tau[..., 1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8
     tau[..., 2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8
     return tau

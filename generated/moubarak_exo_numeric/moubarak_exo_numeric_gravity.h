@@ -213,14 +213,12 @@ static inline void moubarak_exo_numeric_gravity_beta(const moubarak_exo_numeric_
     const moubarak_exo_numeric_real t2 = s2*t0;
     const moubarak_exo_numeric_real t3 = (9.81)*s1;
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
-    const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
-    const moubarak_exo_numeric_real t6 = c2*t3;
-    const moubarak_exo_numeric_real t7 = s2*t3;
-    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
-    const moubarak_exo_numeric_real t9 = c3*t2;
-    tau[0] = -beta[0]*t3 - beta[1]*t0 - beta[2]*t6 + beta[3]*t7 - beta[4]*t8 - beta[5]*(c3*t0 - s3*t6) - beta[6]*(c4*t8 - s4*t7) + beta[7]*(c4*t7 + s4*t8);
-    tau[1] = -beta[2]*t2 - beta[3]*t1 - beta[4]*t9 + beta[5]*s3*t2 - beta[6]*(c4*t9 + s4*t1) - beta[7]*(c4*t1 - s4*t9);
-    tau[2] = -beta[4]*t5 - beta[5]*t4 - beta[6]*c4*t5 + beta[7]*s4*t5;
+    const moubarak_exo_numeric_real t5 = beta[4] + beta[6]*c4 - beta[7]*s4;
+    const moubarak_exo_numeric_real t6 = beta[2] - beta[5]*s3 + c3*t5;
+    const moubarak_exo_numeric_real t7 = beta[3] + beta[6]*s4 + beta[7]*c4;
+    tau[0] = -t0*(beta[1] + beta[5]*c3 + s3*t5) - t3*(beta[0] + c2*t6 - s2*t7);
+    tau[1] = -t1*t7 - t2*t6;
+    tau[2] = -beta[5]*t4 - t5*(c3*t3 + s3*t1);
     tau[3] = -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2);
 }
 
@@ -319,24 +317,16 @@ static inline void moubarak_exo_numeric_gravity_payload(const moubarak_exo_numer
     const moubarak_exo_numeric_real t2 = s2*t0;
     const moubarak_exo_numeric_real t3 = (9.81)*s1;
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
-    const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
-    const moubarak_exo_numeric_real t6 = c4*t4 - s4*t2;
-    const moubarak_exo_numeric_real t7 = c4*t2 + s4*t4;
-    const moubarak_exo_numeric_real t8 = (0.234)*c4 + (0.036)*s4 - 0.05;
-    const moubarak_exo_numeric_real t9 = c3*t8 + (0.057)*s3 - 0.03;
-    const moubarak_exo_numeric_real t10 = -0.036*c4 + (0.234)*s4 - 0.895;
-    const moubarak_exo_numeric_real t11 = c2*t3;
-    const moubarak_exo_numeric_real t12 = s2*t3;
-    const moubarak_exo_numeric_real t13 = c3*t11 + s3*t0;
-    const moubarak_exo_numeric_real t14 = c3*t2;
-    const moubarak_exo_numeric_real t15 = (0.3)*m;
-    const moubarak_exo_numeric_real t16 = c[1]*m;
-    const moubarak_exo_numeric_real t17 = c[0]*m;
-    const moubarak_exo_numeric_real t18 = c[2]*m;
-    tau[0] = t0*(-0.057*c3 + s3*t8 - 0.022) + t12*t15 + t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12) + t18*(c3*t0 - s3*t11) - t3*(-c2*t9 + s2*t10 + 0.048);
-    tau[1] = -s3*t18*t2 + t1*t10 - t1*t15 - t16*(c4*t1 - s4*t14) - t17*(c4*t14 + s4*t1) + t2*t9;
-    tau[2] = -c4*t17*t5 + s4*t16*t5 + t18*t4 - 0.057*t4 + t5*t8;
-    tau[3] = -t16*t6 - t17*t7 - 0.036*t6 + (0.234)*t7;
+    const moubarak_exo_numeric_real t5 = c[0]*m - 0.234;
+    const moubarak_exo_numeric_real t6 = c[1]*m + 0.036;
+    const moubarak_exo_numeric_real t7 = c4*t5 - s4*t6 + 0.05;
+    const moubarak_exo_numeric_real t8 = c[2]*m - 0.057;
+    const moubarak_exo_numeric_real t9 = c3*t7 + s3*t8 + 0.03;
+    const moubarak_exo_numeric_real t10 = c4*t6 + (0.3)*m + s4*t5 + 0.895;
+    tau[0] = t0*(c3*t8 - s3*t7 - 0.022) - t3*(c2*t9 - s2*t10 + 0.048);
+    tau[1] = -t1*t10 - t2*t9;
+    tau[2] = t4*t8 - t7*(c3*t3 + s3*t1);
+    tau[3] = -t5*(c4*t2 + s4*t4) - t6*(c4*t4 - s4*t2);
 }
 
 /* ---- checked calls (fail safe) ---- */

@@ -15,7 +15,7 @@ B = 8
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "37dae3c70f96839fe92bfae896b950fad81c8500682240e6f7f7480c25798e21"
 MODEL_SHA256 = "a72e747b7164bf2430ea6392dda4992e0d75ac54daa4af6c2d9597299f9242bb"
-ROUTINES_SHA256 = "026acfc3b0301fdf6f56a15aa1fafab3d27f4c9d3c2b54995d490d0d58634622"
+ROUTINES_SHA256 = "fd12be452bed649846ee5e9eb51b79d541e362949ac6a61f610abc8f50dbc89b"
 JOINT_NAMES = ('q1_abduction', 'q2_flexion', 'q3_rotation', 'q4_elbow')
 PAYLOAD_LINK = 'forearm'
 
@@ -65,12 +65,10 @@ def gravity_beta(q, beta):
     t2 = s2*t0
     t3 = (9.81)*s1
     t4 = c3*t1 - s3*t3
-    t5 = c3*t3 + s3*t1
-    t6 = c2*t3
-    t7 = s2*t3
-    t8 = c3*t6 + s3*t0
-    t9 = c3*t2
-    return [-beta[0]*t3 - beta[1]*t0 - beta[2]*t6 + beta[3]*t7 - beta[4]*t8 - beta[5]*(c3*t0 - s3*t6) - beta[6]*(c4*t8 - s4*t7) + beta[7]*(c4*t7 + s4*t8), -beta[2]*t2 - beta[3]*t1 - beta[4]*t9 + beta[5]*s3*t2 - beta[6]*(c4*t9 + s4*t1) - beta[7]*(c4*t1 - s4*t9), -beta[4]*t5 - beta[5]*t4 - beta[6]*c4*t5 + beta[7]*s4*t5, -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2)]
+    t5 = beta[4] + beta[6]*c4 - beta[7]*s4
+    t6 = beta[2] - beta[5]*s3 + c3*t5
+    t7 = beta[3] + beta[6]*s4 + beta[7]*c4
+    return [-t0*(beta[1] + beta[5]*c3 + s3*t5) - t3*(beta[0] + c2*t6 - s2*t7), -t1*t7 - t2*t6, -beta[5]*t4 - t5*(c3*t3 + s3*t1), -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2)]
 
 
 def base_regressor(q):
@@ -151,18 +149,10 @@ def gravity_payload(q, m, c):
     t2 = s2*t0
     t3 = (9.81)*s1
     t4 = c3*t1 - s3*t3
-    t5 = c3*t3 + s3*t1
-    t6 = c4*t4 - s4*t2
-    t7 = c4*t2 + s4*t4
-    t8 = (0.234)*c4 + (0.036)*s4 - 0.05
-    t9 = c3*t8 + (0.057)*s3 - 0.03
-    t10 = -0.036*c4 + (0.234)*s4 - 0.895
-    t11 = c2*t3
-    t12 = s2*t3
-    t13 = c3*t11 + s3*t0
-    t14 = c3*t2
-    t15 = (0.3)*m
-    t16 = c[1]*m
-    t17 = c[0]*m
-    t18 = c[2]*m
-    return [t0*(-0.057*c3 + s3*t8 - 0.022) + t12*t15 + t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12) + t18*(c3*t0 - s3*t11) - t3*(-c2*t9 + s2*t10 + 0.048), -s3*t18*t2 + t1*t10 - t1*t15 - t16*(c4*t1 - s4*t14) - t17*(c4*t14 + s4*t1) + t2*t9, -c4*t17*t5 + s4*t16*t5 + t18*t4 - 0.057*t4 + t5*t8, -t16*t6 - t17*t7 - 0.036*t6 + (0.234)*t7]
+    t5 = c[0]*m - 0.234
+    t6 = c[1]*m + 0.036
+    t7 = c4*t5 - s4*t6 + 0.05
+    t8 = c[2]*m - 0.057
+    t9 = c3*t7 + s3*t8 + 0.03
+    t10 = c4*t6 + (0.3)*m + s4*t5 + 0.895
+    return [t0*(c3*t8 - s3*t7 - 0.022) - t3*(c2*t9 - s2*t10 + 0.048), -t1*t10 - t2*t9, t4*t8 - t7*(c3*t3 + s3*t1), -t5*(c4*t2 + s4*t4) - t6*(c4*t4 - s4*t2)]

@@ -220,18 +220,14 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
     const ur5_real t4 = c4*t3 + s4*t2;
     const ur5_real t5 = c4*t2 - s4*t3;
     const ur5_real t6 = c5*t4;
-    const ur5_real t7 = s5*t4;
-    const ur5_real t8 = c5*t5;
-    const ur5_real t9 = s5*t5;
-    const ur5_real t10 = c6*t8 - s6*t4;
-    const ur5_real t11 = c6*t4 + s6*t8;
-    const ur5_real t12 = beta[4]*t5 + beta[5]*t4 + beta[6]*t8 - beta[7]*t9 + beta[8]*t10 + beta[9]*t11;
-    const ur5_real t13 = beta[2]*t3 - beta[3]*t2 + t12;
+    const ur5_real t7 = beta[6] + beta[8]*c6 + beta[9]*s6;
+    const ur5_real t8 = t4*(beta[5] - beta[8]*s6 + beta[9]*c6) + t5*(beta[4] - beta[7]*s5 + c5*t7);
+    const ur5_real t9 = beta[2]*t3 - beta[3]*t2 + t8;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t13;
-    tau[2] = t13;
-    tau[3] = t12;
-    tau[4] = -beta[6]*t7 - beta[7]*t6 - beta[8]*c6*t7 - beta[9]*s6*t7;
+    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t9;
+    tau[2] = t9;
+    tau[3] = t8;
+    tau[4] = -beta[7]*t6 - s5*t4*t7;
     tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5);
 }
 
@@ -370,26 +366,20 @@ static inline void ur5_gravity_payload(const ur5_real q[UR5_N], ur5_real m, cons
     const ur5_real t4 = c4*t3 + s4*t2;
     const ur5_real t5 = c4*t2 - s4*t3;
     const ur5_real t6 = c5*t4;
-    const ur5_real t7 = s5*t4;
-    const ur5_real t8 = (0.017784735)*t4;
-    const ur5_real t9 = (1.598759275)*t2 - t8;
-    const ur5_real t10 = c5*t5;
-    const ur5_real t11 = s5*t5;
-    const ur5_real t12 = c6*t10 - s6*t4;
-    const ur5_real t13 = c6*t4 + s6*t10;
-    const ur5_real t14 = (0.09465)*t4;
-    const ur5_real t15 = -t14 + (0.39225)*t2;
-    const ur5_real t16 = c[1]*m;
-    const ur5_real t17 = t11*t16;
-    const ur5_real t18 = -c[0]*m*t12 - c[2]*m*t13 + t17 + t9;
-    const ur5_real t19 = c[0]*m;
-    const ur5_real t20 = c[2]*m;
+    const ur5_real t7 = m + 0.1879;
+    const ur5_real t8 = c[0]*m;
+    const ur5_real t9 = c[1]*m;
+    const ur5_real t10 = c[2]*m;
+    const ur5_real t11 = c6*t8 + s6*t10;
+    const ur5_real t12 = t7 + 2.438;
+    const ur5_real t13 = t4*(c6*t10 - s6*t8 + (0.09465)*t7) + t5*(c5*t11 - s5*t9);
+    const ur5_real t14 = -t13 + t2*((0.39225)*t12 + 0.56875);
     tau[0] = 0.0;
-    tau[1] = -43.486969725*c2 - m*((4.16925)*c2 + t15) - t18;
-    tau[2] = -m*t15 - t18;
-    tau[3] = m*t14 + t12*t19 + t13*t20 - t17 + t8;
-    tau[4] = -c6*t19*t7 - s6*t20*t7 - t16*t6;
-    tau[5] = t19*(c6*t5 - s6*t6) + t20*(c6*t6 + s6*t5);
+    tau[1] = -9.81*c2*((0.425)*t12 + 3.316915) - t14;
+    tau[2] = -t14;
+    tau[3] = t13;
+    tau[4] = -s5*t11*t4 - t6*t9;
+    tau[5] = t10*(c6*t6 + s6*t5) + t8*(c6*t5 - s6*t6);
 }
 
 /* ---- checked calls (fail safe) ---- */

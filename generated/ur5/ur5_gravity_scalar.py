@@ -15,7 +15,7 @@ B = 10
 GRAVSYM_VERSION = "0.1.0"
 SOURCE_SHA256 = "cede880fc2a987ef9dd23bbcda3e0ad1e7b1df8b58d638d100cfbff8ebc806cb"
 MODEL_SHA256 = "201049ed052698ae3362c4583b3a66ef3e2d20b738ec30156c32dd75ce5d6f87"
-ROUTINES_SHA256 = "d47076e946c70c7386fc0e659afcb95c6b8a2dd0fa704ef1058b49a577430460"
+ROUTINES_SHA256 = "12e7bad628920f3eb4daec5d6cbc9b2136f1a089215281d2a5f30eb7a68da3bc"
 JOINT_NAMES = ('shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint')
 PAYLOAD_LINK = 'wrist_3_link'
 
@@ -62,14 +62,10 @@ def gravity_beta(q, beta):
     t4 = c4*t3 + s4*t2
     t5 = c4*t2 - s4*t3
     t6 = c5*t4
-    t7 = s5*t4
-    t8 = c5*t5
-    t9 = s5*t5
-    t10 = c6*t8 - s6*t4
-    t11 = c6*t4 + s6*t8
-    t12 = beta[4]*t5 + beta[5]*t4 + beta[6]*t8 - beta[7]*t9 + beta[8]*t10 + beta[9]*t11
-    t13 = beta[2]*t3 - beta[3]*t2 + t12
-    return [0.0, (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t13, t13, t12, -beta[6]*t7 - beta[7]*t6 - beta[8]*c6*t7 - beta[9]*s6*t7, beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5)]
+    t7 = beta[6] + beta[8]*c6 + beta[9]*s6
+    t8 = t4*(beta[5] - beta[8]*s6 + beta[9]*c6) + t5*(beta[4] - beta[7]*s5 + c5*t7)
+    t9 = beta[2]*t3 - beta[3]*t2 + t8
+    return [0.0, (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t9, t9, t8, -beta[7]*t6 - s5*t4*t7, beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5)]
 
 
 def base_regressor(q):
@@ -162,18 +158,12 @@ def gravity_payload(q, m, c):
     t4 = c4*t3 + s4*t2
     t5 = c4*t2 - s4*t3
     t6 = c5*t4
-    t7 = s5*t4
-    t8 = (0.017784735)*t4
-    t9 = (1.598759275)*t2 - t8
-    t10 = c5*t5
-    t11 = s5*t5
-    t12 = c6*t10 - s6*t4
-    t13 = c6*t4 + s6*t10
-    t14 = (0.09465)*t4
-    t15 = -t14 + (0.39225)*t2
-    t16 = c[1]*m
-    t17 = t11*t16
-    t18 = -c[0]*m*t12 - c[2]*m*t13 + t17 + t9
-    t19 = c[0]*m
-    t20 = c[2]*m
-    return [0.0, -43.486969725*c2 - m*((4.16925)*c2 + t15) - t18, -m*t15 - t18, m*t14 + t12*t19 + t13*t20 - t17 + t8, -c6*t19*t7 - s6*t20*t7 - t16*t6, t19*(c6*t5 - s6*t6) + t20*(c6*t6 + s6*t5)]
+    t7 = m + 0.1879
+    t8 = c[0]*m
+    t9 = c[1]*m
+    t10 = c[2]*m
+    t11 = c6*t8 + s6*t10
+    t12 = t7 + 2.438
+    t13 = t4*(c6*t10 - s6*t8 + (0.09465)*t7) + t5*(c5*t11 - s5*t9)
+    t14 = -t13 + t2*((0.39225)*t12 + 0.56875)
+    return [0.0, -9.81*c2*((0.425)*t12 + 3.316915) - t14, -t14, t13, -s5*t11*t4 - t6*t9, t10*(c6*t6 + s6*t5) + t8*(c6*t5 - s6*t6)]

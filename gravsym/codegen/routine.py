@@ -350,6 +350,12 @@ def base_routine(model: GravityModel, name: str) -> Routine:
     N, B = model.dof, model.base.count
     if name == "gravity" and has_numeric_parameters(model):
         return _routine(model, name, [("q", q)], "tau", list(model.tau), (N,))
+    if name == "gravity_beta" and is_derived(model):
+        recursion = _beta_recursion(model)
+        if recursion is not None:
+            return _routine(
+                recursion, name, [("q", q), ("beta", beta_symbols(model))], "tau", list(recursion.tau), (N,)
+            )
     Yb = sp.Matrix(model.Yb)
     if name == "gravity_beta":
         beta = beta_symbols(model)
@@ -364,6 +370,30 @@ def base_routine(model: GravityModel, name: str) -> Routine:
     if name == "base_regressor":
         return _routine(model, name, [("q", q)], "Y", list(Yb), (N, B))
     raise ValueError(f"no base routine {name!r} for {model.description.name}")
+
+
+def _beta_recursion(model: GravityModel) -> GravityModel | None:
+    """The recursion (:func:`gravsym.derivation.gravity.derive_tree`, no regressor) of
+    ``model``'s description with each base parameter's leading parameter the symbol
+    ``beta<k>`` and every other parameter zero: its ``tau`` is ``Y pi = Y_b beta``, computed
+    with the cost of ``gravity`` (the first moments summed up the tree once) instead of the
+    ``N x B`` products of ``Y_b beta``. ``None`` when a leading parameter is not a mass or a
+    first moment (inertias do not enter gravity)."""
+    from dataclasses import replace
+
+    from ..derivation.gravity import derive_tree
+    from ..model import Inertial
+
+    d = model.description
+    value = dict(zip(model.base.indices, beta_symbols(model)))
+    if any(i % 10 >= 4 for i in value):
+        return None
+    zero = sp.Integer(0)
+    bodies = [d.bodies[0]]
+    for k, b in enumerate(d.moving_bodies):
+        p = [value.get(10 * k + i, zero) for i in range(4)]
+        bodies.append(replace(b, inertial=Inertial(p[0], tuple(p[1:]), (zero,) * 6)))
+    return derive_tree(replace(d, bodies=tuple(bodies)), regressor=False)
 
 
 def measured_routine(model: GravityModel, plan) -> Routine:
@@ -449,20 +479,34 @@ def payload_routine(model: GravityModel, link: str) -> Routine:
     carrying a payload of mass ``m`` (kg) with its centre of mass at ``c`` (m, in ``link``'s
     frame), both given at run time.
 
+    The payload is lumped into the body carrying ``link`` (mass ``m_k + m``, first moment
+    ``mc_k + m c_0 + R (m c)`` with ``c_0 + R c`` the point ``c`` in that body's frame) and the
+    recursion (:func:`gravsym.derivation.gravity.derive_tree`) is run once on it, without the
+    regressor, as for ``gravity_g``: its cost grows with the chain, where the payload
+    regressor's columns (``s`` and ``w`` carried from every joint down to the link) grow with
+    its square.
+
     Notes
     -----
     .. math:: \\tau_g(q; m, c) = \\tau_g(q) + Y_p(q)\\,[m,\\; m c]^T
     """
-    from ..derivation.payload import payload_regressor
+    from dataclasses import replace
+
+    from ..derivation.gravity import derive_tree
+    from ..derivation.payload import payload_frame
+    from ..model import Inertial
 
     check_numeric_geometry(model)
     m, c = payload_symbols()
-    Yp = payload_regressor(model, link)
-    theta = [m] + [m * ci for ci in c]
-    exprs = [model.tau[i] + sp.Add(*(Yp[i, j] * theta[j] for j in range(4))) for i in range(model.dof)]
-    r = _routine(model, "gravity_payload", [("q", tuple(model.q)), ("m", (m,)), ("c", c)], "tau", exprs, (model.dof,))
-    from dataclasses import replace
-
+    d = model.description
+    k, c0, R = payload_frame(d, link)
+    mc = R * sp.Matrix([m * ci for ci in c]) + m * c0
+    body = d.bodies[k + 1]  # the root body first
+    inert = body.inertial
+    loaded = Inertial(inert.mass + m, tuple(h + x for h, x in zip(inert.first_moment, mc)), inert.inertia)
+    bodies = d.bodies[: k + 1] + (replace(body, inertial=loaded),) + d.bodies[k + 2 :]
+    mp = derive_tree(replace(d, bodies=bodies), regressor=False)
+    r = _routine(mp, "gravity_payload", [("q", tuple(mp.q)), ("m", (m,)), ("c", c)], "tau", list(mp.tau), (model.dof,))
     return replace(r, scalars=("m",))
 
 
