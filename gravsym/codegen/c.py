@@ -522,17 +522,18 @@ def all_routines(
 
     require_base(model)
     # on a second core while this process computes the others (gravsym.codegen.parallel): the
-    # run-time routines, unless started after the recursion already, and gravity_beta (the
-    # costliest base routine, CSE over Y_b beta)
+    # run-time routines, unless started after the recursion already, and base_regressor (the
+    # costliest base routine: N x B outputs, where gravity and gravity_beta are recursions)
     jobs, _ = _run_time_jobs(
         model, payload=payload, gravity_g=gravity_g, numeric=has_numeric_parameters(model), arm=arm
     )
-    if not base_routine.has(model, "gravity_beta"):
+    if not base_routine.has(model, "base_regressor"):
         from .parallel import start
 
         check_numeric_geometry(model)
         start(
-            [*jobs.values(), (base_routine, (model, "gravity_beta"))], None if header is None else _print_there(*header)
+            [*jobs.values(), (base_routine, (model, "base_regressor"))],
+            None if header is None else _print_there(*header),
         )
     rs = routines(model)
     if plan is not None:

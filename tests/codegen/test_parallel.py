@@ -116,9 +116,9 @@ def test_forked_header_is_the_serial_header(fresh, monkeypatch, real):
     before = parallel.STATS["forked"]
     forked = cgen.c_header(m, real=real, prefix="arm")
     assert parallel.STATS["forked"] == before + 1
-    # the child printed the C of its routines (gravity_beta, gravity_g, gravity_payload) for this header
+    # the child printed the C of its routines (base_regressor, gravity_g, gravity_payload) for this header
     printed = {(r.name, real_, rtype, P) for r, real_, rtype, P in cgen._BODIES}
-    assert printed == {(n, real, "arm_real", "ARM") for n in ("gravity_beta", "gravity_g", "gravity_payload")}
+    assert printed == {(n, real, "arm_real", "ARM") for n in ("base_regressor", "gravity_g", "gravity_payload")}
     assert forked == _serial_header(monkeypatch, m, real=real, prefix="arm")
 
 
@@ -144,7 +144,7 @@ def test_started_after_the_recursion_and_collected_by_the_header(fresh, monkeypa
     m = derive(load("ur5"), after_recursion=lambda tree: cgen.start_run_time_routines(tree))
     assert len(rt.PENDING) == 2  # gravity_g and gravity_payload, one child, still to be collected
     text = cgen.c_header(m)
-    # that child, and one for gravity_beta started by the header while it computes the others
+    # that child, and one for base_regressor started by the header while it computes the others
     assert not rt.PENDING and parallel.STATS["forked"] == before["forked"] + 2
     assert text == _serial_header(monkeypatch, m)
 
