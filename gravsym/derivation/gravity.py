@@ -138,12 +138,20 @@ def _mul(A, B) -> sp.Matrix:
     which is most of the derivation's time."""
     n, m, k = A.shape[0], A.shape[1], B.shape[1]
     a, b = A.tolist(), B.tolist()
+    bnz = [[x != 0 for x in row] for row in b]
     out = []
     for i in range(n):
         ai = a[i]
+        nz = [j for j in range(m) if ai[j] != 0]  # a projection J^T is mostly zeros: O(nonzeros), not O(n^3)
         for c in range(k):
-            out.append(sp.Add(*[ai[j] * b[j][c] for j in range(m) if ai[j] != 0 and b[j][c] != 0]))
+            out.append(sp.Add(*[ai[j] * b[j][c] for j in nz if bnz[j][c]]))
     return sp.Matrix(n, k, out)
+
+
+def _dot(u, v) -> sp.Expr:
+    """``u.dot(v)`` of two 3-vectors, the same expression (a sum of the products) without
+    SymPy's conversion of both to a domain matrix and back."""
+    return sp.Add(*[x * y for x, y in zip(u, v) if x != 0 and y != 0])
 
 
 class _Definitions:
@@ -399,7 +407,7 @@ def derive_tree(description: RobotDescription, *, regressor: bool = True) -> Gra
     # addition instead of rotating their first moments. Taken where nothing else needs H_k
     # (parents come first, so each joint knows whether its parent's vector takes H_k).
     direct = [
-        -M[k] * g[k].dot(axes[k]) if j.kind is JointKind.PRISMATIC else -axes[k].dot(H[k].cross(g[k]))
+        -M[k] * _dot(g[k], axes[k]) if j.kind is JointKind.PRISMATIC else -_dot(axes[k], H[k].cross(g[k]))
         for k, j in enumerate(desc.joints)
     ]
     par = {
@@ -425,14 +433,14 @@ def derive_tree(description: RobotDescription, *, regressor: bool = True) -> Gra
             u = sp.Matrix(bodies[k].inertial.first_moment)
             for c in children[k]:
                 u = u + M[c] * p[c] + (sp.zeros(3, 1) if c in par[k] else _mul(R[c], H[c]))
-            tau_tree[k] = d(-axes[k].dot(d.vector(u).cross(g[k])) + sp.Add(*(tau_tree[c] for c in par[k])))
+            tau_tree[k] = d(-_dot(axes[k], d.vector(u).cross(g[k])) + sp.Add(*(tau_tree[c] for c in par[k])))
 
     # Regressor: w and s carried down each joint's subtree.
     P = 10 * n
     Ytree = sp.zeros(n, P)
     for jj, jnt in enumerate(desc.joints if regressor else ()):
         if jnt.kind is JointKind.PRISMATIC:
-            ga = d(-g[jj].dot(axes[jj]))
+            ga = d(-_dot(g[jj], axes[jj]))
             stack = [jj]
             while stack:
                 k = stack.pop()
@@ -446,7 +454,7 @@ def derive_tree(description: RobotDescription, *, regressor: bool = True) -> Gra
             k = stack.pop()
             wp, sp_ = w[parents[k]], s[parents[k]]
             w[k] = d.vector(_mul(R[k].T, wp))
-            s[k] = d(sp_ + p[k].dot(wp))
+            s[k] = d(sp_ + _dot(p[k], wp))
             stack.extend(children[k])
         for k in w:
             Ytree[jj, 10 * k] = -s[k]
