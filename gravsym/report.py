@@ -8,6 +8,8 @@ instead of fully expanded expressions.
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 
 import sympy as sp
@@ -65,7 +67,15 @@ def expanded_terms_bound(model: GravityModel, exprs) -> int:
 
 def expanded_base_form(model: GravityModel):
     """``Y_b(q)`` entries expanded in ``s_i, c_i``, or ``None`` if too large (decided before
-    expanding, from :func:`expanded_terms_bound`: a 20-joint chain's expansion never ends)."""
+    expanding, from :func:`expanded_terms_bound`: a 20-joint chain's expansion never ends).
+    Memoised (the JSON summary, the Markdown and its LaTeX of one model share it); each call
+    returns its own copy."""
+    Yb = _expanded_base_form(model)
+    return None if Yb is None else Yb.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _expanded_base_form(model: GravityModel):
     if model.base is None:
         return None
     if closed_form_closure(model):
@@ -134,7 +144,13 @@ def _fmt(e) -> str:
 
 
 def model_dict(model: GravityModel) -> dict:
-    """Everything a user needs from the model, JSON-ready and deterministic."""
+    """Everything a user needs from the model, JSON-ready and deterministic (memoised: the
+    JSON summary and the Markdown of one model share it; each call returns its own copy)."""
+    return copy.deepcopy(_model_dict(model))
+
+
+@functools.lru_cache(maxsize=4)
+def _model_dict(model: GravityModel) -> dict:
     d = model.description
     out = {
         "generated_by": f"gravsym {__version__}",
