@@ -499,6 +499,16 @@ def payload_routine(model: GravityModel, link: str) -> Routine:
     check_numeric_geometry(model)
     m, c = payload_symbols()
     d = model.description
+    if not _own_tau(model):  # identified parameters (with_base_values): their tau plus the payload's
+        from ..derivation.payload import payload_regressor
+
+        Yp = payload_regressor(model, link)
+        theta = [m] + [m * ci for ci in c]
+        exprs = [model.tau[i] + sp.Add(*(Yp[i, j] * theta[j] for j in range(4))) for i in range(model.dof)]
+        r = _routine(
+            model, "gravity_payload", [("q", tuple(model.q)), ("m", (m,)), ("c", c)], "tau", exprs, (model.dof,)
+        )
+        return replace(r, scalars=("m",))
     k, c0, R = payload_frame(d, link)
     mc = R * sp.Matrix([m * ci for ci in c]) + m * c0
     body = d.bodies[k + 1]  # the root body first
@@ -508,6 +518,15 @@ def payload_routine(model: GravityModel, link: str) -> Routine:
     mp = derive_tree(replace(d, bodies=bodies), regressor=False)
     r = _routine(mp, "gravity_payload", [("q", tuple(mp.q)), ("m", (m,)), ("c", c)], "tau", list(mp.tau), (model.dof,))
     return replace(r, scalars=("m",))
+
+
+def _own_tau(model: GravityModel) -> bool:
+    """Whether ``model.tau`` is its description's recursion (the same definitions, in order),
+    not identified parameters built in (:func:`gravsym.measure.identify.with_base_values`)."""
+    from ..derivation.gravity import derive_tree
+
+    own = derive_tree(model.description, regressor=False)
+    return own.tau == model.tau and own.definitions == model.definitions[: len(own.definitions)]
 
 
 # -- run-time human arm (issue 33) ------------------------------------------------------------
