@@ -15,7 +15,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 import bench_tables  # noqa: E402
 
 RECORDS = sorted((ROOT / "bench" / "records").glob("*.json"))
-PAGES = sorted((ROOT / "docs").glob("*.md"))
+PAGES = bench_tables.pages()
 
 
 def _markers():
@@ -24,7 +24,7 @@ def _markers():
 
 def test_there_are_records_and_markers():
     assert RECORDS, "no bench/records/*.json"
-    assert _markers(), "no <!-- bench: NAME --> marker in docs/*.md"
+    assert _markers(), "no <!-- bench: NAME --> marker in README.md or docs/*.md"
 
 
 @pytest.mark.parametrize("path", RECORDS, ids=lambda p: p.stem)

@@ -1,6 +1,6 @@
 """Render the docs' benchmark tables from the records the bench scripts write.
 
-Every marker pair in docs/*.md::
+Every marker pair in README.md and docs/*.md::
 
     <!-- bench: NAME[:TABLE] -->
     ...
@@ -145,12 +145,17 @@ def process(page: Path) -> tuple[str, list[str], list[str]]:
     return MARKER.sub(sub, text), stale, errors
 
 
+def pages() -> list[Path]:
+    """The pages whose markers are rendered: README.md and docs/*.md."""
+    return [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="change nothing; exit 1 when a page is not its rendering")
     args = ap.parse_args(argv)
     bad = 0
-    for page in sorted(DOCS.glob("*.md")):
+    for page in pages():
         new, stale, errors = process(page)
         rel = page.relative_to(ROOT)
         for e in errors:
