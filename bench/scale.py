@@ -9,6 +9,12 @@ fitted over the chains (least squares of log time or count against log n).
 
     .venv/bin/python bench/scale.py                 # n = 2 .. 64 and the tree, then g1
     .venv/bin/python bench/scale.py --max-n 16 --no-c --no-g1
+
+End to end (``--e2e N,...``, default 32,64): ``gravsym export-c chainN.urdf`` in a fresh process,
+imports included, the fastest of ``--e2e-runs`` runs, against its anchor in the same run: CasADi's
+C of the same URDF through adam-robotics (imports, graph, ``Function.generate``; the child of
+``bench/peers.py --casadi-generate``), and against issue 34's targets (32 joints <= 3 s,
+64 <= 10 s).
 """
 
 from __future__ import annotations
@@ -175,6 +181,8 @@ def _main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-c", action="store_true", help="do not compile and time the C")
     ap.add_argument("--no-g1", action="store_true")
+    ap.add_argument("--e2e", default="32,64", help="chains timed end to end against adam-robotics ('' for none)")
+    ap.add_argument("--e2e-runs", type=int, default=1, help="fresh processes per end-to-end figure, the fastest kept")
     args = ap.parse_args(argv)
     ns = [n for n in (2, 4, 8, 16, 32, 64, 128) if n <= args.max_n]
     rows = []
@@ -200,6 +208,9 @@ def _main(argv=None):
         if not args.no_g1:
             r = run_one("g1", None, name="g1", opts={"fix_base": True}, c=not args.no_c)
             _print(r)
+        e2e = [int(v) for v in args.e2e.split(",") if v.strip()]
+        if e2e:
+            end_to_end(e2e, d, args)
     chains = [r for r in rows if r["label"].startswith("chain")]
     n = [r["n"] for r in chains]
     print()
@@ -221,6 +232,63 @@ def _main(argv=None):
         tail = f"   (n >= 8: {fit_exponent(*zip(*big)):.2f})" if len(big) >= 2 else ""
         print(f"  {k:24} {fit_exponent(n, ys):5.2f}{tail}")
         _EXTRA.setdefault("exponents", {})[k] = round(fit_exponent(n, ys), 2)
+
+
+TARGETS = {32: 3.0, 64: 10.0}
+"""Issue 34's end-to-end targets, seconds: export-c of a 32-joint chain, of a 64-joint chain."""
+
+
+def end_to_end(ns, d: str, args) -> None:
+    """``gravsym export-c`` of chain n in fresh processes against adam-robotics' CasADi C of the
+    same URDF, same run (the anchor), and against :data:`TARGETS`."""
+    import importlib.util
+    import json
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    from peers import _child_env, timed_run
+
+    have_adam = importlib.util.find_spec("adam") is not None and importlib.util.find_spec("casadi") is not None
+    print()
+    print(
+        f"end to end, fresh processes (imports included), the fastest of {args.e2e_runs}: gravsym export-c "
+        "against CasADi via adam-robotics (imports, graph from the URDF, Function.generate), same run"
+    )
+    print(f"{'robot':8} {'export-c s':>10} {'adam s':>8} {'export-c/adam':>14} {'target s':>9} {'met':>4}")
+    cols = ["robot", "export-c s", "adam s", "export-c / adam", "target s", "met"]
+    table = _EXTRA.setdefault("end_to_end", {"columns": cols, "rows": []})
+    for n in ns:
+        path = os.path.join(d, f"e2e_chain{n}.urdf")
+        Path(path).write_text(random_urdf(n, seed=args.seed + n))
+        out = os.path.join(d, f"e2e_out{n}")
+        cmd = [sys.executable, "-m", "gravsym", "export-c", path, "-o", out, "-q"]
+        res, ours = timed_run(cmd, args.e2e_runs, env=_child_env(), timeout=1800)
+        if res.returncode != 0:
+            print(f"chain{n}: gravsym export-c failed: {res.stderr.strip().splitlines()[-1:]}")
+            continue
+        adam = float("nan")
+        if have_adam:
+            adir = os.path.join(d, f"e2e_adam{n}")
+            os.makedirs(adir, exist_ok=True)
+            joints = [f"j{k}" for k in range(n)]
+            acmd = [sys.executable, str(ROOT / "bench" / "peers.py"), "--casadi-generate", "adam", path, adir]
+            acmd += [json.dumps(joints), json.dumps([0.0, 0.0, -9.81]), json.dumps(["", ""])]
+            ares, wall = timed_run(acmd, args.e2e_runs, env=_child_env(), timeout=1800)
+            adam = wall if ares.returncode == 0 else float("nan")
+        target = TARGETS.get(n)
+        met = "-" if target is None else ("yes" if ours <= target else "NO")
+        ratio = ours / adam if adam == adam else float("nan")
+        row = [
+            f"chain{n}",
+            f"{ours:.2f}",
+            f"{adam:.2f}",
+            f"{ratio:.1f}x",
+            "-" if target is None else f"{target:g}",
+            met,
+        ]
+        table["rows"].append(row)
+        print(f"{row[0]:8} {row[1]:>10} {row[2]:>8} {row[3]:>14} {row[4]:>9} {row[5]:>4}", flush=True)
+    if not have_adam:
+        print("  adam-robotics is not installed (pip install -e '.[bench]'): no anchor")
 
 
 def _ops(r, key):
