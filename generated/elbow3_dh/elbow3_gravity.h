@@ -107,13 +107,16 @@ static inline void elbow3_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
+   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns).
    Define ELBOW3_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(ELBOW3_NO_VECTOR_SINCOS) \
     && !defined(ELBOW3_LIBM_SINCOS)
 typedef double elbow3_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long elbow3_v2l_ __attribute__((vector_size(16)));
 static const elbow3_v2d_ elbow3_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline void elbow3_sincos1_(double x, double *s, double *c)
+static inline __attribute__((always_inline)) void elbow3_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
@@ -136,7 +139,7 @@ static inline void elbow3_sincos1_(double x, double *s, double *c)
     }
 }
 static const elbow3_v2d_ elbow3_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void elbow3_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void elbow3_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { elbow3_sincos1_(x0, s0, c0); elbow3_sincos1_(x1, s1, c1); return; }
     {
@@ -174,9 +177,9 @@ static inline void elbow3_gravity(const elbow3_real q[ELBOW3_N], elbow3_real tau
     (void)q;
     elbow3_real s2, c2, s3, c3;
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
-    const elbow3_real t0 = -2.20725*c2*c3 + (0.14715)*c2*s3 + (0.14715)*c3*s2 + (2.20725)*s2*s3;
+    const elbow3_real t0 = (s3*((0.14715)*c2) - c3*((2.20725)*c2)) + (s2*((0.14715)*c3) + s3*((2.20725)*s2));
     tau[0] = 0.0;
-    tau[1] = (9.81)*c2 - 0.2943*s2 - t0;
+    tau[1] = ((9.81)*c2 - (0.2943)*s2) - t0;
     tau[2] = -t0;
 }
 
@@ -193,7 +196,7 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
     const elbow3_real t3 = c2*t1 - s2*t0;
     const elbow3_real t4 = beta[2]*t3 - beta[3]*t2;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t4;
+    tau[1] = (c2*((9.81)*beta[0]) - s2*((9.81)*beta[1])) + t4;
     tau[2] = t4;
 }
 
@@ -232,18 +235,18 @@ static inline void elbow3_gravity_g(const elbow3_real q[ELBOW3_N], const elbow3_
     ELBOW3_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = c1*g[0] + g[1]*s1;
-    const elbow3_real t1 = c2*t0 + g[2]*s2;
-    const elbow3_real t2 = c2*g[2] - s2*t0;
+    const elbow3_real t0 = g[0]*c1 + g[1]*s1;
+    const elbow3_real t1 = g[2]*s2 + c2*t0;
+    const elbow3_real t2 = g[2]*c2 - s2*t0;
     const elbow3_real t3 = (0.225)*c3;
     const elbow3_real t4 = (0.015)*s3;
-    const elbow3_real t5 = t3 - t4 + 1.0;
+    const elbow3_real t5 = 1.0 + (t3 - t4);
     const elbow3_real t6 = (0.015)*c3;
     const elbow3_real t7 = (0.225)*s3;
-    const elbow3_real t8 = t6 + t7 + 0.03;
-    tau[0] = (0.04)*t0 + (-c1*g[1] + g[0]*s1)*(c2*t5 - s2*t8 + 0.06);
-    tau[1] = t1*t8 - t2*t5;
-    tau[2] = t1*t6 + t1*t7 - t2*t3 + t2*t4;
+    const elbow3_real t8 = 0.03 + (t6 + t7);
+    tau[0] = (0.04)*t0 + (g[0]*s1 - g[1]*c1)*((0.06 + c2*t5) - s2*t8);
+    tau[1] = t8*t1 - t5*t2;
+    tau[2] = (t6*t1 + t7*t1) + (t4*t2 - t3*t2);
 }
 
 /* tau_g(q) of the robot (the parameters of elbow3_gravity) carrying a payload of mass m (kg) with its centre
@@ -259,11 +262,11 @@ static inline void elbow3_gravity_payload(const elbow3_real q[ELBOW3_N], elbow3_
     const elbow3_real t1 = (9.81)*s2;
     const elbow3_real t2 = c3*t1 + s3*t0;
     const elbow3_real t3 = c3*t0 - s3*t1;
-    const elbow3_real t4 = (0.015)*t2 - 0.225*t3;
-    const elbow3_real t5 = c[1]*m*t2;
+    const elbow3_real t4 = (0.015)*t2 - (0.225)*t3;
+    const elbow3_real t5 = (c[1]*m)*t2;
     tau[0] = 0.0;
-    tau[1] = (3.924)*c2*m + c[0]*m*t3 - 0.2943*s2 + t0 - t4 - t5;
-    tau[2] = c[0]*m*t3 - t4 - t5;
+    tau[1] = ((c2*((3.924)*m) + (t0 - (0.2943)*s2)) + (c[0]*m)*t3) - (t4 + t5);
+    tau[2] = ((c[0]*m)*t3 - t4) - t5;
 }
 
 /* ---- checked calls (fail safe) ---- */

@@ -108,13 +108,16 @@ static inline void homerehab_numeric_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
+   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns).
    Define HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS) \
     && !defined(HOMEREHAB_NUMERIC_LIBM_SINCOS)
 typedef double homerehab_numeric_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long homerehab_numeric_v2l_ __attribute__((vector_size(16)));
 static const homerehab_numeric_v2d_ homerehab_numeric_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline void homerehab_numeric_sincos1_(double x, double *s, double *c)
+static inline __attribute__((always_inline)) void homerehab_numeric_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
@@ -137,7 +140,7 @@ static inline void homerehab_numeric_sincos1_(double x, double *s, double *c)
     }
 }
 static const homerehab_numeric_v2d_ homerehab_numeric_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void homerehab_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void homerehab_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { homerehab_numeric_sincos1_(x0, s0, c0); homerehab_numeric_sincos1_(x1, s1, c1); return; }
     {
@@ -184,19 +187,19 @@ static inline void homerehab_numeric_gravity(const homerehab_numeric_real q[HOME
     const homerehab_numeric_real t4 = s2*t2;
     const homerehab_numeric_real t5 = s3*t2;
     const homerehab_numeric_real t6 = c3*t2;
-    const homerehab_numeric_real t7 = t1*t5;
-    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t7 = t5*t1;
+    const homerehab_numeric_real t8 = t7 - t6*t0;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
-    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365) - 3.33*s1;
-    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
-    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
+    const homerehab_numeric_real t16 = (t4*t10 + t4*t11) + (t3*t13 - t3*t14);
+    tau[0] = ((9.81)*c1)*((s3*t9 - s2*t15) + ((((0.075)*c3)*t1 - 0.2089704383282365) + c2*t12)) - (3.33)*s1;
+    tau[1] = ((0.075)*t8 - t3*t15) + (t16 - t4*t12);
+    tau[2] = (t6*t9 - (0.075)*t7) + ((0.075)*t8 + t16);
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -214,9 +217,9 @@ static inline void homerehab_numeric_gravity_beta(const homerehab_numeric_real q
     const homerehab_numeric_real t3 = s2*t2;
     const homerehab_numeric_real t4 = (9.81)*c1;
     const homerehab_numeric_real t5 = c2*t4;
-    tau[0] = beta[0]*t4 - beta[1]*t2 + beta[2]*t5 + beta[3]*s3*t4 + beta[4]*(s2*t0*t4 + t1*t5);
+    tau[0] = ((beta[0]*t4 - beta[1]*t2) + (beta[2]*t5 + t4*(beta[3]*s3))) + beta[4]*((s2*t4)*t0 + t5*t1);
     tau[1] = -beta[2]*t3;
-    tau[2] = beta[3]*c3*t2 + beta[4]*(-c2*t0*t2 + t1*t3);
+    tau[2] = t2*(beta[3]*c3) + beta[4]*(t3*t1 - (c2*t2)*t0);
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -237,7 +240,7 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     Y[1] = -t2;
     Y[2] = t5;
     Y[3] = s3*t4;
-    Y[4] = s2*t0*t4 + t1*t5;
+    Y[4] = (s2*t4)*t0 + t5*t1;
     Y[5] = 0.0;
     Y[6] = 0.0;
     Y[7] = -t3;
@@ -247,7 +250,7 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     Y[11] = 0.0;
     Y[12] = 0.0;
     Y[13] = c3*t2;
-    Y[14] = -c2*t0*t2 + t1*t3;
+    Y[14] = t3*t1 - (c2*t2)*t0;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -262,24 +265,24 @@ static inline void homerehab_numeric_gravity_g(const homerehab_numeric_real q[HO
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
     const homerehab_numeric_real t0 = c2*s3 + c3*s2;
     const homerehab_numeric_real t1 = c2*c3 - s2*s3;
-    const homerehab_numeric_real t2 = c1*g[1] + g[2]*s1;
-    const homerehab_numeric_real t3 = -c2*t2 + g[0]*s2;
-    const homerehab_numeric_real t4 = c2*g[0] + s2*t2;
-    const homerehab_numeric_real t5 = c3*g[0] - s3*t2;
-    const homerehab_numeric_real t6 = c3*t2 + g[0]*s3;
+    const homerehab_numeric_real t2 = g[1]*c1 + g[2]*s1;
+    const homerehab_numeric_real t3 = g[0]*s2 - c2*t2;
+    const homerehab_numeric_real t4 = g[0]*c2 + s2*t2;
+    const homerehab_numeric_real t5 = g[0]*c3 - s3*t2;
+    const homerehab_numeric_real t6 = g[0]*s3 + c3*t2;
     const homerehab_numeric_real t7 = t1*t5;
     const homerehab_numeric_real t8 = t0*t6 + t7;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 - t13*t3 + t14*t3;
-    tau[0] = (0.3394495412844037)*t2 + (-c1*g[2] + g[1]*s1)*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
-    tau[1] = t12*t4 - t15*t3 - t16 + (0.075)*t8;
-    tau[2] = -t16 - t6*t9 - 0.075*t7 + (0.075)*t8;
+    const homerehab_numeric_real t16 = (t10*t4 + t11*t4) + (t14*t3 - t13*t3);
+    tau[0] = (0.3394495412844037)*t2 + (g[1]*s1 - g[2]*c1)*((s3*t9 - s2*t15) + ((((0.075)*c3)*t1 - 0.2089704383282365) + c2*t12));
+    tau[1] = ((0.075)*t8 + (t12*t4 - t15*t3)) - t16;
+    tau[2] = ((0.075)*t8 - (t9*t6 + (0.075)*t7)) - t16;
 }
 
 /* tau_g(q) of the robot (the parameters of homerehab_numeric_gravity) carrying a payload of mass m (kg) with its centre
@@ -300,20 +303,20 @@ static inline void homerehab_numeric_gravity_payload(const homerehab_numeric_rea
     const homerehab_numeric_real t4 = s2*t2;
     const homerehab_numeric_real t5 = s3*t2;
     const homerehab_numeric_real t6 = c3*t2;
-    const homerehab_numeric_real t7 = t1*t5;
-    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t7 = t5*t1;
+    const homerehab_numeric_real t8 = t7 - t6*t0;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
+    const homerehab_numeric_real t16 = (t4*t10 + t4*t11) + (t3*t13 - t3*t14);
     const homerehab_numeric_real t17 = (9.81)*c1;
-    tau[0] = c[0]*m*t17 - c[1]*m*t2 - 3.33*s1 + t17*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
-    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
-    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
+    tau[0] = ((t17*(c[0]*m) - (3.33)*s1) - t2*(c[1]*m)) + t17*((s3*t9 - s2*t15) + ((((0.075)*c3)*t1 - 0.2089704383282365) + c2*t12));
+    tau[1] = ((0.075)*t8 - t3*t15) + (t16 - t4*t12);
+    tau[2] = (t6*t9 - (0.075)*t7) + ((0.075)*t8 + t16);
 }
 
 /* ---- checked calls (fail safe) ---- */

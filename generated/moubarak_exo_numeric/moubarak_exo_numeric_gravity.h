@@ -113,13 +113,16 @@ static inline void moubarak_exo_numeric_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
+   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns).
    Define MOUBARAK_EXO_NUMERIC_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(MOUBARAK_EXO_NUMERIC_NO_VECTOR_SINCOS) \
     && !defined(MOUBARAK_EXO_NUMERIC_LIBM_SINCOS)
 typedef double moubarak_exo_numeric_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long moubarak_exo_numeric_v2l_ __attribute__((vector_size(16)));
 static const moubarak_exo_numeric_v2d_ moubarak_exo_numeric_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline void moubarak_exo_numeric_sincos1_(double x, double *s, double *c)
+static inline __attribute__((always_inline)) void moubarak_exo_numeric_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
@@ -142,7 +145,7 @@ static inline void moubarak_exo_numeric_sincos1_(double x, double *s, double *c)
     }
 }
 static const moubarak_exo_numeric_v2d_ moubarak_exo_numeric_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void moubarak_exo_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void moubarak_exo_numeric_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { moubarak_exo_numeric_sincos1_(x0, s0, c0); moubarak_exo_numeric_sincos1_(x1, s1, c1); return; }
     {
@@ -189,14 +192,14 @@ static inline void moubarak_exo_numeric_gravity(const moubarak_exo_numeric_real 
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
     const moubarak_exo_numeric_real t5 = (0.234)*c4;
     const moubarak_exo_numeric_real t6 = (0.036)*s4;
-    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
-    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t7 = (t5 + t6) - 0.05;
+    const moubarak_exo_numeric_real t8 = ((0.057)*s3 - 0.03) + c3*t7;
     const moubarak_exo_numeric_real t9 = (0.036)*c4;
-    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
-    tau[0] = t0*(-0.057*c3 + s3*t7 - 0.022) - t3*(-c2*t8 + s2*t10 + 0.048);
+    const moubarak_exo_numeric_real t10 = ((0.234)*s4 - t9) - 0.895;
+    tau[0] = t0*(s3*t7 - ((0.057)*c3 + 0.022)) - t3*((0.048 + s2*t10) - c2*t8);
     tau[1] = t1*t10 + t2*t8;
-    tau[2] = -0.057*t4 + t7*(c3*t3 + s3*t1);
-    tau[3] = (0.234)*s4*t4 + t2*t5 + t2*t6 - t4*t9;
+    tau[2] = t7*(c3*t3 + s3*t1) - (0.057)*t4;
+    tau[3] = ((t5*t2 + t6*t2) + ((0.234)*s4)*t4) - t9*t4;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -216,12 +219,12 @@ static inline void moubarak_exo_numeric_gravity_beta(const moubarak_exo_numeric_
     const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
     const moubarak_exo_numeric_real t6 = c2*t3;
     const moubarak_exo_numeric_real t7 = s2*t3;
-    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
+    const moubarak_exo_numeric_real t8 = s3*t0 + c3*t6;
     const moubarak_exo_numeric_real t9 = c3*t2;
-    tau[0] = -beta[0]*t3 - beta[1]*t0 - beta[2]*t6 + beta[3]*t7 - beta[4]*t8 - beta[5]*(c3*t0 - s3*t6) - beta[6]*(c4*t8 - s4*t7) + beta[7]*(c4*t7 + s4*t8);
-    tau[1] = -beta[2]*t2 - beta[3]*t1 - beta[4]*t9 + beta[5]*s3*t2 - beta[6]*(c4*t9 + s4*t1) - beta[7]*(c4*t1 - s4*t9);
-    tau[2] = -beta[4]*t5 - beta[5]*t4 - beta[6]*c4*t5 + beta[7]*s4*t5;
-    tau[3] = -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2);
+    tau[0] = (((beta[3]*t7 - beta[2]*t6) - (beta[0]*t3 + beta[1]*t0)) - (beta[4]*t8 + beta[5]*(c3*t0 - s3*t6))) + (beta[7]*(c4*t7 + s4*t8) - beta[6]*(c4*t8 - s4*t7));
+    tau[1] = ((t2*(beta[5]*s3) - beta[4]*t9) - (beta[2]*t2 + beta[3]*t1)) - (beta[6]*(s4*t1 + c4*t9) + beta[7]*(c4*t1 - s4*t9));
+    tau[2] = ((beta[7]*s4)*t5 - (beta[6]*c4)*t5) - (beta[4]*t5 + beta[5]*t4);
+    tau[3] = -(beta[6]*(c4*t2 + s4*t4) + beta[7]*(c4*t4 - s4*t2));
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -240,15 +243,15 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
     const moubarak_exo_numeric_real t6 = c2*t3;
     const moubarak_exo_numeric_real t7 = s2*t3;
-    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
+    const moubarak_exo_numeric_real t8 = s3*t0 + c3*t6;
     const moubarak_exo_numeric_real t9 = c3*t2;
     Y[0] = -t3;
     Y[1] = -t0;
     Y[2] = -t6;
     Y[3] = t7;
     Y[4] = -t8;
-    Y[5] = -c3*t0 + s3*t6;
-    Y[6] = -c4*t8 + s4*t7;
+    Y[5] = s3*t6 - c3*t0;
+    Y[6] = s4*t7 - c4*t8;
     Y[7] = c4*t7 + s4*t8;
     Y[8] = 0.0;
     Y[9] = 0.0;
@@ -256,8 +259,8 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     Y[11] = -t1;
     Y[12] = -t9;
     Y[13] = s3*t2;
-    Y[14] = -c4*t9 - s4*t1;
-    Y[15] = -c4*t1 + s4*t9;
+    Y[14] = -(s4*t1 + c4*t9);
+    Y[15] = s4*t9 - c4*t1;
     Y[16] = 0.0;
     Y[17] = 0.0;
     Y[18] = 0.0;
@@ -272,8 +275,8 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     Y[27] = 0.0;
     Y[28] = 0.0;
     Y[29] = 0.0;
-    Y[30] = -c4*t2 - s4*t4;
-    Y[31] = -c4*t4 + s4*t2;
+    Y[30] = -(c4*t2 + s4*t4);
+    Y[31] = s4*t2 - c4*t4;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -286,21 +289,21 @@ static inline void moubarak_exo_numeric_gravity_g(const moubarak_exo_numeric_rea
     MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     moubarak_exo_numeric_real s3, c3, s4, c4;
     MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
-    const moubarak_exo_numeric_real t0 = c1*g[0] + g[1]*s1;
-    const moubarak_exo_numeric_real t1 = -c1*g[1] + g[0]*s1;
-    const moubarak_exo_numeric_real t2 = c2*t0 + g[2]*s2;
-    const moubarak_exo_numeric_real t3 = c2*g[2] - s2*t0;
+    const moubarak_exo_numeric_real t0 = g[0]*c1 + g[1]*s1;
+    const moubarak_exo_numeric_real t1 = g[0]*s1 - g[1]*c1;
+    const moubarak_exo_numeric_real t2 = g[2]*s2 + c2*t0;
+    const moubarak_exo_numeric_real t3 = g[2]*c2 - s2*t0;
     const moubarak_exo_numeric_real t4 = c3*t2 - s3*t1;
     const moubarak_exo_numeric_real t5 = (0.234)*c4;
     const moubarak_exo_numeric_real t6 = (0.036)*s4;
-    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
-    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t7 = (t5 + t6) - 0.05;
+    const moubarak_exo_numeric_real t8 = ((0.057)*s3 - 0.03) + c3*t7;
     const moubarak_exo_numeric_real t9 = (0.036)*c4;
-    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
-    tau[0] = -t0*(-0.057*c3 + s3*t7 - 0.022) + t1*(-c2*t8 + s2*t10 + 0.048);
-    tau[1] = -t10*t2 + t3*t8;
+    const moubarak_exo_numeric_real t10 = ((0.234)*s4 - t9) - 0.895;
+    tau[0] = t1*((0.048 + s2*t10) - c2*t8) - t0*(s3*t7 - ((0.057)*c3 + 0.022));
+    tau[1] = t3*t8 - t10*t2;
     tau[2] = (0.057)*t4 - t7*(c3*t1 + s3*t2);
-    tau[3] = -0.234*s4*t4 + t3*t5 + t3*t6 + t4*t9;
+    tau[3] = t9*t4 + ((t5*t3 + t6*t3) - ((0.234)*s4)*t4);
 }
 
 /* tau_g(q) of the robot (the parameters of moubarak_exo_numeric_gravity) carrying a payload of mass m (kg) with its centre
@@ -322,21 +325,21 @@ static inline void moubarak_exo_numeric_gravity_payload(const moubarak_exo_numer
     const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
     const moubarak_exo_numeric_real t6 = c4*t4 - s4*t2;
     const moubarak_exo_numeric_real t7 = c4*t2 + s4*t4;
-    const moubarak_exo_numeric_real t8 = (0.234)*c4 + (0.036)*s4 - 0.05;
-    const moubarak_exo_numeric_real t9 = c3*t8 + (0.057)*s3 - 0.03;
-    const moubarak_exo_numeric_real t10 = -0.036*c4 + (0.234)*s4 - 0.895;
+    const moubarak_exo_numeric_real t8 = ((0.234)*c4 + (0.036)*s4) - 0.05;
+    const moubarak_exo_numeric_real t9 = ((0.057)*s3 - 0.03) + c3*t8;
+    const moubarak_exo_numeric_real t10 = ((0.234)*s4 - (0.036)*c4) - 0.895;
     const moubarak_exo_numeric_real t11 = c2*t3;
     const moubarak_exo_numeric_real t12 = s2*t3;
-    const moubarak_exo_numeric_real t13 = c3*t11 + s3*t0;
+    const moubarak_exo_numeric_real t13 = s3*t0 + c3*t11;
     const moubarak_exo_numeric_real t14 = c3*t2;
     const moubarak_exo_numeric_real t15 = (0.3)*m;
     const moubarak_exo_numeric_real t16 = c[1]*m;
     const moubarak_exo_numeric_real t17 = c[0]*m;
     const moubarak_exo_numeric_real t18 = c[2]*m;
-    tau[0] = t0*(-0.057*c3 + s3*t8 - 0.022) + t12*t15 + t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12) + t18*(c3*t0 - s3*t11) - t3*(-c2*t9 + s2*t10 + 0.048);
-    tau[1] = -s3*t18*t2 + t1*t10 - t1*t15 - t16*(c4*t1 - s4*t14) - t17*(c4*t14 + s4*t1) + t2*t9;
-    tau[2] = -c4*t17*t5 + s4*t16*t5 + t18*t4 - 0.057*t4 + t5*t8;
-    tau[3] = -t16*t6 - t17*t7 - 0.036*t6 + (0.234)*t7;
+    tau[0] = (t16*(c4*t12 + s4*t13) - t17*(c4*t13 - s4*t12)) + ((t0*(s3*t8 - ((0.057)*c3 + 0.022)) + (t15*t12 + t18*(c3*t0 - s3*t11))) - t3*((0.048 + s2*t10) - c2*t9));
+    tau[1] = (t2*t9 + (t1*t10 - (t15*t1 + t2*(s3*t18)))) - (t16*(c4*t1 - s4*t14) + t17*(s4*t1 + c4*t14));
+    tau[2] = ((s4*t16)*t5 + t18*t4) + (t8*t5 - ((0.057)*t4 + (c4*t17)*t5));
+    tau[3] = ((0.234)*t7 - (0.036)*t6) - (t16*t6 + t17*t7);
 }
 
 /* ---- checked calls (fail safe) ---- */

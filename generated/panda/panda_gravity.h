@@ -126,13 +126,16 @@ static inline void panda_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
+   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns).
    Define PANDA_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(PANDA_NO_VECTOR_SINCOS) \
     && !defined(PANDA_LIBM_SINCOS)
 typedef double panda_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long panda_v2l_ __attribute__((vector_size(16)));
 static const panda_v2d_ panda_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline void panda_sincos1_(double x, double *s, double *c)
+static inline __attribute__((always_inline)) void panda_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
@@ -155,7 +158,7 @@ static inline void panda_sincos1_(double x, double *s, double *c)
     }
 }
 static const panda_v2d_ panda_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void panda_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void panda_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { panda_sincos1_(x0, s0, c0); panda_sincos1_(x1, s1, c1); return; }
     {
@@ -201,26 +204,26 @@ static inline void panda_gravity(const panda_real q[PANDA_N], panda_real tau[PAN
     const panda_real t1 = c3*t0;
     const panda_real t2 = s3*t0;
     const panda_real t3 = (9.81)*c2;
-    const panda_real t4 = -c4*t1 + s4*t3;
+    const panda_real t4 = s4*t3 - c4*t1;
     const panda_real t5 = c4*t3 + s4*t1;
-    const panda_real t6 = c5*t4 + s5*t2;
+    const panda_real t6 = s5*t2 + c5*t4;
     const panda_real t7 = c5*t2 - s5*t4;
-    const panda_real t8 = c6*t6 + s6*t5;
+    const panda_real t8 = s6*t5 + c6*t6;
     const panda_real t9 = c7*t8 - s7*t7;
     const panda_real t10 = c7*t7 + s7*t8;
-    const panda_real t11 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
-    const panda_real t12 = c6*t11 + (0.173804705569)*s6 - 0.014653732538;
-    const panda_real t13 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
-    const panda_real t14 = c5*t12 + s5*t13 - 0.55278027465;
-    const panda_real t15 = (0.173804705569)*c6 - s6*t11 - 2.012523553603;
-    const panda_real t16 = c4*t14 + s4*t15 + 0.746857959872;
-    const panda_real t17 = c5*t13 - s5*t12 - 0.028227094878;
+    const panda_real t11 = 0.231847552695 + (0.002573605371338203*c7 - 0.002034439958661797*s7);
+    const panda_real t12 = ((0.173804705569)*s6 - 0.014653732538) + c6*t11;
+    const panda_real t13 = (0.002034439958661797*c7 + 0.002573605371338203*s7) - 0.067870631425;
+    const panda_real t14 = (s5*t13 - 0.55278027465) + c5*t12;
+    const panda_real t15 = ((0.173804705569)*c6 - 2.012523553603) - s6*t11;
+    const panda_real t16 = (0.746857959872 + s4*t15) + c4*t14;
+    const panda_real t17 = (c5*t13 - 0.028227094878) - s5*t12;
     tau[0] = 0.0;
-    tau[1] = (9.81)*s2*(c4*t15 - s4*t14 - 3.344500043512) - t3*(c3*t16 + s3*t17 - 0.002031994566);
-    tau[2] = -t1*t17 + t16*t2;
-    tau[3] = t14*t5 + t15*t4;
+    tau[1] = ((9.81)*s2)*((c4*t15 - 3.344500043512) - s4*t14) - t3*((s3*t17 - 0.002031994566) + c3*t16);
+    tau[2] = t2*t16 - t1*t17;
+    tau[3] = t4*t15 + t5*t14;
     tau[4] = t12*t7 + t13*t6;
-    tau[5] = t11*(c6*t5 - s6*t6) + (0.173804705569)*t8;
+    tau[5] = (0.173804705569)*t8 + t11*(c6*t5 - s6*t6);
     tau[6] = -0.002573605371338203*t10 - 0.002034439958661797*t9;
     tau[7] = 0.0;
 }
@@ -241,27 +244,27 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
     const panda_real t2 = c3*t1;
     const panda_real t3 = s3*t1;
     const panda_real t4 = (9.81)*c2;
-    const panda_real t5 = -c4*t2 + s4*t4;
+    const panda_real t5 = s4*t4 - c4*t2;
     const panda_real t6 = c4*t4 + s4*t2;
-    const panda_real t7 = c5*t5 + s5*t3;
+    const panda_real t7 = s5*t3 + c5*t5;
     const panda_real t8 = c5*t3 - s5*t5;
-    const panda_real t9 = c6*t7 + s6*t6;
+    const panda_real t9 = s6*t6 + c6*t7;
     const panda_real t10 = c6*t6 - s6*t7;
     const panda_real t11 = c7*t9 - s7*t8;
     const panda_real t12 = c7*t8 + s7*t9;
     const panda_real t13 = c3*t4;
     const panda_real t14 = s3*t4;
-    const panda_real t15 = c4*t13 + s4*t1;
+    const panda_real t15 = s4*t1 + c4*t13;
     const panda_real t16 = c4*t1 - s4*t13;
     const panda_real t17 = c5*t15 - s5*t14;
     const panda_real t18 = c5*t14 + s5*t15;
-    const panda_real t19 = c6*t17 + s6*t16;
+    const panda_real t19 = s6*t16 + c6*t17;
     const panda_real t20 = c6*t16 - s6*t17;
-    const panda_real t21 = c7*t19 + s7*t18;
+    const panda_real t21 = s7*t18 + c7*t19;
     const panda_real t22 = c7*t18 - s7*t19;
     const panda_real t23 = c4*t3;
     const panda_real t24 = s4*t3;
-    const panda_real t25 = c5*t23 + s5*t2;
+    const panda_real t25 = s5*t2 + c5*t23;
     const panda_real t26 = c5*t2 - s5*t23;
     const panda_real t27 = c6*t25 - s6*t24;
     const panda_real t28 = c6*t24 + s6*t25;
@@ -271,21 +274,21 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
     const panda_real t32 = s5*t6;
     const panda_real t33 = c6*t31 - s6*t5;
     const panda_real t34 = c6*t5 + s6*t31;
-    const panda_real t35 = c7*t33 + s7*t32;
+    const panda_real t35 = s7*t32 + c7*t33;
     const panda_real t36 = c7*t32 - s7*t33;
     const panda_real t37 = c6*t8;
     const panda_real t38 = s6*t8;
-    const panda_real t39 = c7*t37 + s7*t7;
+    const panda_real t39 = s7*t7 + c7*t37;
     const panda_real t40 = c7*t7 - s7*t37;
     const panda_real t41 = c7*t10;
     const panda_real t42 = s7*t10;
     tau[0] = 0.0;
-    tau[1] = -beta[0]*t4 - beta[10]*t21 - beta[11]*t22 - beta[12]*((3.09996)*s2 + t0*t21 + t0*t22 + (0.0825)*t13 - 0.0825*t15 + (0.384)*t16 + (0.088)*t19 - 0.1654*t20) + (9.81)*beta[1]*s2 - beta[2]*t13 + beta[3]*t14 - beta[4]*t15 - beta[5]*t16 - beta[6]*t17 + beta[7]*t18 - beta[8]*t19 - beta[9]*t20;
-    tau[2] = beta[10]*t29 - beta[11]*t30 + beta[12]*(t0*t29 - t0*t30 - 0.0825*t23 - 0.384*t24 + (0.088)*t27 + (0.1654)*t28 + (0.0825)*t3) + beta[2]*t3 + beta[3]*t2 + beta[4]*t23 - beta[5]*t24 + beta[6]*t25 + beta[7]*t26 + beta[8]*t27 - beta[9]*t28;
-    tau[3] = beta[10]*t35 + beta[11]*t36 + beta[12]*(t0*t35 + t0*t36 + (0.088)*t33 + (0.1654)*t34 - 0.384*t5 - 0.0825*t6) + beta[4]*t6 - beta[5]*t5 + beta[6]*t31 - beta[7]*t32 + beta[8]*t33 - beta[9]*t34;
-    tau[4] = beta[10]*t39 + beta[11]*t40 + beta[12]*(t0*t39 + t0*t40 + (0.088)*t37 + (0.1654)*t38) + beta[6]*t8 - beta[7]*t7 + beta[8]*t37 - beta[9]*t38;
-    tau[5] = beta[10]*t41 - beta[11]*t42 + beta[12]*(t0*t41 - t0*t42 + (0.088)*t10 + (0.1654)*t9) + beta[8]*t10 - beta[9]*t9;
-    tau[6] = -beta[10]*t12 - beta[11]*t11 - beta[12]*(t0*t11 + t0*t12);
+    tau[1] = ((((((s2*((9.81)*beta[1]) - beta[0]*t4) + (beta[3]*t14 - beta[2]*t13)) - (beta[4]*t15 + beta[5]*t16)) + (beta[7]*t18 - beta[6]*t17)) - (beta[8]*t19 + beta[9]*t20)) - (beta[10]*t21 + beta[11]*t22)) - beta[12]*(t0*t22 + (((((0.384)*t16 + (((3.09996)*s2 + (0.0825)*t13) - (0.0825)*t15)) + (0.088)*t19) - (0.1654)*t20) + t0*t21));
+    tau[2] = (((((beta[2]*t3 + beta[3]*t2) + (beta[4]*t23 - beta[5]*t24)) + (beta[6]*t25 + beta[7]*t26)) + (beta[8]*t27 - beta[9]*t28)) + (beta[10]*t29 - beta[11]*t30)) + beta[12]*((((0.1654)*t28 + ((((0.0825)*t3 - (0.0825)*t23) - (0.384)*t24) + (0.088)*t27)) + t0*t29) - t0*t30);
+    tau[3] = ((((beta[4]*t6 - beta[5]*t5) + (beta[6]*t31 - beta[7]*t32)) + (beta[8]*t33 - beta[9]*t34)) + (beta[10]*t35 + beta[11]*t36)) + beta[12]*(t0*t36 + (((0.1654)*t34 + ((0.088)*t33 - ((0.384)*t5 + (0.0825)*t6))) + t0*t35));
+    tau[4] = (((beta[6]*t8 - beta[7]*t7) + (beta[8]*t37 - beta[9]*t38)) + (beta[10]*t39 + beta[11]*t40)) + beta[12]*(t0*t40 + (((0.088)*t37 + (0.1654)*t38) + t0*t39));
+    tau[5] = ((beta[8]*t10 - beta[9]*t9) + (beta[10]*t41 - beta[11]*t42)) + beta[12]*((((0.088)*t10 + (0.1654)*t9) + t0*t41) - t0*t42);
+    tau[6] = -((beta[10]*t12 + beta[11]*t11) + beta[12]*(t0*t11 + t0*t12));
     tau[7] = beta[12]*(0.7071067811865476*t11 - 0.7071067811865476*t12);
 }
 
@@ -304,27 +307,27 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     const panda_real t2 = c3*t1;
     const panda_real t3 = s3*t1;
     const panda_real t4 = (9.81)*c2;
-    const panda_real t5 = -c4*t2 + s4*t4;
+    const panda_real t5 = s4*t4 - c4*t2;
     const panda_real t6 = c4*t4 + s4*t2;
-    const panda_real t7 = c5*t5 + s5*t3;
+    const panda_real t7 = s5*t3 + c5*t5;
     const panda_real t8 = c5*t3 - s5*t5;
-    const panda_real t9 = c6*t7 + s6*t6;
+    const panda_real t9 = s6*t6 + c6*t7;
     const panda_real t10 = c6*t6 - s6*t7;
     const panda_real t11 = c7*t9 - s7*t8;
     const panda_real t12 = c7*t8 + s7*t9;
     const panda_real t13 = c3*t4;
     const panda_real t14 = s3*t4;
-    const panda_real t15 = c4*t13 + s4*t1;
+    const panda_real t15 = s4*t1 + c4*t13;
     const panda_real t16 = c4*t1 - s4*t13;
     const panda_real t17 = c5*t15 - s5*t14;
     const panda_real t18 = c5*t14 + s5*t15;
-    const panda_real t19 = c6*t17 + s6*t16;
+    const panda_real t19 = s6*t16 + c6*t17;
     const panda_real t20 = c6*t16 - s6*t17;
-    const panda_real t21 = c7*t19 + s7*t18;
+    const panda_real t21 = s7*t18 + c7*t19;
     const panda_real t22 = c7*t18 - s7*t19;
     const panda_real t23 = c4*t3;
     const panda_real t24 = s4*t3;
-    const panda_real t25 = c5*t23 + s5*t2;
+    const panda_real t25 = s5*t2 + c5*t23;
     const panda_real t26 = c5*t2 - s5*t23;
     const panda_real t27 = c6*t25 - s6*t24;
     const panda_real t28 = c6*t24 + s6*t25;
@@ -334,11 +337,11 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     const panda_real t32 = s5*t6;
     const panda_real t33 = c6*t31 - s6*t5;
     const panda_real t34 = c6*t5 + s6*t31;
-    const panda_real t35 = c7*t33 + s7*t32;
+    const panda_real t35 = s7*t32 + c7*t33;
     const panda_real t36 = c7*t32 - s7*t33;
     const panda_real t37 = c6*t8;
     const panda_real t38 = s6*t8;
-    const panda_real t39 = c7*t37 + s7*t7;
+    const panda_real t39 = s7*t7 + c7*t37;
     const panda_real t40 = c7*t7 - s7*t37;
     const panda_real t41 = c7*t10;
     const panda_real t42 = s7*t10;
@@ -367,7 +370,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[22] = -t20;
     Y[23] = -t21;
     Y[24] = -t22;
-    Y[25] = -3.09996*s2 - t0*t21 - t0*t22 - 0.0825*t13 + (0.0825)*t15 - 0.384*t16 - 0.088*t19 + (0.1654)*t20;
+    Y[25] = (((0.1654)*t20 + ((((0.0825)*t15 - ((3.09996)*s2 + (0.0825)*t13)) - (0.384)*t16) - (0.088)*t19)) - t0*t21) - t0*t22;
     Y[26] = 0.0;
     Y[27] = 0.0;
     Y[28] = t3;
@@ -380,7 +383,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[35] = -t28;
     Y[36] = t29;
     Y[37] = -t30;
-    Y[38] = t0*t29 - t0*t30 - 0.0825*t23 - 0.384*t24 + (0.088)*t27 + (0.1654)*t28 + (0.0825)*t3;
+    Y[38] = (((0.1654)*t28 + ((((0.0825)*t3 - (0.0825)*t23) - (0.384)*t24) + (0.088)*t27)) + t0*t29) - t0*t30;
     Y[39] = 0.0;
     Y[40] = 0.0;
     Y[41] = 0.0;
@@ -393,7 +396,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[48] = -t34;
     Y[49] = t35;
     Y[50] = t36;
-    Y[51] = t0*t35 + t0*t36 + (0.088)*t33 + (0.1654)*t34 - 0.384*t5 - 0.0825*t6;
+    Y[51] = t0*t36 + (((0.1654)*t34 + ((0.088)*t33 - ((0.384)*t5 + (0.0825)*t6))) + t0*t35);
     Y[52] = 0.0;
     Y[53] = 0.0;
     Y[54] = 0.0;
@@ -406,7 +409,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[61] = -t38;
     Y[62] = t39;
     Y[63] = t40;
-    Y[64] = t0*t39 + t0*t40 + (0.088)*t37 + (0.1654)*t38;
+    Y[64] = t0*t40 + (((0.088)*t37 + (0.1654)*t38) + t0*t39);
     Y[65] = 0.0;
     Y[66] = 0.0;
     Y[67] = 0.0;
@@ -419,7 +422,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[74] = -t9;
     Y[75] = t41;
     Y[76] = -t42;
-    Y[77] = t0*t41 - t0*t42 + (0.088)*t10 + (0.1654)*t9;
+    Y[77] = (((0.088)*t10 + (0.1654)*t9) + t0*t41) - t0*t42;
     Y[78] = 0.0;
     Y[79] = 0.0;
     Y[80] = 0.0;
@@ -432,7 +435,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[87] = 0.0;
     Y[88] = -t12;
     Y[89] = -t11;
-    Y[90] = -t0*t11 - t0*t12;
+    Y[90] = -(t0*t11 + t0*t12);
     Y[91] = 0.0;
     Y[92] = 0.0;
     Y[93] = 0.0;
@@ -462,32 +465,32 @@ static inline void panda_gravity_g(const panda_real q[PANDA_N], const panda_real
     PANDA_SINCOS2(q[4], q[5], &s5, &c5, &s6, &c6);
     panda_real s7, c7;
     PANDA_SINCOS(q[6], &s7, &c7);
-    const panda_real t0 = c1*g[0] + g[1]*s1;
-    const panda_real t1 = -c1*g[1] + g[0]*s1;
-    const panda_real t2 = -c2*t0 + g[2]*s2;
-    const panda_real t3 = c2*g[2] + s2*t0;
-    const panda_real t4 = c3*t2 + s3*t1;
+    const panda_real t0 = g[0]*c1 + g[1]*s1;
+    const panda_real t1 = g[0]*s1 - g[1]*c1;
+    const panda_real t2 = g[2]*s2 - c2*t0;
+    const panda_real t3 = g[2]*c2 + s2*t0;
+    const panda_real t4 = s3*t1 + c3*t2;
     const panda_real t5 = c3*t1 - s3*t2;
     const panda_real t6 = c4*t4 - s4*t3;
     const panda_real t7 = c4*t3 + s4*t4;
-    const panda_real t8 = c5*t6 + s5*t5;
+    const panda_real t8 = s5*t5 + c5*t6;
     const panda_real t9 = c5*t5 - s5*t6;
     const panda_real t10 = c6*t8 - s6*t7;
     const panda_real t11 = c7*t10 - s7*t9;
     const panda_real t12 = c7*t9 + s7*t10;
-    const panda_real t13 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
-    const panda_real t14 = c6*t13 + (0.173804705569)*s6 - 0.014653732538;
-    const panda_real t15 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
-    const panda_real t16 = c5*t14 + s5*t15 - 0.55278027465;
-    const panda_real t17 = (0.173804705569)*c6 - s6*t13 - 2.012523553603;
-    const panda_real t18 = c4*t16 + s4*t17 + 0.746857959872;
-    const panda_real t19 = c5*t15 - s5*t14 - 0.028227094878;
-    const panda_real t20 = c3*t18 + s3*t19 - 0.002031994566;
-    const panda_real t21 = c4*t17 - s4*t16 - 3.344500043512;
-    tau[0] = t0*(-c3*t19 + s3*t18 + 0.012604999774) + t1*(c2*t20 - s2*t21 + 0.0192614005);
-    tau[1] = -t2*t21 + t20*t3;
-    tau[2] = t18*t5 + t19*t4;
-    tau[3] = -t16*t7 + t17*t6;
+    const panda_real t13 = 0.231847552695 + (0.002573605371338203*c7 - 0.002034439958661797*s7);
+    const panda_real t14 = ((0.173804705569)*s6 - 0.014653732538) + c6*t13;
+    const panda_real t15 = (0.002034439958661797*c7 + 0.002573605371338203*s7) - 0.067870631425;
+    const panda_real t16 = (s5*t15 - 0.55278027465) + c5*t14;
+    const panda_real t17 = ((0.173804705569)*c6 - 2.012523553603) - s6*t13;
+    const panda_real t18 = (0.746857959872 + s4*t17) + c4*t16;
+    const panda_real t19 = (c5*t15 - 0.028227094878) - s5*t14;
+    const panda_real t20 = (s3*t19 - 0.002031994566) + c3*t18;
+    const panda_real t21 = (c4*t17 - 3.344500043512) - s4*t16;
+    tau[0] = t0*((0.012604999774 - c3*t19) + s3*t18) + t1*((0.0192614005 - s2*t21) + c2*t20);
+    tau[1] = t3*t20 - t2*t21;
+    tau[2] = t19*t4 + t5*t18;
+    tau[3] = t17*t6 - t16*t7;
     tau[4] = t14*t9 + t15*t8;
     tau[5] = (0.173804705569)*t10 - t13*(c6*t7 + s6*t8);
     tau[6] = -0.002034439958661797*t11 - 0.002573605371338203*t12;
@@ -511,31 +514,31 @@ static inline void panda_gravity_payload(const panda_real q[PANDA_N], panda_real
     const panda_real t1 = c3*t0;
     const panda_real t2 = s3*t0;
     const panda_real t3 = (9.81)*c2;
-    const panda_real t4 = -c4*t1 + s4*t3;
+    const panda_real t4 = s4*t3 - c4*t1;
     const panda_real t5 = c4*t3 + s4*t1;
-    const panda_real t6 = c5*t4 + s5*t2;
+    const panda_real t6 = s5*t2 + c5*t4;
     const panda_real t7 = c5*t2 - s5*t4;
-    const panda_real t8 = c6*t6 + s6*t5;
+    const panda_real t8 = s6*t5 + c6*t6;
     const panda_real t9 = c6*t5 - s6*t6;
     const panda_real t10 = c7*t8 - s7*t7;
     const panda_real t11 = c7*t7 + s7*t8;
-    const panda_real t12 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
-    const panda_real t13 = c6*t12 + (0.173804705569)*s6 - 0.014653732538;
-    const panda_real t14 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
-    const panda_real t15 = c5*t13 + s5*t14 - 0.55278027465;
-    const panda_real t16 = (0.173804705569)*c6 - s6*t12 - 2.012523553603;
-    const panda_real t17 = c4*t15 + s4*t16 + 0.746857959872;
-    const panda_real t18 = c5*t14 - s5*t13 - 0.028227094878;
+    const panda_real t12 = 0.231847552695 + (0.002573605371338203*c7 - 0.002034439958661797*s7);
+    const panda_real t13 = ((0.173804705569)*s6 - 0.014653732538) + c6*t12;
+    const panda_real t14 = (0.002034439958661797*c7 + 0.002573605371338203*s7) - 0.067870631425;
+    const panda_real t15 = (s5*t14 - 0.55278027465) + c5*t13;
+    const panda_real t16 = ((0.173804705569)*c6 - 2.012523553603) - s6*t12;
+    const panda_real t17 = (0.746857959872 + s4*t16) + c4*t15;
+    const panda_real t18 = (c5*t14 - 0.028227094878) - s5*t13;
     const panda_real t19 = c3*t3;
     const panda_real t20 = s3*t3;
-    const panda_real t21 = c4*t19 + s4*t0;
+    const panda_real t21 = s4*t0 + c4*t19;
     const panda_real t22 = c4*t0 - s4*t19;
     const panda_real t23 = c5*t21 - s5*t20;
     const panda_real t24 = c5*t20 + s5*t21;
-    const panda_real t25 = c6*t23 + s6*t22;
+    const panda_real t25 = s6*t22 + c6*t23;
     const panda_real t26 = c4*t2;
     const panda_real t27 = s4*t2;
-    const panda_real t28 = c5*t26 + s5*t1;
+    const panda_real t28 = s5*t1 + c5*t26;
     const panda_real t29 = c5*t1 - s5*t26;
     const panda_real t30 = c6*t28 - s6*t27;
     const panda_real t31 = c5*t5;
@@ -547,12 +550,12 @@ static inline void panda_gravity_payload(const panda_real q[PANDA_N], panda_real
     const panda_real t37 = c[2]*m;
     const panda_real t38 = (0.088)*m;
     tau[0] = 0.0;
-    tau[1] = c[2]*m*(c6*t22 - s6*t23) - m*((3.09996)*s2 + (0.0825)*t19 - 0.0825*t21 + (0.384)*t22 + (0.088)*t25) + (9.81)*s2*(c4*t16 - s4*t15 - 3.344500043512) - t3*(c3*t17 + s3*t18 - 0.002031994566) - t35*(c7*t25 + s7*t24) - t36*(c7*t24 - s7*t25);
-    tau[2] = -m*(-0.0825*t2 + (0.0825)*t26 + (0.384)*t27 - 0.088*t30) - t1*t18 + t17*t2 + t35*(c7*t30 - s7*t29) - t36*(c7*t29 + s7*t30) + t37*(c6*t27 + s6*t28);
-    tau[3] = -m*(-0.088*t33 + (0.384)*t4 + (0.0825)*t5) + t15*t5 + t16*t4 + t35*(c7*t33 + s7*t32) + t36*(c7*t32 - s7*t33) + t37*(c6*t4 + s6*t31);
-    tau[4] = s6*t37*t7 + t13*t7 + t14*t6 + t34*t38 + t35*(c7*t34 + s7*t6) + t36*(c7*t6 - s7*t34);
-    tau[5] = c7*t35*t9 - s7*t36*t9 + t12*t9 + t37*t8 + t38*t9 + (0.173804705569)*t8;
-    tau[6] = -t10*t36 - 0.002034439958661797*t10 - t11*t35 - 0.002573605371338203*t11;
+    tau[1] = (((c[2]*m)*(c6*t22 - s6*t23) - m*(((0.384)*t22 + (((3.09996)*s2 + (0.0825)*t19) - (0.0825)*t21)) + (0.088)*t25)) - t36*(c7*t24 - s7*t25)) + ((((9.81)*s2)*((c4*t16 - 3.344500043512) - s4*t15) - t35*(s7*t24 + c7*t25)) - t3*((s3*t18 - 0.002031994566) + c3*t17));
+    tau[2] = (t2*t17 + t35*(c7*t30 - s7*t29)) + (((t37*(c6*t27 + s6*t28) - t1*t18) - m*(((0.384)*t27 + ((0.0825)*t26 - (0.0825)*t2)) - (0.088)*t30)) - t36*(c7*t29 + s7*t30));
+    tau[3] = ((t4*t16 + t5*t15) + t35*(s7*t32 + c7*t33)) + (t36*(c7*t32 - s7*t33) + (t37*(c6*t4 + s6*t31) - m*(((0.384)*t4 + (0.0825)*t5) - (0.088)*t33)));
+    tau[4] = (((s6*t37)*t7 + t13*t7) + (t14*t6 + t38*t34)) + (t35*(s7*t6 + c7*t34) + t36*(c7*t6 - s7*t34));
+    tau[5] = (t37*t8 + t38*t9) + (((0.173804705569)*t8 + (c7*t35)*t9) + (t12*t9 - (s7*t36)*t9));
+    tau[6] = (-0.002034439958661797*t10 - 0.002573605371338203*t11) - (t36*t10 + t35*t11);
     tau[7] = 0.0;
 }
 

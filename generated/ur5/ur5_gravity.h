@@ -119,13 +119,16 @@ static inline void ur5_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
+   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns).
    Define UR5_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(UR5_NO_VECTOR_SINCOS) \
     && !defined(UR5_LIBM_SINCOS)
 typedef double ur5_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long ur5_v2l_ __attribute__((vector_size(16)));
 static const ur5_v2d_ ur5_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline void ur5_sincos1_(double x, double *s, double *c)
+static inline __attribute__((always_inline)) void ur5_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {
@@ -148,7 +151,7 @@ static inline void ur5_sincos1_(double x, double *s, double *c)
     }
 }
 static const ur5_v2d_ ur5_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { ur5_sincos1_(x0, s0, c0); ur5_sincos1_(x1, s1, c1); return; }
     {
@@ -195,7 +198,7 @@ static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
     const ur5_real t4 = (0.017784735)*t3;
     const ur5_real t5 = (1.598759275)*t2 - t4;
     tau[0] = 0.0;
-    tau[1] = -43.486969725*c2 - t5;
+    tau[1] = -(43.486969725)*c2 - t5;
     tau[2] = -t5;
     tau[3] = t4;
     tau[4] = 0.0;
@@ -225,14 +228,14 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
     const ur5_real t9 = s5*t5;
     const ur5_real t10 = c6*t8 - s6*t4;
     const ur5_real t11 = c6*t4 + s6*t8;
-    const ur5_real t12 = beta[4]*t5 + beta[5]*t4 + beta[6]*t8 - beta[7]*t9 + beta[8]*t10 + beta[9]*t11;
-    const ur5_real t13 = beta[2]*t3 - beta[3]*t2 + t12;
+    const ur5_real t12 = ((beta[4]*t5 + beta[5]*t4) + (beta[6]*t8 - beta[7]*t9)) + (beta[8]*t10 + beta[9]*t11);
+    const ur5_real t13 = (beta[2]*t3 - beta[3]*t2) + t12;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t13;
+    tau[1] = (s2*((9.81)*beta[0]) - c2*((9.81)*beta[1])) + t13;
     tau[2] = t13;
     tau[3] = t12;
-    tau[4] = -beta[6]*t7 - beta[7]*t6 - beta[8]*c6*t7 - beta[9]*s6*t7;
-    tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5);
+    tau[4] = -((beta[6]*t7 + beta[7]*t6) + ((beta[8]*c6)*t7 + (beta[9]*s6)*t7));
+    tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(s6*t5 + c6*t6);
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -318,7 +321,7 @@ static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N 
     Y[56] = 0.0;
     Y[57] = 0.0;
     Y[58] = c6*t5 - s6*t6;
-    Y[59] = c6*t6 + s6*t5;
+    Y[59] = s6*t5 + c6*t6;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -331,21 +334,21 @@ static inline void ur5_gravity_g(const ur5_real q[UR5_N], const ur5_real g[3], u
     UR5_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     ur5_real s3, c3, s4, c4;
     UR5_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
-    const ur5_real t0 = c1*g[0] + g[1]*s1;
-    const ur5_real t1 = c2*g[2] + s2*t0;
-    const ur5_real t2 = -c2*t0 + g[2]*s2;
+    const ur5_real t0 = g[0]*c1 + g[1]*s1;
+    const ur5_real t1 = g[2]*c2 + s2*t0;
+    const ur5_real t2 = g[2]*s2 - c2*t0;
     const ur5_real t3 = c3*t1 - s3*t2;
     const ur5_real t4 = c3*t2 + s3*t1;
     const ur5_real t5 = (0.017784735)*s4;
     const ur5_real t6 = t5 - 1.598759275;
     const ur5_real t7 = (0.017784735)*c4;
     const ur5_real t8 = c3*t7 - s3*t6;
-    const ur5_real t9 = c3*t6 + s3*t7 - 4.4329225;
-    const ur5_real t10 = t4*t7;
-    tau[0] = (1.350180285)*t0 - (-c1*g[1] + g[0]*s1)*(c2*t9 + s2*t8);
-    tau[1] = -t1*t9 - t2*t8;
-    tau[2] = -t10 - t3*t6;
-    tau[3] = -t10 - t3*t5;
+    const ur5_real t9 = c3*t6 + (s3*t7 - 4.4329225);
+    const ur5_real t10 = t7*t4;
+    tau[0] = (1.350180285)*t0 - (g[0]*s1 - g[1]*c1)*(c2*t9 + s2*t8);
+    tau[1] = -(t9*t1 + t8*t2);
+    tau[2] = -(t10 + t6*t3);
+    tau[3] = -(t10 + t5*t3);
     tau[4] = 0.0;
     tau[5] = 0.0;
 }
@@ -378,18 +381,18 @@ static inline void ur5_gravity_payload(const ur5_real q[UR5_N], ur5_real m, cons
     const ur5_real t12 = c6*t10 - s6*t4;
     const ur5_real t13 = c6*t4 + s6*t10;
     const ur5_real t14 = (0.09465)*t4;
-    const ur5_real t15 = -t14 + (0.39225)*t2;
+    const ur5_real t15 = (0.39225)*t2 - t14;
     const ur5_real t16 = c[1]*m;
-    const ur5_real t17 = t11*t16;
-    const ur5_real t18 = -c[0]*m*t12 - c[2]*m*t13 + t17 + t9;
+    const ur5_real t17 = t16*t11;
+    const ur5_real t18 = ((t9 + t17) - (c[0]*m)*t12) - (c[2]*m)*t13;
     const ur5_real t19 = c[0]*m;
     const ur5_real t20 = c[2]*m;
     tau[0] = 0.0;
-    tau[1] = -43.486969725*c2 - m*((4.16925)*c2 + t15) - t18;
-    tau[2] = -m*t15 - t18;
-    tau[3] = m*t14 + t12*t19 + t13*t20 - t17 + t8;
-    tau[4] = -c6*t19*t7 - s6*t20*t7 - t16*t6;
-    tau[5] = t19*(c6*t5 - s6*t6) + t20*(c6*t6 + s6*t5);
+    tau[1] = (-(43.486969725)*c2 - m*((4.16925)*c2 + t15)) - t18;
+    tau[2] = -(m*t15 + t18);
+    tau[3] = t20*t13 + (((t8 + m*t14) - t17) + t19*t12);
+    tau[4] = -(t16*t6 + ((c6*t19)*t7 + (s6*t20)*t7));
+    tau[5] = t19*(c6*t5 - s6*t6) + t20*(s6*t5 + c6*t6);
 }
 
 /* ---- checked calls (fail safe) ---- */

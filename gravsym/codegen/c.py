@@ -14,6 +14,7 @@ import re
 import sympy as sp
 from sympy.codegen.ast import float32, float64, real
 from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import PRECEDENCE
 
 from ..version import __version__
 from ..errors import ConstantError, GravsymError, OptionError
@@ -145,6 +146,93 @@ class _Printer(OneExpression, C99CodePrinter):
 
     _print_sin = _print_cos = _print_Function
 
+    # Sums and products in the order of their operands' latency. C evaluates ``a + b + c`` as
+    # ``(a + b) + c``: SymPy's print order can put the operand that is ready last (the end of a
+    # chain of rotations) first, so that every later operation waits for it. Here the two
+    # operands ready first are combined first (Huffman's rule on the depth, in operations on
+    # the longest path from the routine's inputs and sines and cosines), so that the last
+    # operand to be ready meets one operation. The same terms and factors, in another order:
+    # the value differs by rounding only. ``_depth`` holds the depth of each assigned name
+    # (set by :func:`_print_body`; without it every name is ready at once).
+    _depth: dict | None = None
+
+    def _ready(self, e) -> int:
+        """Operations on the longest path to ``e`` as :meth:`_print_Add` / :meth:`_print_Mul`
+        print it."""
+        if e.is_Symbol:
+            return (self._depth or {}).get(e.name, 0)
+        if e.is_Number or not e.args:
+            return 0
+        if e.is_Add or (e.is_Mul and self._plain_mul(e)):
+            return self._combine([(self._ready(a), 0, "") for a in self._operands(e)])[0]
+        return 1 + max(self._ready(a) for a in e.args)
+
+    @staticmethod
+    def _plain_mul(e) -> bool:
+        """A product without a power (a division, ``pow``: printed as SymPy prints them)."""
+        return not any(a.is_Pow for a in e.args)
+
+    @staticmethod
+    def _operands(e):
+        return [a for a in e.args if not (e.is_Mul and a.is_Number)] if e.is_Mul else list(e.args)
+
+    @staticmethod
+    def _combine(items, op: str = " + ", neg: str = " - "):
+        """Huffman's rule on ``(depth, sign, text)``: the two operands ready first combined
+        first, ties in the given order (so the output is deterministic). ``sign`` 1 is a term
+        subtracted (sums only)."""
+        items = [(d, k, s, t) for k, (d, s, t) in enumerate(items)]
+        n = len(items)
+        while len(items) > 1:
+            items.sort(key=lambda x: (x[0], x[1]))
+            (d0, _, s0, a), (d1, _, s1, b), *items = items
+            if s0 == s1:
+                text, s = f"{a}{op}{b}", s0
+            elif s1:
+                text, s = f"{a}{neg}{b}", 0
+            else:
+                text, s = f"{b}{neg}{a}", 0
+            items.append((max(d0, d1) + 1, n, s, f"({text})" if items else text))
+            n += 1
+        d, _, s, t = items[0]
+        return d, s, t
+
+    def _print_Add(self, expr, order=None):
+        terms = []
+        for a in expr.as_ordered_terms():
+            negative = a.could_extract_minus_sign()
+            b = -a if negative else a
+            text = self.parenthesize(b, PRECEDENCE["Add"]) if not b.is_Add else f"({self._print(b)})"
+            terms.append((self._ready(b), int(negative), text))
+        _, s, text = self._combine(terms)
+        if s:  # all subtracted: one with a constant factor carries the sign (-K*x), not a negation
+            flip = [k for k, a in enumerate(expr.as_ordered_terms()) if a.is_Mul and _constant_factor(a)]
+            if not flip:
+                return f"-({text})"
+            k = flip[0]
+            terms[k] = (terms[k][0], 0, self._print(expr.as_ordered_terms()[k]))
+            _, s, text = self._combine(terms)
+        return text
+
+    def _print_Mul(self, expr):
+        if not self._plain_mul(expr):
+            return super()._print_Mul(expr)
+        coeff = sp.Mul(*[a for a in expr.args if a.is_Number])
+        factors = [(self._ready(a), 0, self.parenthesize(a, PRECEDENCE["Mul"])) for a in self._operands(expr)]
+        negative = bool(coeff.is_negative)
+        if negative:
+            coeff = -coeff
+        if coeff != 1 or not factors:
+            factors.insert(0, (0, 0, self.parenthesize(coeff, PRECEDENCE["Mul"])))
+        _, _, text = self._combine(factors, op="*")
+        return f"-{text}" if negative else text
+
+
+def _constant_factor(e) -> bool:
+    """A product with a number factor other than +-1 (its sign is free in the constant)."""
+    c = sp.Mul(*[a for a in e.args if a.is_Number])
+    return c not in (1, -1)
+
 
 _BODIES: dict = {}
 """``(routine, real, rtype, P) -> lines``: C bodies printed in a forked child (:func:`_print_there`)."""
@@ -188,7 +276,14 @@ def _print_body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
         for k, s in enumerate(syms):
             names[s] = arg if arg in r.scalars else f"{arg}[{k}]"
     sub = {k: sp.Symbol(v) for k, v in names.items()}
-    pr = lambda e: printer.expression(e.xreplace(sub))  # noqa: E731
+    printer._depth = {}
+
+    def pr(e, name=None):
+        e = e.xreplace(sub)
+        if name is not None:
+            printer._depth[name] = printer._ready(e)
+        return printer.expression(e)
+
     by_arg: dict = {}
     for s, e in r.trig:  # the argument is q_i, or q_i / D for a coordinate with rational mimics
         by_arg.setdefault(e.args[0], {})[e.func.__name__] = s
@@ -209,7 +304,7 @@ def _print_body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
             ((fn, s),) = fs.items()
             lines.append(f"    const {rtype} {s} = {fn}{'f' if printer._float else ''}({pr(arg)});")
     for s, e in r.assignments:
-        lines.append(f"    const {rtype} {s} = {pr(e)};")
+        lines.append(f"    const {rtype} {s} = {pr(e, str(s))};")
     for i, e in enumerate(r.outputs):
         lines.append(f"    {r.output}[{i}] = {pr(e)};")
     # a robot whose torque ignores an input must still compile with -Wextra
@@ -317,6 +412,9 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "   GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector",
         "   ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:",
         "   ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).",
+        "   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls",
+        "   and calls the others, their results passed through memory (bench/codegen.py: 46 ns",
+        "   against 50 ns).",
         f"   Define {P}_NO_VECTOR_SINCOS for the scalar kernel. */",
         f"#if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined({P}_NO_VECTOR_SINCOS) \\",
         f"    && !defined({P}_LIBM_SINCOS)",
@@ -325,7 +423,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"static const {v} {prefix}_sincos1_k_[{len(k1)}] = {{"
         + ", ".join(f"{{{a}, {b}}}" for a, b in zip(_SIN, _COS))
         + "};",
-        f"static inline void {prefix}_sincos1_(double x, double *s, double *c)",
+        f"static inline __attribute__((always_inline)) void {prefix}_sincos1_(double x, double *s, double *c)",
         "{",
         "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
         "    {",
@@ -348,7 +446,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "    }",
         "}",
         f"static const {v} {prefix}_sincos2_k_[{len(table2)}] = {{" + ", ".join(f"{{{a}, {a}}}" for a in table2) + "};",
-        f"static inline void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
+        f"static inline __attribute__((always_inline)) void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
         "{",
         f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos1_(x0, s0, c0); {prefix}_sincos1_(x1, s1, c1); return; }}",
         "    {",
