@@ -58,6 +58,8 @@ PIN_DEFINES = [
     "-DPINOCCHIO_WITH_URDFDOM",
 ]
 PIN_LIBS = ["-lpinocchio_default", "-lpinocchio_parsers", "-lurdfdom_model"]
+FLOOR_TARGET = 1.3
+"""Issue 34: the generated gravity routine at -O2 within this factor of its own sincos calls alone."""
 
 
 class Skip(Exception):
@@ -543,21 +545,26 @@ def _main(argv=None) -> int:
         + ", ".join(f"{n} {_f(nat.get('pin_float_diff'), '.1e', 0)}" for n, r, nat, _, _ in rows if r is not None)
     )
 
-    print("\nfloor (double): the gravity routine's sincos calls alone, same harness and run")
-    print(f"{'robot':<6} {'gen dbl':>{w}} {'floor':>{w}} {'gen/floor':>10} {'pin/gen':>8}")
+    print(
+        "\nfloor (double): the gravity routine's sincos calls alone, same harness and run; "
+        f"target gen/floor <= {FLOOR_TARGET}x (issue 34)"
+    )
+    print(f"{'robot':<6} {'gen dbl':>{w}} {'floor':>{w}} {'gen/floor':>10} {'target':>8} {'pin/gen':>8}")
     for name, robot, nat, _, _ in rows:
         if robot is None:
             continue
+        gen, flo = nat.get("gen_double"), nat.get("floor_double")
+        met = "-" if gen is None or flo is None else ("met" if gen / flo <= FLOOR_TARGET else "missed")
         print(
-            f"{name:<6} {_f(nat.get('gen_double'), '.1f', w)} {_f(nat.get('floor_double'), '.1f', w)} "
-            f"{_ratio(nat.get('gen_double'), nat.get('floor_double'), 10)} {_ratio(nat.get('pin_double'), nat.get('gen_double'), 8)}"
+            f"{name:<6} {_f(gen, '.1f', w)} {_f(flo, '.1f', w)} {_ratio(gen, flo, 10)} {met:>8} "
+            f"{_ratio(nat.get('pin_double'), gen, 8)}"
         )
 
     if args.runs > 1:
         print(f"\nover {args.runs} runs (each best of 5): min / median / max (double)")
         print(
             f"{'robot':<6} {'gen dbl ns':>20} {'pin dbl ns':>22} {'pin/gen':>20} {'floor ns':>20} {'gen/floor':>17} "
-            f"{'best/best':>10}"
+            f"{'best/best':>10} {'gen/floor best':>15}"
         )
         for name, robot, nat, _, _ in rows:
             if robot is None:
@@ -569,9 +576,10 @@ def _main(argv=None) -> int:
             ratio = [r["pin_double"] / r["gen_double"] for r in runs if r.get("pin_double") and r.get("gen_double")]
             gf = [r["gen_double"] / r["floor_double"] for r in runs if r.get("gen_double") and r.get("floor_double")]
             best = f"{min(pin) / min(gen):9.1f}x" if gen and pin else f"{'-':>10}"
+            gf_best = f"{min(gen) / min(flo):.2f}x of {FLOOR_TARGET}x" if gen and flo else "-"
             print(
                 f"{name:<6} {_spread(gen, '.1f'):>20} {_spread(pin, '.0f'):>22} {_spread(ratio, '.1f'):>20} "
-                f"{_spread(flo, '.1f'):>20} {_spread(gf, '.2f'):>17} {best}"
+                f"{_spread(flo, '.1f'):>20} {_spread(gf, '.2f'):>17} {best} {gf_best:>15}"
             )
         print(
             "  pin/gen and gen/floor are per run; best/best: Pinocchio's fastest run over the generated code's fastest. "
