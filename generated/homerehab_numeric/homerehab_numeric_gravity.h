@@ -108,16 +108,16 @@ static inline void homerehab_numeric_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
-   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls
-   and calls the others, their results passed through memory (bench/codegen.py: 46 ns
-   against 50 ns).
+   The two-angle kernel is always inlined: GCC -O2 otherwise inlines one of panda's three
+   calls and calls the others, their results passed through memory (bench/codegen.py: 46 ns
+   against 50 ns); the one-angle kernel is left to GCC (always inlined, ur5 is slower).
    Define HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(HOMEREHAB_NUMERIC_NO_VECTOR_SINCOS) \
     && !defined(HOMEREHAB_NUMERIC_LIBM_SINCOS)
 typedef double homerehab_numeric_v2d_ __attribute__((vector_size(16)));
 typedef unsigned long long homerehab_numeric_v2l_ __attribute__((vector_size(16)));
 static const homerehab_numeric_v2d_ homerehab_numeric_sincos1_k_[6] = {{-1.66666666666666324348e-01, 4.16666666666666019037e-02}, {8.33333333332248946124e-03, -1.38888888888741095749e-03}, {-1.98412698298579493134e-04, 2.48015872894767294178e-05}, {2.75573137070700676789e-06, -2.75573143513906633035e-07}, {-2.50507602534068634195e-08, 2.08757232129817482790e-09}, {1.58969099521155010221e-10, -1.13596475577881948265e-11}};
-static inline __attribute__((always_inline)) void homerehab_numeric_sincos1_(double x, double *s, double *c)
+static inline void homerehab_numeric_sincos1_(double x, double *s, double *c)
 {
     if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }
     {

@@ -412,9 +412,9 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "   GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector",
         "   ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:",
         "   ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).",
-        "   Both are always inlined: GCC -O2 otherwise inlines one of panda's three two-angle calls",
-        "   and calls the others, their results passed through memory (bench/codegen.py: 46 ns",
-        "   against 50 ns).",
+        "   The two-angle kernel is always inlined: GCC -O2 otherwise inlines one of panda's three",
+        "   calls and calls the others, their results passed through memory (bench/codegen.py: 46 ns",
+        "   against 50 ns); the one-angle kernel is left to GCC (always inlined, ur5 is slower).",
         f"   Define {P}_NO_VECTOR_SINCOS for the scalar kernel. */",
         f"#if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined({P}_NO_VECTOR_SINCOS) \\",
         f"    && !defined({P}_LIBM_SINCOS)",
@@ -423,7 +423,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         f"static const {v} {prefix}_sincos1_k_[{len(k1)}] = {{"
         + ", ".join(f"{{{a}, {b}}}" for a, b in zip(_SIN, _COS))
         + "};",
-        f"static inline __attribute__((always_inline)) void {prefix}_sincos1_(double x, double *s, double *c)",
+        f"static inline void {prefix}_sincos1_(double x, double *s, double *c)",
         "{",
         "    if (!(fabs(x) < 1e5)) { *s = sin(x); *c = cos(x); return; }",
         "    {",
