@@ -126,9 +126,10 @@ static inline void panda_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
-   The two-angle kernel is always inlined: GCC -O2 otherwise inlines one of panda's three
-   calls and calls the others, their results passed through memory (bench/codegen.py: 46 ns
-   against 50 ns); the one-angle kernel is left to GCC (always inlined, ur5 is slower).
+   The two-angle kernel is always inlined (a routine here calls it three times or more):
+   GCC -O2 inlines two such calls, of three one, and calls the others, their results
+   passed through memory (bench/codegen.py: panda 47 ns against 42 ns). Not declared so
+   with two calls or fewer (ur5: 21.2 ns against 20.6 ns), nor the one-angle kernel.
    Define PANDA_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(PANDA_NO_VECTOR_SINCOS) \
     && !defined(PANDA_LIBM_SINCOS)

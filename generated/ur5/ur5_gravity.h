@@ -119,9 +119,6 @@ static inline void ur5_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
-   The two-angle kernel is always inlined: GCC -O2 otherwise inlines one of panda's three
-   calls and calls the others, their results passed through memory (bench/codegen.py: 46 ns
-   against 50 ns); the one-angle kernel is left to GCC (always inlined, ur5 is slower).
    Define UR5_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(UR5_NO_VECTOR_SINCOS) \
     && !defined(UR5_LIBM_SINCOS)
@@ -151,7 +148,7 @@ static inline void ur5_sincos1_(double x, double *s, double *c)
     }
 }
 static const ur5_v2d_ ur5_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline __attribute__((always_inline)) void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline void ur5_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { ur5_sincos1_(x0, s0, c0); ur5_sincos1_(x1, s1, c1); return; }
     {

@@ -269,6 +269,14 @@ def _body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     return _print_body(r, printer, rtype, P)
 
 
+def _two_angle_calls(r: Routine) -> int:
+    """The ``<P>_SINCOS2`` calls of the double body of ``r`` (:func:`_print_body`'s pairing)."""
+    by_arg: dict = {}
+    for _, e in r.trig:
+        by_arg.setdefault(e.args[0], set()).add(e.func)
+    return sum(len(fs) == 2 for fs in by_arg.values()) // 2
+
+
 def _print_body(r: Routine, printer: _Printer, rtype: str, P: str) -> list[str]:
     lines = []
     names = {}
@@ -369,11 +377,13 @@ def _barrier(prefix: str, P: str) -> list[str]:
     ]
 
 
-def _double_sincos(prefix: str, P: str) -> list[str]:
+def _double_sincos(prefix: str, P: str, always_inline: bool = False) -> list[str]:
     """The double header's sincos: a portable scalar kernel and, for GCC/Clang, one angle with
     its sine and cosine in the two lanes of a vector and two angles in the lanes of vectors.
-    The three do the same IEEE operations per angle, so they give the same bits."""
+    The three do the same IEEE operations per angle, so they give the same bits.
+    ``always_inline``: the two-angle kernel is declared so (a routine has three calls or more)."""
     v, l = f"{prefix}_v2d_", f"{prefix}_v2l_"
+    inline2 = "static inline __attribute__((always_inline))" if always_inline else "static inline"
     M, INV, P1, P2 = _REDUCE
     k1 = [f"k[{i}]" for i in range(len(_SIN))]  # the one-angle kernel's constants: {S_i, C_i}
     table2 = (*_REDUCE, *_SIN, *_COS, "0.5", "1.0")  # the two-angle kernel's, both lanes alike
@@ -412,9 +422,16 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "   GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector",
         "   ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:",
         "   ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).",
-        "   The two-angle kernel is always inlined: GCC -O2 otherwise inlines one of panda's three",
-        "   calls and calls the others, their results passed through memory (bench/codegen.py: 46 ns",
-        "   against 50 ns); the one-angle kernel is left to GCC (always inlined, ur5 is slower).",
+        *(
+            [
+                "   The two-angle kernel is always inlined (a routine here calls it three times or more):",
+                "   GCC -O2 inlines two such calls, of three one, and calls the others, their results",
+                "   passed through memory (bench/codegen.py: panda 47 ns against 42 ns). Not declared so",
+                "   with two calls or fewer (ur5: 21.2 ns against 20.6 ns), nor the one-angle kernel.",
+            ]
+            if always_inline
+            else []
+        ),
         f"   Define {P}_NO_VECTOR_SINCOS for the scalar kernel. */",
         f"#if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined({P}_NO_VECTOR_SINCOS) \\",
         f"    && !defined({P}_LIBM_SINCOS)",
@@ -446,7 +463,7 @@ def _double_sincos(prefix: str, P: str) -> list[str]:
         "    }",
         "}",
         f"static const {v} {prefix}_sincos2_k_[{len(table2)}] = {{" + ", ".join(f"{{{a}, {a}}}" for a in table2) + "};",
-        f"static inline __attribute__((always_inline)) void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
+        f"{inline2} void {prefix}_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)",
         "{",
         f"    if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) {{ {prefix}_sincos1_(x0, s0, c0); {prefix}_sincos1_(x1, s1, c1); return; }}",
         "    {",
@@ -783,7 +800,7 @@ def c_header(
         "/* sin and cos of one angle in one call. */",
     ]
     if real == "double":
-        out += _double_sincos(prefix, P)
+        out += _double_sincos(prefix, P, always_inline=max(map(_two_angle_calls, rs.values()), default=0) > 2)
     else:
         out += [
             "/* Float: GCC's sincos builtin (libm's sincosf), else sinf and cosf (Clang, which has no",
