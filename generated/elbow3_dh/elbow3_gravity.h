@@ -174,9 +174,9 @@ static inline void elbow3_gravity(const elbow3_real q[ELBOW3_N], elbow3_real tau
     (void)q;
     elbow3_real s2, c2, s3, c3;
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
-    const elbow3_real t0 = -2.20725*c2*c3 + (0.14715)*c2*s3 + (0.14715)*c3*s2 + (2.20725)*s2*s3;
+    const elbow3_real t0 = (s3*((0.14715)*c2) - c3*((2.20725)*c2)) + (s2*((0.14715)*c3) + s3*((2.20725)*s2));
     tau[0] = 0.0;
-    tau[1] = (9.81)*c2 - 0.2943*s2 - t0;
+    tau[1] = ((9.81)*c2 - (0.2943)*s2) - t0;
     tau[2] = -t0;
 }
 
@@ -191,7 +191,7 @@ static inline void elbow3_gravity_beta(const elbow3_real q[ELBOW3_N], const elbo
     const elbow3_real t1 = (9.81)*s3;
     const elbow3_real t2 = beta[2]*(c2*t0 - s2*t1) - beta[3]*(c2*t1 + s2*t0);
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*c2 - 9.81*beta[1]*s2 + t2;
+    tau[1] = (c2*((9.81)*beta[0]) - s2*((9.81)*beta[1])) + t2;
     tau[2] = t2;
 }
 
@@ -230,18 +230,18 @@ static inline void elbow3_gravity_g(const elbow3_real q[ELBOW3_N], const elbow3_
     ELBOW3_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     elbow3_real s3, c3;
     ELBOW3_SINCOS(q[2], &s3, &c3);
-    const elbow3_real t0 = c1*g[0] + g[1]*s1;
-    const elbow3_real t1 = c2*t0 + g[2]*s2;
-    const elbow3_real t2 = c2*g[2] - s2*t0;
+    const elbow3_real t0 = g[0]*c1 + g[1]*s1;
+    const elbow3_real t1 = g[2]*s2 + c2*t0;
+    const elbow3_real t2 = g[2]*c2 - s2*t0;
     const elbow3_real t3 = (0.225)*c3;
     const elbow3_real t4 = (0.015)*s3;
-    const elbow3_real t5 = t3 - t4 + 1.0;
+    const elbow3_real t5 = 1.0 + (t3 - t4);
     const elbow3_real t6 = (0.015)*c3;
     const elbow3_real t7 = (0.225)*s3;
-    const elbow3_real t8 = t6 + t7 + 0.03;
-    tau[0] = (0.04)*t0 + (-c1*g[1] + g[0]*s1)*(c2*t5 - s2*t8 + 0.06);
-    tau[1] = t1*t8 - t2*t5;
-    tau[2] = t1*t6 + t1*t7 - t2*t3 + t2*t4;
+    const elbow3_real t8 = 0.03 + (t6 + t7);
+    tau[0] = (0.04)*t0 + (g[0]*s1 - g[1]*c1)*((0.06 + c2*t5) - s2*t8);
+    tau[1] = t8*t1 - t5*t2;
+    tau[2] = (t6*t1 + t7*t1) + (t4*t2 - t3*t2);
 }
 
 /* tau_g(q) of the robot (the parameters of elbow3_gravity) carrying a payload of mass m (kg) with its centre
@@ -255,9 +255,9 @@ static inline void elbow3_gravity_payload(const elbow3_real q[ELBOW3_N], elbow3_
     ELBOW3_SINCOS2(q[1], q[2], &s2, &c2, &s3, &c3);
     const elbow3_real t0 = (9.81)*c3;
     const elbow3_real t1 = (9.81)*s3;
-    const elbow3_real t2 = -(c2*t0 - s2*t1)*(c[0]*m + 0.225) + (c2*t1 + s2*t0)*(c[1]*m + 0.015);
+    const elbow3_real t2 = (0.015 + c[1]*m)*(c2*t1 + s2*t0) - (0.225 + c[0]*m)*(c2*t0 - s2*t1);
     tau[0] = 0.0;
-    tau[1] = (9.81)*c2*((0.4)*m + 1.0) - 0.2943*s2 - t2;
+    tau[1] = (((0.4)*m + 1.0)*((9.81)*c2) - (0.2943)*s2) - t2;
     tau[2] = -t2;
 }
 

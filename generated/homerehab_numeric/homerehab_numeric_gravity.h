@@ -184,19 +184,19 @@ static inline void homerehab_numeric_gravity(const homerehab_numeric_real q[HOME
     const homerehab_numeric_real t4 = s2*t2;
     const homerehab_numeric_real t5 = s3*t2;
     const homerehab_numeric_real t6 = c3*t2;
-    const homerehab_numeric_real t7 = t1*t5;
-    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t7 = t5*t1;
+    const homerehab_numeric_real t8 = t7 - t6*t0;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
-    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365) - 3.33*s1;
-    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
-    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
+    const homerehab_numeric_real t16 = (t4*t10 + t4*t11) + (t3*t13 - t3*t14);
+    tau[0] = ((9.81)*c1)*((s3*t9 - s2*t15) + ((((0.075)*c3)*t1 - 0.2089704383282365) + c2*t12)) - (3.33)*s1;
+    tau[1] = ((0.075)*t8 - t3*t15) + (t16 - t4*t12);
+    tau[2] = (t6*t9 - (0.075)*t7) + ((0.075)*t8 + t16);
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -215,10 +215,10 @@ static inline void homerehab_numeric_gravity_beta(const homerehab_numeric_real q
     const homerehab_numeric_real t4 = s2*t2;
     const homerehab_numeric_real t5 = beta[2] + beta[4]*t1;
     const homerehab_numeric_real t6 = beta[4]*t0;
-    const homerehab_numeric_real t7 = beta[4]*(-t0*t3 + t1*t4);
-    tau[0] = -beta[1]*t2 + (9.81)*c1*(beta[0] + beta[3]*s3 + c2*t5 + s2*t6);
-    tau[1] = t3*t6 - t4*t5 + t7;
-    tau[2] = beta[3]*c3*t2 + t7;
+    const homerehab_numeric_real t7 = beta[4]*(t4*t1 - t3*t0);
+    tau[0] = ((9.81)*c1)*(c2*t5 + ((beta[0] + beta[3]*s3) + s2*t6)) - beta[1]*t2;
+    tau[1] = t7 + (t3*t6 - t4*t5);
+    tau[2] = t2*(beta[3]*c3) + t7;
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -239,7 +239,7 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     Y[1] = -t2;
     Y[2] = t5;
     Y[3] = s3*t4;
-    Y[4] = s2*t0*t4 + t1*t5;
+    Y[4] = (s2*t4)*t0 + t5*t1;
     Y[5] = 0.0;
     Y[6] = 0.0;
     Y[7] = -t3;
@@ -249,7 +249,7 @@ static inline void homerehab_numeric_base_regressor(const homerehab_numeric_real
     Y[11] = 0.0;
     Y[12] = 0.0;
     Y[13] = c3*t2;
-    Y[14] = -c2*t0*t2 + t1*t3;
+    Y[14] = t3*t1 - (c2*t2)*t0;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -264,24 +264,24 @@ static inline void homerehab_numeric_gravity_g(const homerehab_numeric_real q[HO
     HOMEREHAB_NUMERIC_SINCOS(q[2], &s3, &c3);
     const homerehab_numeric_real t0 = c2*s3 + c3*s2;
     const homerehab_numeric_real t1 = c2*c3 - s2*s3;
-    const homerehab_numeric_real t2 = c1*g[1] + g[2]*s1;
-    const homerehab_numeric_real t3 = -c2*t2 + g[0]*s2;
-    const homerehab_numeric_real t4 = c2*g[0] + s2*t2;
-    const homerehab_numeric_real t5 = c3*g[0] - s3*t2;
-    const homerehab_numeric_real t6 = c3*t2 + g[0]*s3;
+    const homerehab_numeric_real t2 = g[1]*c1 + g[2]*s1;
+    const homerehab_numeric_real t3 = g[0]*s2 - c2*t2;
+    const homerehab_numeric_real t4 = g[0]*c2 + s2*t2;
+    const homerehab_numeric_real t5 = g[0]*c3 - s3*t2;
+    const homerehab_numeric_real t6 = g[0]*s3 + c3*t2;
     const homerehab_numeric_real t7 = t1*t5;
     const homerehab_numeric_real t8 = t0*t6 + t7;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 - t13*t3 + t14*t3;
-    tau[0] = (0.3394495412844037)*t2 + (-c1*g[2] + g[1]*s1)*(c2*t12 + (0.075)*c3*t1 - s2*t15 + s3*t9 - 0.2089704383282365);
-    tau[1] = t12*t4 - t15*t3 - t16 + (0.075)*t8;
-    tau[2] = -t16 - t6*t9 - 0.075*t7 + (0.075)*t8;
+    const homerehab_numeric_real t16 = (t10*t4 + t11*t4) + (t14*t3 - t13*t3);
+    tau[0] = (0.3394495412844037)*t2 + (g[1]*s1 - g[2]*c1)*((s3*t9 - s2*t15) + ((((0.075)*c3)*t1 - 0.2089704383282365) + c2*t12));
+    tau[1] = ((0.075)*t8 + (t12*t4 - t15*t3)) - t16;
+    tau[2] = ((0.075)*t8 - (t9*t6 + (0.075)*t7)) - t16;
 }
 
 /* tau_g(q) of the robot (the parameters of homerehab_numeric_gravity) carrying a payload of mass m (kg) with its centre
@@ -302,19 +302,19 @@ static inline void homerehab_numeric_gravity_payload(const homerehab_numeric_rea
     const homerehab_numeric_real t4 = s2*t2;
     const homerehab_numeric_real t5 = s3*t2;
     const homerehab_numeric_real t6 = c3*t2;
-    const homerehab_numeric_real t7 = t1*t5;
-    const homerehab_numeric_real t8 = -t0*t6 + t7;
+    const homerehab_numeric_real t7 = t5*t1;
+    const homerehab_numeric_real t8 = t7 - t6*t0;
     const homerehab_numeric_real t9 = (0.075)*t0 - 0.03429153924566768;
     const homerehab_numeric_real t10 = (0.07849133537206932)*t1;
     const homerehab_numeric_real t11 = (0.44)*t0;
-    const homerehab_numeric_real t12 = t10 + t11 + 0.32968909276248726;
+    const homerehab_numeric_real t12 = t11 + (0.32968909276248726 + t10);
     const homerehab_numeric_real t13 = (0.44)*t1;
     const homerehab_numeric_real t14 = (0.07849133537206932)*t0;
     const homerehab_numeric_real t15 = t13 - t14;
-    const homerehab_numeric_real t16 = t10*t4 + t11*t4 + t13*t3 - t14*t3;
-    tau[0] = (9.81)*c1*(c2*t12 + (0.075)*c3*t1 + c[0]*m - s2*t15 + s3*t9 - 0.2089704383282365) - t2*(c[1]*m + 0.3394495412844037);
-    tau[1] = -t12*t4 - t15*t3 + t16 + (0.075)*t8;
-    tau[2] = t16 + t6*t9 - 0.075*t7 + (0.075)*t8;
+    const homerehab_numeric_real t16 = (t4*t10 + t4*t11) + (t3*t13 - t3*t14);
+    tau[0] = ((9.81)*c1)*((s3*t9 - s2*t15) + (((c[0]*m - 0.2089704383282365) + ((0.075)*c3)*t1) + c2*t12)) - t2*(0.3394495412844037 + c[1]*m);
+    tau[1] = ((0.075)*t8 - t3*t15) + (t16 - t4*t12);
+    tau[2] = (t6*t9 - (0.075)*t7) + ((0.075)*t8 + t16);
 }
 
 /* ---- checked calls (fail safe) ---- */

@@ -189,14 +189,14 @@ static inline void moubarak_exo_numeric_gravity(const moubarak_exo_numeric_real 
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
     const moubarak_exo_numeric_real t5 = (0.234)*c4;
     const moubarak_exo_numeric_real t6 = (0.036)*s4;
-    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
-    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t7 = (t5 + t6) - 0.05;
+    const moubarak_exo_numeric_real t8 = ((0.057)*s3 - 0.03) + c3*t7;
     const moubarak_exo_numeric_real t9 = (0.036)*c4;
-    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
-    tau[0] = t0*(-0.057*c3 + s3*t7 - 0.022) - t3*(-c2*t8 + s2*t10 + 0.048);
+    const moubarak_exo_numeric_real t10 = ((0.234)*s4 - t9) - 0.895;
+    tau[0] = t0*(s3*t7 - ((0.057)*c3 + 0.022)) - t3*((0.048 + s2*t10) - c2*t8);
     tau[1] = t1*t10 + t2*t8;
-    tau[2] = -0.057*t4 + t7*(c3*t3 + s3*t1);
-    tau[3] = (0.234)*s4*t4 + t2*t5 + t2*t6 - t4*t9;
+    tau[2] = t7*(c3*t3 + s3*t1) - (0.057)*t4;
+    tau[3] = ((t5*t2 + t6*t2) + ((0.234)*s4)*t4) - t9*t4;
 }
 
 /* tau_g(q) = Y_b(q) beta with the base parameters given at run time. */
@@ -213,13 +213,13 @@ static inline void moubarak_exo_numeric_gravity_beta(const moubarak_exo_numeric_
     const moubarak_exo_numeric_real t2 = s2*t0;
     const moubarak_exo_numeric_real t3 = (9.81)*s1;
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
-    const moubarak_exo_numeric_real t5 = beta[4] + beta[6]*c4 - beta[7]*s4;
-    const moubarak_exo_numeric_real t6 = beta[2] - beta[5]*s3 + c3*t5;
-    const moubarak_exo_numeric_real t7 = beta[3] + beta[6]*s4 + beta[7]*c4;
-    tau[0] = -t0*(beta[1] + beta[5]*c3 + s3*t5) - t3*(beta[0] + c2*t6 - s2*t7);
-    tau[1] = -t1*t7 - t2*t6;
-    tau[2] = -beta[5]*t4 - t5*(c3*t3 + s3*t1);
-    tau[3] = -beta[6]*(c4*t2 + s4*t4) - beta[7]*(c4*t4 - s4*t2);
+    const moubarak_exo_numeric_real t5 = (beta[4] + beta[6]*c4) - beta[7]*s4;
+    const moubarak_exo_numeric_real t6 = (beta[2] - beta[5]*s3) + c3*t5;
+    const moubarak_exo_numeric_real t7 = beta[7]*c4 + (beta[3] + beta[6]*s4);
+    tau[0] = -(t0*((beta[1] + beta[5]*c3) + s3*t5) + t3*((beta[0] - s2*t7) + c2*t6));
+    tau[1] = -(t1*t7 + t2*t6);
+    tau[2] = -(beta[5]*t4 + t5*(c3*t3 + s3*t1));
+    tau[3] = -(beta[6]*(c4*t2 + s4*t4) + beta[7]*(c4*t4 - s4*t2));
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -238,15 +238,15 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     const moubarak_exo_numeric_real t5 = c3*t3 + s3*t1;
     const moubarak_exo_numeric_real t6 = c2*t3;
     const moubarak_exo_numeric_real t7 = s2*t3;
-    const moubarak_exo_numeric_real t8 = c3*t6 + s3*t0;
+    const moubarak_exo_numeric_real t8 = s3*t0 + c3*t6;
     const moubarak_exo_numeric_real t9 = c3*t2;
     Y[0] = -t3;
     Y[1] = -t0;
     Y[2] = -t6;
     Y[3] = t7;
     Y[4] = -t8;
-    Y[5] = -c3*t0 + s3*t6;
-    Y[6] = -c4*t8 + s4*t7;
+    Y[5] = s3*t6 - c3*t0;
+    Y[6] = s4*t7 - c4*t8;
     Y[7] = c4*t7 + s4*t8;
     Y[8] = 0.0;
     Y[9] = 0.0;
@@ -254,8 +254,8 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     Y[11] = -t1;
     Y[12] = -t9;
     Y[13] = s3*t2;
-    Y[14] = -c4*t9 - s4*t1;
-    Y[15] = -c4*t1 + s4*t9;
+    Y[14] = -(s4*t1 + c4*t9);
+    Y[15] = s4*t9 - c4*t1;
     Y[16] = 0.0;
     Y[17] = 0.0;
     Y[18] = 0.0;
@@ -270,8 +270,8 @@ static inline void moubarak_exo_numeric_base_regressor(const moubarak_exo_numeri
     Y[27] = 0.0;
     Y[28] = 0.0;
     Y[29] = 0.0;
-    Y[30] = -c4*t2 - s4*t4;
-    Y[31] = -c4*t4 + s4*t2;
+    Y[30] = -(c4*t2 + s4*t4);
+    Y[31] = s4*t2 - c4*t4;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -284,21 +284,21 @@ static inline void moubarak_exo_numeric_gravity_g(const moubarak_exo_numeric_rea
     MOUBARAK_EXO_NUMERIC_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     moubarak_exo_numeric_real s3, c3, s4, c4;
     MOUBARAK_EXO_NUMERIC_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
-    const moubarak_exo_numeric_real t0 = c1*g[0] + g[1]*s1;
-    const moubarak_exo_numeric_real t1 = -c1*g[1] + g[0]*s1;
-    const moubarak_exo_numeric_real t2 = c2*t0 + g[2]*s2;
-    const moubarak_exo_numeric_real t3 = c2*g[2] - s2*t0;
+    const moubarak_exo_numeric_real t0 = g[0]*c1 + g[1]*s1;
+    const moubarak_exo_numeric_real t1 = g[0]*s1 - g[1]*c1;
+    const moubarak_exo_numeric_real t2 = g[2]*s2 + c2*t0;
+    const moubarak_exo_numeric_real t3 = g[2]*c2 - s2*t0;
     const moubarak_exo_numeric_real t4 = c3*t2 - s3*t1;
     const moubarak_exo_numeric_real t5 = (0.234)*c4;
     const moubarak_exo_numeric_real t6 = (0.036)*s4;
-    const moubarak_exo_numeric_real t7 = t5 + t6 - 0.05;
-    const moubarak_exo_numeric_real t8 = c3*t7 + (0.057)*s3 - 0.03;
+    const moubarak_exo_numeric_real t7 = (t5 + t6) - 0.05;
+    const moubarak_exo_numeric_real t8 = ((0.057)*s3 - 0.03) + c3*t7;
     const moubarak_exo_numeric_real t9 = (0.036)*c4;
-    const moubarak_exo_numeric_real t10 = (0.234)*s4 - t9 - 0.895;
-    tau[0] = -t0*(-0.057*c3 + s3*t7 - 0.022) + t1*(-c2*t8 + s2*t10 + 0.048);
-    tau[1] = -t10*t2 + t3*t8;
+    const moubarak_exo_numeric_real t10 = ((0.234)*s4 - t9) - 0.895;
+    tau[0] = t1*((0.048 + s2*t10) - c2*t8) - t0*(s3*t7 - ((0.057)*c3 + 0.022));
+    tau[1] = t3*t8 - t10*t2;
     tau[2] = (0.057)*t4 - t7*(c3*t1 + s3*t2);
-    tau[3] = -0.234*s4*t4 + t3*t5 + t3*t6 + t4*t9;
+    tau[3] = t9*t4 + ((t5*t3 + t6*t3) - ((0.234)*s4)*t4);
 }
 
 /* tau_g(q) of the robot (the parameters of moubarak_exo_numeric_gravity) carrying a payload of mass m (kg) with its centre
@@ -318,15 +318,15 @@ static inline void moubarak_exo_numeric_gravity_payload(const moubarak_exo_numer
     const moubarak_exo_numeric_real t3 = (9.81)*s1;
     const moubarak_exo_numeric_real t4 = c3*t1 - s3*t3;
     const moubarak_exo_numeric_real t5 = c[0]*m - 0.234;
-    const moubarak_exo_numeric_real t6 = c[1]*m + 0.036;
-    const moubarak_exo_numeric_real t7 = c4*t5 - s4*t6 + 0.05;
+    const moubarak_exo_numeric_real t6 = 0.036 + c[1]*m;
+    const moubarak_exo_numeric_real t7 = (0.05 + c4*t5) - s4*t6;
     const moubarak_exo_numeric_real t8 = c[2]*m - 0.057;
-    const moubarak_exo_numeric_real t9 = c3*t7 + s3*t8 + 0.03;
-    const moubarak_exo_numeric_real t10 = c4*t6 + (0.3)*m + s4*t5 + 0.895;
-    tau[0] = t0*(c3*t8 - s3*t7 - 0.022) - t3*(c2*t9 - s2*t10 + 0.048);
-    tau[1] = -t1*t10 - t2*t9;
-    tau[2] = t4*t8 - t7*(c3*t3 + s3*t1);
-    tau[3] = -t5*(c4*t2 + s4*t4) - t6*(c4*t4 - s4*t2);
+    const moubarak_exo_numeric_real t9 = (0.03 + s3*t8) + c3*t7;
+    const moubarak_exo_numeric_real t10 = s4*t5 + (((0.3)*m + 0.895) + c4*t6);
+    tau[0] = t0*((c3*t8 - 0.022) - s3*t7) - t3*((0.048 - s2*t10) + c2*t9);
+    tau[1] = -(t1*t10 + t2*t9);
+    tau[2] = t8*t4 - (c3*t3 + s3*t1)*t7;
+    tau[3] = -(t5*(c4*t2 + s4*t4) + t6*(c4*t4 - s4*t2));
 }
 
 /* ---- checked calls (fail safe) ---- */

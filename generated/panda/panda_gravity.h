@@ -126,6 +126,10 @@ static inline void panda_sincos_(double x, double *s, double *c)
    GCC would otherwise build each two-lane constant from a scalar with a shuffle (a vector
    ALU operation), and those ALUs are what a gravity routine waits for (bench/codegen.py:
    ur5 17 ns against 22 ns, panda 36 ns against 41 ns, against the previous kernel).
+   The two-angle kernel is always inlined (a routine here calls it three times or more):
+   GCC -O2 inlines two such calls, of three one, and calls the others, their results
+   passed through memory (bench/codegen.py: panda 47 ns against 42 ns). Not declared so
+   with two calls or fewer (ur5: 21.2 ns against 20.6 ns), nor the one-angle kernel.
    Define PANDA_NO_VECTOR_SINCOS for the scalar kernel. */
 #if defined(__GNUC__) && (defined(__SSE2__) || defined(__aarch64__)) && !defined(PANDA_NO_VECTOR_SINCOS) \
     && !defined(PANDA_LIBM_SINCOS)
@@ -155,7 +159,7 @@ static inline void panda_sincos1_(double x, double *s, double *c)
     }
 }
 static const panda_v2d_ panda_sincos2_k_[18] = {{6755399441055744.0, 6755399441055744.0}, {0.63661977236758134308, 0.63661977236758134308}, {1.57079632673412561417, 1.57079632673412561417}, {6.07710050650619224932e-11, 6.07710050650619224932e-11}, {-1.66666666666666324348e-01, -1.66666666666666324348e-01}, {8.33333333332248946124e-03, 8.33333333332248946124e-03}, {-1.98412698298579493134e-04, -1.98412698298579493134e-04}, {2.75573137070700676789e-06, 2.75573137070700676789e-06}, {-2.50507602534068634195e-08, -2.50507602534068634195e-08}, {1.58969099521155010221e-10, 1.58969099521155010221e-10}, {4.16666666666666019037e-02, 4.16666666666666019037e-02}, {-1.38888888888741095749e-03, -1.38888888888741095749e-03}, {2.48015872894767294178e-05, 2.48015872894767294178e-05}, {-2.75573143513906633035e-07, -2.75573143513906633035e-07}, {2.08757232129817482790e-09, 2.08757232129817482790e-09}, {-1.13596475577881948265e-11, -1.13596475577881948265e-11}, {0.5, 0.5}, {1.0, 1.0}};
-static inline void panda_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
+static inline __attribute__((always_inline)) void panda_sincos2_(double x0, double x1, double *s0, double *c0, double *s1, double *c1)
 {
     if (!(fabs(x0) < 1e5) || !(fabs(x1) < 1e5)) { panda_sincos1_(x0, s0, c0); panda_sincos1_(x1, s1, c1); return; }
     {
@@ -201,26 +205,26 @@ static inline void panda_gravity(const panda_real q[PANDA_N], panda_real tau[PAN
     const panda_real t1 = c3*t0;
     const panda_real t2 = s3*t0;
     const panda_real t3 = (9.81)*c2;
-    const panda_real t4 = -c4*t1 + s4*t3;
+    const panda_real t4 = s4*t3 - c4*t1;
     const panda_real t5 = c4*t3 + s4*t1;
-    const panda_real t6 = c5*t4 + s5*t2;
+    const panda_real t6 = s5*t2 + c5*t4;
     const panda_real t7 = c5*t2 - s5*t4;
-    const panda_real t8 = c6*t6 + s6*t5;
+    const panda_real t8 = s6*t5 + c6*t6;
     const panda_real t9 = c7*t8 - s7*t7;
     const panda_real t10 = c7*t7 + s7*t8;
-    const panda_real t11 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
-    const panda_real t12 = c6*t11 + (0.173804705569)*s6 - 0.014653732538;
-    const panda_real t13 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
-    const panda_real t14 = c5*t12 + s5*t13 - 0.55278027465;
-    const panda_real t15 = (0.173804705569)*c6 - s6*t11 - 2.012523553603;
-    const panda_real t16 = c4*t14 + s4*t15 + 0.746857959872;
-    const panda_real t17 = c5*t13 - s5*t12 - 0.028227094878;
+    const panda_real t11 = 0.231847552695 + (0.002573605371338203*c7 - 0.002034439958661797*s7);
+    const panda_real t12 = ((0.173804705569)*s6 - 0.014653732538) + c6*t11;
+    const panda_real t13 = (0.002034439958661797*c7 + 0.002573605371338203*s7) - 0.067870631425;
+    const panda_real t14 = (s5*t13 - 0.55278027465) + c5*t12;
+    const panda_real t15 = ((0.173804705569)*c6 - 2.012523553603) - s6*t11;
+    const panda_real t16 = (0.746857959872 + s4*t15) + c4*t14;
+    const panda_real t17 = (c5*t13 - 0.028227094878) - s5*t12;
     tau[0] = 0.0;
-    tau[1] = (9.81)*s2*(c4*t15 - s4*t14 - 3.344500043512) - t3*(c3*t16 + s3*t17 - 0.002031994566);
-    tau[2] = -t1*t17 + t16*t2;
-    tau[3] = t14*t5 + t15*t4;
+    tau[1] = ((9.81)*s2)*((c4*t15 - 3.344500043512) - s4*t14) - t3*((s3*t17 - 0.002031994566) + c3*t16);
+    tau[2] = t2*t16 - t1*t17;
+    tau[3] = t4*t15 + t5*t14;
     tau[4] = t12*t7 + t13*t6;
-    tau[5] = t11*(c6*t5 - s6*t6) + (0.173804705569)*t8;
+    tau[5] = (0.173804705569)*t8 + t11*(c6*t5 - s6*t6);
     tau[6] = -0.002573605371338203*t10 - 0.002034439958661797*t9;
     tau[7] = 0.0;
 }
@@ -241,32 +245,32 @@ static inline void panda_gravity_beta(const panda_real q[PANDA_N], const panda_r
     const panda_real t2 = c3*t1;
     const panda_real t3 = s3*t1;
     const panda_real t4 = (9.81)*c2;
-    const panda_real t5 = -c4*t2 + s4*t4;
+    const panda_real t5 = s4*t4 - c4*t2;
     const panda_real t6 = c4*t4 + s4*t2;
-    const panda_real t7 = c5*t5 + s5*t3;
+    const panda_real t7 = s5*t3 + c5*t5;
     const panda_real t8 = c5*t3 - s5*t5;
-    const panda_real t9 = c6*t7 + s6*t6;
+    const panda_real t9 = s6*t6 + c6*t7;
     const panda_real t10 = c7*t9 - s7*t8;
     const panda_real t11 = c7*t8 + s7*t9;
     const panda_real t12 = beta[12]*t0;
     const panda_real t13 = beta[10] + t12;
     const panda_real t14 = beta[11] + t12;
-    const panda_real t15 = (0.088)*beta[12] + beta[8] + c7*t13 - s7*t14;
+    const panda_real t15 = (((0.088)*beta[12] + beta[8]) + c7*t13) - s7*t14;
     const panda_real t16 = (0.1654)*beta[12] - beta[9];
-    const panda_real t17 = beta[6] + c6*t15 + s6*t16;
-    const panda_real t18 = beta[7] - c7*t14 - s7*t13;
+    const panda_real t17 = (beta[6] + s6*t16) + c6*t15;
+    const panda_real t18 = (beta[7] - c7*t14) - s7*t13;
     const panda_real t19 = (0.0825)*beta[12];
-    const panda_real t20 = -beta[4] - c5*t17 + s5*t18 + t19;
-    const panda_real t21 = (0.384)*beta[12] + beta[5] - c6*t16 + s6*t15;
-    const panda_real t22 = beta[2] - c4*t20 - s4*t21 + t19;
-    const panda_real t23 = beta[3] + c5*t18 + s5*t17;
+    const panda_real t20 = ((t19 - beta[4]) + s5*t18) - c5*t17;
+    const panda_real t21 = (((0.384)*beta[12] + beta[5]) - c6*t16) + s6*t15;
+    const panda_real t22 = ((beta[2] + t19) - s4*t21) - c4*t20;
+    const panda_real t23 = (beta[3] + c5*t18) + s5*t17;
     tau[0] = 0.0;
-    tau[1] = -t1*((0.316)*beta[12] - beta[1] + c4*t21 - s4*t20) - t4*(beta[0] + c3*t22 - s3*t23);
-    tau[2] = t2*t23 + t22*t3;
-    tau[3] = -t20*t6 - t21*t5;
-    tau[4] = t17*t8 - t18*t7;
+    tau[1] = -(t1*((((0.316)*beta[12] - beta[1]) + c4*t21) - s4*t20) + t4*((beta[0] - s3*t23) + c3*t22));
+    tau[2] = t2*t23 + t3*t22;
+    tau[3] = -(t5*t21 + t6*t20);
+    tau[4] = t8*t17 - t18*t7;
     tau[5] = t15*(c6*t6 - s6*t7) + t16*t9;
-    tau[6] = -t10*t14 - t11*t13;
+    tau[6] = -(t14*t10 + t13*t11);
     tau[7] = beta[12]*(0.7071067811865476*t10 - 0.7071067811865476*t11);
 }
 
@@ -285,27 +289,27 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     const panda_real t2 = c3*t1;
     const panda_real t3 = s3*t1;
     const panda_real t4 = (9.81)*c2;
-    const panda_real t5 = -c4*t2 + s4*t4;
+    const panda_real t5 = s4*t4 - c4*t2;
     const panda_real t6 = c4*t4 + s4*t2;
-    const panda_real t7 = c5*t5 + s5*t3;
+    const panda_real t7 = s5*t3 + c5*t5;
     const panda_real t8 = c5*t3 - s5*t5;
-    const panda_real t9 = c6*t7 + s6*t6;
+    const panda_real t9 = s6*t6 + c6*t7;
     const panda_real t10 = c6*t6 - s6*t7;
     const panda_real t11 = c7*t9 - s7*t8;
     const panda_real t12 = c7*t8 + s7*t9;
     const panda_real t13 = c3*t4;
     const panda_real t14 = s3*t4;
-    const panda_real t15 = c4*t13 + s4*t1;
+    const panda_real t15 = s4*t1 + c4*t13;
     const panda_real t16 = c4*t1 - s4*t13;
     const panda_real t17 = c5*t15 - s5*t14;
     const panda_real t18 = c5*t14 + s5*t15;
-    const panda_real t19 = c6*t17 + s6*t16;
+    const panda_real t19 = s6*t16 + c6*t17;
     const panda_real t20 = c6*t16 - s6*t17;
-    const panda_real t21 = c7*t19 + s7*t18;
+    const panda_real t21 = s7*t18 + c7*t19;
     const panda_real t22 = c7*t18 - s7*t19;
     const panda_real t23 = c4*t3;
     const panda_real t24 = s4*t3;
-    const panda_real t25 = c5*t23 + s5*t2;
+    const panda_real t25 = s5*t2 + c5*t23;
     const panda_real t26 = c5*t2 - s5*t23;
     const panda_real t27 = c6*t25 - s6*t24;
     const panda_real t28 = c6*t24 + s6*t25;
@@ -315,11 +319,11 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     const panda_real t32 = s5*t6;
     const panda_real t33 = c6*t31 - s6*t5;
     const panda_real t34 = c6*t5 + s6*t31;
-    const panda_real t35 = c7*t33 + s7*t32;
+    const panda_real t35 = s7*t32 + c7*t33;
     const panda_real t36 = c7*t32 - s7*t33;
     const panda_real t37 = c6*t8;
     const panda_real t38 = s6*t8;
-    const panda_real t39 = c7*t37 + s7*t7;
+    const panda_real t39 = s7*t7 + c7*t37;
     const panda_real t40 = c7*t7 - s7*t37;
     const panda_real t41 = c7*t10;
     const panda_real t42 = s7*t10;
@@ -348,7 +352,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[22] = -t20;
     Y[23] = -t21;
     Y[24] = -t22;
-    Y[25] = -3.09996*s2 - t0*t21 - t0*t22 - 0.0825*t13 + (0.0825)*t15 - 0.384*t16 - 0.088*t19 + (0.1654)*t20;
+    Y[25] = (((0.1654)*t20 + ((((0.0825)*t15 - ((3.09996)*s2 + (0.0825)*t13)) - (0.384)*t16) - (0.088)*t19)) - t0*t21) - t0*t22;
     Y[26] = 0.0;
     Y[27] = 0.0;
     Y[28] = t3;
@@ -361,7 +365,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[35] = -t28;
     Y[36] = t29;
     Y[37] = -t30;
-    Y[38] = t0*t29 - t0*t30 - 0.0825*t23 - 0.384*t24 + (0.088)*t27 + (0.1654)*t28 + (0.0825)*t3;
+    Y[38] = (((0.1654)*t28 + ((((0.0825)*t3 - (0.0825)*t23) - (0.384)*t24) + (0.088)*t27)) + t0*t29) - t0*t30;
     Y[39] = 0.0;
     Y[40] = 0.0;
     Y[41] = 0.0;
@@ -374,7 +378,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[48] = -t34;
     Y[49] = t35;
     Y[50] = t36;
-    Y[51] = t0*t35 + t0*t36 + (0.088)*t33 + (0.1654)*t34 - 0.384*t5 - 0.0825*t6;
+    Y[51] = t0*t36 + (((0.1654)*t34 + ((0.088)*t33 - ((0.384)*t5 + (0.0825)*t6))) + t0*t35);
     Y[52] = 0.0;
     Y[53] = 0.0;
     Y[54] = 0.0;
@@ -387,7 +391,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[61] = -t38;
     Y[62] = t39;
     Y[63] = t40;
-    Y[64] = t0*t39 + t0*t40 + (0.088)*t37 + (0.1654)*t38;
+    Y[64] = t0*t40 + (((0.088)*t37 + (0.1654)*t38) + t0*t39);
     Y[65] = 0.0;
     Y[66] = 0.0;
     Y[67] = 0.0;
@@ -400,7 +404,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[74] = -t9;
     Y[75] = t41;
     Y[76] = -t42;
-    Y[77] = t0*t41 - t0*t42 + (0.088)*t10 + (0.1654)*t9;
+    Y[77] = (((0.088)*t10 + (0.1654)*t9) + t0*t41) - t0*t42;
     Y[78] = 0.0;
     Y[79] = 0.0;
     Y[80] = 0.0;
@@ -413,7 +417,7 @@ static inline void panda_base_regressor(const panda_real q[PANDA_N], panda_real 
     Y[87] = 0.0;
     Y[88] = -t12;
     Y[89] = -t11;
-    Y[90] = -t0*t11 - t0*t12;
+    Y[90] = -(t0*t11 + t0*t12);
     Y[91] = 0.0;
     Y[92] = 0.0;
     Y[93] = 0.0;
@@ -443,32 +447,32 @@ static inline void panda_gravity_g(const panda_real q[PANDA_N], const panda_real
     PANDA_SINCOS2(q[4], q[5], &s5, &c5, &s6, &c6);
     panda_real s7, c7;
     PANDA_SINCOS(q[6], &s7, &c7);
-    const panda_real t0 = c1*g[0] + g[1]*s1;
-    const panda_real t1 = -c1*g[1] + g[0]*s1;
-    const panda_real t2 = -c2*t0 + g[2]*s2;
-    const panda_real t3 = c2*g[2] + s2*t0;
-    const panda_real t4 = c3*t2 + s3*t1;
+    const panda_real t0 = g[0]*c1 + g[1]*s1;
+    const panda_real t1 = g[0]*s1 - g[1]*c1;
+    const panda_real t2 = g[2]*s2 - c2*t0;
+    const panda_real t3 = g[2]*c2 + s2*t0;
+    const panda_real t4 = s3*t1 + c3*t2;
     const panda_real t5 = c3*t1 - s3*t2;
     const panda_real t6 = c4*t4 - s4*t3;
     const panda_real t7 = c4*t3 + s4*t4;
-    const panda_real t8 = c5*t6 + s5*t5;
+    const panda_real t8 = s5*t5 + c5*t6;
     const panda_real t9 = c5*t5 - s5*t6;
     const panda_real t10 = c6*t8 - s6*t7;
     const panda_real t11 = c7*t10 - s7*t9;
     const panda_real t12 = c7*t9 + s7*t10;
-    const panda_real t13 = 0.002573605371338203*c7 - 0.002034439958661797*s7 + 0.231847552695;
-    const panda_real t14 = c6*t13 + (0.173804705569)*s6 - 0.014653732538;
-    const panda_real t15 = 0.002034439958661797*c7 + 0.002573605371338203*s7 - 0.067870631425;
-    const panda_real t16 = c5*t14 + s5*t15 - 0.55278027465;
-    const panda_real t17 = (0.173804705569)*c6 - s6*t13 - 2.012523553603;
-    const panda_real t18 = c4*t16 + s4*t17 + 0.746857959872;
-    const panda_real t19 = c5*t15 - s5*t14 - 0.028227094878;
-    const panda_real t20 = c3*t18 + s3*t19 - 0.002031994566;
-    const panda_real t21 = c4*t17 - s4*t16 - 3.344500043512;
-    tau[0] = t0*(-c3*t19 + s3*t18 + 0.012604999774) + t1*(c2*t20 - s2*t21 + 0.0192614005);
-    tau[1] = -t2*t21 + t20*t3;
-    tau[2] = t18*t5 + t19*t4;
-    tau[3] = -t16*t7 + t17*t6;
+    const panda_real t13 = 0.231847552695 + (0.002573605371338203*c7 - 0.002034439958661797*s7);
+    const panda_real t14 = ((0.173804705569)*s6 - 0.014653732538) + c6*t13;
+    const panda_real t15 = (0.002034439958661797*c7 + 0.002573605371338203*s7) - 0.067870631425;
+    const panda_real t16 = (s5*t15 - 0.55278027465) + c5*t14;
+    const panda_real t17 = ((0.173804705569)*c6 - 2.012523553603) - s6*t13;
+    const panda_real t18 = (0.746857959872 + s4*t17) + c4*t16;
+    const panda_real t19 = (c5*t15 - 0.028227094878) - s5*t14;
+    const panda_real t20 = (s3*t19 - 0.002031994566) + c3*t18;
+    const panda_real t21 = (c4*t17 - 3.344500043512) - s4*t16;
+    tau[0] = t0*((0.012604999774 - c3*t19) + s3*t18) + t1*((0.0192614005 - s2*t21) + c2*t20);
+    tau[1] = t3*t20 - t2*t21;
+    tau[2] = t19*t4 + t5*t18;
+    tau[3] = t17*t6 - t16*t7;
     tau[4] = t14*t9 + t15*t8;
     tau[5] = (0.173804705569)*t10 - t13*(c6*t7 + s6*t8);
     tau[6] = -0.002034439958661797*t11 - 0.002573605371338203*t12;
@@ -492,33 +496,33 @@ static inline void panda_gravity_payload(const panda_real q[PANDA_N], panda_real
     const panda_real t1 = c3*t0;
     const panda_real t2 = s3*t0;
     const panda_real t3 = (9.81)*c2;
-    const panda_real t4 = -c4*t1 + s4*t3;
+    const panda_real t4 = s4*t3 - c4*t1;
     const panda_real t5 = c4*t3 + s4*t1;
-    const panda_real t6 = c5*t4 + s5*t2;
+    const panda_real t6 = s5*t2 + c5*t4;
     const panda_real t7 = c5*t2 - s5*t4;
-    const panda_real t8 = c6*t6 + s6*t5;
+    const panda_real t8 = s6*t5 + c6*t6;
     const panda_real t9 = c7*t8 - s7*t7;
     const panda_real t10 = c7*t7 + s7*t8;
     const panda_real t11 = m + 1.495522;
-    const panda_real t12 = c[0]*m + 0.002573605371338203;
-    const panda_real t13 = c[1]*m + 0.002034439958661797;
-    const panda_real t14 = c7*t12 - s7*t13 + (0.088)*t11 + 0.100241616695;
-    const panda_real t15 = c[2]*m + 0.173804705569;
-    const panda_real t16 = t11 + 2.892501;
-    const panda_real t17 = c6*t14 + s6*t15 - 0.014653732538;
-    const panda_real t18 = c7*t13 + s7*t12 - 0.067870631425;
-    const panda_real t19 = t16 + 3.587895;
-    const panda_real t20 = c5*t17 + s5*t18 - 0.0825*t16 - 0.19076837715;
-    const panda_real t21 = -c6*t15 + s6*t14 + (0.384)*t16 + 0.327522721603;
-    const panda_real t22 = c4*t20 - s4*t21 + (0.0825)*t19 + 0.088844724872;
-    const panda_real t23 = c5*t18 - s5*t17 - 0.028227094878;
+    const panda_real t12 = 0.002573605371338203 + c[0]*m;
+    const panda_real t13 = 0.002034439958661797 + c[1]*m;
+    const panda_real t14 = ((0.100241616695 + (0.088)*t11) + c7*t12) - s7*t13;
+    const panda_real t15 = 0.173804705569 + c[2]*m;
+    const panda_real t16 = 2.892501 + t11;
+    const panda_real t17 = (s6*t15 - 0.014653732538) + c6*t14;
+    const panda_real t18 = s7*t12 + (c7*t13 - 0.067870631425);
+    const panda_real t19 = 3.587895 + t16;
+    const panda_real t20 = (s5*t18 - (0.19076837715 + (0.0825)*t16)) + c5*t17;
+    const panda_real t21 = ((0.327522721603 + (0.384)*t16) - c6*t15) + s6*t14;
+    const panda_real t22 = ((0.088844724872 + (0.0825)*t19) - s4*t21) + c4*t20;
+    const panda_real t23 = (c5*t18 - 0.028227094878) - s5*t17;
     tau[0] = 0.0;
-    tau[1] = -t0*(c4*t21 + s4*t20 + (0.316)*t19 + 0.824109955512) - t3*(c3*t22 + s3*t23 - 0.002031994566);
-    tau[2] = -t1*t23 + t2*t22;
-    tau[3] = t20*t5 - t21*t4;
-    tau[4] = t17*t7 + t18*t6;
+    tau[1] = -(t0*(((0.824109955512 + (0.316)*t19) + c4*t21) + s4*t20) + t3*((s3*t23 - 0.002031994566) + c3*t22));
+    tau[2] = t2*t22 - t1*t23;
+    tau[3] = t5*t20 - t4*t21;
+    tau[4] = t18*t6 + t7*t17;
     tau[5] = t14*(c6*t5 - s6*t6) + t15*t8;
-    tau[6] = -t10*t12 - t13*t9;
+    tau[6] = -(t12*t10 + t13*t9);
     tau[7] = 0.0;
 }
 

@@ -195,7 +195,7 @@ static inline void ur5_gravity(const ur5_real q[UR5_N], ur5_real tau[UR5_N])
     const ur5_real t4 = (0.017784735)*t3;
     const ur5_real t5 = (1.598759275)*t2 - t4;
     tau[0] = 0.0;
-    tau[1] = -43.486969725*c2 - t5;
+    tau[1] = -(43.486969725)*c2 - t5;
     tau[2] = -t5;
     tau[3] = t4;
     tau[4] = 0.0;
@@ -220,15 +220,15 @@ static inline void ur5_gravity_beta(const ur5_real q[UR5_N], const ur5_real beta
     const ur5_real t4 = c4*t3 + s4*t2;
     const ur5_real t5 = c4*t2 - s4*t3;
     const ur5_real t6 = c5*t4;
-    const ur5_real t7 = beta[6] + beta[8]*c6 + beta[9]*s6;
-    const ur5_real t8 = t4*(beta[5] - beta[8]*s6 + beta[9]*c6) + t5*(beta[4] - beta[7]*s5 + c5*t7);
-    const ur5_real t9 = beta[2]*t3 - beta[3]*t2 + t8;
+    const ur5_real t7 = beta[9]*s6 + (beta[6] + beta[8]*c6);
+    const ur5_real t8 = (beta[9]*c6 + (beta[5] - beta[8]*s6))*t4 + t5*((beta[4] - beta[7]*s5) + c5*t7);
+    const ur5_real t9 = (beta[2]*t3 - beta[3]*t2) + t8;
     tau[0] = 0.0;
-    tau[1] = (9.81)*beta[0]*s2 - 9.81*beta[1]*c2 + t9;
+    tau[1] = (s2*((9.81)*beta[0]) - c2*((9.81)*beta[1])) + t9;
     tau[2] = t9;
     tau[3] = t8;
-    tau[4] = -beta[7]*t6 - s5*t4*t7;
-    tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(c6*t6 + s6*t5);
+    tau[4] = -(t4*(s5*t7) + beta[7]*t6);
+    tau[5] = beta[8]*(c6*t5 - s6*t6) + beta[9]*(s6*t5 + c6*t6);
 }
 
 /* the base regressor Y_b(q), row-major. */
@@ -314,7 +314,7 @@ static inline void ur5_base_regressor(const ur5_real q[UR5_N], ur5_real Y[UR5_N 
     Y[56] = 0.0;
     Y[57] = 0.0;
     Y[58] = c6*t5 - s6*t6;
-    Y[59] = c6*t6 + s6*t5;
+    Y[59] = s6*t5 + c6*t6;
 }
 
 /* tau_g(q) for the gravity vector g (m/s^2) given at run time in the base frame (a tilted or
@@ -327,21 +327,21 @@ static inline void ur5_gravity_g(const ur5_real q[UR5_N], const ur5_real g[3], u
     UR5_SINCOS2(q[0], q[1], &s1, &c1, &s2, &c2);
     ur5_real s3, c3, s4, c4;
     UR5_SINCOS2(q[2], q[3], &s3, &c3, &s4, &c4);
-    const ur5_real t0 = c1*g[0] + g[1]*s1;
-    const ur5_real t1 = c2*g[2] + s2*t0;
-    const ur5_real t2 = -c2*t0 + g[2]*s2;
+    const ur5_real t0 = g[0]*c1 + g[1]*s1;
+    const ur5_real t1 = g[2]*c2 + s2*t0;
+    const ur5_real t2 = g[2]*s2 - c2*t0;
     const ur5_real t3 = c3*t1 - s3*t2;
     const ur5_real t4 = c3*t2 + s3*t1;
     const ur5_real t5 = (0.017784735)*s4;
     const ur5_real t6 = t5 - 1.598759275;
     const ur5_real t7 = (0.017784735)*c4;
     const ur5_real t8 = c3*t7 - s3*t6;
-    const ur5_real t9 = c3*t6 + s3*t7 - 4.4329225;
-    const ur5_real t10 = t4*t7;
-    tau[0] = (1.350180285)*t0 - (-c1*g[1] + g[0]*s1)*(c2*t9 + s2*t8);
-    tau[1] = -t1*t9 - t2*t8;
-    tau[2] = -t10 - t3*t6;
-    tau[3] = -t10 - t3*t5;
+    const ur5_real t9 = c3*t6 + (s3*t7 - 4.4329225);
+    const ur5_real t10 = t7*t4;
+    tau[0] = (1.350180285)*t0 - (g[0]*s1 - g[1]*c1)*(c2*t9 + s2*t8);
+    tau[1] = -(t9*t1 + t8*t2);
+    tau[2] = -(t10 + t6*t3);
+    tau[3] = -(t10 + t5*t3);
     tau[4] = 0.0;
     tau[5] = 0.0;
 }
@@ -371,15 +371,15 @@ static inline void ur5_gravity_payload(const ur5_real q[UR5_N], ur5_real m, cons
     const ur5_real t9 = c[1]*m;
     const ur5_real t10 = c[2]*m;
     const ur5_real t11 = c6*t8 + s6*t10;
-    const ur5_real t12 = t7 + 2.438;
-    const ur5_real t13 = t4*(c6*t10 - s6*t8 + (0.09465)*t7) + t5*(c5*t11 - s5*t9);
-    const ur5_real t14 = -t13 + t2*((0.39225)*t12 + 0.56875);
+    const ur5_real t12 = 2.438 + t7;
+    const ur5_real t13 = t4*(((0.09465)*t7 + c6*t10) - s6*t8) + t5*(c5*t11 - s5*t9);
+    const ur5_real t14 = t2*(0.56875 + (0.39225)*t12) - t13;
     tau[0] = 0.0;
-    tau[1] = -9.81*c2*((0.425)*t12 + 3.316915) - t14;
+    tau[1] = -((9.81)*c2)*(3.316915 + (0.425)*t12) - t14;
     tau[2] = -t14;
     tau[3] = t13;
-    tau[4] = -s5*t11*t4 - t6*t9;
-    tau[5] = t10*(c6*t6 + s6*t5) + t8*(c6*t5 - s6*t6);
+    tau[4] = -(t4*(s5*t11) + t9*t6);
+    tau[5] = t10*(s6*t5 + c6*t6) + t8*(c6*t5 - s6*t6);
 }
 
 /* ---- checked calls (fail safe) ---- */
