@@ -96,8 +96,9 @@ def test_exo_tampered_arm_function_fails(exo_out, tmp_path, capsys):
     text = h.read_text()
     body = text[text.index("moubarak_exo_numeric_gravity_arm(const") :]
     body = body[: body.index("\n}\n")]
-    assert body.count("0.3*arm[0]") == 1
-    h.write_text(text.replace(body, body.replace("0.3*arm[0]", "0.31*arm[0]")))
+    shoulder = re.findall(r"\(?0\.3\)?\*arm\[0\]", body)  # 0.3*arm[0] or (0.3)*arm[0], as the printer orders it
+    assert len(shoulder) == 1, body
+    h.write_text(text.replace(body, body.replace(shoulder[0], shoulder[0].replace("0.3", "0.31"))))
     py = bad / "moubarak_exo_numeric_gravity.py"
     src = py.read_text()
     assert src.count("0.3*arm[..., 0]") == 1, "the NumPy module's gravity_arm prints arm[..., 0]"
