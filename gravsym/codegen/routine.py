@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..derivation.gravity import GravityModel, model_fingerprint  # noqa: F401 (re-exported for the printers)
-from ..derivation.numeric import needed_definitions
+from ..derivation.numeric import fast_minus_sign, needed_definitions
 from ..progress import progress
 
 
@@ -273,7 +273,8 @@ def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) 
     prefix = "t"
     while any(re.fullmatch(rf"{prefix}\d+", n) for n in taken):
         prefix = "t" + prefix
-    repl, reduced = _dag_cse(model, exprs, sp.numbered_symbols(prefix, real=True))
+    with fast_minus_sign():  # SymPy's answers, without building -e for each product
+        repl, reduced = _dag_cse(model, exprs, sp.numbered_symbols(prefix, real=True))
     repl = [(s, _expand_pow(e)) for s, e in repl]
     reduced = [_expand_pow(e) for e in reduced]
     used = set()

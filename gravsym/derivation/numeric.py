@@ -10,12 +10,45 @@ Used by the rank test, ``verify`` and the benchmarks; generated code for users c
 
 from __future__ import annotations
 
+import contextlib
 import keyword
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import sympy as sp
+from sympy.core.mul import Mul
 from sympy.printing.numpy import NumPyPrinter
+
+_MUL_MINUS = Mul.could_extract_minus_sign
+_FAST_MINUS = [0]
+
+
+def _mul_could_extract_minus_sign(self) -> bool:
+    """``Mul.could_extract_minus_sign`` without building ``-self`` (its test ``self == -self``,
+    true only with ``zoo`` or an unfinite coefficient): a leading finite negative Number. The
+    same answer; the printers ask it of every product (``precedence``), ``cse`` and sums
+    of every term."""
+    c = self.args[0]
+    if not (c.is_Number and c.is_extended_negative):
+        return False
+    if c.is_finite and all(a is not sp.S.ComplexInfinity for a in self.args):
+        return True
+    return _MUL_MINUS(self)
+
+
+@contextlib.contextmanager
+def fast_minus_sign():
+    """``Mul.could_extract_minus_sign`` as :func:`_mul_could_extract_minus_sign` within the
+    block (reentrant; SymPy's own method again after it)."""
+    if _FAST_MINUS[0] == 0:
+        Mul.could_extract_minus_sign = _mul_could_extract_minus_sign
+    _FAST_MINUS[0] += 1
+    try:
+        yield
+    finally:
+        _FAST_MINUS[0] -= 1
+        if _FAST_MINUS[0] == 0:
+            Mul.could_extract_minus_sign = _MUL_MINUS
 
 
 class OneExpression:
@@ -31,10 +64,11 @@ class OneExpression:
         ``re`` rewrite, list conversion) when nothing needs them: ``doprint`` itself where the
         expression holds ``re``, a number symbol or anything not supported."""
         self._not_supported, self._number_symbols, self._saw_re = set(), set(), False
-        text = self._print(expr)
-        if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
-            return self.doprint(expr)
-        return "\n".join(self._format_code([text]))
+        with fast_minus_sign():
+            text = self._print(expr)
+            if self._not_supported or self._number_symbols or self._saw_re or "\n" in text:
+                return self.doprint(expr)
+            return "\n".join(self._format_code([text]))
 
 
 class _NumPyPrinter(OneExpression, NumPyPrinter):
