@@ -35,8 +35,34 @@ MAX_TRIAL_ANGLES = 8
 
 def grouping(model: GravityModel, k: int) -> sp.Expr:
     """Base parameter ``k`` as its exact combination of the named parameters (row ``k`` of K)."""
-    K = model.base.K
-    return sum((K[k, i] * sp.Symbol(model.parameter_names[i]) for i in range(K.cols) if K[k, i] != 0), sp.Integer(0))
+    names = model.parameter_names
+    # one Add of the terms (a running sum re-sorts every partial sum: quadratic in the row)
+    return sp.Add(*[c * sp.Symbol(names[i]) for i, c in enumerate(model.base.K.row(k)) if c != 0])
+
+
+def linear_text(e, order=None) -> str:
+    """``sympy.sstr(e, order=order)`` (``order`` ``None`` or ``"lex"``), without its sort keys
+    where ``e`` is a linear combination of distinct symbols with rational coefficients (a
+    grouping): SymPy orders those terms by symbol name and prints ``p*x/q``. A long chain's
+    groupings have tens of terms each (chain64: 1.2 s of SymPy's printing)."""
+    if order not in (None, "lex"):
+        return sp.sstr(e, order=order)
+    terms = []
+    for t in e.args if e.is_Add else (e,):
+        if t.is_Symbol:
+            c, x = sp.S.One, t
+        elif t.is_Mul and len(t.args) == 2 and t.args[0].is_Rational and t.args[1].is_Symbol:
+            c, x = t.args
+        else:
+            return sp.sstr(e, order=order)
+        terms.append((x.name, int(c.p), int(c.q)))
+    if len({n for n, _, _ in terms}) != len(terms) or not terms or type(e) not in (sp.Add, sp.Mul, sp.Symbol):
+        return sp.sstr(e, order=order)
+    out = []
+    for name, p, q in sorted(terms):
+        text = name if abs(p) == 1 else f"{abs(p)}*{name}"
+        out += ["-" if p < 0 else "+", text if q == 1 else f"{text}/{q}"]
+    return ("-" if out[0] == "-" else "") + " ".join(out[1:])
 
 
 RANK_TOL = 1e-8
