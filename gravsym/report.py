@@ -15,7 +15,7 @@ import json
 import sympy as sp
 
 from .version import __version__
-from .derivation.base import closed_form_closure, grouping
+from .derivation.base import closed_form_closure, grouping, linear_text
 from .derivation.gravity import GravityModel, gravity_scale
 from .derivation.numeric import needed_definitions
 from .model import SIGN_CONVENTION, UNITS, is_closed_form
@@ -26,10 +26,11 @@ written; the definitions are."""
 
 
 def _trig_only_expand(model: GravityModel, exprs):
-    """Substitute the non-trigonometric definitions, keeping ``s_i, c_i`` as symbols."""
+    """Substitute the non-trigonometric definitions, keeping ``s_i, c_i`` as symbols (only
+    those ``exprs`` need: a model's definitions also serve its other outputs)."""
     trig = {s for s, _ in model.trig}
     subs = {}
-    for s, e in model.definitions:
+    for s, e in needed_definitions(model.definitions, exprs):
         if s in trig:
             continue
         subs[s] = sp.expand(e.xreplace(subs))
@@ -130,7 +131,7 @@ def equations_text(model: GravityModel) -> str | None:
     for k in range(model.base.count):
         val = sp.expand(model.base.beta[k] * scale)
         lines.append(
-            f"  {ps[k]} = {sp.sstr(val, order='lex')}    [{model.base.names[k]} = {sp.sstr(grouping(model, k))}]"
+            f"  {ps[k]} = {sp.sstr(val, order='lex')}    [{model.base.names[k]} = {linear_text(grouping(model, k))}]"
         )
     return "\n".join(lines)
 
@@ -205,7 +206,7 @@ def _model_dict(model: GravityModel) -> dict:
                 {
                     "symbol": f"beta{k + 1}",
                     "name": name,
-                    "grouping": _fmt(grouping(model, k)),
+                    "grouping": linear_text(grouping(model, k), order="lex"),
                     "value": _fmt(beta),
                     **({"numeric": float(beta)} if sp.sympify(beta).is_number else {}),
                 }
