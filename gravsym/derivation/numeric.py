@@ -36,12 +36,36 @@ def _mul_could_extract_minus_sign(self) -> bool:
     return _MUL_MINUS(self)
 
 
+def _add_could_extract_minus_sign(self) -> bool:
+    """``Add.could_extract_minus_sign`` without building ``-self`` where its terms tie: SymPy
+    then compares the sort keys of ``self`` and ``-self``, whose terms come in the same order
+    (by monomial) with the same keys but for the coefficient, so the first term's coefficient
+    decides. SymPy's method where that does not hold: a two-term sum with a number (the
+    special case of ``as_ordered_terms``), a term that is a sum or a number times a sum."""
+    args = self.args
+    negative = sum(1 for a in args if a.could_extract_minus_sign())
+    if 2 * negative != len(args):
+        return 2 * negative > len(args)
+    for a in args:
+        if a.is_Add or (a.is_Mul and len(a.args) == 2 and a.args[0].is_Number and a.args[1].is_Add):
+            return _ADD_MINUS(self)
+    if len(args) == 2 and any(isinstance(a, (sp.Number, sp.NumberSymbol)) for a in args):
+        return _ADD_MINUS(self)
+    c = self.as_ordered_terms()[0].as_coeff_Mul()[0]
+    return bool(c.is_extended_negative)
+
+
+_ADD_MINUS = sp.Add.could_extract_minus_sign
+
+
 @contextlib.contextmanager
 def fast_minus_sign():
-    """``Mul.could_extract_minus_sign`` as :func:`_mul_could_extract_minus_sign` within the
-    block (reentrant; SymPy's own method again after it)."""
+    """``Mul.could_extract_minus_sign`` and ``Add.could_extract_minus_sign`` as
+    :func:`_mul_could_extract_minus_sign` and :func:`_add_could_extract_minus_sign` within
+    the block (reentrant; SymPy's own methods again after it)."""
     if _FAST_MINUS[0] == 0:
         Mul.could_extract_minus_sign = _mul_could_extract_minus_sign
+        sp.Add.could_extract_minus_sign = _add_could_extract_minus_sign
     _FAST_MINUS[0] += 1
     try:
         yield
@@ -49,6 +73,7 @@ def fast_minus_sign():
         _FAST_MINUS[0] -= 1
         if _FAST_MINUS[0] == 0:
             Mul.could_extract_minus_sign = _MUL_MINUS
+            sp.Add.could_extract_minus_sign = _ADD_MINUS
 
 
 class OneExpression:
