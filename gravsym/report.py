@@ -15,7 +15,7 @@ import json
 import sympy as sp
 
 from .version import __version__
-from .derivation.base import closed_form_closure, grouping, linear_text
+from .derivation.base import closed_form_closure, grouping_texts
 from .derivation.gravity import GravityModel, gravity_scale
 from .derivation.numeric import needed_definitions
 from .model import SIGN_CONVENTION, UNITS, is_closed_form
@@ -128,11 +128,10 @@ def equations_text(model: GravityModel) -> str | None:
         e = sp.Add(*terms) if terms else sp.Integer(0)
         lines.append(f"  tau{i + 1} = {sp.sstr(e, order='lex')}")
     lines.append("base parameters" + (f" (p_k = {sp.sstr(G)}*beta_k):" if G is not None else ":"))
+    groups = grouping_texts(model)
     for k in range(model.base.count):
         val = sp.expand(model.base.beta[k] * scale)
-        lines.append(
-            f"  {ps[k]} = {sp.sstr(val, order='lex')}    [{model.base.names[k]} = {linear_text(grouping(model, k))}]"
-        )
+        lines.append(f"  {ps[k]} = {sp.sstr(val, order='lex')}    [{model.base.names[k]} = {groups[k]}]")
     return "\n".join(lines)
 
 
@@ -199,6 +198,7 @@ def _model_dict(model: GravityModel) -> dict:
     }
     if model.base is not None:
         b = model.base
+        groups = grouping_texts(model, order="lex")
         out["base_parameters"] = {
             "count": b.count,
             "exact": b.exact,
@@ -206,7 +206,7 @@ def _model_dict(model: GravityModel) -> dict:
                 {
                     "symbol": f"beta{k + 1}",
                     "name": name,
-                    "grouping": linear_text(grouping(model, k), order="lex"),
+                    "grouping": groups[k],
                     "value": _fmt(beta),
                     **({"numeric": float(beta)} if sp.sympify(beta).is_number else {}),
                 }

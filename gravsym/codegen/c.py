@@ -20,7 +20,7 @@ from ..version import __version__
 from ..errors import ConstantError, GravsymError, OptionError
 from ..derivation.gravity import GravityModel
 from ..model import SIGN_CONVENTION
-from ..derivation.base import grouping, linear_text
+from ..derivation.base import grouping_texts
 from ..derivation.numeric import OneExpression
 from .routine import Routine, check_numeric_geometry, model_fingerprint, routines
 
@@ -757,7 +757,7 @@ def c_header(
     )
     if parameters_note:
         out.append(f" * Built-in parameters: {c_comment(parameters_note)}.")
-    groups = [linear_text(grouping(model, k)) for k in range(model.base.count)]
+    groups = grouping_texts(model)
     regrouped = [g != n for g, n in zip(groups, model.base.names)]  # a learned model's coefficients never are
     kind = "exact grouping" if model.base.exact else f"numeric grouping ({c_comment(model.base.reason)})"
     out.append(

@@ -45,7 +45,7 @@ def linear_text(e, order=None) -> str:
     where ``e`` is a linear combination of distinct symbols with rational coefficients (a
     grouping): SymPy orders those terms by symbol name and prints ``p*x/q``. A long chain's
     groupings have tens of terms each (chain64: 1.2 s of SymPy's printing)."""
-    if order not in (None, "lex"):
+    if order not in (None, "lex") or type(e) not in (sp.Add, sp.Mul, sp.Symbol):
         return sp.sstr(e, order=order)
     terms = []
     for t in e.args if e.is_Add else (e,):
@@ -56,13 +56,36 @@ def linear_text(e, order=None) -> str:
         else:
             return sp.sstr(e, order=order)
         terms.append((x.name, int(c.p), int(c.q)))
-    if len({n for n, _, _ in terms}) != len(terms) or not terms or type(e) not in (sp.Add, sp.Mul, sp.Symbol):
+    if len({n for n, _, _ in terms}) != len(terms):
         return sp.sstr(e, order=order)
+    return _terms_text(terms)
+
+
+def _terms_text(terms) -> str:
+    """``sstr`` of the sum of ``p/q * name`` over ``terms`` ``(name, p, q)``, names distinct."""
+    if not terms:
+        return "0"
     out = []
     for name, p, q in sorted(terms):
         text = name if abs(p) == 1 else f"{abs(p)}*{name}"
         out += ["-" if p < 0 else "+", text if q == 1 else f"{text}/{q}"]
     return ("-" if out[0] == "-" else "") + " ".join(out[1:])
+
+
+def grouping_texts(model: GravityModel, order=None) -> list[str]:
+    """``linear_text(grouping(model, k), order)`` for every base parameter ``k``, straight from
+    the rows of K where their coefficients are rational (the same text, without building the
+    sums: chain64's 128 groupings 0.9 s)."""
+    names = model.parameter_names
+    plain = len(set(names)) == len(names) and order in (None, "lex")
+    out = []
+    for k, row in enumerate(model.base.K.tolist()):
+        terms = [(names[i], c) for i, c in enumerate(row) if c != 0]
+        if plain and all(isinstance(c, sp.Rational) for _, c in terms):
+            out.append(_terms_text([(n, int(c.p), int(c.q)) for n, c in terms]))
+        else:
+            out.append(linear_text(grouping(model, k), order))
+    return out
 
 
 RANK_TOL = 1e-8
