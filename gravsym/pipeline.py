@@ -408,7 +408,7 @@ def export_c(
     """What ``gravsym export-c ROBOT`` writes and prints: the embedded C header
     ``<prefix>_gravity.h`` (with ``beta``: the identified base parameters built in; with
     ``plan``: the measurement-form routine too); for a learned model file, its code."""
-    from .codegen.c import c_header, check_prefix
+    from .codegen.c import REALS, c_header, check_prefix, default_prefix, start_routines
 
     o = _options(options, kw)
     note = _Notes(echo)
@@ -431,6 +431,16 @@ def export_c(
         from .measure.plan import read_plan
 
         plan, _ = read_plan(o.plan, m)
+    if o.real in REALS and m.base is not None:  # the forked routines first: the limits compute gravity
+        from .errors import GravsymError
+
+        try:
+            header = (o.real, o.prefix if o.prefix is not None else default_prefix(m))
+            start_routines(
+                m, payload=o.payload, gravity_g=parameters_note is None, header=header, arm=_arm(o, m.description)
+            )
+        except GravsymError:
+            pass  # raised where the routines are computed, as without the early start
     L = _code_limits(m, o)
     files = c_header(
         m,

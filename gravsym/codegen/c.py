@@ -619,6 +619,34 @@ ORDER = ("gravity", "gravity_beta", "base_regressor", "gravity_measured", "gravi
 """The routines in the order every generated file lists them."""
 
 
+def start_routines(
+    model: GravityModel,
+    *,
+    payload: str | None = None,
+    gravity_g: bool = True,
+    header: tuple[str, str] | None = None,
+    arm=None,
+) -> None:
+    """Start :func:`all_routines`' forked child (its arguments): the run-time routines, unless
+    started after the recursion already, and ``base_regressor`` (the costliest base routine:
+    N x B outputs, where ``gravity`` and ``gravity_beta`` are recursions), on a second core
+    while this process computes the others (:mod:`gravsym.codegen.parallel`). Called early
+    (before the checked calls' limits compute ``gravity``), the child starts sooner."""
+    from .routine import base_routine, has_numeric_parameters
+
+    jobs, _ = _run_time_jobs(
+        model, payload=payload, gravity_g=gravity_g, numeric=has_numeric_parameters(model), arm=arm
+    )
+    if not base_routine.has(model, "base_regressor"):
+        from .parallel import start
+
+        check_numeric_geometry(model)
+        start(
+            [*jobs.values(), (base_routine, (model, "base_regressor"))],
+            None if header is None else _print_there(*header),
+        )
+
+
 def all_routines(
     model: GravityModel,
     *,
@@ -633,23 +661,10 @@ def all_routines(
     the run-time ``gravity_g`` / ``gravity_payload`` / ``gravity_arm`` (:func:`run_time_routines`). Returns
     ``(routines, payload link)``. With ``header=(real, prefix)`` a forked child computing some
     of them (:mod:`gravsym.codegen.parallel`) prints their C bodies for that header too."""
-    from .routine import base_routine, has_numeric_parameters, require_base
+    from .routine import require_base
 
     require_base(model)
-    # on a second core while this process computes the others (gravsym.codegen.parallel): the
-    # run-time routines, unless started after the recursion already, and base_regressor (the
-    # costliest base routine: N x B outputs, where gravity and gravity_beta are recursions)
-    jobs, _ = _run_time_jobs(
-        model, payload=payload, gravity_g=gravity_g, numeric=has_numeric_parameters(model), arm=arm
-    )
-    if not base_routine.has(model, "base_regressor"):
-        from .parallel import start
-
-        check_numeric_geometry(model)
-        start(
-            [*jobs.values(), (base_routine, (model, "base_regressor"))],
-            None if header is None else _print_there(*header),
-        )
+    start_routines(model, payload=payload, gravity_g=gravity_g, header=header, arm=arm)
     rs = routines(model)
     if plan is not None:
         from .routine import measured_routine
