@@ -23,7 +23,17 @@ from ..progress import progress
 def _expand_pow(e, limit: int = 4):
     """``x**k`` for a symbol ``x`` and ``|k| <= 4`` as the unevaluated product ``x*x*...``:
     SymPy's ``create_expand_pow_optimization(4)(e)``, whose module (sympy.codegen.rewriting)
-    imports SymPy's C-function, NumPy and SciPy node classes the generator never uses."""
+    imports SymPy's C-function, NumPy and SciPy node classes the generator never uses. ``e``
+    itself where it has no such power (most assignments: ``replace`` walks and queries every
+    node)."""
+    stack = [e]
+    while stack:
+        x = stack.pop()
+        if x.is_Pow and x.base.is_symbol and x.exp.is_Integer and abs(x.exp) <= limit:
+            break
+        stack.extend(x.args)
+    else:
+        return e
     return e.replace(
         lambda x: x.is_Pow and x.base.is_symbol and x.exp.is_Integer and abs(x.exp) <= limit,
         lambda p: (
