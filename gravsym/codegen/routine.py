@@ -16,14 +16,24 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..derivation.gravity import GravityModel, model_fingerprint  # noqa: F401 (re-exported for the printers)
-from ..derivation.numeric import needed_definitions
+from ..derivation.numeric import fast_minus_sign, needed_definitions
 from ..progress import progress
 
 
 def _expand_pow(e, limit: int = 4):
     """``x**k`` for a symbol ``x`` and ``|k| <= 4`` as the unevaluated product ``x*x*...``:
     SymPy's ``create_expand_pow_optimization(4)(e)``, whose module (sympy.codegen.rewriting)
-    imports SymPy's C-function, NumPy and SciPy node classes the generator never uses."""
+    imports SymPy's C-function, NumPy and SciPy node classes the generator never uses. ``e``
+    itself where it has no such power (most assignments: ``replace`` walks and queries every
+    node)."""
+    stack = [e]
+    while stack:
+        x = stack.pop()
+        if x.is_Pow and x.base.is_symbol and x.exp.is_Integer and abs(x.exp) <= limit:
+            break
+        stack.extend(x.args)
+    else:
+        return e
     return e.replace(
         lambda x: x.is_Pow and x.base.is_symbol and x.exp.is_Integer and abs(x.exp) <= limit,
         lambda p: (
@@ -273,7 +283,8 @@ def _routine(model: GravityModel, name: str, inputs, output: str, exprs, shape) 
     prefix = "t"
     while any(re.fullmatch(rf"{prefix}\d+", n) for n in taken):
         prefix = "t" + prefix
-    repl, reduced = _dag_cse(model, exprs, sp.numbered_symbols(prefix, real=True))
+    with fast_minus_sign():  # SymPy's answers, without building -e for each product
+        repl, reduced = _dag_cse(model, exprs, sp.numbered_symbols(prefix, real=True))
     repl = [(s, _expand_pow(e)) for s, e in repl]
     reduced = [_expand_pow(e) for e in reduced]
     used = set()
