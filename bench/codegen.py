@@ -571,7 +571,7 @@ def _main(argv=None) -> int:
         gen, flo = nat.get("gen_double"), nat.get("floor_double")
         met = "-" if gen is None or flo is None else ("met" if gen / flo <= FLOOR_TARGET else "missed")
         print(
-            f"{name:<6} {_f(gen, '.1f', w)} {_f(flo, '.1f', w)} {_ratio(gen, flo, 10)} {met:>8} "
+            f"{name:<6} {_f(gen, '.1f', w)} {_f(flo, '.1f', w)} {'-' if met == '-' else f'{gen / flo:.2f}x':>10} {met:>8} "
             f"{_ratio(nat.get('pin_double'), gen, 8)}"
         )
 
