@@ -268,12 +268,17 @@ def _warn_payload(m, o: Options) -> None:
         log.warning("%s", msg)
 
 
-def _add_extension(files: dict, m, o: Options, note, *, prefix, plan=None, header: str | None = None) -> None:
+def _add_extension(
+    files: dict, m, o: Options, note, *, prefix, plan=None, header: str | None = None, meanwhile=None
+) -> None:
     """Add the compiled extension (:mod:`gravsym.codegen.extension`) to ``files``, built from
     the same routines as the NumPy module, unless ``compile`` is false or :data:`NO_COMPILE_ENV`
     is set; when this machine cannot build it, one note says why (the scalar module serves
-    single calls). A compile failure of the generated code itself raises."""
+    single calls). A compile failure of the generated code itself raises. ``meanwhile``: a
+    function called (in this thread) while the compiler runs, and called in any case."""
     if not o.compile or os.environ.get(NO_COMPILE_ENV, "") not in ("", "0"):
+        if meanwhile is not None:
+            meanwhile()
         return
     from .codegen.c import default_prefix
     from .codegen.extension import NotBuilt, build_extension, extension_filename, extension_source
@@ -281,11 +286,37 @@ def _add_extension(files: dict, m, o: Options, note, *, prefix, plan=None, heade
     pfx = prefix if prefix is not None else default_prefix(m)
     t = time.perf_counter()
     source = extension_source(m, prefix=pfx, plan=plan, payload=o.payload, header=header, arm=_arm(o, m.description))
-    try:
-        files[extension_filename(pfx)] = build_extension(source, pfx)
-    except NotBuilt as exc:
-        note(f"compiled extension not built: {exc}; single calls use {pfx}_gravity_scalar.py")
-        return
+    if meanwhile is not None:
+        # the compiler runs in its own process: ``meanwhile`` (the model summary) runs here, in
+        # this one, while a thread waits for the compiler, which touches no Python object
+        import threading
+
+        box: dict = {}
+
+        def build():
+            try:
+                box["so"] = build_extension(source, pfx)
+            except BaseException as exc:  # noqa: BLE001 - re-raised below, in the caller's thread
+                box["exc"] = exc
+
+        worker = threading.Thread(target=build, name="gravsym-extension", daemon=True)
+        worker.start()
+        try:
+            meanwhile()
+        finally:
+            worker.join()
+        if "exc" in box:
+            if isinstance(box["exc"], NotBuilt):
+                note(f"compiled extension not built: {box['exc']}; single calls use {pfx}_gravity_scalar.py")
+                return
+            raise box["exc"]
+        files[extension_filename(pfx)] = box["so"]
+    else:
+        try:
+            files[extension_filename(pfx)] = build_extension(source, pfx)
+        except NotBuilt as exc:
+            note(f"compiled extension not built: {exc}; single calls use {pfx}_gravity_scalar.py")
+            return
     log.info("compiled %s in %.2f s", extension_filename(pfx), time.perf_counter() - t)
 
 
@@ -364,7 +395,12 @@ def generate(
     stem = default_prefix(m)  # the robot's name as an identifier: a name may hold '/', newlines, ...
     # the folder's name within the file system's 255 bytes too (a long tip name; short_name)
     folder = "generated/" + (stem if d.chain is None else short_name(f"{stem}_{_folder_name(d.chain.tip)}"))
-    files = {f"{stem}_model.json": model_json(m), f"{stem}_model.md": model_markdown(m)}
+    files = {f"{stem}_model.json": None, f"{stem}_model.md": None}  # the summary first, filled in below
+
+    def summary_files():
+        files[f"{stem}_model.json"] = model_json(m)
+        files[f"{stem}_model.md"] = model_markdown(m)
+
     summary = []
     from .codegen.routine import check_numeric_geometry
 
@@ -385,9 +421,16 @@ def generate(
         files.update(numpy_module(m, prefix=prefix, payload=o.payload, limits=L, arm=arm))
         files.update(scalar_module(m, prefix=prefix, payload=o.payload, arm=arm))
         _add_extension(
-            files, m, o, note, prefix=prefix, header=next(iter(header.values())) if o.real == "double" else None
+            files,
+            m,
+            o,
+            note,
+            prefix=prefix,
+            header=next(iter(header.values())) if o.real == "double" else None,
+            meanwhile=summary_files,  # while the compiler runs
         )
     else:
+        summary_files()
         summary.append(f"no C or NumPy code: {skipped}")
     eq = equations_text(m) if m.dof <= EQUATIONS_MAX_DOF else None
     if eq is not None:
