@@ -586,19 +586,12 @@ def _identify_physical(args, d, m) -> int:
     return 0
 
 
-def plan_payload(args, m) -> int:
-    """``plan --payload LINK``: the poses to hold a payload in (:func:`gravsym.measure.payload.payload_poses`)."""
-    import numpy as np
-
+def _poses_out(args, m, P) -> None:
+    """The poses of ``plan --payload`` / ``plan --arm``: a table, and with ``-o`` a CSV of
+    ``q1..qN`` with empty ``tau1..tauN`` columns to fill in."""
     from ..io.files import write_file
-    from ..measure.payload import payload_poses
 
-    P = payload_poses(m, args.payload, count=args.poses or 3, rng=np.random.default_rng(args.seed))
     names = [f"q{i + 1}" for i in range(m.dof)]
-    print(
-        f"{len(P)} poses to hold the payload at {args.payload!r} in (inside the joint limits; "
-        "two fix mass and centre of mass, more give standard errors):"
-    )
     print("  pose  " + " ".join(f"{n:>9}" for n in names))
     for k, q in enumerate(P, start=1):
         print(f"  {k:>4}  " + " ".join(f"{v:>9.4f}" for v in q))
@@ -608,15 +601,47 @@ def plan_payload(args, m) -> int:
         print(
             f"wrote {write_file(args.output, chr(10).join(rows) + chr(10))} (fill in tau1..tau{m.dof}, the held torques)"
         )
+
+
+def _estimate_out(args, doc: dict, table: str) -> int:
+    """The estimate of ``identify --payload`` / ``identify --arm``: with ``-o`` its JSON document
+    written, then the document (``--json``, with what was written) or the table."""
+    import json
+
+    from ..io.files import write_file
+
+    wrote = []
+    if args.output:
+        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
+    if args.json:
+        doc["wrote"] = wrote
+        print_json(doc)
+        return 0
+    print(table)
+    for w in wrote:
+        print(f"wrote {w}")
+    return 0
+
+
+def plan_payload(args, m) -> int:
+    """``plan --payload LINK``: the poses to hold a payload in (:func:`gravsym.measure.payload.payload_poses`)."""
+    import numpy as np
+
+    from ..measure.payload import payload_poses
+
+    P = payload_poses(m, args.payload, count=args.poses or 3, rng=np.random.default_rng(args.seed))
+    print(
+        f"{len(P)} poses to hold the payload at {args.payload!r} in (inside the joint limits; "
+        "two fix mass and centre of mass, more give standard errors):"
+    )
+    _poses_out(args, m, P)
     return 0
 
 
 def identify_payload_cmd(args, m) -> int:
     """``identify --payload LINK``: :func:`gravsym.measure.payload.identify_payload` on the data."""
-    import json
 
     from ..errors import OptionError
-    from ..io.files import write_file
     from ..measure.estimates import read_estimates
     from ..measure.identify import read_measurements
     from ..measure.payload import identify_payload
@@ -631,17 +656,7 @@ def identify_payload_cmd(args, m) -> int:
     est = identify_payload(m, args.payload, meas.Q, meas.tau, beta=beta, robot=robot, where=args.data)
     names = list(m.joint_names)
     doc = est.document(names)
-    wrote = []
-    if args.output:
-        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
-    if args.json:
-        doc["wrote"] = wrote
-        print_json(doc)
-        return 0
-    print(est.table(names))
-    for w in wrote:
-        print(f"wrote {w}")
-    return 0
+    return _estimate_out(args, doc, est.table(names))
 
 
 def plan_arm(args, d, m) -> int:
@@ -650,7 +665,6 @@ def plan_arm(args, d, m) -> int:
 
     from ..errors import OptionError
     from ..io.arm import read_arm
-    from ..io.files import write_file
     from ..measure.arm import arm_poses
 
     if args.payload:
@@ -659,7 +673,6 @@ def plan_arm(args, d, m) -> int:
         raise OptionError("--arm", "--check, --extra and --limits are for the base-parameter plan")
     arm = read_arm(args.arm, d)
     P, fewest, st = arm_poses(m, arm, count=args.poses, rng=np.random.default_rng(args.seed))
-    names = [f"q{i + 1}" for i in range(m.dof)]
     print(
         f"the arm ({', '.join(arm.names)}) enters {d.name}'s torques through {st.rank} combination"
         f"{'s' if st.rank != 1 else ''} of its {2 * len(arm.segments)} (m_i, m_i d_i):"
@@ -670,25 +683,15 @@ def plan_arm(args, d, m) -> int:
         f"{len(P)} poses to hold the user's arm in (inside the joint limits; {fewest} fix"
         f"{'es' if fewest == 1 else ''} the combinations, more give standard errors):"
     )
-    print("  pose  " + " ".join(f"{n:>9}" for n in names))
-    for k, q in enumerate(P, start=1):
-        print(f"  {k:>4}  " + " ".join(f"{v:>9.4f}" for v in q))
-    if args.output:
-        rows = [",".join(names + [f"tau{i + 1}" for i in range(m.dof)])]
-        rows += [",".join([repr(float(v)) for v in q] + [""] * m.dof) for q in P]
-        print(
-            f"wrote {write_file(args.output, chr(10).join(rows) + chr(10))} (fill in tau1..tau{m.dof}, the held torques)"
-        )
+    _poses_out(args, m, P)
     return 0
 
 
 def identify_arm_cmd(args, d, m) -> int:
     """``identify --arm FILE``: :func:`gravsym.measure.arm.identify_arm` on the data."""
-    import json
 
     from ..errors import OptionError
     from ..io.arm import read_arm
-    from ..io.files import write_file
     from ..measure.arm import identify_arm
     from ..measure.estimates import read_estimates
     from ..measure.identify import read_measurements
@@ -726,17 +729,7 @@ def identify_arm_cmd(args, d, m) -> int:
     names = list(m.joint_names)
     doc = est.document(names)
     doc["robot"] = d.name
-    wrote = []
-    if args.output:
-        wrote.append(str(write_file(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")))
-    if args.json:
-        doc["wrote"] = wrote
-        print_json(doc)
-        return 0
-    print(est.table(names))
-    for w in wrote:
-        print(f"wrote {w}")
-    return 0
+    return _estimate_out(args, doc, est.table(names))
 
 
 def cmd_check(args) -> int:
