@@ -36,7 +36,16 @@ import numpy as np
 from ..derivation.gravity import GravityModel
 from ..errors import DataError
 from .estimates import finite_json
-from .payload import _lack_of_fit, _stack, _weighted_fit, check_known, LackOfFit
+from .payload import (
+    _lack_of_fit,
+    _num,
+    _stack,
+    _weighted_fit,
+    check_known,
+    error_model_text,
+    lack_of_fit_text,
+    LackOfFit,
+)
 
 log = logging.getLogger(__name__)
 
@@ -259,18 +268,8 @@ class ArmEstimate:
         lines.append("residual rms per joint: " + "; ".join(f"{n} {r:.3g}" for n, r in zip(names, self.rms)))
         lines.append(f"condition number (columns scaled to unit norm): {self.condition:.4g}")
         lines.append(f"robot's own gravity: {self.robot}")
-        if self.equations <= self.rank:
-            lines.append("no residual degrees of freedom: standard errors need more poses")
-        else:
-            lines.append(
-                "standard errors: "
-                + (
-                    "one noise variance pooled over the joints (too few poses for one per joint)"
-                    if self.pooled
-                    else "weighted least squares, a noise variance per joint from its residuals"
-                )
-            )
-        lines.append(_lof_text(self.lack_of_fit))
+        lines.append(error_model_text(self.equations > self.rank, self.pooled))
+        lines.append(lack_of_fit_text(self.lack_of_fit, "the arm's combinations"))
         return "\n".join(lines)
 
     def _se_d(self, i: int) -> float:
@@ -342,23 +341,6 @@ def _se_d(m: float, md: float, cov2: np.ndarray) -> float:
         return math.nan
     J = np.array([-md / m**2, 1.0 / m])
     return float(math.sqrt(max(float(J @ cov2 @ J), 0.0)))
-
-
-def _num(v: float) -> str:
-    return f"{v:.3g}" if math.isfinite(v) else "-"
-
-
-def _lof_text(f) -> str:
-    if f is None:
-        return (
-            "robot model check (lack-of-fit F test against the robot's own parameters freed): not possible here "
-            "(exact data, or too few poses for the robot's base parameters beside the arm's combinations)"
-        )
-    verdict = "REJECTED: the robot's own gravity does not match these torques" if f.rejects else "passed"
-    return (
-        f"robot model check (lack-of-fit F test against the robot's own parameters freed): F = {f.F:.3g} on "
-        f"({f.df1}, {f.df2}), p = {f.p:.2g}, residual {f.ratio:.3g} x the noise: {verdict}"
-    )
 
 
 def _robot(model: GravityModel, beta, robot: str, where: str):

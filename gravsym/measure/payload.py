@@ -106,32 +106,12 @@ class PayloadEstimate:
         lines.append("residual rms per joint: " + "; ".join(f"{n} {r:.3g}" for n, r in zip(names, self.rms)))
         lines.append(f"condition number (columns scaled to unit norm): {self.condition:.4g}")
         lines.append(f"robot's own gravity: {self.robot}")
-        if self.equations <= 4:
-            lines.append("no residual degrees of freedom: standard errors need more poses")
-        else:
-            lines.append(
-                "standard errors: "
-                + (
-                    "one noise variance pooled over the joints (too few poses for one per joint)"
-                    if self.pooled
-                    else "weighted least squares, a noise variance per joint from its residuals"
-                )
-            )
+        lines.append(error_model_text(self.equations > 4, self.pooled))
         lines.append(self.lack_of_fit_text())
         return "\n".join(lines)
 
     def lack_of_fit_text(self) -> str:
-        f = self.lack_of_fit
-        if f is None:
-            return (
-                "robot model check (lack-of-fit F test against the robot's own parameters freed): not possible here "
-                "(exact data, or too few poses for the robot's base parameters beside the payload's 4)"
-            )
-        verdict = "REJECTED: the robot's own gravity does not match these torques" if f.rejects else "passed"
-        return (
-            f"robot model check (lack-of-fit F test against the robot's own parameters freed): F = {f.F:.3g} on "
-            f"({f.df1}, {f.df2}), p = {f.p:.2g}, residual {f.ratio:.3g} x the noise: {verdict}"
-        )
+        return lack_of_fit_text(self.lack_of_fit, "the payload's 4")
 
     def document(self, joint_names=()) -> dict:
         return finite_json(
@@ -176,6 +156,33 @@ class PayloadEstimate:
 
 def _num(v: float) -> str:
     return f"{v:.3g}" if math.isfinite(v) else "-"
+
+
+def error_model_text(residual: bool, pooled: bool) -> str:
+    """The table line saying where the standard errors come from (``residual``: the fit has
+    residual degrees of freedom; ``pooled``: one noise variance for all joints)."""
+    if not residual:
+        return "no residual degrees of freedom: standard errors need more poses"
+    return "standard errors: " + (
+        "one noise variance pooled over the joints (too few poses for one per joint)"
+        if pooled
+        else "weighted least squares, a noise variance per joint from its residuals"
+    )
+
+
+def lack_of_fit_text(f: LackOfFit | None, unknowns: str) -> str:
+    """The table line of the lack-of-fit test ``f`` (``None``: not possible), ``unknowns`` the
+    fit's own unknowns beside which the robot's base parameters did not fit."""
+    if f is None:
+        return (
+            "robot model check (lack-of-fit F test against the robot's own parameters freed): not possible here "
+            f"(exact data, or too few poses for the robot's base parameters beside {unknowns})"
+        )
+    verdict = "REJECTED: the robot's own gravity does not match these torques" if f.rejects else "passed"
+    return (
+        f"robot model check (lack-of-fit F test against the robot's own parameters freed): F = {f.F:.3g} on "
+        f"({f.df1}, {f.df2}), p = {f.p:.2g}, residual {f.ratio:.3g} x the noise: {verdict}"
+    )
 
 
 def identify_payload(
