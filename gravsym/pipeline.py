@@ -210,32 +210,35 @@ def load_robot(robot, load: LoadOptions | None = None):
 
 
 def _model(robot, load, o: Options, *, start: bool = True):
-    """The derived model of ``robot`` (the run-time routines started on a second core while
-    the base parameters are computed, unless ``start`` is false)."""
+    """``(model, arm)``: the derived model of ``robot`` (the run-time routines started on a
+    second core while the base parameters are computed, unless ``start`` is false) and the arm
+    of ``--arm`` (:func:`_arm`, read once, before the derivation)."""
     from .derivation import GravityModel, derive
 
     if isinstance(robot, GravityModel):
         if load is not None:
             raise TypeError("a derived GravityModel takes no LoadOptions")
-        return robot
-    return derive(load_robot(robot, load), after_recursion=_start_run_time(o) if start else None)
+        return robot, _arm(o, robot.description)
+    d = load_robot(robot, load)
+    arm = _arm(o, d)
+    return derive(d, after_recursion=_start_run_time(o, arm) if start else None), arm
 
 
-def _start_run_time(o: Options):
-    """``derive``'s ``after_recursion``: the run-time routines (``gravity_g``, ``gravity_payload``)
-    started on a second core while the base parameters are computed."""
+def _start_run_time(o: Options, arm):
+    """``derive``'s ``after_recursion``: the run-time routines (``gravity_g``, ``gravity_payload``,
+    ``gravity_arm`` with ``arm``) started on a second core while the base parameters are computed."""
 
     def start(tree):
         from .codegen.c import start_run_time_routines
 
-        start_run_time_routines(tree, payload=o.payload, header=(o.real, o.prefix), arm=_arm(o, tree.description))
+        start_run_time_routines(tree, payload=o.payload, header=(o.real, o.prefix), arm=arm)
 
     return start
 
 
-def _code_limits(m, o: Options):
+def _code_limits(m, o: Options, arm):
     """The checked calls' limits of a derived model (its one line, ``summary()``, printed
-    after the files are written)."""
+    after the files are written); with ``arm`` the model maximum holds a heavy user's arm too."""
     from .codegen.limits import code_limits
     from .codegen.routine import base_routine, has_numeric_parameters
 
@@ -245,12 +248,13 @@ def _code_limits(m, o: Options):
         margin=o.limit_margin,
         tau_max=o.tau_max,
         routine=base_routine(m, "gravity") if numeric else None,
-        arm=_arm(o, m.description) if numeric else None,  # the model maximum holds a heavy user's arm too
+        arm=arm if numeric else None,
     )
 
 
 def _arm(o: Options, description):
-    """The :class:`~gravsym.io.arm.ArmModel` of ``--arm`` for ``description`` (None without)."""
+    """The :class:`~gravsym.io.arm.ArmModel` of ``--arm`` for ``description`` (None without):
+    read once per command, at its start, and handed to every step that needs it."""
     if o.arm is None:
         return None
     from .io.arm import read_arm
@@ -269,7 +273,7 @@ def _warn_payload(m, o: Options) -> None:
 
 
 def _add_extension(
-    files: dict, m, o: Options, note, *, prefix, plan=None, header: str | None = None, meanwhile=None
+    files: dict, m, o: Options, note, *, prefix, arm=None, plan=None, header: str | None = None, meanwhile=None
 ) -> None:
     """Add the compiled extension (:mod:`gravsym.codegen.extension`) to ``files``, built from
     the same routines as the NumPy module, unless ``compile`` is false or :data:`NO_COMPILE_ENV`
@@ -285,7 +289,7 @@ def _add_extension(
 
     pfx = prefix if prefix is not None else default_prefix(m)
     t = time.perf_counter()
-    source = extension_source(m, prefix=pfx, plan=plan, payload=o.payload, header=header, arm=_arm(o, m.description))
+    source = extension_source(m, prefix=pfx, plan=plan, payload=o.payload, header=header, arm=arm)
     if meanwhile is not None:
         # the compiler runs in its own process: ``meanwhile`` (the model summary) runs here, in
         # this one, while a thread waits for the compiler, which touches no Python object
@@ -376,11 +380,13 @@ def generate(
         if load is not None:
             raise TypeError("a derived GravityModel takes no LoadOptions")
         d, m = robot.description, robot
+        arm = _arm(o, d)
     else:
         d = load_robot(robot, load)
+        arm = _arm(o, d)
         t = time.perf_counter()
         try:
-            m = derive(d, after_recursion=_start_run_time(o))
+            m = derive(d, after_recursion=_start_run_time(o, arm))
         except UnsupportedError as exc:
             if not o.data:
                 raise
@@ -413,9 +419,8 @@ def generate(
         from .codegen.scalar import scalar_module
 
         _warn_payload(m, o)
-        L = _code_limits(m, o)
+        L = _code_limits(m, o, arm)
         summary.append(L.summary())
-        arm = _arm(o, d)
         header = c_header(m, real=o.real, prefix=prefix, payload=o.payload, limits=L, arm=arm)
         files.update(header)
         files.update(numpy_module(m, prefix=prefix, payload=o.payload, limits=L, arm=arm))
@@ -426,6 +431,7 @@ def generate(
             o,
             note,
             prefix=prefix,
+            arm=arm,
             header=next(iter(header.values())) if o.real == "double" else None,
             meanwhile=summary_files,  # while the compiler runs
         )
@@ -461,7 +467,7 @@ def export_c(
         return _export_learned(robot, o, "export-c", note)
     _no_cap(o)
     _no_learned_data(o)
-    m = _model(robot, load, o, start=not o.beta)
+    m, arm = _model(robot, load, o, start=not o.beta)
     parameters_note = None
     if o.beta:
         from .measure.estimates import read_estimates
@@ -479,12 +485,10 @@ def export_c(
 
         try:
             header = (o.real, o.prefix if o.prefix is not None else default_prefix(m))
-            start_routines(
-                m, payload=o.payload, gravity_g=parameters_note is None, header=header, arm=_arm(o, m.description)
-            )
+            start_routines(m, payload=o.payload, gravity_g=parameters_note is None, header=header, arm=arm)
         except GravsymError:
             pass  # raised where the routines are computed, as without the early start
-    L = _code_limits(m, o)
+    L = _code_limits(m, o, arm)
     files = c_header(
         m,
         real=o.real,
@@ -493,7 +497,7 @@ def export_c(
         plan=plan,
         payload=o.payload,
         limits=L,
-        arm=_arm(o, m.description),
+        arm=arm,
     )
     _warn_payload(m, o)
     return Outputs(files, tuple(note.lines), (L.summary(),))
@@ -521,7 +525,7 @@ def export_numpy(
         return _export_learned(robot, o, "export-numpy", note)
     _no_cap(o)
     _no_learned_data(o)
-    m = _model(robot, load, o)
+    m, arm = _model(robot, load, o)
     plan = None
     if o.plan:
         from .measure.plan import read_plan
@@ -529,14 +533,13 @@ def export_numpy(
         plan, _ = read_plan(o.plan, m)
     from .codegen.scalar import scalar_module
 
-    L = _code_limits(m, o)
-    arm = _arm(o, m.description)
+    L = _code_limits(m, o, arm)
     files = {
         **numpy_module(m, prefix=o.prefix, plan=plan, payload=o.payload, limits=L, arm=arm),
         **scalar_module(m, prefix=o.prefix, plan=plan, payload=o.payload, arm=arm),
     }
     _warn_payload(m, o)
-    _add_extension(files, m, o, note, prefix=o.prefix, plan=plan)
+    _add_extension(files, m, o, note, prefix=o.prefix, arm=arm, plan=plan)
     return Outputs(files, tuple(note.lines), (L.summary(),))
 
 
